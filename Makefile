@@ -1,0 +1,35 @@
+# armtrack's two commands. From a fresh clone (Python ≥ 3.10, pip, gcc):
+#   make demo   set up .venv and reproduce the paper's Section 5 (armtrack paper)
+#   make test   set up .venv with the test extra and run the whole suite
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+
+.PHONY: demo test lint bench clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+$(VENV)/.installed: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e .
+	@touch $@
+
+$(VENV)/.installed-test: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	@touch $@
+
+demo: $(VENV)/.installed
+	$(BIN)/armtrack paper
+
+test: $(VENV)/.installed-test
+	$(BIN)/python -m pytest -n 2
+
+lint: $(VENV)/.installed-test
+	$(BIN)/ruff check src tests
+
+bench: $(VENV)/.installed
+	$(BIN)/armtrack bench
+
+clean:
+	rm -rf $(VENV) armtrack-out

@@ -1,0 +1,46 @@
+"""The ``armtrack`` command line. Each sub-command lives in a module of this package that
+defines ``add_parser(subparsers)`` (which registers the sub-command and its arguments) and
+``run(args) -> int``."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from armtrack.errors import ArmtrackError
+
+# sub-command name -> module in armtrack.cli
+COMMANDS = {
+    "paper": "paper",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="armtrack",
+        description="Trajectory tracking of robot arms from joint positions only "
+        "(backstepping controller + velocity observer).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for module in COMMANDS.values():
+        importlib.import_module(f"armtrack.cli.{module}").add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``armtrack`` console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except ArmtrackError as exc:
+        print(f"armtrack {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

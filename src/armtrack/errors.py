@@ -1,0 +1,97 @@
+"""armtrack's exceptions: one base, :class:`ArmtrackError`, and specific subclasses.
+
+Every subclass also derives from the matching built-in exception, so callers may catch
+either ``ArmtrackError`` (anything armtrack refused) or the built-in (``ValueError``,
+``FileNotFoundError`` …). Messages say what was received, what was expected and how to
+fix it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class ArmtrackError(Exception):
+    """Base class of every error armtrack raises on purpose."""
+
+
+class ArmtrackFileNotFoundError(ArmtrackError, FileNotFoundError):
+    """A file the user named (URDF, mesh, CSV, experiment file) does not exist."""
+
+
+class URDFParseError(ArmtrackError, ValueError):
+    """A URDF file is not well-formed XML or lacks a required element."""
+
+
+class DynamicsLintError(ArmtrackError, ValueError):
+    """A URDF's inertial data cannot give a positive-definite mass matrix."""
+
+
+class UnsupportedRobotError(ArmtrackError, ValueError):
+    """The model is not a fixed-base serial/tree arm of revolute, continuous or prismatic joints."""
+
+
+class UnknownNameError(ArmtrackError, LookupError):
+    """An unknown robot, joint, trajectory family or option name."""
+
+
+class ShapeError(ArmtrackError, ValueError):
+    """An array has the wrong shape."""
+
+
+class NonFiniteError(ArmtrackError, ValueError):
+    """An array contains NaN or infinity."""
+
+
+class GainError(ArmtrackError, ValueError):
+    """A gain is not a symmetric positive-definite matrix of the right size."""
+
+
+class TrajectoryError(ArmtrackError, ValueError):
+    """A reference trajectory is ill-defined or does not fit the robot."""
+
+
+class ConfigError(ArmtrackError, ValueError):
+    """An experiment file or command-line specification is invalid."""
+
+
+class OverwriteError(ArmtrackError, FileExistsError):
+    """A file that armtrack did not write would be overwritten."""
+
+
+class ConditionError(ArmtrackError, ValueError):
+    """A structural property the method relies on does not hold for this robot."""
+
+
+class DivergenceError(ArmtrackError, RuntimeError):
+    """A simulation produced NaN/inf or left its state bound.
+
+    Attributes:
+        time: simulated time (s) at which the divergence was detected.
+        joint: name of the first offending joint, or ``None``.
+        partial: the :class:`~armtrack.simulation.SimulationResult` computed up to then.
+    """
+
+    def __init__(self, message: str, *, time: float, joint: str | None, partial: Any) -> None:
+        super().__init__(message)
+        self.time = time
+        self.joint = joint
+        self.partial = partial
+
+
+__all__ = [
+    "ArmtrackError",
+    "ArmtrackFileNotFoundError",
+    "ConditionError",
+    "ConfigError",
+    "DivergenceError",
+    "DynamicsLintError",
+    "GainError",
+    "NonFiniteError",
+    "OverwriteError",
+    "ShapeError",
+    "TrajectoryError",
+    "URDFParseError",
+    "UnknownNameError",
+    "UnsupportedRobotError",
+]

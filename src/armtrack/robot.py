@@ -1,0 +1,406 @@
+"""``Robot``: the one object that owns a Pinocchio model and its data.
+
+Callers never see ``pin.Data``. Every method validates its inputs once (shape, finiteness)
+and returns fresh arrays, never views into Pinocchio's workspace.
+
+Dynamics (eq. 1 of the paper), with n = nv joints:
+
+    M(q) q̈ + C(q, q̇) q̇ + G(q) = τ
+
+``q`` has shape ``(nq,)`` (a continuous joint stores ``(cos θ, sin θ)``, so ``nq ≥ nv``);
+``q̇``, ``q̈``, ``τ`` have shape ``(nv,)``. Units: rad (m for prismatic joints), rad/s, rad/s²,
+N·m (N). Gravity is the world's −z axis, 9.81 m/s².
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from armtrack import _checks
+from armtrack.errors import (
+    ArmtrackFileNotFoundError,
+    DynamicsLintError,
+    NonFiniteError,
+    UnknownNameError,
+    UnsupportedRobotError,
+    URDFParseError,
+)
+from armtrack.models import examples as _examples
+from armtrack.models.lint import lint_urdf
+
+LockedJoints = Sequence[str] | Mapping[str, float]
+
+
+@dataclass(frozen=True)
+class Joint:
+    """A moving joint of the (reduced) model.
+
+    ``kind`` is ``"revolute"``, ``"continuous"`` (unbounded revolute, two configuration
+    entries ``(cos θ, sin θ)``) or ``"prismatic"``; ``idx_q``/``idx_v`` index the
+    configuration and velocity vectors.
+    """
+
+    name: str
+    kind: str
+    idx_q: int
+    nq: int
+    idx_v: int
+
+
+def _joint_kind(joint: pin.JointModel) -> str:
+    short = joint.shortname()
+    if joint.nv != 1:
+        return "other"
+    if joint.nq == 2:
+        return "continuous"
+    return "prismatic" if ("JointModelP" in short or "Prismatic" in short) else "revolute"
+
+
+class Robot:
+    """A fixed-base arm: Pinocchio model, data and the dynamics terms of eq. (1).
+
+    Build one with :meth:`from_urdf`, :meth:`from_example` or :meth:`paper_arm`.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        *,
+        name: str | None = None,
+        urdf_path: Path | None = None,
+        package_dirs: Sequence[str | Path] = (),
+        full_model: pin.Model | None = None,
+        locked: Mapping[str, float] | None = None,
+        q_locked_full: np.ndarray | None = None,
+        reference: np.ndarray | None = None,
+    ) -> None:
+        self._model = model
+        self._data = model.createData()
+        self.name = name or model.name
+        self.urdf_path = urdf_path
+        self.package_dirs = tuple(Path(p) for p in package_dirs)
+        self._full_model = full_model if full_model is not None else model
+        self.locked: dict[str, float] = dict(locked or {})
+        self._q_locked_full = q_locked_full
+        self.joints: tuple[Joint, ...] = tuple(
+            Joint(model.names[i], _joint_kind(j), j.idx_q, j.nq, j.idx_v) for i, j in enumerate(model.joints) if i > 0
+        )
+        unsupported = [j.name for j in self.joints if j.kind == "other"]
+        if unsupported:
+            raise UnsupportedRobotError(
+                f"robot '{self.name}': joints {unsupported} are not single-axis joints; armtrack "
+                "supports fixed-base arms of revolute, continuous and prismatic joints"
+            )
+        self._srdf_reference = None if reference is None else np.array(reference, dtype=float)
+        self._check_mass_matrix()
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | Path,
+        *,
+        locked_joints: LockedJoints = (),
+        package_dirs: Sequence[str | Path] | None = None,
+        srdf: str | Path | None = None,
+        name: str | None = None,
+    ) -> Robot:
+        """Load a fixed-base arm from a URDF file.
+
+        Args:
+            path: the URDF file. It is checked by :func:`armtrack.models.lint.lint_urdf`
+                before Pinocchio parses it.
+            locked_joints: joints to hold fixed (a reduced model is built): a sequence of
+                names, held at their neutral value, or a mapping name → value (rad or m).
+            package_dirs: folders in which ``package://`` mesh paths are resolved (only the
+                viewer needs meshes; dynamics never does).
+            srdf: optional SRDF whose first ``group_state`` (``default`` if present) becomes
+                :meth:`reference_configuration`.
+            name: robot name; default the URDF's.
+        """
+        path = Path(path)
+        lint_urdf(path)
+        try:
+            full = pin.buildModelFromUrdf(str(path))
+        except (RuntimeError, ValueError) as exc:  # pragma: no cover - lint catches the usual causes
+            raise URDFParseError(f"Pinocchio could not build a model from {path}: {exc}") from exc
+        reference_full = _reference_from_srdf(full, srdf)
+        model, locked, q_full = _reduce(full, locked_joints, path)
+        reference = None
+        if reference_full is not None:  # keep the entries of the joints that remain
+            kept = [full.joints[full.getJointId(model.names[i])] for i in range(1, model.njoints)]
+            reference = np.concatenate([reference_full[j.idx_q : j.idx_q + j.nq] for j in kept])
+        return cls(
+            model,
+            name=name or full.name,
+            urdf_path=path,
+            package_dirs=tuple(package_dirs or ()),
+            full_model=full,
+            locked=locked,
+            q_locked_full=q_full,
+            reference=reference,
+        )
+
+    @classmethod
+    def from_example(cls, name: str, *, locked_joints: LockedJoints = ()) -> Robot:
+        """Load one of example-robot-data's arms by name (``panda``, ``ur5``, ``kinova``, …).
+
+        The URDF, SRDF and meshes come from the installed ``example-robot-data`` package.
+        See :data:`armtrack.models.examples.EXAMPLES` for the names and, for each, the
+        joints one usually locks (e.g. the Panda's fingers).
+        """
+        urdf, srdf, share = _examples.example_paths(name)
+        return cls.from_urdf(urdf, locked_joints=locked_joints, package_dirs=[share], srdf=srdf, name=name)
+
+    @classmethod
+    def paper_arm(cls) -> Robot:
+        """The paper's two-link arm (Table 1), from ``urdf/two_link_arm.urdf``."""
+        from armtrack.models import paper_arm_urdf
+
+        return cls.from_urdf(paper_arm_urdf())
+
+    # ------------------------------------------------------------------ description
+    @property
+    def model(self) -> pin.Model:
+        """The (reduced) Pinocchio model. Read it; do not modify it."""
+        return self._model
+
+    @property
+    def nq(self) -> int:
+        """Size of a configuration vector q."""
+        return int(self._model.nq)
+
+    @property
+    def nv(self) -> int:
+        """Number of degrees of freedom n (size of q̇, q̈, τ)."""
+        return int(self._model.nv)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Names of the moving joints, in velocity order."""
+        return tuple(j.name for j in self.joints)
+
+    @property
+    def has_continuous_joints(self) -> bool:
+        """Whether some joint is continuous (then ``nq > nv``)."""
+        return self.nq != self.nv
+
+    @property
+    def position_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper joint-coordinate limits, each ``(nv,)`` (±inf for continuous joints)."""
+        lo, hi = np.full(self.nv, -np.inf), np.full(self.nv, np.inf)
+        for j in self.joints:
+            if j.kind != "continuous":
+                lo[j.idx_v] = self._model.lowerPositionLimit[j.idx_q]
+                hi[j.idx_v] = self._model.upperPositionLimit[j.idx_q]
+        return lo, hi
+
+    @property
+    def velocity_limits(self) -> np.ndarray:
+        """Joint velocity limits, ``(nv,)`` (rad/s or m/s) as stated in the URDF."""
+        return np.array(self._model.velocityLimit, dtype=float)
+
+    @property
+    def effort_limits(self) -> np.ndarray:
+        """Joint effort limits, ``(nv,)`` (N·m or N) as stated in the URDF."""
+        return np.array(self._model.effortLimit, dtype=float)
+
+    def joint_index(self, name: str) -> int:
+        """Velocity index of joint ``name``; unknown names list the valid ones."""
+        for j in self.joints:
+            if j.name == name:
+                return j.idx_v
+        raise UnknownNameError(
+            f"robot '{self.name}' has no moving joint '{name}'; its joints are {list(self.joint_names)}"
+        )
+
+    def __repr__(self) -> str:
+        locked = f", locked={sorted(self.locked)}" if self.locked else ""
+        return f"Robot('{self.name}', nq={self.nq}, nv={self.nv}, joints={list(self.joint_names)}{locked})"
+
+    # ------------------------------------------------------------------ validation
+    def check_q(self, q: object, name: str = "q") -> np.ndarray:
+        """``q`` as a fresh ``(nq,)`` array; continuous joints must hold a unit (cos, sin)."""
+        arr = _checks.vector(q, self.nq, name)
+        for j in self.joints:
+            if j.kind == "continuous":
+                c, s = arr[j.idx_q : j.idx_q + 2]
+                if abs(c * c + s * s - 1.0) > 1e-6:
+                    raise NonFiniteError(
+                        f"{name}: continuous joint '{j.name}' stores (cos θ, sin θ) = ({c}, {s}), "
+                        "which is not a unit vector; build q with Robot.to_configuration(angles)"
+                    )
+        return arr
+
+    def check_v(self, v: object, name: str = "v") -> np.ndarray:
+        """``v`` as a fresh ``(nv,)`` array (velocities, accelerations, torques)."""
+        return _checks.vector(v, self.nv, name, labels=self.joint_names)
+
+    def _check_mass_matrix(self) -> None:
+        eig = np.linalg.eigvalsh(self.mass_matrix(self.neutral()))
+        if eig.min() <= 1e-12 * max(1.0, eig.max()):
+            raise DynamicsLintError(
+                f"robot '{self.name}': the mass matrix at the neutral configuration is singular "
+                f"(eigenvalues {eig.tolist()}); some joint moves no inertia. Give its links mass "
+                "and inertia, or lock it"
+            )
+
+    # ------------------------------------------------------------------ dynamics
+    def mass_matrix(self, q: object) -> np.ndarray:
+        """M(q), ``(nv, nv)``, symmetric positive definite (kg·m²), by CRBA."""
+        q = self.check_q(q)
+        M = pin.crba(self._model, self._data, q)
+        return np.triu(M) + np.triu(M, 1).T
+
+    def coriolis_matrix(self, q: object, v: object) -> np.ndarray:
+        """C(q, q̇), ``(nv, nv)`` (N·m·s), Pinocchio's Christoffel-consistent form.
+
+        Ṁ − 2C is skew-symmetric (Property 2) and C(q, x) y = C(q, y) x (Property 3).
+        """
+        q, v = self.check_q(q), self.check_v(v)
+        return np.array(pin.computeCoriolisMatrix(self._model, self._data, q, v))
+
+    def gravity(self, q: object) -> np.ndarray:
+        """G(q), ``(nv,)`` (N·m)."""
+        return np.array(pin.computeGeneralizedGravity(self._model, self._data, self.check_q(q)))
+
+    def forward_dynamics(self, q: object, v: object, tau: object) -> np.ndarray:
+        """q̈ = M(q)⁻¹ (τ − C(q, q̇) q̇ − G(q)) (eq. 2), ``(nv,)``, by ABA."""
+        q, v, tau = self.check_q(q), self.check_v(v), self.check_v(tau, "tau")
+        return np.array(pin.aba(self._model, self._data, q, v, tau))
+
+    def inverse_dynamics(self, q: object, v: object, a: object) -> np.ndarray:
+        """τ = M(q) q̈ + C(q, q̇) q̇ + G(q), ``(nv,)``, by RNEA."""
+        q, v, a = self.check_q(q), self.check_v(v), self.check_v(a, "a")
+        return np.array(pin.rnea(self._model, self._data, q, v, a))
+
+    # ------------------------------------------------------------------ configuration space
+    def integrate(self, q: object, v: object, dt: float = 1.0) -> np.ndarray:
+        """q ⊕ v·dt on the configuration manifold, ``(nq,)``."""
+        q, v = self.check_q(q), self.check_v(v)
+        return np.array(pin.integrate(self._model, q, v * float(dt)))
+
+    def difference(self, q0: object, q1: object) -> np.ndarray:
+        """The velocity that takes q0 to q1 in unit time (q1 ⊖ q0), ``(nv,)``.
+
+        For revolute and prismatic joints this is ``q1 − q0``; for continuous joints the
+        angle difference wrapped to (−π, π].
+        """
+        q0, q1 = self.check_q(q0, "q0"), self.check_q(q1, "q1")
+        return np.array(pin.difference(self._model, q0, q1))
+
+    def neutral(self) -> np.ndarray:
+        """The neutral configuration (all joint coordinates zero), ``(nq,)``."""
+        return np.array(pin.neutral(self._model))
+
+    def reference_configuration(self) -> np.ndarray:
+        """A sensible posture, ``(nq,)``: the SRDF's ``default`` (or first) state if one was
+        given, else the neutral configuration moved inside the joint limits (mid-range for any
+        joint whose neutral value lies outside its limits)."""
+        if self._srdf_reference is not None:
+            return self._srdf_reference.copy()
+        theta = np.zeros(self.nv)
+        lo, hi = self.position_limits
+        outside = (theta < lo) | (theta > hi)
+        theta[outside] = 0.5 * (lo[outside] + hi[outside])
+        return self.to_configuration(theta)
+
+    def to_configuration(self, theta: object) -> np.ndarray:
+        """Joint coordinates θ ``(nv,)`` → configuration q = neutral ⊕ θ ``(nq,)``."""
+        theta = _checks.vector(theta, self.nv, "theta", labels=self.joint_names)
+        return np.array(pin.integrate(self._model, pin.neutral(self._model), theta))
+
+    def to_coordinates(self, q: object) -> np.ndarray:
+        """Configuration q ``(nq,)`` → joint coordinates θ = q ⊖ neutral ``(nv,)``."""
+        return np.array(pin.difference(self._model, pin.neutral(self._model), self.check_q(q)))
+
+    def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
+        """A configuration drawn uniformly within the joint limits, ``(nq,)``.
+
+        Continuous joints draw θ uniformly in [−π, π); joints with infinite limits draw in
+        [−π, π] (rad) or [−1, 1] (m). Uses ``rng`` (not Pinocchio's global generator), so
+        results are reproducible from a seed.
+        """
+        lo, hi = self.position_limits
+        default = np.array([1.0 if j.kind == "prismatic" else np.pi for j in self.joints])
+        lo = np.where(np.isfinite(lo), lo, -default)
+        hi = np.where(np.isfinite(hi), hi, default)
+        return self.to_configuration(rng.uniform(lo, hi))
+
+    # ------------------------------------------------------------------ geometry (viewer)
+    def visual_model(self) -> pin.GeometryModel:
+        """The visual geometry of the (reduced) model, for the viewer.
+
+        Meshes given as ``package://`` are resolved in ``package_dirs``.
+        """
+        if self.urdf_path is None:
+            raise ArmtrackFileNotFoundError(f"robot '{self.name}' was not loaded from a URDF; it has no geometry")
+        dirs = [str(p) for p in self.package_dirs]
+        try:
+            geom = pin.buildGeomFromUrdf(
+                self._full_model, str(self.urdf_path), pin.GeometryType.VISUAL, package_dirs=dirs
+            )
+        except ValueError as exc:
+            raise ArmtrackFileNotFoundError(
+                f"{self.urdf_path}: a mesh could not be found ({exc}); meshes named 'package://NAME/...' "
+                "are looked up as DIR/NAME/... for each DIR in package_dirs: pass "
+                "package_dirs=[DIR] (CLI: --package-dir DIR)"
+            ) from exc
+        if self._q_locked_full is None:
+            return geom
+        lock_ids = [self._full_model.getJointId(n) for n in self.locked]
+        _, reduced = pin.buildReducedModel(self._full_model, geom, lock_ids, self._q_locked_full)
+        return reduced
+
+
+def _reference_from_srdf(model: pin.Model, srdf: str | Path | None) -> np.ndarray | None:
+    if srdf is None:
+        return None
+    srdf = Path(srdf)
+    if not srdf.is_file():
+        raise ArmtrackFileNotFoundError(f"SRDF file not found: {srdf}")
+    try:
+        pin.loadReferenceConfigurations(model, str(srdf), False)
+    except (RuntimeError, ValueError):
+        return None
+    refs = {e.key(): np.array(e.data(), dtype=float) for e in model.referenceConfigurations}
+    if not refs:
+        return None
+    key = "default" if "default" in refs else sorted(refs)[0]
+    return refs[key]
+
+
+def _reduce(
+    full: pin.Model, locked_joints: LockedJoints, path: Path
+) -> tuple[pin.Model, dict[str, float], np.ndarray | None]:
+    """Lock joints (hold them at a value) and return the reduced model."""
+    if not locked_joints:
+        return full, {}, None
+    values = dict(locked_joints) if isinstance(locked_joints, Mapping) else dict.fromkeys(locked_joints, 0.0)
+    moving = [full.names[i] for i in range(1, full.njoints)]
+    q_full = pin.neutral(full)
+    ids = []
+    for jname, value in values.items():
+        if jname not in moving:
+            raise UnknownNameError(
+                f"cannot lock joint '{jname}' of {path.name}: no such moving joint; valid names: {moving}"
+            )
+        jid = full.getJointId(jname)
+        joint = full.joints[jid]
+        value = float(value)
+        if not np.isfinite(value):
+            raise NonFiniteError(f"locked joint '{jname}': value {value} is not finite")
+        if joint.nq == 2:
+            q_full[joint.idx_q : joint.idx_q + 2] = (np.cos(value), np.sin(value))
+        else:
+            q_full[joint.idx_q] = value
+        ids.append(jid)
+    if len(ids) == len(moving):
+        raise UnsupportedRobotError(f"{path.name}: locking {sorted(values)} leaves no joint to control")
+    reduced = pin.buildReducedModel(full, ids, q_full)
+    return reduced, {k: float(v) for k, v in values.items()}, q_full

@@ -1,0 +1,206 @@
+"""``SimulationResult``: the time series of one closed-loop run, and its metrics."""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from armtrack.errors import OverwriteError
+
+#: the per-joint CSV columns, in order; each becomes ``name[joint]``
+CSV_FIELDS = ("q", "q_ref", "v", "v_hat", "tau")
+#: the time series a result holds, in order
+SERIES = ("t", "q", "v", "q_hat", "v_hat", "q_ref", "v_ref", "a_ref", "tau")
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Figures of merit of a run, computed over ``t ≥ settle_time``.
+
+    Attributes:
+        settle_time: start of the evaluation window (s).
+        max_tracking_error: max over the window of ‖z1(t)‖₂ = ‖q − q_d‖ (rad).
+        rms_tracking_error: RMS over the window of ‖z1(t)‖₂ (rad).
+        max_velocity_error: max over the window of ‖q̇ − q̂̇‖₂ (rad/s).
+        convergence_rate: λ (1/s) of the least-squares fit log‖z1‖ ≈ a − λ t, from the peak
+            of ‖z1‖ until it first falls below ``fit_floor`` (or the end); NaN when fewer than
+            ten samples are available.
+        fit_window: the (start, end) times (s) used for the fit.
+        peak_torque: max |τ_j| over the whole run, per joint (N·m).
+    """
+
+    settle_time: float
+    max_tracking_error: float
+    rms_tracking_error: float
+    max_velocity_error: float
+    convergence_rate: float
+    fit_window: tuple[float, float]
+    peak_torque: dict[str, float]
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["fit_window"] = list(self.fit_window)
+        return d
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Time series of a closed-loop run; time along the first axis.
+
+    Positions are joint coordinates (one per degree of freedom, rad or m; for a continuous
+    joint the unwrapped angle), so every array except ``t`` has shape ``(T, nv)``.
+
+    Attributes:
+        t: sample times (s), ``(T,)``.
+        q, v: true joint positions (rad) and velocities (rad/s).
+        q_hat, v_hat: the observer's position and velocity estimates.
+        q_ref, v_ref, a_ref: the reference q_d, q̇_d, q̈_d.
+        tau: applied torque (N·m); in sampled mode the value held from that sample on.
+        joint_names: names of the nv joints.
+        info: JSON-ready description of the run (robot, mode, rate, gains, solver).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    q_hat: np.ndarray
+    v_hat: np.ndarray
+    q_ref: np.ndarray
+    v_ref: np.ndarray
+    a_ref: np.ndarray
+    tau: np.ndarray
+    joint_names: tuple[str, ...]
+    info: dict[str, Any] = field(default_factory=dict)
+    continuous_joints: tuple[bool, ...] = ()
+
+    def __post_init__(self) -> None:
+        for name in SERIES:
+            arr = np.array(getattr(self, name), dtype=float)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        if not self.continuous_joints:
+            object.__setattr__(self, "continuous_joints", (False,) * len(self.joint_names))
+
+    # ------------------------------------------------------------------ derived series
+    def _wrap(self, d: np.ndarray) -> np.ndarray:
+        mask = np.array(self.continuous_joints, dtype=bool)
+        if mask.any():
+            d = d.copy()
+            d[:, mask] = (d[:, mask] + np.pi) % (2 * np.pi) - np.pi
+        return d
+
+    @property
+    def tracking_error(self) -> np.ndarray:
+        """z1 = q − q_d ``(T, nv)`` (rad); continuous joints wrapped to [−π, π)."""
+        return self._wrap(self.q - self.q_ref)
+
+    @property
+    def velocity_error(self) -> np.ndarray:
+        """Velocity estimation error q̃̇ = q̇ − q̂̇ ``(T, nv)`` (rad/s)."""
+        return self.v - self.v_hat
+
+    @property
+    def n(self) -> int:
+        return len(self.joint_names)
+
+    def window(self, t0: float, t1: float = np.inf) -> SimulationResult:
+        """The part of the run with ``t0 ≤ t ≤ t1``."""
+        keep = (self.t >= t0 - 1e-12) & (self.t <= t1 + 1e-12)
+        return self._take(keep)
+
+    def resample(self, dt: float) -> SimulationResult:
+        """The samples on the grid 0, dt, 2 dt, … (each grid time must be a sample time)."""
+        grid = np.arange(0.0, self.t[-1] + 0.5 * dt, dt) if len(self.t) else np.empty(0)
+        idx = np.searchsorted(self.t, grid - 1e-9)
+        idx = np.clip(idx, 0, len(self.t) - 1)
+        if len(grid) and np.max(np.abs(self.t[idx] - grid)) > 1e-9:
+            raise ValueError(f"resample: dt = {dt} s is not a multiple of the result's sample spacing")
+        return self._take(idx)
+
+    def _take(self, idx: np.ndarray) -> SimulationResult:
+        series = {k: getattr(self, k)[idx] for k in SERIES}
+        return SimulationResult(
+            **series, joint_names=self.joint_names, info=self.info, continuous_joints=self.continuous_joints
+        )
+
+    # ------------------------------------------------------------------ metrics
+    def metrics(self, settle_time: float = 5.0, fit_floor: float = 1e-9) -> Metrics:
+        """The figures of merit of :class:`Metrics` over ``t ≥ settle_time``."""
+        z = np.linalg.norm(self.tracking_error, axis=1)
+        e = np.linalg.norm(self.velocity_error, axis=1)
+        win = self.t >= settle_time - 1e-12
+        if not win.any():
+            win = np.zeros_like(self.t, dtype=bool)
+            win[-1:] = True
+        rate, fit_window = _fit_rate(self.t, z, fit_floor)
+        return Metrics(
+            settle_time=float(settle_time),
+            max_tracking_error=float(z[win].max()),
+            rms_tracking_error=float(np.sqrt(np.mean(z[win] ** 2))),
+            max_velocity_error=float(e[win].max()),
+            convergence_rate=rate,
+            fit_window=fit_window,
+            peak_torque={j: float(np.abs(self.tau[:, i]).max()) for i, j in enumerate(self.joint_names)},
+        )
+
+    # ------------------------------------------------------------------ export
+    def csv_header(self) -> list[str]:
+        return ["t"] + [f"{f}[{j}]" for j in self.joint_names for f in CSV_FIELDS]
+
+    def to_csv(self, path: str | Path, *, overwrite: bool = False) -> Path:
+        """Write ``t`` then, per joint j, ``q[j], q_ref[j], v[j], v_hat[j], tau[j]``."""
+        path = Path(path)
+        if path.exists() and not overwrite:
+            raise OverwriteError(f"{path} exists; pass overwrite=True to replace it")
+        cols = [self.t[:, None]]
+        for i in range(self.n):
+            cols.append(np.stack([getattr(self, f)[:, i] for f in CSV_FIELDS], axis=1))
+        table = np.concatenate(cols, axis=1)
+        with path.open("w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(self.csv_header())
+            writer.writerows([f"{x:.10g}" for x in row] for row in table)
+        return path
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain lists and dicts (JSON-ready)."""
+        d: dict[str, Any] = {k: getattr(self, k).tolist() for k in SERIES}
+        d["joint_names"] = list(self.joint_names)
+        d["continuous_joints"] = list(self.continuous_joints)
+        d["info"] = self.info
+        return d
+
+    def to_json(self, path: str | Path, *, overwrite: bool = False) -> Path:
+        path = Path(path)
+        if path.exists() and not overwrite:
+            raise OverwriteError(f"{path} exists; pass overwrite=True to replace it")
+        path.write_text(json.dumps(self.to_dict()))
+        return path
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> SimulationResult:
+        return cls(
+            **{k: np.asarray(d[k], dtype=float) for k in SERIES},
+            joint_names=tuple(d["joint_names"]),
+            info=dict(d.get("info", {})),
+            continuous_joints=tuple(d.get("continuous_joints", ())),
+        )
+
+
+def _fit_rate(t: np.ndarray, z: np.ndarray, floor: float) -> tuple[float, tuple[float, float]]:
+    """Least-squares slope of log‖z1‖ from its peak until it first drops below ``floor``."""
+    if len(t) < 10:
+        return float("nan"), (float("nan"), float("nan"))
+    start = int(np.argmax(z))
+    below = np.flatnonzero(z[start:] < floor)
+    stop = start + (int(below[0]) if below.size else len(z) - start)
+    if stop - start < 10:
+        return float("nan"), (float(t[start]), float(t[stop - 1]))
+    tt, lz = t[start:stop], np.log(z[start:stop])
+    slope = np.polyfit(tt, lz, 1)[0]
+    return float(-slope), (float(tt[0]), float(tt[-1]))

@@ -1,0 +1,328 @@
+"""The closed loop: plant (eq. 1) + observer (eq. 15) + controller (eq. 14).
+
+Two modes:
+
+* ``"continuous"`` — the paper's idealisation. Plant and observer form one ODE,
+  integrated by scipy's DOP853 (explicit Runge–Kutta of order 8 with error control) at
+  ``rtol = atol = 1e-10`` by default; outputs come from its dense output.
+* ``"sampled"`` — a digital controller. At each sample tₖ = k h (h = 1/rate) the position
+  is measured, the observer gives q̂̇ₖ and the controller τₖ; τ is held over [tₖ, tₖ₊₁)
+  (zero-order hold); the observer advances by its discrete rule (forward Euler of eq. 15
+  by default, see :class:`~armtrack.observers.LinearVelocityObserver`); the plant is
+  integrated over the period by ``substeps`` classical RK4 steps on the configuration
+  manifold (one by default: at 1 kHz its local error is far below 1e-10 rad for the
+  robots shipped here).
+
+State layout: the plant's configuration q ``(nq,)`` is written as q0 ⊕ x with x ``(nv,)``,
+so the ODE state is ``[x, q̇, s]`` where s is the observer's tangent displacement.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from scipy.integrate import DOP853
+
+from armtrack import _progress
+from armtrack.controllers import BacksteppingController, Controller
+from armtrack.errors import ConfigError, DivergenceError
+from armtrack.observers import LinearVelocityObserver, Observer
+from armtrack.reference import Reference
+from armtrack.robot import Robot
+from armtrack.simulation.result import SERIES, SimulationResult
+from armtrack.trajectories import Trajectory
+
+MODES = ("continuous", "sampled")
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """(q0, q̇0, q̂0): configuration ``(nq,)``, velocity ``(nv,)``, position estimate ``(nq,)``."""
+
+    q: np.ndarray
+    v: np.ndarray
+    q_hat: np.ndarray
+
+
+def initial_state(robot: Robot, q0: object = None, v0: object = None, q_hat0: object = None) -> InitialState:
+    """Resolve the documented defaults: q0 = neutral (all joint coordinates 0), q̇0 = 0,
+    q̂0 = q0. ``q0``/``q_hat0`` may be given as joint coordinates ``(nv,)`` or as
+    configurations ``(nq,)``."""
+
+    def config(x: object, name: str) -> np.ndarray:
+        arr = np.asarray(x, dtype=float)
+        if arr.shape == (robot.nq,):
+            return robot.check_q(arr, name)
+        return robot.to_configuration(arr)
+
+    q = robot.neutral() if q0 is None else config(q0, "q0")
+    v = np.zeros(robot.nv) if v0 is None else robot.check_v(v0, "v0")
+    q_hat = q.copy() if q_hat0 is None else config(q_hat0, "q_hat0")
+    return InitialState(q, v, q_hat)
+
+
+class _Recorder:
+    """Collects samples; rows are appended in time order."""
+
+    def __init__(self) -> None:
+        self.rows: dict[str, list[np.ndarray]] = {k: [] for k in SERIES}
+
+    def add(self, **kw: np.ndarray | float) -> None:
+        for k, val in kw.items():
+            self.rows[k].append(np.array(val, dtype=float))
+
+    def result(self, robot: Robot, info: dict) -> SimulationResult:
+        nv = robot.nv
+        arrays = {k: (np.array(v) if v else np.empty((0,) if k == "t" else (0, nv))) for k, v in self.rows.items()}
+        cont = tuple(j.kind == "continuous" for j in robot.joints)
+        return SimulationResult(**arrays, joint_names=robot.joint_names, info=info, continuous_joints=cont)
+
+
+class _Loop:
+    """What both modes share: the reference in configuration form, recording, divergence."""
+
+    def __init__(self, robot, trajectory, controller, observer, x0: InitialState, bound: float):
+        self.robot, self.traj, self.ctrl, self.obs = robot, trajectory, controller, observer
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.neutral = robot.neutral()
+        self.x0 = x0
+        self.theta0 = robot.to_coordinates(x0.q)
+        self.bound = bound
+
+    def reference(self, t: float) -> tuple[Reference, np.ndarray]:
+        th, v, a = self.traj.evaluate(t)
+        return Reference(pin.integrate(self.model, self.neutral, th), v, a), th
+
+    def record(self, rec: _Recorder, t, q, x, v, state, ref, theta_ref, v_hat=None, tau=None):
+        if v_hat is None:
+            v_hat = self.obs.velocity(t, q, ref, state)
+        if tau is None:
+            tau = self.ctrl.torque(t, q, v_hat, ref)
+        theta = self.theta0 + x
+        # q̂ in unwrapped joint coordinates: θ − (q ⊖ q̂)
+        q_hat = theta - pin.difference(self.model, self.obs.position(state), q)
+        rec.add(t=t, q=theta, v=v, q_hat=q_hat, v_hat=v_hat, q_ref=theta_ref, v_ref=ref.v, a_ref=ref.a, tau=tau)
+
+    def check(
+        self, t: float, x: np.ndarray, v: np.ndarray, state: np.ndarray, rec: _Recorder, info: dict, hint: str
+    ) -> None:
+        bad_x = ~np.isfinite(x) | (np.abs(x) > 1e3 * max(1.0, self.bound))
+        bad_v = ~np.isfinite(v) | (np.abs(v) > self.bound)
+        bad_s = ~np.isfinite(state)
+        if not (bad_x.any() or bad_v.any() or bad_s.any()):
+            return
+        names = self.robot.joint_names
+        if bad_v.any():
+            j = int(np.flatnonzero(bad_v)[0])
+            what = f"joint '{names[j]}' velocity reached {v[j]:.3g} rad/s (bound {self.bound:g})"
+        elif bad_x.any():
+            j = int(np.flatnonzero(bad_x)[0])
+            what = f"joint '{names[j]}' position reached {x[j]:.3g} rad"
+        else:
+            j = None
+            what = "the observer state became NaN/inf"
+        partial = rec.result(self.robot, {**info, "diverged_at": t})
+        raise DivergenceError(
+            f"simulation diverged at t = {t:.4g} s: {what}. {hint} The samples computed up to then are "
+            "in this error's .partial attribute.",
+            time=t,
+            joint=None if j is None else names[j],
+            partial=partial,
+        )
+
+
+def simulate(
+    robot: Robot,
+    trajectory: Trajectory,
+    controller: Controller | None = None,
+    observer: Observer | None = None,
+    *,
+    t_final: float = 10.0,
+    mode: str = "continuous",
+    rate: float = 1000.0,
+    q0: object = None,
+    v0: object = None,
+    q_hat0: object = None,
+    output_dt: float | None = None,
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+    substeps: int = 1,
+    velocity_bound: float = 1e3,
+    progress: bool | Callable[[float], None] | None = None,
+) -> SimulationResult:
+    """Simulate the closed loop of ``robot`` tracking ``trajectory``.
+
+    Args:
+        robot: the plant (and, by default, the controller's model).
+        trajectory: reference in joint coordinates; must have ``robot.nv`` coordinates.
+        controller: default :class:`BacksteppingController` with the paper's Λ1 = 2, K1 = 30.
+        observer: default :class:`LinearVelocityObserver` with the paper's L_d = 30.
+        t_final: duration (s).
+        mode: ``"continuous"`` or ``"sampled"`` (see the module docstring).
+        rate: sampling rate of the controller and observer in sampled mode (Hz).
+        q0, v0, q_hat0: initial state, see :func:`initial_state` (default: all zero).
+        output_dt: spacing of the recorded samples (s); default 1 ms in continuous mode and
+            every sample in sampled mode (where it must be a multiple of 1/rate).
+        rtol, atol: tolerances of the continuous-mode solver.
+        substeps: RK4 steps of the plant per sample in sampled mode.
+        velocity_bound: a joint speed above this (rad/s) counts as divergence.
+        progress: ``True`` for a progress line on stderr, or a callable taking the
+            completed fraction.
+
+    Returns:
+        The :class:`SimulationResult`, sampled at ``output_dt``.
+
+    Raises:
+        DivergenceError: NaN/inf or a speed above ``velocity_bound``; its ``.partial`` holds
+            the result up to then.
+    """
+    if mode not in MODES:
+        raise ConfigError(f"mode must be one of {MODES}, got {mode!r}")
+    if not (np.isfinite(t_final) and t_final > 0):
+        raise ConfigError(f"t_final must be a positive number of seconds, got {t_final!r}")
+    trajectory.check_size(robot.nv, f"robot '{robot.name}'")
+    controller = controller or BacksteppingController(robot)
+    observer = observer or LinearVelocityObserver(robot)
+    x0 = initial_state(robot, q0, v0, q_hat0)
+    info = {
+        "robot": robot.name,
+        "mode": mode,
+        "t_final": float(t_final),
+        **controller.describe(),
+        **observer.describe(),
+        "initial_state": {"q0": x0.q.tolist(), "v0": x0.v.tolist(), "q_hat0": x0.q_hat.tolist()},
+    }
+    report = _progress.resolve(progress, f"simulate {robot.name} ({mode})")
+    loop = _Loop(robot, trajectory, controller, observer, x0, velocity_bound)
+    if mode == "continuous":
+        info.update(solver="DOP853", rtol=rtol, atol=atol)
+        result = _continuous(loop, t_final, output_dt or 1e-3, rtol, atol, info, report)
+    else:
+        if not (np.isfinite(rate) and rate > 0):
+            raise ConfigError(f"rate must be a positive frequency in Hz, got {rate!r}")
+        info.update(rate=float(rate), plant_integrator=f"RK4 x{int(substeps)} per sample", hold="zero-order")
+        result = _sampled(loop, t_final, float(rate), output_dt, int(substeps), info, report)
+    if report:
+        report(1.0)
+    return result
+
+
+def _continuous(loop: _Loop, t_final, output_dt, rtol, atol, info, report) -> SimulationResult:
+    robot, model, data = loop.robot, loop.model, loop.data
+    nv = robot.nv
+    obs, ctrl = loop.obs, loop.ctrl
+    q0 = loop.x0.q
+    s0 = obs.initial_state(loop.x0.q_hat)
+
+    def unpack(y: np.ndarray):
+        x, v, s = y[:nv], y[nv : 2 * nv], y[2 * nv :]
+        return x, v, pin.integrate(model, q0, x), obs.retract(s0, s)
+
+    def rhs(t: float, y: np.ndarray) -> np.ndarray:
+        _x, v, q, state = unpack(y)
+        ref, _ = loop.reference(t)
+        v_hat = obs.velocity(t, q, ref, state)
+        tau = ctrl.torque(t, q, v_hat, ref)
+        a = pin.aba(model, data, q, v, tau)
+        return np.concatenate([v, a, obs.derivative(t, q, ref, state, tau)])
+
+    y0 = np.concatenate([np.zeros(nv), loop.x0.v, np.zeros(obs.tangent_size)])
+    n_out = round(t_final / output_dt)
+    t_out = np.arange(n_out + 1) * output_dt
+    t_out[-1] = min(t_out[-1], t_final)
+    rec = _Recorder()
+    hint = "Try smaller gains, a smoother reference, or check the initial state."
+
+    def record(t: float, y: np.ndarray) -> None:
+        x, v, q, state = unpack(y)
+        ref, th = loop.reference(t)
+        loop.record(rec, t, q, x, v, state, ref, th)
+
+    solver = DOP853(rhs, 0.0, y0, t_final, rtol=rtol, atol=atol)
+    record(0.0, y0)
+    k = 1
+    while solver.status == "running":
+        try:
+            solver.step()
+        except (ValueError, FloatingPointError) as exc:  # pragma: no cover - NaN inside pinocchio
+            raise DivergenceError(
+                f"simulation failed at t = {solver.t:.4g} s: {exc}. {hint}",
+                time=solver.t,
+                joint=None,
+                partial=rec.result(robot, info),
+            ) from exc
+        y = solver.y
+        x, v = y[:nv], y[nv : 2 * nv]
+        if solver.status == "failed" or not np.all(np.isfinite(y)):
+            loop.check(solver.t, np.full(nv, np.nan), v, y, rec, info, hint)
+        loop.check(solver.t, x, v, y[2 * nv :], rec, info, hint)
+        if k <= n_out and t_out[k] <= solver.t + 1e-12:
+            dense = solver.dense_output()
+            while k <= n_out and t_out[k] <= solver.t + 1e-12:
+                record(float(t_out[k]), solver.y if t_out[k] >= solver.t else dense(t_out[k]))
+                k += 1
+        if report:
+            report(solver.t / t_final)
+    return rec.result(robot, info)
+
+
+def _sampled(loop: _Loop, t_final, rate, output_dt, substeps, info, report) -> SimulationResult:
+    robot, model, data = loop.robot, loop.model, loop.data
+    obs, ctrl = loop.obs, loop.ctrl
+    h = 1.0 / rate
+    n_steps = round(t_final * rate)
+    if abs(n_steps * h - t_final) > 1e-9 * max(1.0, t_final):
+        raise ConfigError(f"t_final = {t_final} s is not a whole number of sample periods (1/{rate:g} s)")
+    every = 1 if output_dt is None else round(output_dt * rate)
+    if every < 1 or abs(every * h - (output_dt or h)) > 1e-9:
+        raise ConfigError(f"output_dt = {output_dt} s must be a multiple of the sample period 1/{rate:g} s")
+    if substeps < 1:
+        raise ConfigError(f"substeps must be ≥ 1, got {substeps}")
+
+    ts = np.arange(n_steps + 1) * h
+    th_d, v_d, a_d = loop.traj.evaluate_many(ts)
+    neutral = loop.neutral
+    refs_q = [pin.integrate(model, neutral, th) for th in th_d]
+
+    q, v = loop.x0.q.copy(), loop.x0.v.copy()
+    x = np.zeros(robot.nv)
+    state = obs.initial_state(loop.x0.q_hat)
+    dt = h / substeps
+    rec = _Recorder()
+    hint = (
+        f"A sampled loop at {rate:g} Hz can be unstable when K1/m_m or L_d is large against the rate: "
+        "raise the rate, lower the gains (e.g. K1 scaled by the diagonal of M(q0)), or check with "
+        "the sampled-loop analysis in armtrack.analysis."
+    )
+    ref_next = Reference(refs_q[0], v_d[0], a_d[0])
+    for k in range(n_steps + 1):
+        t = k * h
+        ref = ref_next
+        v_hat = obs.velocity(t, q, ref, state)
+        tau = ctrl.torque(t, q, v_hat, ref)
+        if k % every == 0:
+            loop.record(rec, t, q, x, v, state, ref, th_d[k], v_hat, tau)
+        if k == n_steps:
+            break
+        ref_next = Reference(refs_q[k + 1], v_d[k + 1], a_d[k + 1])
+        state = obs.step(t, q, ref, state, tau, h, ref_next)
+        for _ in range(substeps):  # classical RK4 in the tangent chart at q, τ held
+            a1 = pin.aba(model, data, q, v, tau)
+            v2 = v + 0.5 * dt * a1
+            a2 = pin.aba(model, data, pin.integrate(model, q, 0.5 * dt * v), v2, tau)
+            v3 = v + 0.5 * dt * a2
+            a3 = pin.aba(model, data, pin.integrate(model, q, 0.5 * dt * v2), v3, tau)
+            v4 = v + dt * a3
+            a4 = pin.aba(model, data, pin.integrate(model, q, dt * v3), v4, tau)
+            dx = dt / 6.0 * (v + 2 * v2 + 2 * v3 + v4)
+            q = pin.integrate(model, q, dx)
+            x = x + dx
+            v = v + dt / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+        loop.check(t + h, x, v, state, rec, info, hint)
+        if report and k % 100 == 0:
+            report(k / n_steps)
+    return rec.result(robot, info)
