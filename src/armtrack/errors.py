@@ -43,6 +43,10 @@ class NonFiniteError(ArmtrackError, ValueError):
     """An array contains NaN or infinity."""
 
 
+class InvalidConfigurationError(ArmtrackError, ValueError):
+    """A configuration vector is not on the robot's configuration manifold."""
+
+
 class GainError(ArmtrackError, ValueError):
     """A gain is not a symmetric positive-definite matrix of the right size."""
 
@@ -87,6 +91,7 @@ __all__ = [
     "DivergenceError",
     "DynamicsLintError",
     "GainError",
+    "InvalidConfigurationError",
     "NonFiniteError",
     "OverwriteError",
     "ShapeError",

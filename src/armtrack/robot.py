@@ -25,6 +25,7 @@ from armtrack import _checks
 from armtrack.errors import (
     ArmtrackFileNotFoundError,
     DynamicsLintError,
+    InvalidConfigurationError,
     NonFiniteError,
     UnknownNameError,
     UnsupportedRobotError,
@@ -94,6 +95,11 @@ class Robot:
         if unsupported:
             raise UnsupportedRobotError(
                 f"robot '{self.name}': joints {unsupported} are not single-axis joints; armtrack "
+                "supports fixed-base arms of revolute, continuous and prismatic joints"
+            )
+        if model.nv == 0:
+            raise UnsupportedRobotError(
+                f"robot '{self.name}': the model has no moving joint to control; armtrack "
                 "supports fixed-base arms of revolute, continuous and prismatic joints"
             )
         self._srdf_reference = None if reference is None else np.array(reference, dtype=float)
@@ -231,7 +237,7 @@ class Robot:
             if j.kind == "continuous":
                 c, s = arr[j.idx_q : j.idx_q + 2]
                 if abs(c * c + s * s - 1.0) > 1e-6:
-                    raise NonFiniteError(
+                    raise InvalidConfigurationError(
                         f"{name}: continuous joint '{j.name}' stores (cos θ, sin θ) = ({c}, {s}), "
                         "which is not a unit vector; build q with Robot.to_configuration(angles)"
                     )

@@ -81,12 +81,63 @@ def _inertial(link: ET.Element, path: Path) -> LinkInertial | None:
     return LinkInertial(mass=mass, inertia=tensor)
 
 
+def _check_tree(path: Path, link_names: list[str | None], joints: list[JointInfo]) -> None:
+    """The links and joints must form one tree (Pinocchio's parser otherwise fails with a bare
+    "does not contain a valid URDF model", or silently drops the joints)."""
+    links = list(dict.fromkeys(link_names))
+    for kind, names in (("link", link_names), ("joint", [j.name for j in joints])):
+        dup = sorted({n for n in names if names.count(n) > 1}, key=str)
+        if dup:
+            raise URDFParseError(f"{path}: {kind} names must be unique; {dup} appear more than once")
+    parents: dict[str, list[str]] = {}
+    for j in joints:
+        parents.setdefault(j.child, []).append(j.name)
+    for child, names in parents.items():
+        if len(names) > 1:
+            raise URDFParseError(f"{path}: link '{child}' is the child of several joints {names}; a URDF is a tree")
+    roots = [name for name in links if name not in parents]
+    if len(roots) != 1:
+        raise URDFParseError(
+            f"{path}: a URDF is a tree with exactly one root link (a link that is no joint's child); "
+            f"found {roots or 'none'}. Connect every link to the arm with a joint"
+        )
+    reached, stack = set(roots), list(roots)
+    while stack:
+        link = stack.pop()
+        for j in joints:
+            if j.parent == link and j.child not in reached:
+                reached.add(j.child)
+                stack.append(j.child)
+    unreached = [name for name in links if name not in reached]
+    if unreached:
+        raise URDFParseError(
+            f"{path}: links {unreached} are not connected to the root link '{roots[0]}' "
+            "(a cycle of joints?); a URDF is a tree"
+        )
+
+
+def _check_limits(path: Path, joint: ET.Element) -> None:
+    """A revolute or prismatic joint's ``<limit lower upper>`` must be numbers with lower ≤ upper."""
+    limit = joint.find("limit")
+    if joint.get("type") not in ("revolute", "prismatic") or limit is None:
+        return
+    try:
+        lower, upper = float(limit.get("lower", 0.0)), float(limit.get("upper", 0.0))
+    except ValueError as exc:
+        raise URDFParseError(f"{path}: joint '{joint.get('name')}' has a non-numeric <limit>: {exc}") from exc
+    if lower > upper:
+        raise URDFParseError(
+            f"{path}: joint '{joint.get('name')}' has lower limit {lower} > upper limit {upper}; swap them"
+        )
+
+
 def lint_urdf(path: str | Path) -> list[JointInfo]:
     """Check that a URDF describes a fixed-base arm whose mass matrix can be positive definite.
 
     Checks, in order: the file exists and is XML with a ``<robot>`` root; every joint is
     revolute, continuous, prismatic or fixed (floating and planar joints are refused: armtrack
-    controls fixed-base arms); at least one joint moves; every link has a non-negative mass
+    controls fixed-base arms); at least one joint moves; links and joints form one tree
+    (unique names, one root link, every link connected to it); every link has a non-negative mass
     and a positive-semidefinite inertia tensor; every rigid body moved by a joint (its child
     link together with the links welded to it by fixed joints) has inertial data and a
     positive mass.
@@ -116,10 +167,13 @@ def lint_urdf(path: str | Path) -> list[JointInfo]:
         for end in (j.parent, j.child):
             if end not in links:
                 raise URDFParseError(f"{path}: joint '{j.name}' refers to link '{end}', which is not defined")
+    for el in root.findall("joint"):
+        _check_limits(path, el)
 
     moving = [j for j in joints if j.type in SUPPORTED_JOINTS]
     if not moving:
         raise UnsupportedRobotError(f"{path}: the robot has no revolute, continuous or prismatic joint to control")
+    _check_tree(path, [link.get("name") for link in root.findall("link")], joints)
 
     inertials = {name: _inertial(link, path) for name, link in links.items()}
     for name, inertial in inertials.items():
