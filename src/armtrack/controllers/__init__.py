@@ -1,6 +1,19 @@
-"""Torque laws for trajectory tracking."""
+"""Torque laws for trajectory tracking.
+
+* :class:`BacksteppingController` — the paper's eq. (14);
+* :class:`ComputedTorqueController`, :class:`PDGravityController` — baselines to compare with;
+* :class:`TorqueLimited` — any of them behind actuator effort limits.
+"""
 
 from armtrack.controllers.backstepping import BacksteppingController
 from armtrack.controllers.base import Controller
+from armtrack.controllers.computed_torque import ComputedTorqueController, PDGravityController
+from armtrack.controllers.saturation import TorqueLimited
 
-__all__ = ["BacksteppingController", "Controller"]
+__all__ = [
+    "BacksteppingController",
+    "ComputedTorqueController",
+    "Controller",
+    "PDGravityController",
+    "TorqueLimited",
+]

@@ -30,7 +30,8 @@ class LinearVelocityObserver(Observer):
     * ``"euler"`` (default): q̂ₖ₊₁ = q̂ₖ ⊕ h q̂̇ₖ — the forward-Euler update a digital
       implementation of (15) uses;
     * ``"exact"``: q̂ₖ₊₁ = q̂ₖ ⊕ [q_d(tₖ₊₁) ⊖ q_d(tₖ) + (I − e^{−L_d h}) (qₖ ⊖ q̂ₖ)], the exact
-      solution of (15) with the measurement held over the period (stable for any h).
+      solution of (15) with the tracking error q − q_d held over the period, i.e. the
+      measurement moving with the reference between samples (stable for any h).
     """
 
     def __init__(self, robot: Robot, L_d: GainLike | Gain = PAPER_LD, *, discretization: str = "euler") -> None:

@@ -1,0 +1,42 @@
+"""Actuator limits: any controller's torque clipped to the joints' effort limits."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from armtrack import _checks
+from armtrack.controllers.base import Controller
+from armtrack.errors import ConfigError
+from armtrack.reference import Reference
+
+
+class TorqueLimited(Controller):
+    """Wraps a controller and clips its output: τ_j ← clip(τ_j, −τ_max,j, τ_max,j).
+
+    ``limits`` (N·m, shape ``(nv,)``) defaults to the URDF's effort limits of the wrapped
+    controller's robot. The wrapped controller is unaware of the clipping (no anti-windup),
+    as on a real drive that saturates.
+    """
+
+    def __init__(self, controller: Controller, limits: object = None) -> None:
+        robot = getattr(controller, "robot", None)
+        if limits is None:
+            if robot is None:
+                raise ConfigError("TorqueLimited needs limits= when the controller has no .robot")
+            limits = robot.effort_limits
+        n = robot.nv if robot is not None else int(np.size(limits))
+        lim = _checks.vector(limits, n, "torque limits")
+        if np.any(lim <= 0):
+            raise ConfigError(
+                f"torque limits must be positive, got {lim.tolist()}; a URDF effort limit of 0 means "
+                "'unset' in many files: pass limits= explicitly"
+            )
+        self.controller = controller
+        self.robot = robot
+        self.limits = lim
+
+    def torque(self, t: float, q: np.ndarray, v_hat: np.ndarray, ref: Reference) -> np.ndarray:
+        return np.clip(self.controller.torque(t, q, v_hat, ref), -self.limits, self.limits)
+
+    def describe(self) -> dict:
+        return {**self.controller.describe(), "torque_limits": self.limits.tolist()}

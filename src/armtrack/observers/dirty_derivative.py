@@ -1,0 +1,51 @@
+"""A filtered finite difference ("dirty derivative"): the usual baseline without a model."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from armtrack.gains import Gain, GainLike
+from armtrack.observers.base import Observer
+from armtrack.reference import Reference
+from armtrack.robot import Robot
+
+
+class DirtyDerivativeObserver(Observer):
+    r"""First-order filtered derivative of the measured position, per joint.
+
+        d/dt w = q̂̇,   q̂̇ = B (q − w)            (transfer function q̂̇/q̇ = B/(s + B) per joint)
+
+    State: the filter's configuration w ``(nq,)``; B (1/s) is the filter bandwidth,
+    symmetric positive definite ``(nv, nv)``. It is eq. (15) without the feed-forward q̇_d:
+    it needs no reference and no model, and lags the true velocity by about 1/B.
+    Sampled rule: forward Euler, wₖ₊₁ = wₖ ⊕ h q̂̇ₖ.
+    """
+
+    def __init__(self, robot: Robot, bandwidth: GainLike | Gain = 50.0) -> None:
+        self.robot = robot
+        self.bandwidth = Gain.of(bandwidth, robot.nv, "bandwidth")
+        self.tangent_size = robot.nv
+        self._model = robot.model
+        self._B = self.bandwidth.matrix
+
+    def initial_state(self, q_hat0: np.ndarray, v_hat0: np.ndarray | None = None) -> np.ndarray:
+        return self.robot.check_q(q_hat0, "q_hat0")
+
+    def position(self, state: np.ndarray) -> np.ndarray:
+        return state
+
+    def velocity(self, t: float, q: np.ndarray, ref: Reference, state: np.ndarray) -> np.ndarray:
+        return self._B @ pin.difference(self._model, state, q)
+
+    def derivative(self, t, q, ref, state, tau):  # noqa: D102 - see base class
+        return self.velocity(t, q, ref, state)
+
+    def retract(self, state: np.ndarray, delta: np.ndarray) -> np.ndarray:
+        return pin.integrate(self._model, state, delta)
+
+    def step(self, t, q, ref, state, tau, dt, ref_next):  # noqa: D102 - see base class
+        return pin.integrate(self._model, state, dt * self.velocity(t, q, ref, state))
+
+    def describe(self) -> dict:
+        return {"observer": "DirtyDerivativeObserver", "bandwidth": self.bandwidth.to_list()}
