@@ -38,13 +38,13 @@ class DirtyDerivativeObserver(Observer):
     def velocity(self, t: float, q: np.ndarray, ref: Reference, state: np.ndarray) -> np.ndarray:
         return self._B @ pin.difference(self._model, state, q)
 
-    def derivative(self, t, q, ref, state, tau):  # noqa: D102 - see base class
+    def derivative(self, t, q, ref, state, tau):
         return self.velocity(t, q, ref, state)
 
     def retract(self, state: np.ndarray, delta: np.ndarray) -> np.ndarray:
         return pin.integrate(self._model, state, delta)
 
-    def step(self, t, q, ref, state, tau, dt, ref_next):  # noqa: D102 - see base class
+    def step(self, t, q, ref, state, tau, dt, ref_next):
         return pin.integrate(self._model, state, dt * self.velocity(t, q, ref, state))
 
     def describe(self) -> dict:

@@ -46,7 +46,7 @@ class ModelBasedObserver(Observer):
         e = pin.difference(self._model, state[: self._nq], q)
         return state[self._nq :] + self.L_p.matrix @ e
 
-    def derivative(self, t, q, ref, state, tau):  # noqa: D102 - see base class
+    def derivative(self, t, q, ref, state, tau):
         q_hat, v_hat = state[: self._nq], state[self._nq :]
         e = pin.difference(self._model, q_hat, q)
         a = pin.aba(self._model, self._data, q, v_hat, tau)
@@ -57,7 +57,7 @@ class ModelBasedObserver(Observer):
         q_hat = pin.integrate(self._model, state[: self._nq], delta[:nv])
         return np.concatenate([q_hat, state[self._nq :] + delta[nv:]])
 
-    def step(self, t, q, ref, state, tau, dt, ref_next):  # noqa: D102 - see base class
+    def step(self, t, q, ref, state, tau, dt, ref_next):
         return self.retract(state, dt * self.derivative(t, q, ref, state, tau))
 
     def describe(self) -> dict:
