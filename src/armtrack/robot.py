@@ -170,6 +170,27 @@ class Robot:
 
         return cls.from_urdf(paper_arm_urdf())
 
+    def with_scaled_inertia(self, scale: float | Sequence[float]) -> Robot:
+        """A copy whose link masses and inertias are multiplied by ``scale`` (model mismatch).
+
+        ``scale`` is one factor for every body, or one per joint (the body that joint moves).
+        Centres of mass are kept, so M, C and G of the copy are exactly ``scale`` times the
+        original's when ``scale`` is a scalar. Use it as the controller's (wrong) model of the
+        plant: ``BacksteppingController(robot.with_scaled_inertia(1.1))``.
+        """
+        factors = np.broadcast_to(np.asarray(scale, dtype=float), (self._model.njoints - 1,))
+        if not np.all(np.isfinite(factors)) or np.any(factors <= 0):
+            raise DynamicsLintError(f"with_scaled_inertia: scales must be finite and > 0, got {scale!r}")
+        model = self._model.copy()
+        for i, f in enumerate(factors, start=1):
+            body = model.inertias[i]
+            model.inertias[i] = pin.Inertia(body.mass * f, body.lever.copy(), body.inertia * f)
+        clone = Robot.__new__(Robot)
+        clone.__dict__.update(self.__dict__)
+        clone._model, clone._data = model, model.createData()
+        clone.name = f"{self.name} (inertia x{np.round(factors, 3).tolist()})"
+        return clone
+
     # ------------------------------------------------------------------ description
     @property
     def model(self) -> pin.Model:
