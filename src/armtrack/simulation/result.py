@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from armtrack.errors import OverwriteError
+from armtrack.errors import ConfigError, OverwriteError
 
 #: the per-joint CSV columns, in order; each becomes ``name[joint]``
 CSV_FIELDS = ("q", "q_ref", "v", "v_hat", "tau")
@@ -115,11 +115,13 @@ class SimulationResult:
 
     def resample(self, dt: float) -> SimulationResult:
         """The samples on the grid 0, dt, 2 dt, … (each grid time must be a sample time)."""
+        if not (np.isfinite(dt) and dt > 0):
+            raise ConfigError(f"resample: dt must be a positive number of seconds, got {dt!r}")
         grid = np.arange(0.0, self.t[-1] + 0.5 * dt, dt) if len(self.t) else np.empty(0)
         idx = np.searchsorted(self.t, grid - 1e-9)
         idx = np.clip(idx, 0, len(self.t) - 1)
         if len(grid) and np.max(np.abs(self.t[idx] - grid)) > 1e-9:
-            raise ValueError(f"resample: dt = {dt} s is not a multiple of the result's sample spacing")
+            raise ConfigError(f"resample: dt = {dt} s is not a multiple of the result's sample spacing")
         return self._take(idx)
 
     def _take(self, idx: np.ndarray) -> SimulationResult:

@@ -1,0 +1,263 @@
+"""``armtrack paper``: the paper's Section 5 (two-link arm, Cases 1 and 2) reproduced.
+
+For each case the closed loop of eqs. (1), (14), (15) is simulated on the paper's arm with the
+paper's gains Λ1 = 2 I, K1 = 30 I, L_d = 30 I, from q(0) = q̇(0) = q̂(0) = 0, and these files
+are written to the output folder (only these names; other files there are left alone):
+
+* ``case1.csv``, ``case2.csv`` — every 0.01 s from 0 to T: ``t``, then per joint j
+  ``q[j], q_ref[j], v[j], v_hat[j], tau[j]`` (rad, rad/s, N·m);
+* ``fig1.png``/``fig3.png`` — Case 1/2 joint trajectories, desired dotted, actual solid;
+* ``fig2.png``/``fig4.png`` — Case 1/2 velocity estimation error q̇ − q̂̇;
+* ``summary.json`` — the run settings and, per case, the metrics over t ≥ 5 s and wall time.
+
+References: Case 1 q_d(t) = 1.25 − 1.25 e^(−t), Case 2 q_d(t) = sin t (rad, both joints).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from armtrack import __version__, plotting
+from armtrack._progress import ProgressLine
+from armtrack.controllers import BacksteppingController
+from armtrack.errors import ConfigError
+from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, PAPER_LD
+from armtrack.observers import LinearVelocityObserver
+from armtrack.robot import Robot
+from armtrack.simulation import MODES, SimulationResult, simulate
+from armtrack.trajectories import PAPER_CASES, paper_case
+
+DEFAULT_OUT = Path("armtrack-out/paper")
+#: spacing of the CSV rows (s)
+CSV_DT = 0.01
+#: the metrics are taken over t ≥ SETTLE_TIME (s)
+SETTLE_TIME = 5.0
+#: continuous-mode solver tolerances (DOP853)
+RTOL = ATOL = 1e-10
+#: the reference of each case: plain text (JSON, table) and mathtext (figure titles)
+REFERENCES = {1: "1.25 - 1.25 exp(-t)", 2: "sin t"}
+REFERENCE_TEX = {1: r"$q_d(t) = 1.25 - 1.25\,e^{-t}$", 2: r"$q_d(t) = \sin t$"}
+#: (trajectories figure, velocity-error figure) of each case
+FIGURES = {1: ("fig1.png", "fig2.png"), 2: ("fig3.png", "fig4.png")}
+SUMMARY = "summary.json"
+
+
+def case_files(case: int) -> tuple[str, str, str]:
+    """The names of the files written for ``case``: CSV, trajectories figure, velocity-error figure."""
+    return (f"case{case}.csv", *FIGURES[case])
+
+
+def run_paper(
+    out_dir: str | Path = DEFAULT_OUT,
+    cases: tuple[int, ...] | list[int] = (1, 2),
+    t_final: float = 10.0,
+    mode: str = "continuous",
+    rate: float = 1000.0,
+    *,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Simulate the paper's cases and write their CSV, figures and ``summary.json`` to ``out_dir``.
+
+    Args:
+        out_dir: output folder (created if missing). Only the files of :func:`case_files` and
+            ``summary.json`` are (over)written; ``summary.json`` describes this run's cases only.
+        cases: which of the paper's cases (1, 2) to run.
+        t_final: duration (s); a multiple of 0.01 s, longer than the 5 s settling time.
+        mode: ``"continuous"`` (DOP853, rtol = atol = 1e-10) or ``"sampled"`` (zero-order hold).
+        rate: sampling rate in sampled mode (Hz); 0.01 s must be a whole number of periods.
+        progress: show a progress line per case on stderr.
+
+    Returns:
+        The summary written to ``summary.json`` (JSON-ready; NaN stored as ``None``).
+
+    Raises:
+        ConfigError: an unknown case or mode, or a duration/rate that does not fit the 0.01 s grid.
+    """
+    cases, t_final, rate = _check_settings(cases, t_final, mode, rate)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} exists and is not a folder; choose a folder for the outputs")
+    out.mkdir(parents=True, exist_ok=True)
+
+    robot = Robot.paper_arm()
+    controller = BacksteppingController(robot, Lambda1=PAPER_LAMBDA1, K1=PAPER_K1)
+    observer = LinearVelocityObserver(robot, L_d=PAPER_LD)
+    initial = {name: np.zeros(robot.nv) for name in ("q0", "v0", "q_hat0")}  # the documented default
+    settings = {
+        "robot": robot.name,
+        "joint_names": list(robot.joint_names),
+        "mode": mode,
+        "t_final": t_final,
+        "gains": {
+            "Lambda1": controller.Lambda1.to_list(),
+            "K1": controller.K1.to_list(),
+            "L_d": observer.L_d.to_list(),
+        },
+        "initial_state": {name: x.tolist() for name, x in initial.items()},
+        "solver": (
+            {"method": "DOP853", "rtol": RTOL, "atol": ATOL}
+            if mode == "continuous"
+            else {"rate": rate, "hold": "zero-order", "observer": observer.discretization, "plant": "RK4"}
+        ),
+        "settle_time": SETTLE_TIME,
+        "csv_dt": CSV_DT,
+    }
+    per_case: dict[str, dict[str, Any]] = {}
+    wall0 = time.perf_counter()
+    for case in cases:
+        tick = time.perf_counter()
+        result = simulate(
+            robot,
+            paper_case(case, robot.nv),
+            controller,
+            observer,
+            t_final=t_final,
+            mode=mode,
+            rate=rate,
+            **initial,
+            rtol=RTOL,
+            atol=ATOL,
+            progress=ProgressLine(f"case {case} ({mode})") if progress else None,
+        )
+        files = _write_case(out, case, result)
+        per_case[str(case)] = {
+            "reference": REFERENCES[case],
+            "metrics": result.metrics(settle_time=SETTLE_TIME).to_dict(),
+            "wall_time_s": time.perf_counter() - tick,
+            "files": files,
+        }
+    summary = _jsonable(build_summary(robot, settings, per_case, time.perf_counter() - wall0))
+    (out / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def build_summary(
+    robot: Robot, settings: dict[str, Any], cases: dict[str, dict[str, Any]], wall_time: float
+) -> dict[str, Any]:
+    """The content of ``summary.json``: the settings, each case's metrics and the wall time (s)."""
+    return {
+        "armtrack_version": __version__,
+        "settings": settings,
+        "cases": cases,
+        "wall_time_s": wall_time,
+    }
+
+
+def format_table(summary: dict[str, Any]) -> str:
+    """The summary's metrics as a short fixed-width table (one row per case)."""
+    joints = summary["settings"]["joint_names"]
+    settle = summary["settings"]["settle_time"]
+    head = [
+        "case",
+        f"max‖z1‖ t≥{settle:g}s [rad]",
+        "RMS ‖z1‖ [rad]",
+        f"max‖q̇−q̂̇‖ t≥{settle:g}s [rad/s]",
+        "rate λ [1/s]",
+        *(f"peak|τ| {j} [N·m]" for j in joints),
+        "wall [s]",
+    ]
+    rows = []
+    for case, entry in summary["cases"].items():
+        m = entry["metrics"]
+        rate = m["convergence_rate"]
+        rows.append(
+            [
+                case,
+                f"{m['max_tracking_error']:.3e}",
+                f"{m['rms_tracking_error']:.3e}",
+                f"{m['max_velocity_error']:.3e}",
+                "n/a" if rate is None else f"{rate:.3f}",
+                *(f"{m['peak_torque'][j]:.2f}" for j in joints),
+                f"{entry['wall_time_s']:.2f}",
+            ]
+        )
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(line, widths, strict=True)) for line in [head, *rows]]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------- CLI
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "paper",
+        help="reproduce the paper's Section 5 (two-link arm, Cases 1 and 2)",
+        description="Simulate the paper's two-link arm with the paper's gains (Λ1 = 2, K1 = 30, L_d = 30) "
+        "from q = q̇ = q̂ = 0, and write case1.csv, case2.csv, fig1-4.png and summary.json to DIR "
+        "(only those files are overwritten).",
+    )
+    parser.add_argument("--out", metavar="DIR", type=Path, default=DEFAULT_OUT, help=f"output folder ({DEFAULT_OUT})")
+    parser.add_argument("--case", choices=("1", "2", "all"), default="all", help="which case to run (all)")
+    parser.add_argument("--t-final", metavar="T", type=float, default=10.0, help="duration in s (10)")
+    parser.add_argument("--mode", choices=MODES, default="continuous", help="closed-loop model (continuous)")
+    parser.add_argument("--rate", metavar="HZ", type=float, default=1000.0, help="sampling rate, sampled mode (1000)")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    cases = PAPER_CASES if args.case == "all" else (int(args.case),)
+    summary = run_paper(args.out, cases, args.t_final, args.mode, args.rate, progress=True)
+    print(format_table(summary))
+    written = [f for c in summary["cases"].values() for f in c["files"]] + [SUMMARY]
+    print(f"wrote {', '.join(written)} to {args.out} in {summary['wall_time_s']:.1f} s")
+    return 0
+
+
+# ---------------------------------------------------------------------- helpers
+def _check_settings(cases, t_final, mode, rate) -> tuple[tuple[int, ...], float, float]:
+    cases = tuple(cases)
+    bad = [c for c in cases if isinstance(c, bool) or c not in PAPER_CASES]
+    if not cases or bad:
+        raise ConfigError(f"cases must be a non-empty selection of {PAPER_CASES}, got {list(cases)}")
+    if mode not in MODES:
+        raise ConfigError(f"mode must be one of {MODES}, got {mode!r}")
+    t_final = float(t_final)
+    if not (math.isfinite(t_final) and t_final > SETTLE_TIME):
+        raise ConfigError(
+            f"t_final must be longer than the {SETTLE_TIME:g} s after which the metrics are taken, got {t_final:g} s"
+        )
+    if not _whole(t_final / CSV_DT):
+        raise ConfigError(f"t_final must be a multiple of the CSV spacing {CSV_DT:g} s, got {t_final:g} s")
+    rate = float(rate)
+    if mode == "sampled" and not (math.isfinite(rate) and rate > 0 and _whole(rate * CSV_DT)):
+        raise ConfigError(
+            f"rate must be a positive frequency whose period divides the CSV spacing {CSV_DT:g} s "
+            f"(e.g. 100, 500, 1000, 2000 Hz), got {rate:g} Hz"
+        )
+    return cases, t_final, rate
+
+
+def _whole(x: float) -> bool:
+    return abs(x - round(x)) <= 1e-9 * max(1.0, abs(x))
+
+
+def _write_case(out: Path, case: int, result: SimulationResult) -> list[str]:
+    """Write the CSV (0.01 s grid) and the two figures (every recorded sample) of one case."""
+    csv_name, fig_traj, fig_verr = case_files(case)
+    result.resample(CSV_DT).to_csv(out / csv_name, overwrite=True)
+    ref = REFERENCE_TEX[case]
+    fig = plotting.plot_tracking(result, title=f"Case {case}: joint trajectories, {ref}")
+    plotting.save_figure(fig, out / fig_traj, overwrite=True)
+    fig = plotting.plot_velocity_error(result, title=f"Case {case}: velocity estimation error, {ref}")
+    plotting.save_figure(fig, out / fig_verr, overwrite=True)
+    return [csv_name, fig_traj, fig_verr]
+
+
+def _jsonable(x: Any) -> Any:
+    """Plain JSON: NaN/inf become ``None``, numpy scalars become Python numbers."""
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    return x

@@ -1,0 +1,288 @@
+"""``armtrack paper`` and the plotting helpers it uses.
+
+The command is run in-process through :func:`armtrack.cli.main` (and once as the installed
+console script); its files are checked against the paper's references written out here.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import shutil
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+from armtrack import plotting
+from armtrack.cli import main
+from armtrack.cli.paper import run_paper
+from armtrack.errors import ConfigError, OverwriteError, UnknownNameError
+from armtrack.simulation import SimulationResult
+
+T_FINAL = 6.0
+HEADER = [
+    "t",
+    *(f"{f}[{j}]" for j in ("joint1", "joint2") for f in ("q", "q_ref", "v", "v_hat", "tau")),
+]
+CASE1_FILES = {"case1.csv", "fig1.png", "fig2.png"}
+CASE2_FILES = {"case2.csv", "fig3.png", "fig4.png"}
+METRIC_KEYS = {
+    "settle_time",
+    "max_tracking_error",
+    "rms_tracking_error",
+    "max_velocity_error",
+    "convergence_rate",
+    "fit_window",
+    "peak_torque",
+}
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _png_size(path: Path) -> tuple[int, int]:
+    """(width, height) in pixels from a PNG's IHDR chunk."""
+    head = path.read_bytes()[:24]
+    assert head[:8] == PNG_SIGNATURE and head[12:16] == b"IHDR"
+    return struct.unpack(">II", head[16:24])
+
+
+def _read_csv(path: Path) -> tuple[list[str], np.ndarray]:
+    with path.open(newline="") as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], np.array(rows[1:], dtype=float)
+
+
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int, str]:
+    """``armtrack paper --out DIR --t-final 6`` into a folder holding a foreign file and a stale
+    ``case1.csv`` of an earlier run."""
+    out = tmp_path_factory.mktemp("paper")
+    (out / "notes.txt").write_text("my notes\n")
+    (out / "case1.csv").write_text("stale\n")
+    stdout = io.StringIO()
+    with contextlib.redirect_stdout(stdout):
+        code = main(["paper", "--out", str(out), "--t-final", str(T_FINAL)])
+    return out, code, stdout.getvalue()
+
+
+def test_exit_code_and_files(paper_run: tuple[Path, int, str]) -> None:
+    out, code, _ = paper_run
+    assert code == 0
+    assert {p.name for p in out.iterdir()} == CASE1_FILES | CASE2_FILES | {"summary.json", "notes.txt"}
+
+
+def test_foreign_file_untouched(paper_run: tuple[Path, int, str]) -> None:
+    out, _, _ = paper_run
+    assert (out / "notes.txt").read_text() == "my notes\n"
+
+
+@pytest.mark.parametrize("case", [1, 2])
+def test_csv_columns_grid_and_reference(paper_run: tuple[Path, int, str], case: int) -> None:
+    out, _, _ = paper_run
+    header, table = _read_csv(out / f"case{case}.csv")
+    assert header == HEADER
+    t = table[:, 0]
+    assert len(t) == 601  # 0, 0.01, …, 6.00
+    np.testing.assert_allclose(t, np.arange(601) * 0.01, rtol=0, atol=1e-9)
+    expected = 1.25 - 1.25 * np.exp(-t) if case == 1 else np.sin(t)
+    for j in range(2):
+        np.testing.assert_allclose(table[:, HEADER.index(f"q_ref[joint{j + 1}]")], expected, rtol=1e-9, atol=1e-10)
+    # the run starts at rest at 0 and tracks: |q − q_d| small after 5 s
+    q = table[:, [HEADER.index("q[joint1]"), HEADER.index("q[joint2]")]]
+    np.testing.assert_array_equal(q[0], [0.0, 0.0])
+    assert np.abs(q[t >= 5.0] - expected[t >= 5.0, None]).max() < 1e-4
+
+
+def test_figures_are_pngs(paper_run: tuple[Path, int, str]) -> None:
+    out, _, _ = paper_run
+    for name in sorted(CASE1_FILES | CASE2_FILES):
+        if name.endswith(".png"):
+            width, height = _png_size(out / name)
+            assert 600 <= width <= 3000 and 400 <= height <= 2000, (name, width, height)
+            assert (out / name).stat().st_size > 10_000  # curves, labels and text, not an empty canvas
+
+
+def test_summary(paper_run: tuple[Path, int, str]) -> None:
+    out, _, _ = paper_run
+    summary = json.loads((out / "summary.json").read_text())
+    settings = summary["settings"]
+    assert settings["mode"] == "continuous" and settings["t_final"] == T_FINAL
+    assert settings["gains"] == {
+        "Lambda1": [[2.0, 0.0], [0.0, 2.0]],
+        "K1": [[30.0, 0.0], [0.0, 30.0]],
+        "L_d": [[30.0, 0.0], [0.0, 30.0]],
+    }
+    assert settings["initial_state"] == {"q0": [0.0, 0.0], "v0": [0.0, 0.0], "q_hat0": [0.0, 0.0]}
+    assert settings["solver"] == {"method": "DOP853", "rtol": 1e-10, "atol": 1e-10}
+    assert set(summary["cases"]) == {"1", "2"}
+    for entry in summary["cases"].values():
+        m = entry["metrics"]
+        assert set(m) == METRIC_KEYS
+        assert m["settle_time"] == 5.0
+        assert m["max_tracking_error"] < 1e-4 and m["max_velocity_error"] < 1e-3
+        assert m["convergence_rate"] > 0.0
+        assert set(m["peak_torque"]) == {"joint1", "joint2"}
+        assert entry["wall_time_s"] > 0.0
+    assert summary["wall_time_s"] > 0.0
+
+
+def test_printed_table(paper_run: tuple[Path, int, str]) -> None:
+    out, _, printed = paper_run
+    lines = printed.splitlines()
+    assert lines[0].split()[0] == "case" and "rate λ [1/s]" in lines[0] and "peak|τ| joint2 [N·m]" in lines[0]
+    summary = json.loads((out / "summary.json").read_text())
+    row1 = lines[2].split()
+    assert row1[0] == "1"
+    assert float(row1[1]) == pytest.approx(summary["cases"]["1"]["metrics"]["max_tracking_error"], rel=1e-3)
+    assert lines[3].split()[0] == "2"
+
+
+def test_case_1_only_via_console_script(tmp_path: Path) -> None:
+    """The installed ``armtrack`` script; ``--case 1`` writes case-1 files and the summary only."""
+    script = Path(sys.executable).with_name("armtrack")
+    exe = str(script) if script.exists() else shutil.which("armtrack")
+    if exe is None:
+        pytest.skip("the armtrack console script is not installed next to this Python")
+    done = subprocess.run(
+        [exe, "paper", "--out", str(tmp_path), "--case", "1", "--t-final", str(T_FINAL)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    assert {p.name for p in tmp_path.iterdir()} == CASE1_FILES | {"summary.json"}
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary["cases"]) == {"1"}
+    assert "case 1 (continuous)" in done.stderr  # the progress line
+
+
+def test_sampled_mode(tmp_path: Path) -> None:
+    summary = run_paper(tmp_path, cases=(2,), t_final=T_FINAL, mode="sampled", rate=1000.0)
+    assert summary["settings"]["mode"] == "sampled"
+    assert summary["settings"]["solver"]["rate"] == 1000.0
+    assert {p.name for p in tmp_path.iterdir()} == CASE2_FILES | {"summary.json"}
+    header, table = _read_csv(tmp_path / "case2.csv")
+    assert header == HEADER and len(table) == 601
+    assert summary["cases"]["2"]["metrics"]["max_tracking_error"] < 2e-3
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"cases": (3,)}, r"cases must be a non-empty selection of \(1, 2\)"),
+        ({"mode": "foo"}, "mode must be one of"),
+        ({"t_final": 4.0}, "longer than the 5 s"),
+        ({"t_final": 6.005}, r"multiple of the CSV spacing 0\.01 s"),
+        ({"mode": "sampled", "rate": 333.0}, "period divides the CSV spacing"),
+    ],
+)
+def test_bad_settings_write_nothing(tmp_path: Path, kwargs: dict, match: str) -> None:
+    out = tmp_path / "out"
+    with pytest.raises(ConfigError, match=match):
+        run_paper(out, **kwargs)
+    assert not out.exists()
+
+
+def test_cli_error_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["paper", "--out", str(tmp_path / "out"), "--t-final", "-1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("armtrack paper: error: t_final must be longer than") and "\n" not in err
+
+
+# ---------------------------------------------------------------------- plotting helpers
+@pytest.fixture(scope="module")
+def result(paper_run: tuple[Path, int, str]) -> SimulationResult:
+    """A small result rebuilt from the command's CSV (the plots only read fields)."""
+    out, _, _ = paper_run
+    _, table = _read_csv(out / "case2.csv")
+    cols = {name: table[:, i] for i, name in enumerate(HEADER)}
+
+    def pair(f: str) -> np.ndarray:
+        return np.stack([cols[f"{f}[joint1]"], cols[f"{f}[joint2]"]], axis=1)
+
+    return SimulationResult(
+        t=cols["t"],
+        q=pair("q"),
+        v=pair("v"),
+        q_hat=pair("q"),
+        v_hat=pair("v_hat"),
+        q_ref=pair("q_ref"),
+        v_ref=pair("v"),
+        a_ref=pair("v"),
+        tau=pair("tau"),
+        joint_names=("joint1", "joint2"),
+    )
+
+
+@pytest.mark.parametrize(
+    ("fn", "ylabel", "n_lines"),
+    [
+        (plotting.plot_tracking, "q [rad]", 4),
+        (plotting.plot_velocity_error, "[rad/s]", 2),
+        (plotting.plot_tracking_error, "[rad]", 2),
+        (plotting.plot_torque, "[N·m]", 2),
+    ],
+)
+def test_plot_helpers_label_and_draw(result: SimulationResult, fn, ylabel: str, n_lines: int) -> None:
+    fig = fn(result, title="my title")
+    assert isinstance(fig, Figure)
+    (ax,) = fig.axes
+    assert ax.get_xlabel() == "t [s]" and ylabel in ax.get_ylabel() and ax.get_title() == "my title"
+    curves = [line for line in ax.get_lines() if len(line.get_xdata()) == len(result.t)]
+    assert len(curves) == n_lines
+    assert ax.get_legend() is not None
+
+
+def test_plot_tracking_draws_the_fields(result: SimulationResult) -> None:
+    ax = plotting.plot_tracking(result, joints=["joint2"]).axes[0]
+    desired, actual = ax.get_lines()
+    assert desired.get_linestyle() == ":" and actual.get_linestyle() == "-"
+    np.testing.assert_array_equal(desired.get_ydata(), result.q_ref[:, 1])
+    np.testing.assert_array_equal(actual.get_ydata(), result.q[:, 1])
+
+
+def test_plot_into_given_axes_and_log_norm(result: SimulationResult) -> None:
+    fig = Figure()
+    ax = fig.add_subplot()
+    assert plotting.plot_tracking_error(result, ax=ax, log=True) is fig
+    assert ax.get_yscale() == "log"
+    (line,) = ax.get_lines()
+    expected = np.linalg.norm(result.tracking_error, axis=1)
+    np.testing.assert_allclose(line.get_ydata(), np.where(expected > 0, expected, np.nan))
+
+
+def test_overview_and_save(result: SimulationResult, tmp_path: Path) -> None:
+    fig = plotting.plot_overview(result, title="overview")
+    assert len(fig.axes) == 4
+    path = plotting.save_figure(fig, tmp_path / "overview.png")
+    assert _png_size(path) == (1800, 1200)  # 12 × 8 in at 150 dpi
+    with pytest.raises(OverwriteError, match="exists; pass overwrite=True"):
+        plotting.save_figure(fig, path)
+    plotting.save_figure(fig, path, overwrite=True)
+    with pytest.raises(ConfigError, match=r"ending in \.png"):
+        plotting.save_figure(fig, tmp_path / "overview.pdf")
+
+
+def test_unknown_joint(result: SimulationResult) -> None:
+    with pytest.raises(
+        UnknownNameError, match=r"unknown joint 'elbow'; the result's joints are \['joint1', 'joint2'\]"
+    ):
+        plotting.plot_torque(result, joints=["elbow"])
+    with pytest.raises(UnknownNameError, match="joint index 5 is out of range"):
+        plotting.plot_torque(result, joints=[5])
+
+
+def test_plotting_does_not_touch_pyplot() -> None:
+    code = (
+        "import sys; from armtrack import plotting; from armtrack.cli import paper; "
+        "print('matplotlib.pyplot' in sys.modules)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "False"
