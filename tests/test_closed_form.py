@@ -107,15 +107,14 @@ def test_pinocchio_matches_closed_form_at_special_angles(paper: Robot) -> None:
         assert value <= RTOL, f"{key}: max relative error {value:.3e} > {RTOL:.0e}"
 
 
-def test_forward_and_inverse_dynamics_match_closed_form(
-    paper: Robot, samples: tuple[np.ndarray, np.ndarray]
-) -> None:
+def test_forward_and_inverse_dynamics_match_closed_form(paper: Robot, samples: tuple[np.ndarray, np.ndarray]) -> None:
     qs, vs = samples
     rng = np.random.default_rng(11)
     for q, v in zip(qs[:300], vs[:300], strict=True):
         tau = rng.uniform(-50.0, 50.0, 2)
-        np.testing.assert_allclose(paper.forward_dynamics(q, v, tau), cf.forward_dynamics(q, v, tau),
-                                   rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(
+            paper.forward_dynamics(q, v, tau), cf.forward_dynamics(q, v, tau), rtol=1e-10, atol=1e-10
+        )
         a = rng.uniform(-10.0, 10.0, 2)
         expected = cf.mass_matrix(q) @ a + cf.coriolis_matrix(q, v) @ v + cf.gravity(q)
         np.testing.assert_allclose(paper.inverse_dynamics(q, v, a), expected, rtol=1e-12, atol=1e-11)
@@ -124,8 +123,7 @@ def test_forward_and_inverse_dynamics_match_closed_form(
 def test_generated_two_link_with_other_parameters_matches_closed_form(tmp_path: Path) -> None:
     p = TwoLinkParams(m1=3.0, m2=2.0, l1=0.7, l2=0.4, lc1=0.3, lc2=0.15, I1=0.05, I2=0.02)
     path = tmp_path / "other.urdf"
-    planar_arm(2, masses=[p.m1, p.m2], lengths=[p.l1, p.l2], coms=[p.lc1, p.lc2],
-               inertias=[p.I1, p.I2], path=path)
+    planar_arm(2, masses=[p.m1, p.m2], lengths=[p.l1, p.l2], coms=[p.lc1, p.lc2], inertias=[p.I1, p.I2], path=path)
     robot = Robot.from_urdf(path)
     rng = np.random.default_rng(3)
     for _ in range(200):
@@ -221,8 +219,7 @@ def test_generated_planar_arm_gravity_matches_hand_formula(n: int, tmp_path: Pat
     for _ in range(20):
         q = rng.uniform(-np.pi, np.pi, n)
         expected = _hand_gravity(q, m, lengths, lc)
-        np.testing.assert_allclose(robot.gravity(q), expected, rtol=1e-11,
-                                   atol=1e-11 * np.abs(expected).max())
+        np.testing.assert_allclose(robot.gravity(q), expected, rtol=1e-11, atol=1e-11 * np.abs(expected).max())
 
 
 def test_planar_arm_default_name_and_text_return(tmp_path: Path) -> None:

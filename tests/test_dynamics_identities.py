@@ -16,17 +16,21 @@ from armtrack.robot import Robot
 
 ROBOTS: dict[str, Callable[[], Robot]] = {
     "paper": Robot.paper_arm,
-    "panda": lambda: Robot.from_example(
-        "panda", locked_joints=["panda_finger_joint1", "panda_finger_joint2"]
-    ),
+    "panda": lambda: Robot.from_example("panda", locked_joints=["panda_finger_joint1", "panda_finger_joint2"]),
     "ur5": lambda: Robot.from_example("ur5"),
     "kinova": lambda: Robot.from_example("kinova"),
     "z1": lambda: Robot.from_example("z1", locked_joints=["jointGripper"]),
     "xarm7": lambda: Robot.from_example("xarm7"),
 }
 # (nq, nv) by Robot.name (the paper arm is named after its URDF)
-EXPECTED_DIMS = {"two_link_arm": (2, 2), "panda": (7, 7), "ur5": (6, 6), "kinova": (9, 6), "z1": (6, 6),
-                 "xarm7": (7, 7)}
+EXPECTED_DIMS = {
+    "two_link_arm": (2, 2),
+    "panda": (7, 7),
+    "ur5": (6, 6),
+    "kinova": (9, 6),
+    "z1": (6, 6),
+    "xarm7": (7, 7),
+}
 N_CONFIGS = 20
 H = 1e-6  # central finite-difference step of Ṁ
 
@@ -76,16 +80,13 @@ def test_mass_matrix_equals_rnea_columns(robot: Robot) -> None:
         M_rnea = np.column_stack(cols)
         M = robot.mass_matrix(q)
         np.testing.assert_allclose(M, M_rnea, rtol=0, atol=1e-12 * max(1.0, np.abs(G).max()))
-        np.testing.assert_allclose(robot.gravity(q), robot.inverse_dynamics(q, zero, zero), rtol=1e-14,
-                                   atol=1e-13)
+        np.testing.assert_allclose(robot.gravity(q), robot.inverse_dynamics(q, zero, zero), rtol=1e-14, atol=1e-13)
 
 
 # ---------------------------------------------------------------------- Property 2: Ṁ − 2C skew
 def test_mdot_minus_2c_is_skew_symmetric(robot: Robot) -> None:
     for q, v in _states(robot, 3):
-        Mdot = (robot.mass_matrix(robot.integrate(q, v, H)) - robot.mass_matrix(robot.integrate(q, v, -H))) / (
-            2 * H
-        )
+        Mdot = (robot.mass_matrix(robot.integrate(q, v, H)) - robot.mass_matrix(robot.integrate(q, v, -H))) / (2 * H)
         N = Mdot - 2.0 * robot.coriolis_matrix(q, v)
         # truncation O(h²) is negligible; round-off is ~ eps‖M‖/h ≈ 1e-10 ‖M‖
         tol = 1e-6 * np.linalg.norm(robot.mass_matrix(q)) * np.linalg.norm(v)

@@ -66,15 +66,23 @@ def test_base_text_edits_are_unique() -> None:
 # ---------------------------------------------------------------------- files and XML
 def test_missing_urdf_file(tmp_path: Path) -> None:
     path = tmp_path / "no_such_arm.urdf"
-    err = _raises(ArmtrackFileNotFoundError, FileNotFoundError, r"URDF file not found: .*no_such_arm\.urdf",
-                  lambda: Robot.from_urdf(path))
+    err = _raises(
+        ArmtrackFileNotFoundError,
+        FileNotFoundError,
+        r"URDF file not found: .*no_such_arm\.urdf",
+        lambda: Robot.from_urdf(path),
+    )
     assert "from_example" in str(err)  # the message says what to do instead
 
 
 def test_malformed_xml(tmp_path: Path) -> None:
     path = _write(tmp_path, "broken.urdf", BASE[: len(BASE) // 2])
-    err = _raises(URDFParseError, ValueError, r"broken\.urdf is not well-formed XML \(line \d+, column \d+\)",
-                  lambda: Robot.from_urdf(path))
+    err = _raises(
+        URDFParseError,
+        ValueError,
+        r"broken\.urdf is not well-formed XML \(line \d+, column \d+\)",
+        lambda: Robot.from_urdf(path),
+    )
     assert isinstance(err.__cause__, Exception)
 
 
@@ -85,36 +93,68 @@ def test_empty_file(tmp_path: Path) -> None:
 
 def test_root_is_not_robot(tmp_path: Path) -> None:
     path = _write(tmp_path, "sdf.urdf", "<sdf><model/></sdf>")
-    _raises(URDFParseError, ValueError, r"sdf\.urdf: the root element is <sdf>, a URDF needs <robot>",
-            lambda: Robot.from_urdf(path))
+    _raises(
+        URDFParseError,
+        ValueError,
+        r"sdf\.urdf: the root element is <sdf>, a URDF needs <robot>",
+        lambda: Robot.from_urdf(path),
+    )
 
 
 def test_srdf_missing(tmp_path: Path) -> None:
     srdf = tmp_path / "nope.srdf"
-    _raises(ArmtrackFileNotFoundError, FileNotFoundError, r"SRDF file not found: .*nope\.srdf",
-            lambda: Robot.from_urdf(paper_arm_urdf(), srdf=srdf))
+    _raises(
+        ArmtrackFileNotFoundError,
+        FileNotFoundError,
+        r"SRDF file not found: .*nope\.srdf",
+        lambda: Robot.from_urdf(paper_arm_urdf(), srdf=srdf),
+    )
 
 
 # ---------------------------------------------------------------------- URDF structure
 @pytest.mark.parametrize(
     ("label", "edit", "match"),
     [
-        ("unknown_type", lambda t: t.replace('name="joint1" type="revolute"', 'name="joint1" type="hinge"'),
-         r"joint 'joint1' has unknown type 'hinge'"),
-        ("undefined_link", lambda t: t.replace('<child link="link2"/>', '<child link="link9"/>'),
-         r"joint 'joint2' refers to link 'link9', which is not defined"),
-        ("no_parent", lambda t: t.replace('<parent link="link1"/>', ""),
-         r"joint 'joint2' lacks a <parent> or <child> element"),
-        ("non_numeric_mass", lambda t: t.replace('<mass value="3.0"/>', '<mass value="heavy"/>'),
-         r"link 'link2' has a non-numeric <inertial> value.*heavy"),
-        ("duplicate_joint", lambda t: t.replace('name="joint2"', 'name="joint1"'),
-         r"joint names must be unique; \['joint1'\]"),
-        ("two_roots", lambda t: t.replace("</robot>", '<link name="orphan"/></robot>'),
-         r"exactly one root link.*\['base_link', 'orphan'\]"),
-        ("cycle", lambda t: t.replace('<parent link="base_link"/>', '<parent link="link2"/>'),
-         r"links \['link1', 'link2'\] are not connected to the root link 'base_link'"),
-        ("two_parents", lambda t: t.replace('<child link="link2"/>', '<child link="link1"/>'),
-         r"link 'link1' is the child of several joints \['joint1', 'joint2'\]"),
+        (
+            "unknown_type",
+            lambda t: t.replace('name="joint1" type="revolute"', 'name="joint1" type="hinge"'),
+            r"joint 'joint1' has unknown type 'hinge'",
+        ),
+        (
+            "undefined_link",
+            lambda t: t.replace('<child link="link2"/>', '<child link="link9"/>'),
+            r"joint 'joint2' refers to link 'link9', which is not defined",
+        ),
+        (
+            "no_parent",
+            lambda t: t.replace('<parent link="link1"/>', ""),
+            r"joint 'joint2' lacks a <parent> or <child> element",
+        ),
+        (
+            "non_numeric_mass",
+            lambda t: t.replace('<mass value="3.0"/>', '<mass value="heavy"/>'),
+            r"link 'link2' has a non-numeric <inertial> value.*heavy",
+        ),
+        (
+            "duplicate_joint",
+            lambda t: t.replace('name="joint2"', 'name="joint1"'),
+            r"joint names must be unique; \['joint1'\]",
+        ),
+        (
+            "two_roots",
+            lambda t: t.replace("</robot>", '<link name="orphan"/></robot>'),
+            r"exactly one root link.*\['base_link', 'orphan'\]",
+        ),
+        (
+            "cycle",
+            lambda t: t.replace('<parent link="base_link"/>', '<parent link="link2"/>'),
+            r"links \['link1', 'link2'\] are not connected to the root link 'base_link'",
+        ),
+        (
+            "two_parents",
+            lambda t: t.replace('<child link="link2"/>', '<child link="link1"/>'),
+            r"link 'link1' is the child of several joints \['joint1', 'joint2'\]",
+        ),
     ],
 )
 def test_malformed_urdf_structure(tmp_path: Path, label: str, edit: Callable[[str], str], match: str) -> None:
@@ -126,19 +166,26 @@ def test_malformed_urdf_structure(tmp_path: Path, label: str, edit: Callable[[st
 
 @pytest.mark.parametrize("kind", ["floating", "planar"])
 def test_unsupported_joint_types(tmp_path: Path, kind: str) -> None:
-    path = _write(tmp_path, f"{kind}.urdf",
-                  BASE.replace('name="joint1" type="revolute"', f'name="joint1" type="{kind}"'))
-    err = _raises(UnsupportedRobotError, ValueError,
-                  rf"{kind}\.urdf: joint 'joint1' is {kind}; armtrack controls fixed-base arms",
-                  lambda: Robot.from_urdf(path))
+    path = _write(
+        tmp_path, f"{kind}.urdf", BASE.replace('name="joint1" type="revolute"', f'name="joint1" type="{kind}"')
+    )
+    err = _raises(
+        UnsupportedRobotError,
+        ValueError,
+        rf"{kind}\.urdf: joint 'joint1' is {kind}; armtrack controls fixed-base arms",
+        lambda: Robot.from_urdf(path),
+    )
     assert "revolute, continuous, prismatic" in str(err)
 
 
 def test_only_fixed_joints(tmp_path: Path) -> None:
     path = _write(tmp_path, "statue.urdf", BASE.replace('type="revolute"', 'type="fixed"'))
-    _raises(UnsupportedRobotError, ValueError,
-            r"statue\.urdf: the robot has no revolute, continuous or prismatic joint to control",
-            lambda: Robot.from_urdf(path))
+    _raises(
+        UnsupportedRobotError,
+        ValueError,
+        r"statue\.urdf: the robot has no revolute, continuous or prismatic joint to control",
+        lambda: Robot.from_urdf(path),
+    )
 
 
 def test_model_without_joints() -> None:
@@ -148,16 +195,22 @@ def test_model_without_joints() -> None:
 # ---------------------------------------------------------------------- inertial data
 def test_moving_link_without_inertial(tmp_path: Path) -> None:
     path = _write(tmp_path, "ghost.urdf", LINK2_INERTIAL.sub(r"\1", BASE))
-    _raises(DynamicsLintError, ValueError,
-            r"ghost\.urdf: link 'link2', moved by joint 'joint2', has no <inertial> element",
-            lambda: Robot.from_urdf(path))
+    _raises(
+        DynamicsLintError,
+        ValueError,
+        r"ghost\.urdf: link 'link2', moved by joint 'joint2', has no <inertial> element",
+        lambda: Robot.from_urdf(path),
+    )
 
 
 def test_moving_link_with_zero_mass(tmp_path: Path) -> None:
     path = _write(tmp_path, "weightless.urdf", BASE.replace('<mass value="3.0"/>', '<mass value="0.0"/>'))
-    _raises(DynamicsLintError, ValueError,
-            r"weightless\.urdf: link 'link2', moved by joint 'joint2', has zero mass",
-            lambda: Robot.from_urdf(path))
+    _raises(
+        DynamicsLintError,
+        ValueError,
+        r"weightless\.urdf: link 'link2', moved by joint 'joint2', has zero mass",
+        lambda: Robot.from_urdf(path),
+    )
 
 
 def test_reversed_joint_limits(tmp_path: Path) -> None:
@@ -165,22 +218,33 @@ def test_reversed_joint_limits(tmp_path: Path) -> None:
     text = BASE.replace(f'lower="{-np.pi!r}" upper="{np.pi!r}"', 'lower="1.0" upper="-1.0"', 1)
     assert text != BASE
     path = _write(tmp_path, "reversed.urdf", text)
-    _raises(URDFParseError, ValueError, r"reversed\.urdf: joint 'joint1' has lower limit 1\.0 > upper limit -1\.0",
-            lambda: Robot.from_urdf(path))
+    _raises(
+        URDFParseError,
+        ValueError,
+        r"reversed\.urdf: joint 'joint1' has lower limit 1\.0 > upper limit -1\.0",
+        lambda: Robot.from_urdf(path),
+    )
 
 
 def test_negative_mass(tmp_path: Path) -> None:
     path = _write(tmp_path, "antimatter.urdf", BASE.replace('<mass value="3.0"/>', '<mass value="-3.0"/>'))
-    _raises(DynamicsLintError, ValueError, r"antimatter\.urdf: link 'link2' has negative mass -3\.0 kg",
-            lambda: Robot.from_urdf(path))
+    _raises(
+        DynamicsLintError,
+        ValueError,
+        r"antimatter\.urdf: link 'link2' has negative mass -3\.0 kg",
+        lambda: Robot.from_urdf(path),
+    )
 
 
 def test_inertia_not_positive_semidefinite(tmp_path: Path) -> None:
     path = _write(tmp_path, "nonpsd.urdf", BASE.replace('ixx="0.2"', 'ixx="-1.0"'))
-    _raises(DynamicsLintError, ValueError,
-            r"nonpsd\.urdf: link 'link2' has an inertia tensor that is not positive semidefinite "
-            r"\(eigenvalues \[-1\.0,",
-            lambda: Robot.from_urdf(path))
+    _raises(
+        DynamicsLintError,
+        ValueError,
+        r"nonpsd\.urdf: link 'link2' has an inertia tensor that is not positive semidefinite "
+        r"\(eigenvalues \[-1\.0,",
+        lambda: Robot.from_urdf(path),
+    )
 
 
 def test_point_mass_on_the_joint_axis_gives_singular_mass_matrix(tmp_path: Path) -> None:
@@ -190,41 +254,63 @@ def test_point_mass_on_the_joint_axis_gives_singular_mass_matrix(tmp_path: Path)
         '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>\n'
     )
     path = _write(tmp_path, "point.urdf", LINK2_INERTIAL.sub(lambda m: m.group(1) + point_mass, BASE))
-    _raises(DynamicsLintError, ValueError, r"mass matrix at the neutral configuration is singular",
-            lambda: Robot.from_urdf(path))
+    _raises(
+        DynamicsLintError,
+        ValueError,
+        r"mass matrix at the neutral configuration is singular",
+        lambda: Robot.from_urdf(path),
+    )
 
 
 # ---------------------------------------------------------------------- names and locking
 def test_unknown_example_name() -> None:
-    err = _raises(UnknownNameError, LookupError, r"unknown example robot 'pandaa'; valid names: .*'?panda",
-                  lambda: Robot.from_example("pandaa"))
+    err = _raises(
+        UnknownNameError,
+        LookupError,
+        r"unknown example robot 'pandaa'; valid names: .*'?panda",
+        lambda: Robot.from_example("pandaa"),
+    )
     for name in ("panda", "ur5", "kinova", "z1", "xarm7"):
         assert name in str(err)
 
 
 def test_unknown_locked_joint() -> None:
-    err = _raises(UnknownNameError, LookupError,
-                  r"cannot lock joint 'panda_finger_joint3' of panda\.urdf: no such moving joint; valid names:",
-                  lambda: Robot.from_example("panda", locked_joints=["panda_finger_joint3"]))
+    err = _raises(
+        UnknownNameError,
+        LookupError,
+        r"cannot lock joint 'panda_finger_joint3' of panda\.urdf: no such moving joint; valid names:",
+        lambda: Robot.from_example("panda", locked_joints=["panda_finger_joint3"]),
+    )
     for i in range(1, 8):
         assert f"'panda_joint{i}'" in str(err)
     assert "'panda_finger_joint1'" in str(err)
 
 
 def test_locking_all_joints() -> None:
-    _raises(UnsupportedRobotError, ValueError,
-            r"two_link_arm\.urdf: locking \['joint1', 'joint2'\] leaves no joint to control",
-            lambda: Robot.from_urdf(paper_arm_urdf(), locked_joints=["joint1", "joint2"]))
+    _raises(
+        UnsupportedRobotError,
+        ValueError,
+        r"two_link_arm\.urdf: locking \['joint1', 'joint2'\] leaves no joint to control",
+        lambda: Robot.from_urdf(paper_arm_urdf(), locked_joints=["joint1", "joint2"]),
+    )
 
 
 def test_locked_value_not_finite() -> None:
-    _raises(NonFiniteError, ValueError, r"locked joint 'joint2': value nan is not finite",
-            lambda: Robot.from_urdf(paper_arm_urdf(), locked_joints={"joint2": float("nan")}))
+    _raises(
+        NonFiniteError,
+        ValueError,
+        r"locked joint 'joint2': value nan is not finite",
+        lambda: Robot.from_urdf(paper_arm_urdf(), locked_joints={"joint2": float("nan")}),
+    )
 
 
 def test_unknown_joint_index(paper: Robot) -> None:
-    _raises(UnknownNameError, LookupError, r"no moving joint 'elbow'; its joints are \['joint1', 'joint2'\]",
-            lambda: paper.joint_index("elbow"))
+    _raises(
+        UnknownNameError,
+        LookupError,
+        r"no moving joint 'elbow'; its joints are \['joint1', 'joint2'\]",
+        lambda: paper.joint_index("elbow"),
+    )
     assert paper.joint_index("joint2") == 1
 
 
@@ -263,8 +349,7 @@ def test_visual_model_without_package_dirs(tmp_path: Path, monkeypatch: pytest.M
 
 def test_visual_model_of_a_robot_not_from_urdf(paper: Robot) -> None:
     bare = Robot(paper.model, name="bare")
-    _raises(ArmtrackFileNotFoundError, FileNotFoundError, r"robot 'bare' was not loaded from a URDF",
-            bare.visual_model)
+    _raises(ArmtrackFileNotFoundError, FileNotFoundError, r"robot 'bare' was not loaded from a URDF", bare.visual_model)
 
 
 # ---------------------------------------------------------------------- shapes and values
@@ -289,8 +374,17 @@ def _valid_args(robot: Robot, spec: list[tuple[str, int]]) -> list[np.ndarray]:
     return [q.copy() if size == robot.nq and name.startswith("q") else np.zeros(size) for name, size in spec]
 
 
-METHODS = ["mass_matrix", "gravity", "coriolis_matrix", "forward_dynamics", "inverse_dynamics", "integrate",
-           "difference", "to_configuration", "to_coordinates"]
+METHODS = [
+    "mass_matrix",
+    "gravity",
+    "coriolis_matrix",
+    "forward_dynamics",
+    "inverse_dynamics",
+    "integrate",
+    "difference",
+    "to_configuration",
+    "to_coordinates",
+]
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -302,13 +396,20 @@ def test_wrong_shapes(paper: Robot, method: str) -> None:
         for bad in (np.zeros(size + 1), np.zeros(size - 1), np.zeros((size, 1)), np.zeros((1, size)), 0.0):
             args = [a.copy() for a in good]
             args[k] = bad
-            _raises(ShapeError, ValueError,
-                    rf"^{name} must have shape \({size},\), got shape {re.escape(str(np.shape(bad)))}",
-                    lambda args=args: func(*args))
+            _raises(
+                ShapeError,
+                ValueError,
+                rf"^{name} must have shape \({size},\), got shape {re.escape(str(np.shape(bad)))}",
+                lambda args=args: func(*args),
+            )
         args = [a.copy() for a in good]
         args[k] = ["one", "two"]
-        _raises(ShapeError, ValueError, rf"^{name} must be a numeric array of shape \({size},\)",
-                lambda args=args: func(*args))
+        _raises(
+            ShapeError,
+            ValueError,
+            rf"^{name} must be a numeric array of shape \({size},\)",
+            lambda args=args: func(*args),
+        )
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -321,22 +422,22 @@ def test_non_finite_values(paper: Robot, method: str, value: float) -> None:
         args[k][1] = value
         # velocities, accelerations, torques and joint coordinates name the joint
         where = r"\[1\]" if name.startswith("q") else r"\['joint2'\]"
-        _raises(NonFiniteError, ValueError, rf"^{name} contains NaN or inf at {where}",
-                lambda args=args: func(*args))
+        _raises(NonFiniteError, ValueError, rf"^{name} contains NaN or inf at {where}", lambda args=args: func(*args))
 
 
 def test_kinova_shapes_distinguish_nq_and_nv(kinova: Robot) -> None:
     assert (kinova.nq, kinova.nv) == (9, 6)
     theta = np.zeros(kinova.nv)
     # joint angles (nv) given where a configuration (nq) is expected
-    _raises(ShapeError, ValueError, r"^q must have shape \(9,\), got shape \(6,\)",
-            lambda: kinova.mass_matrix(theta))
+    _raises(ShapeError, ValueError, r"^q must have shape \(9,\), got shape \(6,\)", lambda: kinova.mass_matrix(theta))
     # a configuration given where a velocity is expected
     q = kinova.neutral()
-    _raises(ShapeError, ValueError, r"^v must have shape \(6,\), got shape \(9,\)",
-            lambda: kinova.coriolis_matrix(q, q))
-    _raises(ShapeError, ValueError, r"^theta must have shape \(6,\), got shape \(9,\)",
-            lambda: kinova.to_configuration(q))
+    _raises(
+        ShapeError, ValueError, r"^v must have shape \(6,\), got shape \(9,\)", lambda: kinova.coriolis_matrix(q, q)
+    )
+    _raises(
+        ShapeError, ValueError, r"^theta must have shape \(6,\), got shape \(9,\)", lambda: kinova.to_configuration(q)
+    )
 
 
 def test_kinova_continuous_joint_not_unit(kinova: Robot) -> None:
@@ -352,8 +453,12 @@ def test_kinova_continuous_joint_not_unit(kinova: Robot) -> None:
         lambda: kinova.integrate(bad, np.zeros(kinova.nv)),
         lambda: kinova.to_coordinates(bad),
     ):
-        err = _raises(InvalidConfigurationError, ValueError,
-                      rf"continuous joint '{joint.name}' stores \(cos θ, sin θ\) = .*not a unit vector", call)
+        err = _raises(
+            InvalidConfigurationError,
+            ValueError,
+            rf"continuous joint '{joint.name}' stores \(cos θ, sin θ\) = .*not a unit vector",
+            call,
+        )
         assert "to_configuration" in str(err)
     _raises(ArmtrackError, ValueError, rf"^q1: continuous joint '{joint.name}'", lambda: kinova.difference(q, bad))
     # raw angles in the (cos, sin) slots are refused, the unit pair is accepted

@@ -220,9 +220,7 @@ def test_csv_round_trip(tmp_path) -> None:
     np.testing.assert_allclose(traj.evaluate_many(times)[0], wps, atol=1e-14)
     np.testing.assert_allclose(traj.evaluate(times[-1])[1], 0.0, atol=1e-12)
 
-    with pytest.raises(
-        TrajectoryError, match=r"not in the CSV: \['wrist'\].*not in joint_names: \['elbow'\]"
-    ):
+    with pytest.raises(TrajectoryError, match=r"not in the CSV: \['wrist'\].*not in joint_names: \['elbow'\]"):
         Spline.from_csv(path, joint_names=["shoulder", "wrist"])
 
 

@@ -326,15 +326,22 @@ class Robot:
         return np.array(pin.neutral(self._model))
 
     def reference_configuration(self) -> np.ndarray:
-        """A sensible posture, ``(nq,)``: the SRDF's ``default`` (or first) state if one was
-        given, else the neutral configuration moved inside the joint limits (mid-range for any
-        joint whose neutral value lies outside its limits)."""
-        if self._srdf_reference is not None:
-            return self._srdf_reference.copy()
-        theta = np.zeros(self.nv)
+        """A sensible posture inside the joint limits, ``(nq,)``.
+
+        The SRDF's ``default`` (or first) state if one was given, else the neutral
+        configuration. A revolute joint outside its limits is moved by ±2π when that brings it
+        inside (SRDFs often write angles in another range), and to mid-range otherwise.
+        """
+        base = self.neutral() if self._srdf_reference is None else self._srdf_reference
+        theta = self.to_coordinates(base)
         lo, hi = self.position_limits
-        outside = (theta < lo) | (theta > hi)
-        theta[outside] = 0.5 * (lo[outside] + hi[outside])
+        for j in self.joints:
+            i = j.idx_v
+            if lo[i] <= theta[i] <= hi[i]:
+                continue
+            shifted = [theta[i] + k * 2 * np.pi for k in (-1, 1)] if j.kind == "revolute" else []
+            inside = [x for x in shifted if lo[i] <= x <= hi[i]]
+            theta[i] = inside[0] if inside else 0.5 * (lo[i] + hi[i])
         return self.to_configuration(theta)
 
     def to_configuration(self, theta: object) -> np.ndarray:

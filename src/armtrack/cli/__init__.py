@@ -14,6 +14,9 @@ from armtrack.errors import ArmtrackError
 # sub-command name -> module in armtrack.cli
 COMMANDS = {
     "paper": "paper",
+    "track": "track",
+    "certify": "certify",
+    "bench": "bench",
 }
 
 
@@ -40,6 +43,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `armtrack ... | head`: the reader left, nothing to report
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

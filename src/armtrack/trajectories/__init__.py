@@ -3,6 +3,7 @@
 from armtrack.trajectories.analytic import PAPER_CASES, ExponentialApproach, Sinusoid, paper_case
 from armtrack.trajectories.base import Trajectory
 from armtrack.trajectories.quintic import Quintic
+from armtrack.trajectories.spec import parse_trajectory
 from armtrack.trajectories.spline import END_VELOCITIES, Spline, load_waypoints_csv
 
 __all__ = [
@@ -15,4 +16,5 @@ __all__ = [
     "Trajectory",
     "load_waypoints_csv",
     "paper_case",
+    "parse_trajectory",
 ]

@@ -1,0 +1,220 @@
+"""``armtrack track`` and ``armtrack run``: any URDF, any reference trajectory.
+
+``track`` describes the experiment with options; ``run`` reads it from a TOML file (see
+:mod:`armtrack.experiment`). Both validate everything before simulating, then write
+``trajectory.csv``, ``summary.json``, ``tracking.png`` and ``errors.png`` to the output folder
+and print the metrics. Existing files are never replaced without ``--force``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from armtrack.errors import ConfigError
+from armtrack.experiment import (
+    GAIN_NAMES,
+    OUTPUT_FILES,
+    ROBOT_NAMES,
+    Experiment,
+    check_outputs,
+    experiment_from_dict,
+    load_experiment,
+    parse_gains,
+    run_experiment,
+)
+from armtrack.models.examples import EXAMPLES
+from armtrack.simulation import MODES
+from armtrack.trajectories.spec import spec_help, split_spec
+
+TRACK_EPILOG = f"""\
+{spec_help()}
+
+gains SPEC: NAME=VALUE,... with NAME in {", ".join(GAIN_NAMES)} (default: the paper's 2, 30, 30)
+  VALUE: one number (× identity) or one per joint separated by ';' (quote it in the shell)
+  K1=mdiag:S   K1 = S·diag(M(q0)), the gain scaled by the joint inertias at the start
+               (keeps K1/M_jj = S on every joint; needed on light wrists in sampled mode)
+  e.g. --gains Lambda1=2,K1=mdiag:30,L_d=30
+
+initial state --q0: 'reference' (q_d(0), default), 'neutral' (all zero), 'offset:X'
+  (q_d(0) + X, X one number or one per joint), or joint coordinates 'a;b;...' (rad);
+  write --q0='-0.1;0.2;...' when the first value is negative
+
+examples:
+  armtrack track --robot panda --lock panda_finger_joint1 --lock panda_finger_joint2 \\
+      --trajectory sinusoid:amplitude=0.2,frequency=0.25 --q0 offset:0.05 --t-final 8
+  armtrack track --robot ur5 --trajectory quintic:delta=0.5,duration=3 --mode sampled \\
+      --gains K1=mdiag:30
+  armtrack track --urdf my_arm.urdf --package-dir ~/ws/src --trajectory spline:csv=waypoints.csv --html replay.html
+
+writes {", ".join(OUTPUT_FILES)} to --out DIR (default armtrack-out/<robot name>)."""
+
+RUN_EPILOG = """\
+experiment file (TOML; paths are relative to the file):
+  description = "..."
+  [robot]          example = "panda"  |  urdf = "arm.urdf", package_dirs = [...], srdf = "..."
+                   lock = ["joint", ...]  or  lock = {joint = value}
+  [trajectory]     family = "sinusoid" and the family's keys (see armtrack track --help)
+  [gains]          Lambda1, K1, L_d: number, list, matrix or "mdiag:30" (K1)
+  [initial_state]  q0 = "reference" | "neutral" | "offset:0.05" | [values];  v0; q_hat0
+  [simulation]     mode = "continuous" | "sampled", rate (Hz), t_final (s), settle_time (s),
+                   discretization = "euler" | "exact"
+  [output]         dir = "..."
+
+examples:
+  armtrack run examples/panda.toml
+  armtrack run examples/ur5.toml --out /tmp/ur5 --force"""
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Register ``track`` and ``run``."""
+    track = subparsers.add_parser(
+        "track",
+        help="track a reference trajectory on any URDF (options on the command line)",
+        description="Simulate the backstepping controller (eq. 14) with the velocity observer (eq. 15) on a "
+        "robot of your choice tracking a reference trajectory, and write the results.",
+        epilog=TRACK_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    source = track.add_mutually_exclusive_group(required=True)
+    source.add_argument("--urdf", metavar="PATH", type=Path, help="the robot's URDF file")
+    source.add_argument("--robot", metavar="NAME", help=f"a robot by name: {', '.join(ROBOT_NAMES)}")
+    track.add_argument(
+        "--lock",
+        metavar="JOINT[=VALUE]",
+        action="append",
+        default=[],
+        help="hold a joint fixed (at VALUE rad/m, default 0); repeat for several joints",
+    )
+    track.add_argument(
+        "--package-dir",
+        metavar="DIR",
+        action="append",
+        type=Path,
+        default=[],
+        help="folder in which package:// meshes are looked up (only the viewer needs meshes); repeatable",
+    )
+    track.add_argument("--trajectory", metavar="SPEC", required=True, help="reference trajectory, see below")
+    track.add_argument("--gains", metavar="SPEC", help="controller and observer gains, see below")
+    track.add_argument("--mode", choices=MODES, default="continuous", help="closed-loop model (continuous)")
+    track.add_argument("--rate", metavar="HZ", type=float, default=1000.0, help="sampling rate, sampled mode (1000)")
+    track.add_argument("--t-final", metavar="T", type=float, default=10.0, help="duration in s (10)")
+    track.add_argument("--settle-time", metavar="T", type=float, help="metrics over t ≥ T s (min(5, t_final/2))")
+    track.add_argument("--q0", metavar="STATE", help="initial configuration (reference), see below")
+    _output_arguments(track)
+    track.set_defaults(run=run_track)
+
+    run = subparsers.add_parser(
+        "run",
+        help="run an experiment described in a TOML file",
+        description="Load and check an experiment file, simulate it and write the results.",
+        epilog=RUN_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    run.add_argument("experiment", metavar="EXPERIMENT.toml", type=Path, help="the experiment file")
+    _output_arguments(run)
+    run.set_defaults(run=run_file)
+
+
+def _output_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", metavar="DIR", type=Path, help="output folder (default armtrack-out/<robot name>)")
+    parser.add_argument("--force", action="store_true", help="replace existing output files")
+    parser.add_argument("--view", action="store_true", help="replay the run in a meshcat viewer (until Ctrl-C)")
+    parser.add_argument("--html", metavar="FILE", type=Path, help="write a standalone HTML replay of the run")
+
+
+def run_track(args: argparse.Namespace) -> int:
+    """``armtrack track``: build the experiment from the options, then run it."""
+    return _execute(experiment_from_args(args), args)
+
+
+def run_file(args: argparse.Namespace) -> int:
+    """``armtrack run EXPERIMENT.toml``."""
+    return _execute(load_experiment(args.experiment), args)
+
+
+def experiment_from_args(args: argparse.Namespace) -> Experiment:
+    """The :class:`Experiment` that the options of ``armtrack track`` describe."""
+    robot: dict[str, Any] = {"lock": _lock_values(args.lock)}
+    if args.robot is not None:
+        robot["example"] = args.robot
+        if args.package_dir:
+            raise ConfigError("--package-dir applies to --urdf; a robot given by --robot brings its own meshes")
+        suggested = EXAMPLES[args.robot].suggested_lock if args.robot in EXAMPLES else ()
+        if suggested and not set(suggested) & set(robot["lock"]):
+            locks = " ".join(f"--lock {j}" for j in suggested)
+            print(f"note: robot '{args.robot}' usually runs with {locks}", file=sys.stderr)
+    else:
+        robot.update(urdf=str(args.urdf), package_dirs=[str(d) for d in args.package_dir])
+    family, params = split_spec(args.trajectory)
+    simulation: dict[str, Any] = {"mode": args.mode, "rate": args.rate, "t_final": args.t_final}
+    if args.settle_time is not None:
+        simulation["settle_time"] = args.settle_time
+    data: dict[str, Any] = {
+        "robot": robot,
+        "trajectory": {"family": family, **params},
+        "gains": parse_gains(args.gains) if args.gains else {},
+        "initial_state": {} if args.q0 is None else {"q0": args.q0},
+        "simulation": simulation,
+    }
+    return experiment_from_dict(data, base_dir=".", source="command line: armtrack track")
+
+
+def _lock_values(items: list[str]) -> dict[str, float]:
+    """``["joint", "joint=0.3"]`` → ``{"joint": 0.0, "joint": 0.3}``."""
+    out: dict[str, float] = {}
+    for item in items:
+        name, eq, value = (s.strip() for s in item.partition("="))
+        if not name:
+            raise ConfigError(f"--lock {item!r}: expected JOINT or JOINT=VALUE")
+        try:
+            out[name] = float(value) if eq else 0.0
+        except ValueError:
+            raise ConfigError(f"--lock {item!r}: cannot read {value!r} as a number (rad or m)") from None
+    return out
+
+
+def _execute(exp: Experiment, args: argparse.Namespace) -> int:
+    """Check the outputs and the viewer's needs, run, write, print, then replay if asked."""
+    out = args.out if args.out is not None else exp.output_dir
+    extra = [args.html] if args.html is not None else []
+    check_outputs(out, overwrite=args.force, extra=extra)
+    viz = None
+    if args.view or args.html is not None:
+        from armtrack import viz  # meshcat is imported only when a replay is asked for
+
+        exp.robot.visual_model()  # missing meshes are reported now, not after the simulation
+    print(_headline(exp), file=sys.stderr)
+    result, summary = run_experiment(exp, out, overwrite=args.force, progress=True)
+    print(format_summary(summary, out))
+    if args.html is not None:
+        path = viz.export_html(exp.robot, result, args.html, overwrite=args.force)
+        print(f"wrote {path}")
+    if args.view:
+        viz.serve_replay(exp.robot, result)
+    return 0
+
+
+def _headline(exp: Experiment) -> str:
+    family = exp.trajectory_spec.get("family", type(exp.trajectory).__name__)
+    rate = f" at {exp.rate:g} Hz" if exp.mode == "sampled" else ""
+    return f"{exp.robot.name} ({exp.robot.nv} joints), {family}, {exp.mode}{rate}, {exp.t_final:g} s"
+
+
+def format_summary(summary: dict[str, Any], out: Path) -> str:
+    """The metrics of a summary as a few lines of text."""
+    m = summary["metrics"]
+    settle = m["settle_time"]
+    rate = m["convergence_rate"]
+    peaks = ", ".join(f"{j} {v:.3g}" for j, v in m["peak_torque"].items())
+    lines = [
+        f"max ‖q − q_d‖ over t ≥ {settle:g} s:    {m['max_tracking_error']:.3e} rad",
+        f"RMS ‖q − q_d‖ over t ≥ {settle:g} s:    {m['rms_tracking_error']:.3e} rad",
+        f"max ‖q̇ − q̂̇‖ over t ≥ {settle:g} s:    {m['max_velocity_error']:.3e} rad/s",
+        f"convergence rate of ‖q − q_d‖:      {'n/a' if rate is None else f'{rate:.3f} 1/s'}",
+        f"peak |τ| [N·m]: {peaks}",
+        f"wrote {', '.join(summary['files'])} to {out} (simulation {summary['wall_time_s']:.1f} s)",
+    ]
+    return "\n".join(lines)
