@@ -67,6 +67,10 @@ class ConditionError(ArmtrackError, ValueError):
     """A structural property the method relies on does not hold for this robot."""
 
 
+class ViewerError(ArmtrackError, RuntimeError):
+    """The meshcat viewer server could not be started or does not answer."""
+
+
 class DivergenceError(ArmtrackError, RuntimeError):
     """A simulation produced NaN/inf or left its state bound.
 
@@ -99,4 +103,5 @@ __all__ = [
     "URDFParseError",
     "UnknownNameError",
     "UnsupportedRobotError",
+    "ViewerError",
 ]
