@@ -1,0 +1,420 @@
+"""Local stability of the sampled (digital) closed loop: the spectral radius of its one-period map.
+
+The sampled loop of :func:`armtrack.simulate` (``mode="sampled"``, period h = 1/rate) maps the
+state (q, q̇, q̂) at tₖ to the state at tₖ₊₁:
+
+    q̂̇ₖ = q̇_d(tₖ) + L_d (qₖ ⊖ q̂ₖ)                         observer output (15)
+    τₖ  = controller torque (14) from (qₖ, q̂̇ₖ, reference at tₖ), held over [tₖ, tₖ₊₁)
+    q̂ₖ₊₁ = observer step (forward Euler q̂ₖ ⊕ h q̂̇ₖ, or the exact rule)
+    (qₖ₊₁, q̇ₖ₊₁) = ``substeps`` classical RK4 steps of q̈ = M⁻¹(τₖ − C q̇ − G) (eq. 2)
+
+This module evaluates exactly that map (the same controller and observer objects and the same
+RK4 formulas as the simulator) and linearises it around the reference, in the error
+coordinates E = (q ⊖ q_d, q̇ − q̇_d, q̂ ⊖ q_d) ∈ R^{3n}, by central finite differences:
+
+    Eₖ₊₁ ≈ J(tₖ, h) Eₖ,   J ∈ R^{3n×3n}.
+
+With the reference frozen at tₖ, the loop is locally stable iff the spectral radius
+ρ(J) = max |eig J| < 1. ρ is evaluated at a few instants along the reference; the largest
+stable period h_max (ρ(h) < 1 for all instants) is found by bracketing and bisection.
+
+This frozen-time test is exact for a constant reference (a posture) and a good predictor for a
+reference that dwells near the instants checked. For a moving reference ρ ≥ 1 at one instant
+only means the errors grow while the reference is near there: a short passage may end in
+recovery (e.g. the paper's Case 1 at 100 Hz, unstable for t ≲ 1.2 s only), so the verdict
+separates "ρ < 1 everywhere checked", "ρ ≥ 1 everywhere checked" and the mixed case.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from armtrack.controllers import BacksteppingController, Controller
+from armtrack.errors import ConfigError
+from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, PAPER_LD, Gain, GainLike
+from armtrack.observers import LinearVelocityObserver
+from armtrack.reference import Reference
+from armtrack.robot import Robot
+from armtrack.trajectories import Trajectory
+
+#: By default the loop is linearised at this many instants spread evenly over [0, t_final].
+DEFAULT_INSTANTS = 5
+_EPS = 1e-6  # finite-difference step in the error coordinates (rad, rad/s)
+_H_MIN = 1e-7  # s: below this period the search for a stable one gives up
+_H_CAP = 1.0  # s: above this period the search for an unstable one stops
+_BISECT_RTOL = 1e-3
+
+
+class SampledLoopWarning(UserWarning):
+    """The linearised sampled loop is predicted unstable at the requested rate (ρ ≥ 1)."""
+
+
+@dataclass(frozen=True)
+class SampledCheck:
+    """Spectral-radius check of the sampled loop.
+
+    Attributes:
+        robot: robot name.
+        rate: sampling rate checked (Hz); ``h = 1/rate`` (s).
+        times: instants of the reference at which the map was linearised (s).
+        rho_per_time: ρ(J(t, h)) at each instant; ``rho`` is their maximum.
+        stable: ``rho < 1`` (ρ < 1 at every instant checked).
+        unstable_everywhere: ρ ≥ 1 at every instant checked (divergence expected).
+        h_max: the largest period found with ρ < 1 at every instant (s); ``inf`` if stable up
+            to 1 s, ``0`` if unstable down to 1e-7 s; ``None`` if not searched.
+        rate_min: ``1/h_max`` (Hz), the smallest stable rate found.
+        discretization: the observer's discrete rule; ``substeps``: RK4 steps per period.
+        controller, observer: their JSON descriptions (gains).
+    """
+
+    robot: str
+    rate: float
+    h: float
+    times: tuple[float, ...]
+    rho_per_time: tuple[float, ...]
+    rho: float
+    stable: bool
+    unstable_everywhere: bool
+    h_max: float | None
+    rate_min: float | None
+    discretization: str
+    substeps: int
+    controller: dict
+    observer: dict
+
+    def to_dict(self) -> dict:
+        return {
+            "robot": self.robot,
+            "rate": self.rate,
+            "h": self.h,
+            "times": list(self.times),
+            "rho_per_time": list(self.rho_per_time),
+            "rho": self.rho,
+            "stable": self.stable,
+            "unstable_everywhere": self.unstable_everywhere,
+            "h_max": _json_float(self.h_max),
+            "rate_min": _json_float(self.rate_min),
+            "discretization": self.discretization,
+            "substeps": self.substeps,
+            "controller": self.controller,
+            "observer": self.observer,
+        }
+
+    def summary(self) -> str:
+        """A few lines: ρ at the rate, verdict, the largest stable period."""
+        where = ", ".join(f"{t:g} s: {r:.6g}" for t, r in zip(self.times, self.rho_per_time, strict=True))
+        lines = [
+            f"Sampled loop at {self.rate:g} Hz (h = {1e3 * self.h:.4g} ms; ZOH torque, RK4 x{self.substeps} plant, "
+            f"{self.discretization} observer), linearised about the reference:",
+            f"  spectral radius ρ of the one-period map: max {self.rho:.6g} (at t = {where})",
+            f"  → {self.verdict()}",
+        ]
+        if self.h_max is not None:
+            lines.append(f"  {_h_max_text(self.h_max)}")
+        return "\n".join(lines)
+
+    def verdict(self) -> str:
+        if self.stable:
+            return "locally stable (ρ < 1 at every instant checked)"
+        if self.unstable_everywhere:
+            return "UNSTABLE (ρ ≥ 1 at every instant checked): the errors grow; expect divergence"
+        bad = [f"{t:g}" for t, r in zip(self.times, self.rho_per_time, strict=True) if r >= 1.0]
+        return (
+            f"UNSTABLE near t = {', '.join(bad)} s (ρ ≥ 1 there, < 1 elsewhere): errors grow while the "
+            "reference is there; a brief passage may recover, a dwell diverges"
+        )
+
+
+def _json_float(x: float | None) -> float | str | None:
+    if x is None:
+        return None
+    return "inf" if np.isinf(x) else float(x)
+
+
+def _h_max_text(h_max: float) -> str:
+    if np.isinf(h_max):
+        return f"stable for every period up to {_H_CAP:g} s"
+    if h_max == 0.0:
+        return (
+            f"unstable for every period down to {_H_MIN:g} s: the continuous-time loop itself is not "
+            "locally stable about this reference"
+        )
+    return f"largest stable period h_max = {1e3 * h_max:.4g} ms, i.e. rate ≥ {1.0 / h_max:.5g} Hz"
+
+
+# ---------------------------------------------------------------------------- the one-period map
+class _Map:
+    """The sampled loop's one-period map in error coordinates, as in ``simulate``'s ``_sampled``."""
+
+    def __init__(
+        self, robot: Robot, controller: Controller, observer: LinearVelocityObserver, trajectory: Trajectory, substeps
+    ):
+        self.robot, self.ctrl, self.obs, self.traj = robot, controller, observer, trajectory
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.neutral = pin.neutral(self.model)
+        self.nv = robot.nv
+        self.substeps = int(substeps)
+
+    def reference(self, t: float) -> Reference:
+        th, v, a = self.traj.evaluate(t)
+        return Reference(pin.integrate(self.model, self.neutral, th), v, a)
+
+    def step(self, t: float, h: float, q, v, state, ref: Reference, ref_next: Reference):
+        model, data, obs, ctrl = self.model, self.data, self.obs, self.ctrl
+        v_hat = obs.velocity(t, q, ref, state)
+        tau = ctrl.torque(t, q, v_hat, ref)
+        state = obs.step(t, q, ref, state, tau, h, ref_next)
+        dt = h / self.substeps
+        for _ in range(self.substeps):  # the simulator's RK4 in the tangent chart at q, τ held
+            a1 = pin.aba(model, data, q, v, tau)
+            v2 = v + 0.5 * dt * a1
+            a2 = pin.aba(model, data, pin.integrate(model, q, 0.5 * dt * v), v2, tau)
+            v3 = v + 0.5 * dt * a2
+            a3 = pin.aba(model, data, pin.integrate(model, q, 0.5 * dt * v2), v3, tau)
+            v4 = v + dt * a3
+            a4 = pin.aba(model, data, pin.integrate(model, q, dt * v3), v4, tau)
+            q = pin.integrate(model, q, dt / 6.0 * (v + 2 * v2 + 2 * v3 + v4))
+            v = v + dt / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+        return q, v, state
+
+    def jacobian(self, t: float, h: float, eps: float = _EPS) -> np.ndarray:
+        """J = ∂Eₖ₊₁/∂Eₖ at E = 0, ``(3n, 3n)``, by central differences."""
+        n, model = self.nv, self.model
+        ref, ref_next = self.reference(t), self.reference(t + h)
+
+        def error_after(E: np.ndarray) -> np.ndarray:
+            q = pin.integrate(model, ref.q, E[:n])
+            v = ref.v + E[n : 2 * n]
+            state = self.obs.retract(self.obs.initial_state(ref.q), E[2 * n :])
+            q1, v1, s1 = self.step(t, h, q, v, state, ref, ref_next)
+            return np.concatenate(
+                [
+                    pin.difference(model, ref_next.q, q1),
+                    v1 - ref_next.v,
+                    pin.difference(model, ref_next.q, self.obs.position(s1)),
+                ]
+            )
+
+        J = np.empty((3 * n, 3 * n))
+        for i in range(3 * n):
+            d = np.zeros(3 * n)
+            d[i] = eps
+            J[:, i] = (error_after(d) - error_after(-d)) / (2 * eps)
+        return J
+
+    def rho(self, times: Sequence[float], h: float) -> list[float]:
+        return [float(np.abs(np.linalg.eigvals(self.jacobian(t, h))).max()) for t in times]
+
+
+# ---------------------------------------------------------------------------- checks
+def _times(t_lin: float | Sequence[float] | None, t_final: float) -> tuple[float, ...]:
+    if t_lin is None:
+        if not (np.isfinite(t_final) and t_final >= 0):
+            raise ConfigError(f"t_final must be a finite time ≥ 0 (s), got {t_final!r}")
+        return tuple(float(t) for t in np.linspace(0.0, float(t_final), DEFAULT_INSTANTS))
+    times = tuple(float(t) for t in np.atleast_1d(np.asarray(t_lin, dtype=float)))
+    if not times or not all(np.isfinite(times)):
+        raise ConfigError(f"t_lin must be one or more finite times (s), got {t_lin!r}")
+    return times
+
+
+def largest_stable_period(loop: _Map, times: Sequence[float], h: float, rho_h: float | None = None) -> float:
+    """The largest period with ρ < 1 at every instant, by bracketing from ``h`` (×2 or ÷2)
+    and bisection in log h to a relative accuracy of 1e-3. ``inf`` if stable up to 1 s, ``0``
+    if unstable down to 1e-7 s.
+
+    ρ(h) need not be monotone; the value returned is a stable period next to an unstable one.
+    """
+
+    def stable(hh: float) -> bool:
+        return max(loop.rho(times, hh)) < 1.0
+
+    ok = (rho_h < 1.0) if rho_h is not None else stable(h)
+    if ok:
+        lo, hi = h, 2.0 * h
+        while stable(hi):
+            lo, hi = hi, 2.0 * hi
+            if lo > _H_CAP:
+                return float("inf")
+    else:
+        lo, hi = 0.5 * h, h
+        while not stable(lo):
+            lo, hi = 0.5 * lo, lo
+            if lo < _H_MIN:
+                return 0.0
+    while hi / lo > 1.0 + _BISECT_RTOL:
+        mid = np.sqrt(lo * hi)
+        if stable(mid):
+            lo = mid
+        else:
+            hi = mid
+    return float(lo)
+
+
+def check_loop(
+    robot: Robot,
+    controller: Controller,
+    observer: LinearVelocityObserver,
+    trajectory: Trajectory,
+    rate: float,
+    *,
+    t_lin: float | Sequence[float] | None = None,
+    t_final: float = 10.0,
+    substeps: int = 1,
+    find_h_max: bool = True,
+) -> SampledCheck:
+    """ρ of the sampled loop of ``controller`` + ``observer`` at ``rate`` (Hz), and optionally
+    its largest stable period. The observer must be a :class:`LinearVelocityObserver`."""
+    if not isinstance(observer, LinearVelocityObserver):
+        raise ConfigError(f"the sampled-loop check supports LinearVelocityObserver only, got {type(observer).__name__}")
+    if not (np.isfinite(rate) and rate > 0):
+        raise ConfigError(f"rate must be a positive frequency in Hz, got {rate!r}")
+    if int(substeps) != substeps or substeps < 1:
+        raise ConfigError(f"substeps must be an integer ≥ 1, got {substeps!r}")
+    trajectory.check_size(robot.nv, f"robot '{robot.name}'")
+    times = _times(t_lin, t_final)
+    loop = _Map(robot, controller, observer, trajectory, substeps)
+    h = 1.0 / float(rate)
+    rhos = loop.rho(times, h)
+    rho = max(rhos)
+    h_max = largest_stable_period(loop, times, h, rho) if find_h_max else None
+    rate_min = None if h_max is None else (0.0 if np.isinf(h_max) else (np.inf if h_max == 0 else 1.0 / h_max))
+    return SampledCheck(
+        robot=robot.name,
+        rate=float(rate),
+        h=h,
+        times=times,
+        rho_per_time=tuple(rhos),
+        rho=float(rho),
+        stable=bool(rho < 1.0),
+        unstable_everywhere=bool(min(rhos) >= 1.0),
+        h_max=h_max,
+        rate_min=None if rate_min is None else float(rate_min),
+        discretization=observer.discretization,
+        substeps=int(substeps),
+        controller=controller.describe(),
+        observer=observer.describe(),
+    )
+
+
+def one_period_jacobian(
+    robot: Robot,
+    controller: Controller,
+    observer: LinearVelocityObserver,
+    trajectory: Trajectory,
+    t: float,
+    rate: float,
+    *,
+    substeps: int = 1,
+) -> np.ndarray:
+    """J = ∂Eₖ₊₁/∂Eₖ, ``(3n, 3n)``, of the sampled loop's one-period map at time ``t`` (s), in the
+    error coordinates E = (q ⊖ q_d, q̇ − q̇_d, q̂ ⊖ q_d) (rad, rad/s, rad), about E = 0."""
+    if not isinstance(observer, LinearVelocityObserver):
+        raise ConfigError(f"the sampled-loop check supports LinearVelocityObserver only, got {type(observer).__name__}")
+    if not (np.isfinite(rate) and rate > 0):
+        raise ConfigError(f"rate must be a positive frequency in Hz, got {rate!r}")
+    trajectory.check_size(robot.nv, f"robot '{robot.name}'")
+    return _Map(robot, controller, observer, trajectory, substeps).jacobian(float(t), 1.0 / float(rate))
+
+
+def sampled_loop_check(
+    robot: Robot,
+    trajectory: Trajectory,
+    Lambda1: GainLike | Gain = PAPER_LAMBDA1,
+    K1: GainLike | Gain = PAPER_K1,
+    L_d: GainLike | Gain = PAPER_LD,
+    rate: float = 1000.0,
+    *,
+    t_lin: float | Sequence[float] | None = None,
+    t_final: float = 10.0,
+    discretization: str = "euler",
+    substeps: int = 1,
+    find_h_max: bool = True,
+) -> SampledCheck:
+    """Spectral radius of the linearised sampled loop (backstepping controller (14) + linear
+    observer (15)) at ``rate`` (Hz), linearised about the reference at the instants ``t_lin``
+    (s), and the largest stable period (see the module docstring).
+
+    Args:
+        robot, trajectory: the plant and its reference.
+        Lambda1, K1, L_d: gains (scalar, diagonal or ``(n, n)``).
+        rate: sampling rate (Hz).
+        t_lin: instant(s) of the reference at which to linearise (s); default 5 instants
+            spread evenly over [0, t_final].
+        t_final: duration of the run the check is for (s), used for the default instants.
+        discretization: the observer's rule, ``"euler"`` or ``"exact"``.
+        substeps: RK4 steps of the plant per period, as in :func:`armtrack.simulate`.
+        find_h_max: also search the largest stable period (bisection).
+    """
+    controller = BacksteppingController(robot, Lambda1, K1)
+    observer = LinearVelocityObserver(robot, L_d, discretization=discretization)
+    return check_loop(
+        robot,
+        controller,
+        observer,
+        trajectory,
+        rate,
+        t_lin=t_lin,
+        t_final=t_final,
+        substeps=substeps,
+        find_h_max=find_h_max,
+    )
+
+
+def warn_if_unstable(
+    robot: Robot,
+    controller: Controller,
+    observer: object,
+    trajectory: Trajectory,
+    rate: float,
+    *,
+    t_lin: float | Sequence[float] | None = None,
+    t_final: float = 10.0,
+    substeps: int = 1,
+    stacklevel: int = 2,
+) -> SampledCheck | None:
+    """Warn (:class:`SampledLoopWarning`) if the sampled loop at ``rate`` is predicted unstable.
+
+    Only for the pair :class:`BacksteppingController` + :class:`LinearVelocityObserver`
+    (anything else: returns ``None`` without checking). The check linearises at the instants
+    ``t_lin`` (default 5 over [0, t_final]) and searches the largest stable rate only when
+    ρ ≥ 1; for a 7-joint arm it costs about 0.02 s when stable, 0.3 s when not.
+
+    Returns:
+        The :class:`SampledCheck`, or ``None`` if the pair is not supported.
+    """
+    if not (isinstance(controller, BacksteppingController) and isinstance(observer, LinearVelocityObserver)):
+        return None
+    check = check_loop(
+        robot, controller, observer, trajectory, rate, t_lin=t_lin, t_final=t_final, substeps=substeps, find_h_max=False
+    )
+    if check.stable:
+        return check
+    loop = _Map(robot, controller, observer, trajectory, substeps)
+    h_max = largest_stable_period(loop, check.times, check.h, check.rho)
+    from dataclasses import replace
+
+    rate_min = np.inf if h_max == 0 else 1.0 / h_max
+    check = replace(check, h_max=h_max, rate_min=float(rate_min))
+    if h_max == 0.0:
+        advice = "the continuous-time loop is itself unstable about this reference: change the gains"
+    else:
+        advice = (
+            f"the largest stable rate found is {1.0 / h_max:.5g} Hz (h_max = {1e3 * h_max:.4g} ms); raise the rate, "
+            "lower K1 or L_d, or use LinearVelocityObserver(discretization='exact')"
+        )
+    bad = [f"{t:g}" for t, r in zip(check.times, check.rho_per_time, strict=True) if r >= 1.0]
+    where = "at every instant checked" if check.unstable_everywhere else f"at t = {', '.join(bad)} s"
+    warnings.warn(
+        f"sampled loop of robot '{robot.name}' predicted UNSTABLE at {rate:g} Hz: the one-period map linearised "
+        f"about the reference has spectral radius ρ = {check.rho:.4g} ≥ 1 {where}; {advice}",
+        SampledLoopWarning,
+        stacklevel=stacklevel,
+    )
+    return check

@@ -1,0 +1,210 @@
+"""``armtrack certify``: the paper's sufficient stability conditions checked for any robot.
+
+Prints the report of :func:`armtrack.analysis.certify` and writes ``certificate.json`` (and,
+with ``--empirical``, ``empirical.json`` and ``region.png``) to the output folder, default
+``armtrack-out/certify/<robot name>``. Existing files are never replaced without ``--force``.
+
+Defaults: the paper's gains Λ1 = 2 I, K1 = 30 I, L_d = 30 I; the reference is the paper's
+Case 1 started at the robot's reference posture, ``exponential:delta=1.25,rate=1``
+(q_d(t) = θ_ref + 1.25 (1 − e^(−t)); for an arm whose reference posture is all zeros, such as
+the paper's, this is exactly Case 1); the initial state is the reference at t = 0 at rest,
+q0 = q̂0 = q_d(0), q̇0 = 0 — for the paper's arm the documented q0 = q̇0 = q̂0 = 0. Shifting
+reference and initial state by the same posture leaves every error of the certificate
+unchanged (only M(q0) in V0 moves), and keeps them inside the joint limits, which the
+constants are computed over.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from armtrack.errors import ConfigError, OverwriteError
+from armtrack.experiment import GAIN_NAMES, PAPER_GAINS, ROBOT_NAMES, load_robot, parse_gains, resolve_gain
+from armtrack.models.examples import EXAMPLES
+from armtrack.trajectories.spec import parse_trajectory, spec_help
+
+DEFAULT_OUT_ROOT = Path("armtrack-out/certify")
+DEFAULT_TRAJECTORY = "exponential:delta=1.25,rate=1"
+CERTIFICATE = "certificate.json"
+EMPIRICAL_FILES = ("empirical.json", "region.png")
+#: simulated time per initial state with --empirical (s)
+EMPIRICAL_T_FINAL = 5.0
+
+EPILOG = f"""\
+{spec_help()}
+
+gains SPEC: NAME=VALUE,... with NAME in {", ".join(GAIN_NAMES)} (default: the paper's 2, 30, 30)
+  VALUE: one number (× identity), one per joint separated by ';', or for K1 'mdiag:S'
+  (K1 = S·diag(M(q0)))
+
+default reference: {DEFAULT_TRAJECTORY}, the paper's Case 1 started at the robot's
+  reference posture (exactly Case 1 for the paper's arm); initial state q0 = q̂0 = q_d(0), q̇0 = 0.
+
+examples:
+  armtrack certify --robot paper_arm
+  armtrack certify --robot panda --lock panda_finger_joint1 panda_finger_joint2 --rate 1000
+  armtrack certify --robot paper_arm --gains Lambda1=1.5,K1=90,L_d=1800 --empirical
+
+writes {CERTIFICATE} (with --empirical also {", ".join(EMPIRICAL_FILES)}) to --out DIR
+(default {DEFAULT_OUT_ROOT}/<robot name>)."""
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Register ``certify``."""
+    p = subparsers.add_parser(
+        "certify",
+        help="check the paper's sufficient stability conditions for a robot and gains",
+        description="Compute the robot constants m_m, m_M, c_M over the joint limits, evaluate the three "
+        "sufficient conditions of the paper's Section 4 with the numbers plugged in, and say whether "
+        "(and for which initial states) stability is certified.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--urdf", metavar="PATH", type=Path, help="the robot's URDF file")
+    source.add_argument("--robot", metavar="NAME", help=f"a robot by name: {', '.join(ROBOT_NAMES)}")
+    p.add_argument(
+        "--lock",
+        metavar="JOINT[=VALUE]",
+        nargs="+",
+        action="extend",
+        default=[],
+        help="hold joints fixed (at VALUE rad/m, default 0)",
+    )
+    p.add_argument("--gains", metavar="SPEC", help="Lambda1=..,K1=..,L_d=.. (default the paper's 2, 30, 30)")
+    p.add_argument("--trajectory", metavar="SPEC", default=DEFAULT_TRAJECTORY, help="reference, see below")
+    p.add_argument("--t-final", metavar="T", type=float, default=10.0, help="horizon for v_M, in s (10)")
+    p.add_argument("--rate", metavar="HZ", type=float, help="also check the sampled loop at this rate")
+    p.add_argument(
+        "--empirical",
+        action="store_true",
+        help="also simulate initial states at growing distances from the reference (slow: one run each)",
+    )
+    p.add_argument(
+        "--empirical-samples",
+        metavar="N",
+        type=int,
+        default=8,
+        help="random initial states per distance with --empirical (8)",
+    )
+    p.add_argument("--samples", metavar="N", type=int, default=2000, help="random configurations per constant")
+    p.add_argument("--seed", metavar="S", type=int, default=0, help="seed of the random searches (0)")
+    p.add_argument("--out", metavar="DIR", type=Path, help=f"output folder (default {DEFAULT_OUT_ROOT}/<robot>)")
+    p.add_argument("--force", action="store_true", help="replace existing output files")
+    p.set_defaults(run=run)
+
+
+def _locks(items: list[str]) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for item in items:
+        name, eq, value = (s.strip() for s in item.partition("="))
+        if not name:
+            raise ConfigError(f"--lock {item!r}: expected JOINT or JOINT=VALUE")
+        try:
+            out[name] = float(value) if eq else 0.0
+        except ValueError:
+            raise ConfigError(f"--lock {item!r}: cannot read {value!r} as a number (rad or m)") from None
+    return out
+
+
+def _outputs(out: Path, empirical: bool, force: bool) -> list[Path]:
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"output folder {out} exists and is not a folder; choose another with --out DIR")
+    files = [out / CERTIFICATE, *([out / f for f in EMPIRICAL_FILES] if empirical else [])]
+    existing = [f for f in files if f.exists()]
+    if existing and not force:
+        raise OverwriteError(
+            f"{', '.join(map(str, existing))} already exist{'s' if len(existing) == 1 else ''}; pass --force to "
+            "replace, or choose another folder with --out DIR"
+        )
+    return files
+
+
+def run(args: argparse.Namespace) -> int:
+    """``armtrack certify``."""
+    from armtrack.analysis import certify, empirical_region, plot_region, sampled_loop_check
+
+    table: dict = {"lock": _locks(args.lock)}
+    if args.robot is not None:
+        table["example"] = args.robot
+    else:
+        table["urdf"] = str(args.urdf)
+    if args.robot == "paper_arm" and not table["lock"]:
+        del table["lock"]
+    suggested = EXAMPLES[args.robot].suggested_lock if args.robot in EXAMPLES else ()
+    if suggested and not set(suggested) & set(table.get("lock", {})):
+        print(f"note: robot '{args.robot}' usually runs with --lock {' '.join(suggested)}", file=sys.stderr)
+    robot = load_robot(table)
+    out = args.out if args.out is not None else DEFAULT_OUT_ROOT / robot.name
+    files = _outputs(out, args.empirical, args.force)
+    if not (np.isfinite(args.t_final) and args.t_final > 0):
+        raise ConfigError(f"--t-final must be a positive number of seconds, got {args.t_final}")
+    trajectory = parse_trajectory(args.trajectory, robot)
+    theta0, _, _ = trajectory.evaluate(0.0)
+    q0 = robot.to_configuration(theta0)
+    given = parse_gains(args.gains) if args.gains else {}
+    gains = {name: resolve_gain(name, given.get(name, PAPER_GAINS[name]), robot, q0) for name in GAIN_NAMES}
+    label = args.trajectory
+    if args.trajectory == DEFAULT_TRAJECTORY:
+        label += " (the paper's Case 1 started at the reference posture)"
+
+    t0 = time.perf_counter()
+    print(f"certify {robot.name}: searching m_m, m_M, c_M over the joint limits …", file=sys.stderr)
+    cert = certify(
+        robot,
+        trajectory,
+        gains["Lambda1"],
+        gains["K1"],
+        gains["L_d"],
+        q0=q0,
+        v0=np.zeros(robot.nv),
+        q_hat0=q0,
+        t_final=args.t_final,
+        seed=args.seed,
+        samples=args.samples,
+        trajectory_label=label,
+    )
+    if args.rate is not None:
+        cert = cert.with_sampled(
+            sampled_loop_check(
+                robot, trajectory, gains["Lambda1"], gains["K1"], gains["L_d"], args.rate, t_final=args.t_final
+            )
+        )
+    print(cert.report())
+    data = cert.to_dict()
+    data["wall_time_s"] = time.perf_counter() - t0
+    out.mkdir(parents=True, exist_ok=True)
+    files[0].write_text(json.dumps(data, indent=2, default=_json_default) + "\n", encoding="utf-8")
+    print(f"\nwrote {files[0]}")
+    if args.empirical:
+        emp = empirical_region(
+            robot,
+            trajectory,
+            (gains["Lambda1"], gains["K1"], gains["L_d"]),
+            samples_per_distance=args.empirical_samples,
+            t_final=EMPIRICAL_T_FINAL,
+            rtol=1e-8,
+            atol=1e-8,
+        )
+        print(emp.summary())
+        print(f"certified: V0 < {cert.max_certified_V0:.4g}")
+        files[1].write_text(json.dumps(emp.to_dict(), indent=2, default=_json_default) + "\n", encoding="utf-8")
+        from armtrack.plotting import save_figure
+
+        save_figure(plot_region(cert, emp).figure, files[2], overwrite=True)
+        print(f"wrote {files[1]}, {files[2]}")
+    return 0
+
+
+def _json_default(x: object) -> object:
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        return x.item()
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
