@@ -24,6 +24,7 @@ from armtrack import plotting
 from armtrack.cli import main
 from armtrack.cli.paper import run_paper
 from armtrack.errors import ConfigError, OverwriteError, UnknownNameError
+from armtrack.models import closed_form as cf
 from armtrack.simulation import SimulationResult
 
 T_FINAL = 6.0
@@ -130,6 +131,19 @@ def test_summary(paper_run: tuple[Path, int, str]) -> None:
         assert set(m["peak_torque"]) == {"joint1", "joint2"}
         assert entry["wall_time_s"] > 0.0
     assert summary["wall_time_s"] > 0.0
+
+
+def test_summary_carries_the_certificate_of_the_paper_gains(paper_run: tuple[Path, int, str]) -> None:
+    # Case 1 from rest at q = q̂ = 0: z1 = 0, z2 = q̃̇ = −q̇_d(0) = −1.25 (1, 1), so by eq. (16)
+    # V0 = z2ᵀ M(0) z2 = 1.25² · (sum of the entries of the closed-form M at q2 = 0).
+    out, _, printed = paper_run
+    cert = json.loads((out / "summary.json").read_text())["certificate"]
+    assert cert["case1"]["V0"] == pytest.approx(1.25**2 * cf.mass_matrix(np.zeros(2)).sum(), rel=1e-12)
+    assert cert["gains"] == {"Lambda1": 2.0, "K1": 30.0, "L_d": 30.0}
+    for case in ("case1", "case2"):
+        assert len(cert[case]["beta"]) == 3 and len(cert[case]["conditions_hold"]) == 3
+        assert cert[case]["certified"] is False  # K1 = 30 is far below what condition 2 asks
+    assert cert["verdict"] in printed and "Not certified" in cert["verdict"]
 
 
 def test_printed_table(paper_run: tuple[Path, int, str]) -> None:

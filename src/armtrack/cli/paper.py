@@ -141,12 +141,16 @@ def run_paper(
 def build_summary(
     robot: Robot, settings: dict[str, Any], cases: dict[str, dict[str, Any]], wall_time: float
 ) -> dict[str, Any]:
-    """The content of ``summary.json``: the settings, each case's metrics and the wall time (s)."""
+    """The content of ``summary.json``: the settings, each case's metrics, the wall time (s) and
+    the certificate of the paper's gains (its Section 4 conditions evaluated for this arm)."""
+    from armtrack.analysis import paper_certificate_summary
+
     return {
         "armtrack_version": __version__,
         "settings": settings,
         "cases": cases,
         "wall_time_s": wall_time,
+        "certificate": paper_certificate_summary(),
     }
 
 
@@ -205,6 +209,10 @@ def run(args: argparse.Namespace) -> int:
     cases = PAPER_CASES if args.case == "all" else (int(args.case),)
     summary = run_paper(args.out, cases, args.t_final, args.mode, args.rate, progress=True)
     print(format_table(summary))
+    print(
+        f"\nStability certificate of the paper's gains (sufficient conditions of its Section 4):\n"
+        f"  {summary['certificate']['verdict']}"
+    )
     written = [f for c in summary["cases"].values() for f in c["files"]] + [SUMMARY]
     print(f"wrote {', '.join(written)} to {args.out} in {summary['wall_time_s']:.1f} s")
     return 0
