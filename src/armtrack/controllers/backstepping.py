@@ -1,14 +1,25 @@
-"""The paper's backstepping tracking controller (eqs. 7–14)."""
+"""The paper's backstepping tracking controller (eqs. 7–14), in matrix or RNEA form."""
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
 
 from armtrack.controllers.base import Controller
+from armtrack.errors import ConditionError, ConfigError
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, Gain, GainLike
 from armtrack.reference import Reference
 from armtrack.robot import Robot
+
+#: the two ways of evaluating the model part of eq. (14), see :class:`BacksteppingController`
+FORMS = ("matrix", "rnea")
+
+#: 1/√2, the scale of the velocity argument of the RNEA form's first call
+_INV_SQRT2 = 1.0 / np.sqrt(2.0)
+
+CoriolisFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
 class BacksteppingController(Controller):
@@ -23,32 +34,179 @@ class BacksteppingController(Controller):
     positive-definite ``(nv, nv)``. ``z1`` is taken on the configuration manifold
     (``Robot.difference(q_d, q)``).
 
-    The model terms M, C, G come from Pinocchio's CRBA, ``computeCoriolisMatrix`` and
-    generalised gravity (the matrix form).
+    Two forms compute the model part  τ_m = M(q) q̈_d + C(q, q̂̇) q̇_r + G(q):
+
+    * ``form="matrix"`` (default): M by CRBA, C by ``computeCoriolisMatrix``, G by generalised
+      gravity, then two matrix–vector products. O(n²) memory and work per sample.
+    * ``form="rnea"``: two RNEA calls and no n×n matrix, O(n) — the form for long chains and
+      the one the batch engine uses. With rnea(q, w, α) = M α + C(q, w) w + G and
+      c(x, y) = C(q, x) y, Property 3 (c symmetric) and bilinearity give the polarisation
+      identity c(a, b) = c(u, u) − c(d, d) with u = (a + b)/2, d = (a − b)/2, hence, for
+      a = q̂̇, b = q̇_r,
+
+          τ_m = 2 · rnea(q, u/√2, q̈_d/2) − rnea(q, d, 0)
+
+      (the first call gives M q̈_d + c(u, u) + 2G, the second c(d, d) + G). One call cannot
+      do it (c(w, w) is a rank-one quadratic form, c(a, b) an indefinite rank-two one), so
+      two is the least. The identity needs Property 3; the constructor checks it
+      (:func:`check_property3`) and refuses the form with :class:`ConditionError` where it
+      fails.
+
+    Args:
+        robot: the controller's model of the arm.
+        Lambda1, K1: gains (scalar, per-joint vector or ``(nv, nv)`` matrix).
+        form: ``"matrix"`` or ``"rnea"``.
+        coriolis: optional C(q, q̇) ``(nv, nv)`` to use instead of Pinocchio's (e.g. a
+            closed-form factorisation). The matrix form uses it as given; the RNEA form can
+            only reproduce a C that satisfies Property 3 and C(q, q̇) q̇ = RNEA's velocity
+            term, and is refused otherwise.
     """
 
-    def __init__(self, robot: Robot, Lambda1: GainLike | Gain = PAPER_LAMBDA1, K1: GainLike | Gain = PAPER_K1) -> None:
+    def __init__(
+        self,
+        robot: Robot,
+        Lambda1: GainLike | Gain = PAPER_LAMBDA1,
+        K1: GainLike | Gain = PAPER_K1,
+        *,
+        form: str = "matrix",
+        coriolis: CoriolisFn | None = None,
+    ) -> None:
+        if form not in FORMS:
+            raise ConfigError(f"BacksteppingController: form must be one of {FORMS}, got {form!r}")
+        if coriolis is not None and not callable(coriolis):
+            raise ConfigError(f"BacksteppingController: coriolis must be a callable (q, v) -> C, got {coriolis!r}")
         self.robot = robot
         self.Lambda1 = Gain.of(Lambda1, robot.nv, "Lambda1")
         self.K1 = Gain.of(K1, robot.nv, "K1")
+        self.form = form
+        self.coriolis = coriolis
         self._model = robot.model
         self._data = robot.model.createData()
         self._L1 = self.Lambda1.matrix
         self._K = self.K1.matrix
+        # x ↦ K x; elementwise for a diagonal K and ndarray.dot otherwise: the same numbers as
+        # K @ x, at a third of the cost for small n
+        self._L1x, self._Kx = _product(self.Lambda1), _product(self.K1)
+        self._zero = np.zeros(robot.nv)
+        if form == "rnea":
+            check_property3(robot, coriolis, what="the RNEA form of BacksteppingController")
+        # Pinocchio's Python crba returns the symmetric M (it fills the lower triangle from the
+        # upper one); older bindings returned the upper triangle only. Symmetrise only if needed.
+        self._crba_is_full = _crba_returns_full(self._model, self._data)
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """M(q) ``(nv, nv)`` by CRBA, symmetric, in the controller's own Pinocchio data."""
+        M = pin.crba(self._model, self._data, q)
+        return M if self._crba_is_full else np.triu(M) + np.triu(M, 1).T
+
+    def model_torque(self, q: np.ndarray, v_hat: np.ndarray, v_r: np.ndarray, a_d: np.ndarray) -> np.ndarray:
+        """τ_m = M(q) q̈_d + C(q, q̂̇) q̇_r + G(q) ``(nv,)`` (N·m), in the chosen form."""
+        model, data = self._model, self._data
+        if self.form == "rnea":
+            u = (v_hat + v_r) * (0.5 * _INV_SQRT2)
+            d = (v_hat - v_r) * 0.5
+            return 2.0 * pin.rnea(model, data, q, u, 0.5 * a_d) - pin.rnea(model, data, q, d, self._zero)
+        M = self.mass_matrix(q)
+        C = pin.computeCoriolisMatrix(model, data, q, v_hat) if self.coriolis is None else self.coriolis(q, v_hat)
+        G = pin.computeGeneralizedGravity(model, data, q)
+        return M.dot(a_d) + C.dot(v_r) + G
 
     def torque(self, t: float, q: np.ndarray, v_hat: np.ndarray, ref: Reference) -> np.ndarray:
-        model, data = self._model, self._data
-        z1 = pin.difference(model, ref.q, q)
-        v_r = ref.v - self._L1 @ z1
-        M = pin.crba(model, data, q)
-        M = np.triu(M) + np.triu(M, 1).T
-        C = pin.computeCoriolisMatrix(model, data, q, v_hat)
-        G = pin.computeGeneralizedGravity(model, data, q)
-        return M @ ref.a + C @ v_r - z1 - self._K @ (v_hat - v_r) + G
+        z1 = pin.difference(self._model, ref.q, q)
+        v_r = ref.v - self._L1x(z1)
+        return self.model_torque(q, v_hat, v_r, ref.a) - z1 - self._Kx(v_hat - v_r)
 
     def describe(self) -> dict:
-        return {
+        d = {
             "controller": "BacksteppingController",
             "Lambda1": self.Lambda1.to_list(),
             "K1": self.K1.to_list(),
+            "form": self.form,
         }
+        if self.coriolis is not None:
+            d["coriolis"] = getattr(self.coriolis, "__name__", type(self.coriolis).__name__)
+        return d
+
+
+def _product(gain: Gain) -> Callable[[np.ndarray], np.ndarray]:
+    if gain.is_diagonal:
+        return np.diag(gain.matrix).copy().__mul__
+    return gain.matrix.dot
+
+
+def _crba_returns_full(model: pin.Model, data: pin.Data) -> bool:
+    """Whether ``pin.crba`` returns the full symmetric M (checked at a random configuration)."""
+    if model.nv < 2:
+        return True
+    q = pin.integrate(model, pin.neutral(model), np.linspace(0.3, 0.9, model.nv))
+    M = pin.crba(model, data, q)
+    return bool(np.array_equal(M, M.T))
+
+
+def property3_defect(
+    robot: Robot, coriolis: CoriolisFn | None = None, *, samples: int = 8, seed: int = 0
+) -> tuple[float, float]:
+    """How far C is from the Christoffel form the RNEA form relies on, as two relative errors.
+
+    At ``samples`` random (q, x, y) (fixed ``seed``) it measures
+
+    * the asymmetry  ‖C(q, x) y − C(q, y) x‖ / (‖C(q, x)‖ ‖y‖ + ‖C(q, y)‖ ‖x‖)   (Property 3);
+    * the mismatch  ‖C(q, x) x − (rnea(q, x, 0) − G(q))‖ / ‖rnea(q, x, 0) − G(q)‖
+
+    and returns the largest of each. ``coriolis`` is C(q, q̇) → ``(nv, nv)``; default
+    Pinocchio's ``computeCoriolisMatrix``. Both are ~1e-15 for Pinocchio's C on every model
+    tried (its C is built from the Christoffel symbols, which are symmetric in the two
+    velocity indices), so the check only rejects user-supplied factorisations.
+    """
+    model = robot.model
+    data = model.createData()
+    rng = np.random.default_rng(seed)
+    if coriolis is None:
+
+        def coriolis(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+            return np.array(pin.computeCoriolisMatrix(model, data, q, v))
+
+    asym = mismatch = 0.0
+    zero = np.zeros(robot.nv)
+    for _ in range(samples):
+        q = robot.random_configuration(rng)
+        x, y = rng.normal(size=(2, robot.nv))
+        Cx, Cy = np.asarray(coriolis(q, x), dtype=float), np.asarray(coriolis(q, y), dtype=float)
+        if Cx.shape != (robot.nv, robot.nv):
+            raise ConfigError(f"coriolis(q, v) must return an ({robot.nv}, {robot.nv}) matrix, got shape {Cx.shape}")
+        scale = np.linalg.norm(Cx, 2) * np.linalg.norm(y) + np.linalg.norm(Cy, 2) * np.linalg.norm(x)
+        if scale > 0:
+            asym = max(asym, float(np.linalg.norm(Cx @ y - Cy @ x) / scale))
+        h = pin.rnea(model, data, q, x, zero) - pin.computeGeneralizedGravity(model, data, q)
+        norm_h = np.linalg.norm(h)
+        if norm_h > 0:
+            mismatch = max(mismatch, float(np.linalg.norm(Cx @ x - h) / norm_h))
+    return asym, mismatch
+
+
+def check_property3(
+    robot: Robot,
+    coriolis: CoriolisFn | None = None,
+    *,
+    rtol: float = 1e-9,
+    samples: int = 8,
+    seed: int = 0,
+    what: str = "the RNEA form",
+) -> None:
+    """Raise :class:`ConditionError` unless C(q, x) y = C(q, y) x (Property 3) and
+    C(q, x) x = rnea(q, x, 0) − G(q), to relative ``rtol``, at random states
+    (see :func:`property3_defect`)."""
+    asym, mismatch = property3_defect(robot, coriolis, samples=samples, seed=seed)
+    if asym > rtol:
+        raise ConditionError(
+            f"robot '{robot.name}': {what} needs Property 3, C(q, x) y = C(q, y) x, but the Coriolis "
+            f"matrix used violates it (relative asymmetry {asym:.3g} > {rtol:g}): it is not the Christoffel "
+            "factorisation, so C(q, q̂̇) q̇_r cannot be recovered from RNEA calls. Use form='matrix', or "
+            "leave coriolis=None to use Pinocchio's Christoffel-consistent C"
+        )
+    if mismatch > rtol:
+        raise ConditionError(
+            f"robot '{robot.name}': {what} reproduces the model's Coriolis/centripetal torque, but the "
+            f"Coriolis matrix used gives C(q, q̇) q̇ ≠ rnea(q, q̇, 0) − G(q) (relative error {mismatch:.3g} "
+            f"> {rtol:g}): it describes another model. Use form='matrix' or coriolis=None"
+        )

@@ -25,10 +25,12 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 from scipy.integrate import DOP853
+from scipy.linalg import expm
 
-from armtrack import _progress
+from armtrack import _checks, _progress
 from armtrack.controllers import BacksteppingController, Controller
 from armtrack.errors import ConfigError, DivergenceError
+from armtrack.gains import Gain
 from armtrack.observers import LinearVelocityObserver, Observer
 from armtrack.reference import Reference
 from armtrack.robot import Robot
@@ -53,10 +55,9 @@ def initial_state(robot: Robot, q0: object = None, v0: object = None, q_hat0: ob
     configurations ``(nq,)``."""
 
     def config(x: object, name: str) -> np.ndarray:
-        arr = np.asarray(x, dtype=float)
-        if arr.shape == (robot.nq,):
-            return robot.check_q(arr, name)
-        return robot.to_configuration(arr)
+        if np.shape(x) == (robot.nq,):
+            return robot.check_q(x, name)
+        return robot.to_configuration(_checks.vector(x, robot.nv, name, labels=robot.joint_names))
 
     q = robot.neutral() if q0 is None else config(q0, "q0")
     v = np.zeros(robot.nv) if v0 is None else robot.check_v(v0, "v0")
@@ -271,8 +272,6 @@ def _continuous(loop: _Loop, t_final, output_dt, rtol, atol, info, report) -> Si
 
 
 def _sampled(loop: _Loop, t_final, rate, output_dt, substeps, info, report) -> SimulationResult:
-    robot, model, data = loop.robot, loop.model, loop.data
-    obs, ctrl = loop.obs, loop.ctrl
     h = 1.0 / rate
     n_steps = round(t_final * rate)
     if abs(n_steps * h - t_final) > 1e-9 * max(1.0, t_final):
@@ -285,27 +284,187 @@ def _sampled(loop: _Loop, t_final, rate, output_dt, substeps, info, report) -> S
 
     ts = np.arange(n_steps + 1) * h
     th_d, v_d, a_d = loop.traj.evaluate_many(ts)
-    neutral = loop.neutral
-    refs_q = [pin.integrate(model, neutral, th) for th in th_d]
-
-    q, v = loop.x0.q.copy(), loop.x0.v.copy()
-    x = np.zeros(robot.nv)
-    state = obs.initial_state(loop.x0.q_hat)
-    dt = h / substeps
-    rec = _Recorder()
+    series = _Series(loop.robot, n_steps // every + 1, th_d[::every], v_d[::every], a_d[::every])
     hint = (
         f"A sampled loop at {rate:g} Hz can be unstable when K1/m_m or L_d is large against the rate: "
         "raise the rate, lower the gains (e.g. K1 scaled by the diagonal of M(q0)), or check with "
         "the sampled-loop analysis in armtrack.analysis."
     )
+    run = _sampled_fast if _fast_path_applies(loop) else _sampled_generic
+    run(loop, h, n_steps, every, substeps, (th_d, v_d, a_d), series, info, hint, report)
+    return series.result(loop.robot, info)
+
+
+class _Series:
+    """Preallocated recording of the sampled loop: rows ``0 … n − 1`` are filled in time order.
+
+    ``q``/``q_hat`` rows hold joint coordinates; ``q_ref``, ``v_ref``, ``a_ref`` are the
+    reference at the recorded samples, known before the loop.
+    """
+
+    def __init__(self, robot: Robot, rows: int, q_ref: np.ndarray, v_ref: np.ndarray, a_ref: np.ndarray) -> None:
+        self.n = 0
+        self.t = np.empty(rows)
+        self.q, self.v, self.q_hat, self.v_hat, self.tau = np.empty((5, rows, robot.nv))
+        self.refs = q_ref, v_ref, a_ref
+
+    def result(self, robot: Robot, info: dict) -> SimulationResult:
+        """The rows recorded so far (also the ``partial`` of a divergence, via :meth:`_Loop.check`)."""
+        n = self.n
+        q_ref, v_ref, a_ref = (r[:n] for r in self.refs)
+        cont = tuple(j.kind == "continuous" for j in robot.joints)
+        return SimulationResult(
+            t=self.t[:n],
+            q=self.q[:n],
+            v=self.v[:n],
+            q_hat=self.q_hat[:n],
+            v_hat=self.v_hat[:n],
+            q_ref=q_ref,
+            v_ref=v_ref,
+            a_ref=a_ref,
+            tau=self.tau[:n],
+            joint_names=robot.joint_names,
+            info=info,
+            continuous_joints=cont,
+        )
+
+
+def _fast_path_applies(loop: _Loop) -> bool:
+    """The inlined loop covers the paper's pair on arms of revolute/prismatic joints (nq == nv)."""
+    ctrl, obs = loop.ctrl, loop.obs
+    return (
+        type(ctrl) is BacksteppingController
+        and ctrl.coriolis is None
+        and type(obs) is LinearVelocityObserver
+        and all(r.nq == r.nv for r in (loop.robot, ctrl.robot, obs.robot))
+        and not np.any(loop.neutral)
+    )
+
+
+def _gain_product(gain: Gain) -> Callable[[np.ndarray], np.ndarray]:
+    """x ↦ K x; a diagonal K multiplies elementwise (the same numbers as K @ x, cheaper)."""
+    if gain.is_diagonal:
+        return np.diag(gain.matrix).copy().__mul__
+    return gain.matrix.dot
+
+
+def _sampled_fast(loop: _Loop, h, n_steps, every, substeps, refs, series: _Series, info, hint, report) -> None:
+    """The sampled loop of (BacksteppingController, LinearVelocityObserver) with nq == nv, inlined.
+
+    The same arithmetic as the generic loop through the Controller/Observer interfaces, without
+    building Reference objects or calling Lie-group operations that are plain sums here
+    (q ⊕ δ = q + δ, q1 ⊖ q0 = q1 − q0):
+
+        q̂̇ₖ = q̇_d,k + L_d (qₖ − q̂ₖ)                                       (15)
+        τₖ  = τ_m(qₖ, q̂̇ₖ, q̇_r,k, q̈_d,k) − z1,k − K1 (q̂̇ₖ − q̇_r,k)            (14)
+        q̂ₖ₊₁ = q̂ₖ + h q̂̇ₖ   (or the observer's exact rule)
+        (q, q̇)ₖ₊₁ = RK4 of q̈ = ABA(q, q̇, τₖ) over h, in ``substeps`` steps
+
+    with τ_m in the controller's form, computed in the controller's own model and data; the
+    plant uses ``loop.model``/``loop.data``. Nothing but the arrays numpy and Pinocchio
+    return is allocated per step.
+    """
+    ctrl, obs = loop.ctrl, loop.obs
+    model, data = loop.model, loop.data
+    cmodel, cdata = ctrl._model, ctrl._data
+    aba, crba = pin.aba, pin.crba
+    coriolis, gravity, rnea = pin.computeCoriolisMatrix, pin.computeGeneralizedGravity, pin.rnea
+    rnea_form = ctrl.form == "rnea"
+    crba_full = ctrl._crba_is_full
+    Lambda1, K1 = ctrl._L1x, ctrl._Kx
+    L_d = _gain_product(obs.L_d)
+    exact = obs.discretization == "exact"
+    if exact:
+        G_exact = np.eye(obs.robot.nv) - expm(-obs.L_d.matrix * h)
+    nv = model.nv
+    zero = np.zeros(nv)
+
+    def const(c: float) -> np.ndarray:  # array × array is cheaper than Python float × array
+        return np.full(nv, c)
+
+    c_u, half, two = const(0.5 / np.sqrt(2.0)), const(0.5), const(2.0)
+
+    th_d, v_d, a_d = refs
+    q0 = loop.x0.q
+    q, v, q_hat = q0.copy(), loop.x0.v.copy(), loop.x0.q_hat.copy()
+    B2 = loop.bound**2
+    X2 = (1e3 * max(1.0, loop.bound)) ** 2
+    inf = np.inf
+    dt = h / substeps
+    c_h, c_dt, c_hdt, c_dt6 = const(h), const(dt), const(0.5 * dt), const(dt / 6.0)
+    T, Q, V, QH, VH, TAU = series.t, series.q, series.v, series.q_hat, series.v_hat, series.tau
+    row, next_row = 0, 0
+    for k in range(n_steps + 1):
+        q_d, vel_d = th_d[k], v_d[k]
+        e = q - q_hat
+        v_hat = vel_d + L_d(e)
+        z1 = q - q_d
+        v_r = vel_d - Lambda1(z1)
+        if rnea_form:
+            u = (v_hat + v_r) * c_u
+            tau = two * rnea(cmodel, cdata, q, u, half * a_d[k]) - rnea(cmodel, cdata, q, (v_hat - v_r) * half, zero)
+        else:
+            M = crba(cmodel, cdata, q)
+            if not crba_full:
+                M = np.triu(M) + np.triu(M, 1).T
+            C = coriolis(cmodel, cdata, q, v_hat)
+            tau = M.dot(a_d[k]) + C.dot(v_r) + gravity(cmodel, cdata, q)
+        tau = tau - z1 - K1(v_hat - v_r)
+        if k == next_row:
+            T[row] = k * h
+            Q[row], V[row], QH[row], VH[row], TAU[row] = q, v, q_hat, v_hat, tau
+            row += 1
+            next_row += every
+            series.n = row
+        if k == n_steps:
+            break
+        q_hat = q_hat + ((th_d[k + 1] - q_d) + G_exact.dot(e)) if exact else q_hat + c_h * v_hat
+        for _ in range(substeps):  # classical RK4, τ held
+            a1 = aba(model, data, q, v, tau)
+            v2 = v + c_hdt * a1
+            a2 = aba(model, data, q + c_hdt * v, v2, tau)
+            v3 = v + c_hdt * a2
+            a3 = aba(model, data, q + c_hdt * v2, v3, tau)
+            v4 = v + c_dt * a3
+            a4 = aba(model, data, q + c_dt * v3, v4, tau)
+            q = q + c_dt6 * ((v + v4) + two * (v2 + v3))
+            v = v + c_dt6 * ((a1 + a4) + two * (a2 + a3))
+        x = q - q0
+        # ‖v‖² ≤ B² implies every |v_j| ≤ B (and finiteness); the exact per-joint test runs only
+        # when this cheap one fails
+        if not (v.dot(v) <= B2 and x.dot(x) <= X2 and q_hat.dot(q_hat) < inf):
+            loop.check(k * h + h, x, v, q_hat, series, info, hint)
+        if report and k % 100 == 0:
+            report(k / n_steps)
+
+
+def _sampled_generic(loop: _Loop, h, n_steps, every, substeps, refs, series: _Series, info, hint, report) -> None:
+    """The sampled loop through the Controller/Observer interfaces, on the configuration manifold."""
+    robot, model, data = loop.robot, loop.model, loop.data
+    obs, ctrl = loop.obs, loop.ctrl
+    th_d, v_d, a_d = refs
+    neutral = loop.neutral
+    refs_q = [pin.integrate(model, neutral, th) for th in th_d]
+    q, v = loop.x0.q.copy(), loop.x0.v.copy()
+    x = np.zeros(robot.nv)
+    theta0 = loop.theta0
+    state = obs.initial_state(loop.x0.q_hat)
+    dt = h / substeps
     ref_next = Reference(refs_q[0], v_d[0], a_d[0])
+    row = 0
     for k in range(n_steps + 1):
         t = k * h
         ref = ref_next
         v_hat = obs.velocity(t, q, ref, state)
         tau = ctrl.torque(t, q, v_hat, ref)
         if k % every == 0:
-            loop.record(rec, t, q, x, v, state, ref, th_d[k], v_hat, tau)
+            theta = theta0 + x
+            series.t[row] = t
+            series.q[row], series.v[row], series.v_hat[row], series.tau[row] = theta, v, v_hat, tau
+            # q̂ in unwrapped joint coordinates: θ − (q ⊖ q̂)
+            series.q_hat[row] = theta - pin.difference(model, obs.position(state), q)
+            row += 1
+            series.n = row
         if k == n_steps:
             break
         ref_next = Reference(refs_q[k + 1], v_d[k + 1], a_d[k + 1])
@@ -322,7 +481,6 @@ def _sampled(loop: _Loop, t_final, rate, output_dt, substeps, info, report) -> S
             q = pin.integrate(model, q, dx)
             x = x + dx
             v = v + dt / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
-        loop.check(t + h, x, v, state, rec, info, hint)
+        loop.check(t + h, x, v, state, series, info, hint)
         if report and k % 100 == 0:
             report(k / n_steps)
-    return rec.result(robot, info)

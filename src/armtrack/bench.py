@@ -1,0 +1,430 @@
+"""Measurements behind ``armtrack bench``: how fast armtrack runs its closed loops.
+
+Four sections, each a list of rows (plain dicts, JSON-ready):
+
+* ``controller`` — per-sample cost of observer + controller through armtrack's interfaces
+  against the bare Pinocchio calls the torque law needs (paper arm and Panda, both forms);
+* ``single_run`` — wall time of a 10 s sampled run (1 kHz, zero-order hold, RK4 plant) with
+  :func:`armtrack.simulate` against :func:`bare_loop`, a hand-written loop doing the same
+  arithmetic, interleaved in the same process; key ``ratio_vs_bare``;
+* ``batch`` — throughput of :func:`armtrack.batch.simulate_batch` on the Panda for N runs,
+  key ``robot_seconds_per_second`` (simulated seconds summed over runs per wall second);
+* ``scaling`` — controller cost on n-link planar chains, matrix form against RNEA form.
+
+Every timing is repeated; a row gives the median with ``_min`` and ``_max`` beside it.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from armtrack.batch import GainSet, simulate_batch
+from armtrack.controllers import BacksteppingController
+from armtrack.models import planar_arm
+from armtrack.observers import LinearVelocityObserver
+from armtrack.reference import Reference
+from armtrack.robot import Robot
+from armtrack.simulation import simulate
+from armtrack.trajectories import Sinusoid, Trajectory, paper_case
+
+Log = Callable[[str], None]
+
+PANDA_LOCKED = ("panda_finger_joint1", "panda_finger_joint2")
+
+
+@dataclass(frozen=True)
+class Setup:
+    """One benchmark scenario: robot, reference, gains (Λ1, K1, L_d) and initial joint coordinates."""
+
+    name: str
+    robot: Robot
+    trajectory: Trajectory
+    Lambda1: Any
+    K1: Any
+    L_d: Any
+    q0: np.ndarray
+
+    def controller(self, form: str = "matrix") -> BacksteppingController:
+        return BacksteppingController(self.robot, self.Lambda1, self.K1, form=form)
+
+    def observer(self) -> LinearVelocityObserver:
+        return LinearVelocityObserver(self.robot, self.L_d)
+
+
+def paper_setup() -> Setup:
+    """The paper's arm, Case 2 (q_d = sin t), the paper's gains, q(0) = 0."""
+    robot = Robot.paper_arm()
+    return Setup("paper arm", robot, paper_case(2), 2.0, 30.0, 30.0, np.zeros(robot.nv))
+
+
+def panda_setup() -> Setup:
+    """The Panda (fingers locked) on sinusoids of 0.2 rad about its SRDF posture, from 0.1 rad off.
+
+    The paper's K1 = 30 makes the 1 kHz sampled loop diverge on this arm (the smallest
+    eigenvalue of M at the posture is ≈ 0.0065 kg·m², so K1/m_m ≈ 4600 /s against a 1 ms
+    period); K1 = 30 · diag(M) at the posture (N·m·s/rad) with Λ1 = 2, L_d = 30 is stable.
+    """
+    robot = Robot.from_example("panda", locked_joints=PANDA_LOCKED)
+    q_ref = robot.reference_configuration()
+    theta = robot.to_coordinates(q_ref)
+    traj = Sinusoid(offset=theta, amplitude=0.2, frequency=np.linspace(0.2, 0.5, robot.nv))
+    K1 = 30.0 * np.diag(robot.mass_matrix(q_ref))
+    return Setup("panda", robot, traj, 2.0, K1, 30.0, theta + 0.1)
+
+
+# ---------------------------------------------------------------------- the reference loop
+def bare_loop(
+    model: pin.Model,
+    trajectory: Trajectory,
+    Lambda1: np.ndarray,
+    K1: np.ndarray,
+    L_d: np.ndarray,
+    q0: np.ndarray,
+    t_final: float = 10.0,
+    rate: float = 1000.0,
+) -> dict[str, np.ndarray]:
+    """The sampled closed loop written plainly against Pinocchio, as a user would (nq == nv).
+
+    Per sample: observer (15) q̂̇ = q̇_d + L_d (q − q̂); torque (14) with M by CRBA, C by
+    ``computeCoriolisMatrix`` and G; forward-Euler observer step q̂ += h q̂̇; one classical RK4
+    step of q̈ = ABA(q, q̇, τ) with τ held. Gains are ``(nv, nv)`` matrices; q(0) = ``q0``,
+    q̇(0) = 0, q̂(0) = q0. (Pinocchio's Python ``crba`` returns the symmetric M, so no
+    symmetrisation is needed.) Returns the recorded ``q, v, q_hat, v_hat, tau`` ``(T, nv)``.
+    """
+    data = model.createData()
+    h = 1.0 / rate
+    n = round(t_final * rate)
+    q_d, v_d, a_d = trajectory.evaluate_many(np.arange(n + 1) * h)
+    out = {k: np.empty((n + 1, model.nv)) for k in ("q", "v", "q_hat", "v_hat", "tau")}
+    q, v, q_hat = q0.copy(), np.zeros(model.nv), q0.copy()
+    for k in range(n + 1):
+        v_hat = v_d[k] + L_d @ (q - q_hat)
+        z1 = q - q_d[k]
+        v_r = v_d[k] - Lambda1 @ z1
+        M = pin.crba(model, data, q)
+        C = pin.computeCoriolisMatrix(model, data, q, v_hat)
+        G = pin.computeGeneralizedGravity(model, data, q)
+        tau = M @ a_d[k] + C @ v_r - z1 - K1 @ (v_hat - v_r) + G
+        out["q"][k], out["v"][k], out["q_hat"][k], out["v_hat"][k], out["tau"][k] = q, v, q_hat, v_hat, tau
+        if k == n:
+            break
+        q_hat = q_hat + h * v_hat
+        a1 = pin.aba(model, data, q, v, tau)
+        v2 = v + 0.5 * h * a1
+        a2 = pin.aba(model, data, q + 0.5 * h * v, v2, tau)
+        v3 = v + 0.5 * h * a2
+        a3 = pin.aba(model, data, q + 0.5 * h * v2, v3, tau)
+        v4 = v + h * a3
+        a4 = pin.aba(model, data, q + h * v3, v4, tau)
+        q = q + h / 6 * (v + 2 * v2 + 2 * v3 + v4)
+        v = v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+    return out
+
+
+# ---------------------------------------------------------------------- helpers
+def _stats(values: list[float], key: str) -> dict[str, float]:
+    """``{key: median, key_min: min, key_max: max}``."""
+    return {key: float(statistics.median(values)), f"{key}_min": float(min(values)), f"{key}_max": float(max(values))}
+
+
+def _timed(fn: Callable[[], object]) -> tuple[float, object]:
+    t0 = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - t0, out
+
+
+def _states(setup: Setup, n: int, seed: int = 0) -> list[tuple[np.ndarray, np.ndarray, Reference, np.ndarray]]:
+    """``n`` random (q, q̂̇, reference, q̂) near the setup's reference, fixed seed."""
+    robot, rng = setup.robot, np.random.default_rng(seed)
+    ts = rng.uniform(0.0, 10.0, n)
+    th_d, v_d, a_d = setup.trajectory.evaluate_many(ts)
+    out = []
+    for k in range(n):
+        theta = th_d[k] + rng.normal(scale=0.05, size=robot.nv)
+        q = robot.to_configuration(theta)
+        q_hat = robot.to_configuration(theta + rng.normal(scale=0.01, size=robot.nv))
+        ref = Reference(robot.to_configuration(th_d[k]), v_d[k], a_d[k])
+        out.append((q, v_d[k] + rng.normal(scale=0.1, size=robot.nv), ref, q_hat))
+    return out
+
+
+# ---------------------------------------------------------------------- sections
+def controller_cost(setup: Setup, *, samples: int, repeats: int) -> list[dict[str, Any]]:
+    """Per-sample µs of observer + controller (velocity, torque, step) against the Pinocchio
+    calls the torque needs: CRBA + Coriolis matrix + gravity (matrix form), two RNEA (RNEA form)."""
+    model = setup.robot.model
+    data = model.createData()
+    states = _states(setup, samples)
+    zero = np.zeros(model.nv)
+    h = 1e-3
+    rows = []
+    for form in ("matrix", "rnea"):
+        ctrl, obs = setup.controller(form), setup.observer()
+
+        def interface(ctrl=ctrl, obs=obs) -> None:
+            for q, _v, ref, q_hat in states:
+                v_hat = obs.velocity(0.0, q, ref, q_hat)
+                tau = ctrl.torque(0.0, q, v_hat, ref)
+                obs.step(0.0, q, ref, q_hat, tau, h, ref)
+
+        def raw(form=form) -> None:
+            if form == "matrix":
+                for q, v_hat, _ref, _qh in states:
+                    pin.crba(model, data, q)
+                    pin.computeCoriolisMatrix(model, data, q, v_hat)
+                    pin.computeGeneralizedGravity(model, data, q)
+            else:
+                for q, v_hat, ref, _qh in states:
+                    pin.rnea(model, data, q, v_hat, ref.a)
+                    pin.rnea(model, data, q, v_hat, zero)
+
+        interface(), raw()  # warm-up
+        t_if, t_raw, ratios = [], [], []
+        for _ in range(repeats):  # interleaved
+            a = _timed(interface)[0] / samples * 1e6
+            b = _timed(raw)[0] / samples * 1e6
+            t_if.append(a)
+            t_raw.append(b)
+            ratios.append(a / b)
+        rows.append(
+            {
+                "robot": setup.name,
+                "nv": setup.robot.nv,
+                "form": form,
+                **_stats(t_if, "armtrack_us"),
+                **_stats(t_raw, "pinocchio_us"),
+                **_stats(ratios, "ratio"),
+            }
+        )
+    return rows
+
+
+def single_run(setup: Setup, *, t_final: float, repeats: int) -> dict[str, Any]:
+    """Wall time of ``simulate(..., mode="sampled")`` against :func:`bare_loop`, interleaved."""
+    robot = setup.robot
+    L1, K1, Ld = (g.matrix for g in (setup.controller().Lambda1, setup.controller().K1, setup.observer().L_d))
+
+    def armtrack_run():
+        return simulate(
+            robot,
+            setup.trajectory,
+            setup.controller(),
+            setup.observer(),
+            mode="sampled",
+            t_final=t_final,
+            q0=setup.q0,
+        )
+
+    def bare_run():
+        return bare_loop(robot.model, setup.trajectory, L1, K1, Ld, robot.to_configuration(setup.q0), t_final)
+
+    simulate(robot, setup.trajectory, setup.controller(), setup.observer(), mode="sampled", t_final=0.1, q0=setup.q0)
+    bare_loop(robot.model, setup.trajectory, L1, K1, Ld, robot.to_configuration(setup.q0), 0.1)  # warm-up
+    t_a, t_b, ratios = [], [], []
+    for i in range(repeats):  # interleaved, alternating which goes first
+        if i % 2:
+            dt_a, res = _timed(armtrack_run)
+            dt_b, ref = _timed(bare_run)
+        else:
+            dt_b, ref = _timed(bare_run)
+            dt_a, res = _timed(armtrack_run)
+        t_a.append(dt_a)
+        t_b.append(dt_b)
+        ratios.append(dt_a / dt_b)
+    diff = max(float(np.max(np.abs(getattr(res, k) - ref[k]))) for k in ("q", "v", "v_hat", "tau"))
+    return {
+        "robot": setup.name,
+        "nv": robot.nv,
+        "t_final": t_final,
+        "rate": 1000.0,
+        **_stats(t_a, "armtrack_s"),
+        **_stats(t_b, "bare_s"),
+        **_stats(ratios, "ratio_vs_bare"),
+        "max_difference": diff,
+    }
+
+
+def batch_throughput(
+    setup: Setup, sizes: tuple[tuple[int, float], ...], *, repeats: int, log: Log
+) -> list[dict[str, Any]]:
+    """Robot-seconds per second of :func:`simulate_batch` for each (N, t_final)."""
+    robot = setup.robot
+    rng = np.random.default_rng(0)
+    gains = GainSet(setup.Lambda1, setup.K1, setup.L_d)
+    rows = []
+    for n, t_final in sizes:
+        q0s = setup.q0 + rng.uniform(-0.05, 0.05, (n, robot.nv))
+        rates, walls, diverged = [], [], 0
+        for _ in range(repeats):
+            res = simulate_batch(robot, setup.trajectory, q0s=q0s, gains=gains, t_final=t_final, output_dt=t_final)
+            rates.append(res.robot_seconds_per_second)
+            walls.append(res.wall_time)
+            diverged = int(res.diverged.sum())
+        rows.append(
+            {
+                "robot": setup.name,
+                "n_runs": n,
+                "t_final": t_final,
+                "num_threads": res.info["num_threads"],
+                **_stats(rates, "robot_seconds_per_second"),
+                **_stats(walls, "wall_s"),
+                "diverged": diverged,
+            }
+        )
+        log(f"  N = {n:4d}: {rows[-1]['robot_seconds_per_second']:8.1f} robot-s/s")
+    return rows
+
+
+def scaling(ns: tuple[int, ...], *, samples: int, repeats: int, log: Log) -> list[dict[str, Any]]:
+    """Controller torque µs per call on n-link planar chains, matrix form against RNEA form."""
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in ns:
+            path = Path(tmp) / f"planar_{n}.urdf"
+            planar_arm(n, path=path)
+            robot = Robot.from_urdf(path)
+            setup = Setup(f"planar {n}", robot, paper_case(2, n), 2.0, 30.0, 30.0, np.zeros(n))
+            states = _states(setup, samples)
+            forms = {form: setup.controller(form) for form in ("matrix", "rnea")}
+            times: dict[str, list[float]] = {form: [] for form in forms}
+            for ctrl in forms.values():  # warm-up
+                ctrl.torque(0.0, *states[0][:3])
+            for _ in range(repeats):
+                for form, ctrl in forms.items():
+                    t0 = time.perf_counter()
+                    for q, v, ref, _qh in states:
+                        ctrl.torque(0.0, q, v, ref)
+                    times[form].append((time.perf_counter() - t0) / samples * 1e6)
+            speed = [m / r for m, r in zip(times["matrix"], times["rnea"], strict=True)]
+            rows.append(
+                {
+                    "n": n,
+                    **_stats(times["matrix"], "matrix_us"),
+                    **_stats(times["rnea"], "rnea_us"),
+                    **_stats(speed, "speedup"),
+                }
+            )
+            log(f"  n = {n:2d}: matrix {rows[-1]['matrix_us']:7.1f} µs, rnea {rows[-1]['rnea_us']:7.1f} µs")
+    return rows
+
+
+# ---------------------------------------------------------------------- everything
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return os.cpu_count() or 1
+
+
+def machine() -> dict[str, Any]:
+    """Where the numbers were measured."""
+    cpu = platform.processor() or "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:  # pragma: no cover - not on Linux
+        pass
+    from armtrack import __version__
+
+    return {
+        "cpu": cpu,
+        "cores": _cores(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "pinocchio": pin.__version__,
+        "armtrack": __version__,
+    }
+
+
+def run_all(*, quick: bool = False, log: Log | None = None) -> dict[str, Any]:
+    """All four sections; ``quick`` shortens every measurement (for a smoke test, < 1 min)."""
+    log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    t0 = time.perf_counter()
+    if quick:
+        reps, samples, t_single = 2, 200, 1.0
+        sizes = ((1, 0.2), (10, 0.2), (100, 0.1), (1000, 0.02))
+        ns = (2, 4, 8, 16, 32, 64)
+    else:
+        reps, samples, t_single = 7, 2000, 10.0
+        sizes = ((1, 10.0), (10, 10.0), (100, 2.0), (1000, 1.0))
+        ns = (2, 4, 8, 16, 32, 64)
+    log("armtrack bench" + (" --quick" if quick else "") + f" on {machine()['cpu']} ({_cores()} cores)")
+    setups = [paper_setup(), panda_setup()]
+    out: dict[str, Any] = {"machine": machine(), "quick": quick}
+    log("[1/4] controller + observer per sample vs raw Pinocchio calls")
+    out["controller"] = [row for s in setups for row in controller_cost(s, samples=samples, repeats=reps)]
+    log(f"[2/4] single {t_single:g} s sampled run (1 kHz): armtrack vs bare loop, {reps} interleaved repeats")
+    out["single_run"] = []
+    for s in setups:
+        out["single_run"].append(single_run(s, t_final=t_single, repeats=reps))
+        log(f"  {s.name}: ratio_vs_bare = {out['single_run'][-1]['ratio_vs_bare']:.3f}")
+    log(f"[3/4] batch throughput, panda, N = {', '.join(str(n) for n, _ in sizes)}")
+    out["batch"] = batch_throughput(setups[1], sizes, repeats=max(1, reps // 2), log=log)
+    panda_single = out["single_run"][1]
+    single_rate = panda_single["t_final"] / panda_single["armtrack_s"]  # one simulate() loop
+    for row in out["batch"]:
+        row["simulate_robot_seconds_per_second"] = single_rate
+        row["vs_simulate"] = row["robot_seconds_per_second"] / single_rate
+    log(f"[4/4] scaling on planar chains, n = {', '.join(map(str, ns))}")
+    out["scaling"] = scaling(ns, samples=max(50, samples // 4), repeats=reps, log=log)
+    out["total_s"] = time.perf_counter() - t0
+    return out
+
+
+def format_table(results: dict[str, Any]) -> str:
+    """The results as plain-text tables (medians; [min–max] where it helps)."""
+    m = results["machine"]
+    lines = [
+        f"machine: {m['cpu']}, {m['cores']} cores; Python {m['python']}, numpy {m['numpy']}, "
+        f"Pinocchio {m['pinocchio']}",
+        "",
+        "controller + observer per sample (µs)",
+        f"  {'robot':<10} {'form':<7} {'armtrack':>9} {'pinocchio':>10} {'ratio':>6}",
+    ]
+    for r in results["controller"]:
+        lines.append(
+            f"  {r['robot']:<10} {r['form']:<7} {r['armtrack_us']:9.1f} {r['pinocchio_us']:10.1f} {r['ratio']:6.2f}"
+        )
+    lines += [
+        "",
+        "single sampled run (s)",
+        f"  {'robot':<10} {'T (s)':>6} {'armtrack':>9} {'bare':>7} {'ratio_vs_bare':>22}",
+    ]
+    for r in results["single_run"]:
+        rng = f"[{r['ratio_vs_bare_min']:.2f}–{r['ratio_vs_bare_max']:.2f}]"
+        lines.append(
+            f"  {r['robot']:<10} {r['t_final']:6g} {r['armtrack_s']:9.3f} {r['bare_s']:7.3f} "
+            f"{r['ratio_vs_bare']:6.3f} {rng:>15}"
+        )
+    lines += ["", "batch (panda, simulate_batch; robot-seconds simulated per wall-clock second)"]
+    lines.append(f"  {'N':>5} {'T (s)':>6} {'threads':>7} {'robot-s/s':>10} {'[min–max]':>12} {'× simulate()':>13}")
+    for r in results["batch"]:
+        rng = f"[{r['robot_seconds_per_second_min']:.0f}–{r['robot_seconds_per_second_max']:.0f}]"
+        lines.append(
+            f"  {r['n_runs']:5d} {r['t_final']:6g} {r['num_threads']:7d} {r['robot_seconds_per_second']:10.1f} "
+            f"{rng:>12} {r['vs_simulate']:13.1f}"
+        )
+    lines += [
+        "",
+        "controller torque on n-link planar chains (µs per call)",
+        f"  {'n':>3} {'matrix':>8} {'rnea':>8} {'speedup':>8}",
+    ]
+    for r in results["scaling"]:
+        lines.append(f"  {r['n']:3d} {r['matrix_us']:8.1f} {r['rnea_us']:8.1f} {r['speedup']:8.2f}")
+    lines += ["", f"total {results['total_s']:.0f} s"]
+    return "\n".join(lines)

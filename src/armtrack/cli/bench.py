@@ -1,0 +1,48 @@
+"""``armtrack bench``: measure how fast armtrack runs its closed loops.
+
+Prints four tables (controller cost, single run against a bare Pinocchio loop, batch
+throughput, scaling with the chain length) and writes them as JSON to ``--out FILE``
+(default ``armtrack-out/bench.json``). An existing file is never replaced without ``--force``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from armtrack.errors import ConfigError, OverwriteError
+
+DEFAULT_OUT = Path("armtrack-out/bench.json")
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "bench",
+        help="measure controller, single-run and batch speed",
+        description="Time armtrack's controller, its 10 s sampled run against a hand-written Pinocchio loop, "
+        "the batch engine on the Panda and the matrix/RNEA forms on planar chains. A full run takes a few "
+        "minutes; --quick takes well under one.",
+    )
+    p.add_argument("--quick", action="store_true", help="short measurements (a smoke test, < 1 min)")
+    p.add_argument("--out", metavar="FILE", type=Path, default=DEFAULT_OUT, help=f"JSON output (default {DEFAULT_OUT})")
+    p.add_argument("--force", action="store_true", help="replace an existing output file")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """``armtrack bench``."""
+    from armtrack import bench
+
+    out: Path = args.out
+    if out.exists() and out.is_dir():
+        raise ConfigError(f"--out {out} is a folder; give a file name such as {out / 'bench.json'}")
+    if out.exists() and not args.force:
+        raise OverwriteError(f"{out} already exists; pass --force to replace it, or choose another file with --out")
+    results = bench.run_all(quick=args.quick)
+    print(bench.format_table(results))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"wrote {out}", file=sys.stderr)
+    return 0

@@ -1,0 +1,67 @@
+"""``armtrack bench``: the command runs, prints its tables and writes the documented keys.
+
+Only that the command works is tested here; timings are never asserted (they depend on the
+machine and its load).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from armtrack.cli import main
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[subprocess.CompletedProcess, Path]:
+    out = tmp_path_factory.mktemp("bench") / "tmp.json"
+    proc = subprocess.run(
+        [sys.executable, "-m", "armtrack", "bench", "--quick", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    return proc, out
+
+
+def test_quick_bench_writes_every_section(quick_run) -> None:
+    proc, out = quick_run
+    assert proc.returncode == 0, proc.stderr
+    results = json.loads(out.read_text())
+    assert results["quick"] is True
+    assert {"cpu", "cores", "pinocchio", "numpy", "python"} <= set(results["machine"])
+    assert {(r["robot"], r["form"]) for r in results["controller"]} == {
+        (robot, form) for robot in ("paper arm", "panda") for form in ("matrix", "rnea")
+    }
+    for row in results["controller"]:
+        assert {"armtrack_us", "pinocchio_us", "ratio", "ratio_min", "ratio_max"} <= set(row)
+    assert [r["robot"] for r in results["single_run"]] == ["paper arm", "panda"]
+    for row in results["single_run"]:
+        assert row["ratio_vs_bare"] > 0
+        assert {"armtrack_s", "bare_s", "ratio_vs_bare_min", "ratio_vs_bare_max"} <= set(row)
+        assert row["max_difference"] < 1e-9  # armtrack and the bare loop compute the same run
+    assert [r["n_runs"] for r in results["batch"]] == [1, 10, 100, 1000]
+    for row in results["batch"]:
+        assert row["robot_seconds_per_second"] > 0 and row["diverged"] == 0 and row["vs_simulate"] > 0
+    assert [r["n"] for r in results["scaling"]] == [2, 4, 8, 16, 32, 64]
+    for row in results["scaling"]:
+        assert {"matrix_us", "rnea_us", "speedup"} <= set(row)
+
+
+def test_quick_bench_prints_tables_and_progress(quick_run) -> None:
+    proc, _ = quick_run
+    assert "ratio_vs_bare" in proc.stdout and "robot-s/s" in proc.stdout
+    assert "[1/4]" in proc.stderr and "[4/4]" in proc.stderr
+
+
+def test_existing_output_is_not_replaced_without_force(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "bench.json"
+    out.write_text("{}")
+    assert main(["bench", "--quick", "--out", str(out)]) == 2
+    assert "already exists; pass --force to replace it" in capsys.readouterr().err
+    assert out.read_text() == "{}"
