@@ -47,7 +47,11 @@ def reference_loop(
     n = round(t_final * rate)
     dt = h / substeps
     q, v, q_hat = q0.copy(), v0.copy(), q_hat0.copy()
+    # a continuous joint's recorded angle starts at the value nearest θ_d(0) (not 2π away)
     theta0 = plant.to_coordinates(q0)
+    th_d0 = trajectory.evaluate(0.0)[0]
+    cont = [j.idx_v for j in plant.joints if j.kind == "continuous"]
+    theta0[cont] = th_d0[cont] + (theta0[cont] - th_d0[cont] + np.pi) % (2 * np.pi) - np.pi
     x = np.zeros(plant.nv)
     gain_exact = np.eye(plant.nv) - expm(-Ld * h)
     rows: dict[str, list] = {k: [] for k in ("t", *SERIES)}

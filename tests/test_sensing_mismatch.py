@@ -7,10 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from armtrack import Robot
+from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate
 from armtrack.errors import ConfigError, DynamicsLintError
 from armtrack.models import closed_form as cf
 from armtrack.sensing import Encoder
+from armtrack.trajectories import paper_case
 
 
 @pytest.fixture(scope="module")
@@ -75,3 +76,44 @@ def test_scaled_inertia_scales_the_closed_form(arm: Robot) -> None:
 def test_scaled_inertia_rejects_non_positive_factors(arm: Robot) -> None:
     with pytest.raises(DynamicsLintError, match="scales must be finite and > 0"):
         arm.with_scaled_inertia([1.0, 0.0])
+
+
+# ---------------------------------------------------------------------- in the sampled loop
+def test_an_ideal_encoder_changes_nothing(arm: Robot) -> None:
+    # resolution 0 and no noise: the generic loop with a sensor must equal the inlined fast loop
+    plain = simulate(arm, paper_case(2), t_final=2.0, mode="sampled")
+    sensed = simulate(arm, paper_case(2), t_final=2.0, mode="sampled", sensor=Encoder())
+    np.testing.assert_allclose(sensed.q, plain.q, atol=1e-12)
+    np.testing.assert_allclose(sensed.tau, plain.tau, atol=1e-9)
+
+
+def test_quantisation_and_noise_limit_the_tracking_accuracy(arm: Robot) -> None:
+    # A 16-bit encoder (step 9.6e-5 rad) leaves an error of the order of the step; noise of
+    # 1e-4 rad std passes through K1 L_d into the torque, so the error grows but stays bounded.
+    step = 2 * np.pi / 2**16
+    coarse = simulate(arm, paper_case(2), t_final=6.0, mode="sampled", sensor=Encoder.bits(16))
+    noisy = simulate(arm, paper_case(2), t_final=6.0, mode="sampled", sensor=Encoder.bits(16, 1e-4, seed=3))
+    ideal = simulate(arm, paper_case(2), t_final=6.0, mode="sampled")
+    e_ideal, e_coarse, e_noisy = (r.metrics(3.0).max_tracking_error for r in (ideal, coarse, noisy))
+    assert e_ideal < e_coarse < 10 * step
+    assert e_coarse < e_noisy < 1e-2
+    again = simulate(arm, paper_case(2), t_final=6.0, mode="sampled", sensor=Encoder.bits(16, 1e-4, seed=3))
+    np.testing.assert_array_equal(again.q, noisy.q)  # seeded: the same run twice
+
+
+def test_a_sensor_needs_the_sampled_mode(arm: Robot) -> None:
+    with pytest.raises(ConfigError, match="use mode='sampled'"):
+        simulate(arm, paper_case(1), t_final=1.0, sensor=Encoder.bits(12))
+
+
+def test_model_mismatch_leaves_a_bounded_tracking_error(arm: Robot) -> None:
+    # The controller believes the links are 20 % heavier: no exact convergence any more. The
+    # error is set by the torque mismatch (mostly gravity: 0.2 ‖G‖ ≤ 0.2 · 49 N·m) against the
+    # position stiffness of eq. (14) at equilibrium, 1 + K1 Λ1 = 61 N·m/rad: at most ≈ 0.16 rad
+    # per joint, ≈ 0.23 rad in norm.
+    wrong = arm.with_scaled_inertia(1.2)
+    exact = simulate(arm, paper_case(2), t_final=8.0)
+    mismatched = simulate(arm, paper_case(2), BacksteppingController(wrong), LinearVelocityObserver(wrong), t_final=8.0)
+    e_exact, e_wrong = exact.metrics(5.0).max_tracking_error, mismatched.metrics(5.0).max_tracking_error
+    g_max = 5 * 9.81 * 0.25 + 5 * 9.81 * (0.5 + 0.25)  # |G1| at q = 0, closed form
+    assert e_exact < 1e-4 < 1e-2 < e_wrong < np.sqrt(2) * 0.2 * g_max / (1 + 30 * 2)

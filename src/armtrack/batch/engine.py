@@ -42,7 +42,7 @@ from armtrack.errors import ConfigError, ShapeError
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, PAPER_LD, Gain, GainLike
 from armtrack.observers.linear import DISCRETIZATIONS
 from armtrack.robot import Robot
-from armtrack.simulation.simulate import initial_state
+from armtrack.simulation.simulate import initial_state, start_coordinates
 from armtrack.trajectories import Trajectory
 
 #: recording buffers larger than this (bytes) are refused; choose a coarser ``output_dt``
@@ -399,7 +399,9 @@ class _Lockstep:
         self.chart = _Chart(robot)
         n, nv = len(states), robot.nv
         self.n = n
-        self.theta0 = np.array([robot.to_coordinates(s.q) for s in states])
+        self.theta0 = np.array(
+            [start_coordinates(robot, trajs[i if len(trajs) > 1 else 0], s.q) for i, s in enumerate(states)]
+        )
         self.theta = self.theta0.copy()
         self.v = np.array([s.v for s in states])
         self.theta_hat = np.array([robot.to_coordinates(s.q_hat) for s in states])

@@ -34,6 +34,7 @@ from armtrack.gains import Gain
 from armtrack.observers import LinearVelocityObserver, Observer
 from armtrack.reference import Reference
 from armtrack.robot import Robot
+from armtrack.sensing import Encoder
 from armtrack.simulation.result import SERIES, SimulationResult
 from armtrack.trajectories import Trajectory
 
@@ -82,6 +83,18 @@ class _Recorder:
         return SimulationResult(**arrays, joint_names=robot.joint_names, info=info, continuous_joints=cont)
 
 
+def start_coordinates(robot: Robot, trajectory: Trajectory, q0: np.ndarray) -> np.ndarray:
+    """Joint coordinates of q0. A continuous joint's angle is only defined up to 2π; take the one
+    nearest the reference's θ_d(0), so that recorded q and q_ref are not 2π apart."""
+    theta = robot.to_coordinates(q0)
+    cont = np.array([j.kind == "continuous" for j in robot.joints], dtype=bool)
+    if cont.any():
+        th_d0 = trajectory.evaluate(0.0)[0]
+        near = th_d0 + robot.difference(robot.to_configuration(th_d0), q0)
+        theta[cont] = near[cont]
+    return theta
+
+
 class _Loop:
     """What both modes share: the reference in configuration form, recording, divergence."""
 
@@ -91,7 +104,7 @@ class _Loop:
         self.data = robot.model.createData()
         self.neutral = robot.neutral()
         self.x0 = x0
-        self.theta0 = robot.to_coordinates(x0.q)
+        self.theta0 = start_coordinates(robot, trajectory, x0.q)
         self.bound = bound
 
     def reference(self, t: float) -> tuple[Reference, np.ndarray]:
@@ -153,6 +166,8 @@ def simulate(
     atol: float = 1e-10,
     substeps: int = 1,
     velocity_bound: float = 1e3,
+    sensor: Encoder | None = None,
+    check_stability: bool = True,
     progress: bool | Callable[[float], None] | None = None,
 ) -> SimulationResult:
     """Simulate the closed loop of ``robot`` tracking ``trajectory``.
@@ -171,6 +186,11 @@ def simulate(
         rtol, atol: tolerances of the continuous-mode solver.
         substeps: RK4 steps of the plant per sample in sampled mode.
         velocity_bound: a joint speed above this (rad/s) counts as divergence.
+        sensor: sampled mode only: an :class:`~armtrack.sensing.Encoder` (quantisation, noise)
+            through which the controller and observer see q; the result records the true q.
+        check_stability: sampled mode, paper controller + observer: linearise the sampled loop
+            first (:func:`armtrack.analysis.warn_if_unstable`) and warn with
+            ``SampledLoopWarning`` when its spectral radius is ≥ 1.
         progress: ``True`` for a progress line on stderr, or a callable taking the
             completed fraction.
 
@@ -200,13 +220,23 @@ def simulate(
     report = _progress.resolve(progress, f"simulate {robot.name} ({mode})")
     loop = _Loop(robot, trajectory, controller, observer, x0, velocity_bound)
     if mode == "continuous":
+        if sensor is not None:
+            raise ConfigError("a sensor models sampled encoders: use mode='sampled' with sensor=")
         info.update(solver="DOP853", rtol=rtol, atol=atol)
         result = _continuous(loop, t_final, output_dt or 1e-3, rtol, atol, info, report)
     else:
         if not (np.isfinite(rate) and rate > 0):
             raise ConfigError(f"rate must be a positive frequency in Hz, got {rate!r}")
         info.update(rate=float(rate), plant_integrator=f"RK4 x{int(substeps)} per sample", hold="zero-order")
-        result = _sampled(loop, t_final, float(rate), output_dt, int(substeps), info, report)
+        if sensor is not None:
+            info.update(sensor.describe())
+        if check_stability:
+            from armtrack.analysis import warn_if_unstable  # analysis imports simulation
+
+            warn_if_unstable(
+                robot, controller, observer, trajectory, rate, t_final=t_final, substeps=substeps, stacklevel=3
+            )
+        result = _sampled(loop, t_final, float(rate), output_dt, int(substeps), info, report, sensor)
     if report:
         report(1.0)
     return result
@@ -271,7 +301,7 @@ def _continuous(loop: _Loop, t_final, output_dt, rtol, atol, info, report) -> Si
     return rec.result(robot, info)
 
 
-def _sampled(loop: _Loop, t_final, rate, output_dt, substeps, info, report) -> SimulationResult:
+def _sampled(loop: _Loop, t_final, rate, output_dt, substeps, info, report, sensor=None) -> SimulationResult:
     h = 1.0 / rate
     n_steps = round(t_final * rate)
     if abs(n_steps * h - t_final) > 1e-9 * max(1.0, t_final):
@@ -290,8 +320,10 @@ def _sampled(loop: _Loop, t_final, rate, output_dt, substeps, info, report) -> S
         "raise the rate, lower the gains (e.g. K1 scaled by the diagonal of M(q0)), or check with "
         "the sampled-loop analysis in armtrack.analysis."
     )
-    run = _sampled_fast if _fast_path_applies(loop) else _sampled_generic
-    run(loop, h, n_steps, every, substeps, (th_d, v_d, a_d), series, info, hint, report)
+    if sensor is None and _fast_path_applies(loop):
+        _sampled_fast(loop, h, n_steps, every, substeps, (th_d, v_d, a_d), series, info, hint, report)
+    else:
+        _sampled_generic(loop, h, n_steps, every, substeps, (th_d, v_d, a_d), series, info, hint, report, sensor)
     return series.result(loop.robot, info)
 
 
@@ -438,8 +470,13 @@ def _sampled_fast(loop: _Loop, h, n_steps, every, substeps, refs, series: _Serie
             report(k / n_steps)
 
 
-def _sampled_generic(loop: _Loop, h, n_steps, every, substeps, refs, series: _Series, info, hint, report) -> None:
-    """The sampled loop through the Controller/Observer interfaces, on the configuration manifold."""
+def _sampled_generic(
+    loop: _Loop, h, n_steps, every, substeps, refs, series: _Series, info, hint, report, sensor=None
+) -> None:
+    """The sampled loop through the Controller/Observer interfaces, on the configuration manifold.
+
+    With a ``sensor``, the controller and observer see the measured configuration
+    ``sensor.measure(q)`` instead of q."""
     robot, model, data = loop.robot, loop.model, loop.data
     obs, ctrl = loop.obs, loop.ctrl
     th_d, v_d, a_d = refs
@@ -451,12 +488,14 @@ def _sampled_generic(loop: _Loop, h, n_steps, every, substeps, refs, series: _Se
     state = obs.initial_state(loop.x0.q_hat)
     dt = h / substeps
     ref_next = Reference(refs_q[0], v_d[0], a_d[0])
+    rng = sensor.generator() if sensor is not None else None
     row = 0
     for k in range(n_steps + 1):
         t = k * h
         ref = ref_next
-        v_hat = obs.velocity(t, q, ref, state)
-        tau = ctrl.torque(t, q, v_hat, ref)
+        q_meas = q if sensor is None else sensor.measure(robot, q, rng)
+        v_hat = obs.velocity(t, q_meas, ref, state)
+        tau = ctrl.torque(t, q_meas, v_hat, ref)
         if k % every == 0:
             theta = theta0 + x
             series.t[row] = t
@@ -468,7 +507,7 @@ def _sampled_generic(loop: _Loop, h, n_steps, every, substeps, refs, series: _Se
         if k == n_steps:
             break
         ref_next = Reference(refs_q[k + 1], v_d[k + 1], a_d[k + 1])
-        state = obs.step(t, q, ref, state, tau, h, ref_next)
+        state = obs.step(t, q_meas, ref, state, tau, h, ref_next)
         for _ in range(substeps):  # classical RK4 in the tangent chart at q, τ held
             a1 = pin.aba(model, data, q, v, tau)
             v2 = v + 0.5 * dt * a1
