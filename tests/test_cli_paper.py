@@ -276,7 +276,8 @@ def test_overview_and_save(result: SimulationResult, tmp_path: Path) -> None:
     fig = plotting.plot_overview(result, title="overview")
     assert len(fig.axes) == 4
     path = plotting.save_figure(fig, tmp_path / "overview.png")
-    assert _png_size(path) == (1800, 1200)  # 12 × 8 in at 150 dpi
+    width, height = _png_size(path)  # 12 × 8 in at 150 dpi, trimmed/extended to the drawing
+    assert abs(width - 1800) < 100 and abs(height - 1200) < 100
     with pytest.raises(OverwriteError, match="exists; pass overwrite=True"):
         plotting.save_figure(fig, path)
     plotting.save_figure(fig, path, overwrite=True)

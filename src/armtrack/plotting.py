@@ -128,7 +128,7 @@ def save_figure(fig: Figure, path: str | Path, *, overwrite: bool = False) -> Pa
         raise ConfigError(f"save_figure writes PNG files; give a path ending in .png, got {str(path)!r}")
     if path.exists() and not overwrite:
         raise OverwriteError(f"{path} exists; pass overwrite=True to replace it")
-    fig.savefig(path, format="png", dpi=DPI, backend="agg")
+    fig.savefig(path, format="png", dpi=DPI, backend="agg", bbox_inches="tight")
     return path
 
 
@@ -165,7 +165,17 @@ def _finish(ax: Axes, ylabel: str, title: str) -> None:
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
+    n_entries = len(ax.get_legend_handles_labels()[1])
+    if n_entries <= 6:
+        ax.legend(loc="best", fontsize="small")
+    else:  # many joints: a legend beside the axes instead of over the curves
+        ax.legend(
+            loc="upper left",
+            bbox_to_anchor=(1.01, 1.0),
+            fontsize="x-small",
+            ncol=1 + n_entries // 15,
+            borderaxespad=0.0,
+        )
 
 
 __all__ = [
