@@ -6,6 +6,7 @@ The data flow of one run: :class:`Robot` (Pinocchio model) → a reference
 :mod:`~armtrack.plotting` / :mod:`~armtrack.viz`.
 """
 
+from armtrack.batch import BatchResult, simulate_batch
 from armtrack.controllers import BacksteppingController, Controller
 from armtrack.errors import ArmtrackError, DivergenceError
 from armtrack.gains import Gain
@@ -20,6 +21,7 @@ __version__ = "0.1.0"
 __all__ = [
     "ArmtrackError",
     "BacksteppingController",
+    "BatchResult",
     "Controller",
     "DivergenceError",
     "Gain",
@@ -33,4 +35,5 @@ __all__ = [
     "__version__",
     "paper_case",
     "simulate",
+    "simulate_batch",
 ]

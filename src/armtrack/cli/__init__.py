@@ -26,6 +26,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Trajectory tracking of robot arms from joint positions only "
         "(backstepping controller + velocity observer).",
     )
+    from armtrack import __version__
+
+    parser.add_argument("--version", action="version", version=f"armtrack {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for module in COMMANDS.values():
         importlib.import_module(f"armtrack.cli.{module}").add_parser(sub)
