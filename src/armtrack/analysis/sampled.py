@@ -40,6 +40,7 @@ from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, PAPER_LD, Gain, GainLike
 from armtrack.observers import LinearVelocityObserver
 from armtrack.reference import Reference
 from armtrack.robot import Robot
+from armtrack.simulation.integrators import rk4_hold
 from armtrack.trajectories import Trajectory
 
 #: By default the loop is linearised at this many instants spread evenly over [0, t_final].
@@ -172,15 +173,7 @@ class _Map:
         state = obs.step(t, q, ref, state, tau, h, ref_next)
         dt = h / self.substeps
         for _ in range(self.substeps):  # the simulator's RK4 in the tangent chart at q, τ held
-            a1 = pin.aba(model, data, q, v, tau)
-            v2 = v + 0.5 * dt * a1
-            a2 = pin.aba(model, data, pin.integrate(model, q, 0.5 * dt * v), v2, tau)
-            v3 = v + 0.5 * dt * a2
-            a3 = pin.aba(model, data, pin.integrate(model, q, 0.5 * dt * v2), v3, tau)
-            v4 = v + dt * a3
-            a4 = pin.aba(model, data, pin.integrate(model, q, dt * v3), v4, tau)
-            q = pin.integrate(model, q, dt / 6.0 * (v + 2 * v2 + 2 * v3 + v4))
-            v = v + dt / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+            q, v, _ = rk4_hold(model, data, q, v, tau, dt)
         return q, v, state
 
     def jacobian(self, t: float, h: float, eps: float = _EPS) -> np.ndarray:

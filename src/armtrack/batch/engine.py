@@ -42,6 +42,7 @@ from armtrack.errors import ConfigError, ShapeError
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, PAPER_LD, Gain, GainLike
 from armtrack.observers.linear import DISCRETIZATIONS
 from armtrack.robot import Robot
+from armtrack.simulation.integrators import sample_grid
 from armtrack.simulation.simulate import initial_state, start_coordinates
 from armtrack.trajectories import Trajectory
 
@@ -127,13 +128,7 @@ def simulate_batch(
         raise ConfigError(f"discretization must be one of {DISCRETIZATIONS}, got {discretization!r}")
     if int(substeps) != substeps or substeps < 1:
         raise ConfigError(f"substeps must be an integer ≥ 1, got {substeps!r}")
-    h = 1.0 / rate
-    n_steps = round(t_final * rate)
-    if abs(n_steps * h - t_final) > 1e-9 * max(1.0, t_final):
-        raise ConfigError(f"t_final = {t_final} s is not a whole number of sample periods (1/{rate:g} s)")
-    every = 1 if output_dt is None else round(output_dt * rate)
-    if every < 1 or abs(every * h - (output_dt or h)) > 1e-9:
-        raise ConfigError(f"output_dt = {output_dt} s must be a multiple of the sample period 1/{rate:g} s")
+    h, n_steps, every = sample_grid(t_final, rate, output_dt)
 
     trajs = _trajectories(robot, trajectory, trajectories)
     n_runs = _batch_size(robot, q0s=q0s, v0s=v0s, q_hat0s=q_hat0s, gains=gains, trajectories=trajectories)

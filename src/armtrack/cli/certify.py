@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
+from armtrack.cli._robot_args import add_robot_arguments, robot_table
 from armtrack.errors import ConfigError, OverwriteError
-from armtrack.experiment import GAIN_NAMES, PAPER_GAINS, ROBOT_NAMES, load_robot, parse_gains, resolve_gain
-from armtrack.models.examples import EXAMPLES
+from armtrack.experiment import GAIN_NAMES, PAPER_GAINS, load_robot, parse_gains, resolve_gain
 from armtrack.trajectories.spec import parse_trajectory, spec_help
 
 DEFAULT_OUT_ROOT = Path("armtrack-out/certify")
@@ -66,17 +66,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    source = p.add_mutually_exclusive_group(required=True)
-    source.add_argument("--urdf", metavar="PATH", type=Path, help="the robot's URDF file")
-    source.add_argument("--robot", metavar="NAME", help=f"a robot by name: {', '.join(ROBOT_NAMES)}")
-    p.add_argument(
-        "--lock",
-        metavar="JOINT[=VALUE]",
-        nargs="+",
-        action="extend",
-        default=[],
-        help="hold joints fixed (at VALUE rad/m, default 0)",
-    )
+    add_robot_arguments(p)
     p.add_argument("--gains", metavar="SPEC", help="Lambda1=..,K1=..,L_d=.. (default the paper's 2, 30, 30)")
     p.add_argument("--trajectory", metavar="SPEC", default=DEFAULT_TRAJECTORY, help="reference, see below")
     p.add_argument("--t-final", metavar="T", type=float, default=10.0, help="horizon for v_M, in s (10)")
@@ -100,19 +90,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run)
 
 
-def _locks(items: list[str]) -> dict[str, float]:
-    out: dict[str, float] = {}
-    for item in items:
-        name, eq, value = (s.strip() for s in item.partition("="))
-        if not name:
-            raise ConfigError(f"--lock {item!r}: expected JOINT or JOINT=VALUE")
-        try:
-            out[name] = float(value) if eq else 0.0
-        except ValueError:
-            raise ConfigError(f"--lock {item!r}: cannot read {value!r} as a number (rad or m)") from None
-    return out
-
-
 def _outputs(out: Path, empirical: bool, force: bool) -> list[Path]:
     if out.exists() and not out.is_dir():
         raise ConfigError(f"output folder {out} exists and is not a folder; choose another with --out DIR")
@@ -130,16 +107,7 @@ def run(args: argparse.Namespace) -> int:
     """``armtrack certify``."""
     from armtrack.analysis import certify, empirical_region, plot_region, sampled_loop_check
 
-    table: dict = {"lock": _locks(args.lock)}
-    if args.robot is not None:
-        table["example"] = args.robot
-    else:
-        table["urdf"] = str(args.urdf)
-    if args.robot == "paper_arm" and not table["lock"]:
-        del table["lock"]
-    suggested = EXAMPLES[args.robot].suggested_lock if args.robot in EXAMPLES else ()
-    if suggested and not set(suggested) & set(table.get("lock", {})):
-        print(f"note: robot '{args.robot}' usually runs with --lock {' '.join(suggested)}", file=sys.stderr)
+    table = robot_table(args)
     robot = load_robot(table)
     out = args.out if args.out is not None else DEFAULT_OUT_ROOT / robot.name
     files = _outputs(out, args.empirical, args.force)

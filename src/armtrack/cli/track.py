@@ -13,11 +13,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from armtrack.errors import ConfigError
+from armtrack.cli._robot_args import add_robot_arguments, robot_table
 from armtrack.experiment import (
     GAIN_NAMES,
     OUTPUT_FILES,
-    ROBOT_NAMES,
     Experiment,
     check_outputs,
     experiment_from_dict,
@@ -25,7 +24,6 @@ from armtrack.experiment import (
     parse_gains,
     run_experiment,
 )
-from armtrack.models.examples import EXAMPLES
 from armtrack.simulation import MODES
 from armtrack.trajectories.spec import spec_help, split_spec
 
@@ -78,24 +76,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         epilog=TRACK_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    source = track.add_mutually_exclusive_group(required=True)
-    source.add_argument("--urdf", metavar="PATH", type=Path, help="the robot's URDF file")
-    source.add_argument("--robot", metavar="NAME", help=f"a robot by name: {', '.join(ROBOT_NAMES)}")
-    track.add_argument(
-        "--lock",
-        metavar="JOINT[=VALUE]",
-        action="append",
-        default=[],
-        help="hold a joint fixed (at VALUE rad/m, default 0); repeat for several joints",
-    )
-    track.add_argument(
-        "--package-dir",
-        metavar="DIR",
-        action="append",
-        type=Path,
-        default=[],
-        help="folder in which package:// meshes are looked up (only the viewer needs meshes); repeatable",
-    )
+    add_robot_arguments(track)
     track.add_argument("--trajectory", metavar="SPEC", required=True, help="reference trajectory, see below")
     track.add_argument("--gains", metavar="SPEC", help="controller and observer gains, see below")
     track.add_argument("--mode", choices=MODES, default="continuous", help="closed-loop model (continuous)")
@@ -137,17 +118,7 @@ def run_file(args: argparse.Namespace) -> int:
 
 def experiment_from_args(args: argparse.Namespace) -> Experiment:
     """The :class:`Experiment` that the options of ``armtrack track`` describe."""
-    robot: dict[str, Any] = {"lock": _lock_values(args.lock)}
-    if args.robot is not None:
-        robot["example"] = args.robot
-        if args.package_dir:
-            raise ConfigError("--package-dir applies to --urdf; a robot given by --robot brings its own meshes")
-        suggested = EXAMPLES[args.robot].suggested_lock if args.robot in EXAMPLES else ()
-        if suggested and not set(suggested) & set(robot["lock"]):
-            locks = " ".join(f"--lock {j}" for j in suggested)
-            print(f"note: robot '{args.robot}' usually runs with {locks}", file=sys.stderr)
-    else:
-        robot.update(urdf=str(args.urdf), package_dirs=[str(d) for d in args.package_dir])
+    robot = robot_table(args)
     family, params = split_spec(args.trajectory)
     simulation: dict[str, Any] = {"mode": args.mode, "rate": args.rate, "t_final": args.t_final}
     if args.settle_time is not None:
@@ -160,20 +131,6 @@ def experiment_from_args(args: argparse.Namespace) -> Experiment:
         "simulation": simulation,
     }
     return experiment_from_dict(data, base_dir=".", source="command line: armtrack track")
-
-
-def _lock_values(items: list[str]) -> dict[str, float]:
-    """``["joint", "joint=0.3"]`` → ``{"joint": 0.0, "joint": 0.3}``."""
-    out: dict[str, float] = {}
-    for item in items:
-        name, eq, value = (s.strip() for s in item.partition("="))
-        if not name:
-            raise ConfigError(f"--lock {item!r}: expected JOINT or JOINT=VALUE")
-        try:
-            out[name] = float(value) if eq else 0.0
-        except ValueError:
-            raise ConfigError(f"--lock {item!r}: cannot read {value!r} as a number (rad or m)") from None
-    return out
 
 
 def _execute(exp: Experiment, args: argparse.Namespace) -> int:

@@ -11,7 +11,21 @@ from armtrack.reference import Reference
 from armtrack.robot import Robot
 
 
-class ComputedTorqueController(Controller):
+class _PDController(Controller):
+    """Shared by the two PD laws: gains K_p, K_d (SPD ``(nv, nv)``), the model and its data."""
+
+    def __init__(self, robot: Robot, K_p: GainLike | Gain = 100.0, K_d: GainLike | Gain = 20.0) -> None:
+        self.robot = robot
+        self.K_p = Gain.of(K_p, robot.nv, "K_p")
+        self.K_d = Gain.of(K_d, robot.nv, "K_d")
+        self._model = robot.model
+        self._data = robot.model.createData()
+
+    def describe(self) -> dict:
+        return {"controller": type(self).__name__, "K_p": self.K_p.to_list(), "K_d": self.K_d.to_list()}
+
+
+class ComputedTorqueController(_PDController):
     r"""Feedback linearisation with a PD outer loop, fed with the velocity estimate:
 
         τ = M(q) (q̈_d − K_d (q̂̇ − q̇_d) − K_p z1) + C(q, q̂̇) q̂̇ + G(q),   z1 = q − q_d
@@ -21,23 +35,13 @@ class ComputedTorqueController(Controller):
     positive definite ``(nv, nv)``; K_p = ω² I, K_d = 2ω I is critically damped at −ω.
     """
 
-    def __init__(self, robot: Robot, K_p: GainLike | Gain = 100.0, K_d: GainLike | Gain = 20.0) -> None:
-        self.robot = robot
-        self.K_p = Gain.of(K_p, robot.nv, "K_p")
-        self.K_d = Gain.of(K_d, robot.nv, "K_d")
-        self._model = robot.model
-        self._data = robot.model.createData()
-
     def torque(self, t: float, q: np.ndarray, v_hat: np.ndarray, ref: Reference) -> np.ndarray:
         z1 = pin.difference(self._model, ref.q, q)
         a_cmd = ref.a - self.K_d.matrix @ (v_hat - ref.v) - self.K_p.matrix @ z1
         return pin.rnea(self._model, self._data, q, v_hat, a_cmd).copy()
 
-    def describe(self) -> dict:
-        return {"controller": "ComputedTorqueController", "K_p": self.K_p.to_list(), "K_d": self.K_d.to_list()}
 
-
-class PDGravityController(Controller):
+class PDGravityController(_PDController):
     r"""PD control with gravity compensation and velocity feed-forward:
 
         τ = −K_p z1 − K_d (q̂̇ − q̇_d) + G(q)
@@ -47,17 +51,7 @@ class PDGravityController(Controller):
     industrial arms start from.
     """
 
-    def __init__(self, robot: Robot, K_p: GainLike | Gain = 100.0, K_d: GainLike | Gain = 20.0) -> None:
-        self.robot = robot
-        self.K_p = Gain.of(K_p, robot.nv, "K_p")
-        self.K_d = Gain.of(K_d, robot.nv, "K_d")
-        self._model = robot.model
-        self._data = robot.model.createData()
-
     def torque(self, t: float, q: np.ndarray, v_hat: np.ndarray, ref: Reference) -> np.ndarray:
         z1 = pin.difference(self._model, ref.q, q)
         G = pin.computeGeneralizedGravity(self._model, self._data, q)
         return G - self.K_p.matrix @ z1 - self.K_d.matrix @ (v_hat - ref.v)
-
-    def describe(self) -> dict:
-        return {"controller": "PDGravityController", "K_p": self.K_p.to_list(), "K_d": self.K_d.to_list()}

@@ -35,6 +35,7 @@ from armtrack.observers import LinearVelocityObserver, Observer
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 from armtrack.sensing import Encoder
+from armtrack.simulation.integrators import rk4_hold, sample_grid
 from armtrack.simulation.result import SERIES, SimulationResult
 from armtrack.trajectories import Trajectory
 
@@ -302,13 +303,7 @@ def _continuous(loop: _Loop, t_final, output_dt, rtol, atol, info, report) -> Si
 
 
 def _sampled(loop: _Loop, t_final, rate, output_dt, substeps, info, report, sensor=None) -> SimulationResult:
-    h = 1.0 / rate
-    n_steps = round(t_final * rate)
-    if abs(n_steps * h - t_final) > 1e-9 * max(1.0, t_final):
-        raise ConfigError(f"t_final = {t_final} s is not a whole number of sample periods (1/{rate:g} s)")
-    every = 1 if output_dt is None else round(output_dt * rate)
-    if every < 1 or abs(every * h - (output_dt or h)) > 1e-9:
-        raise ConfigError(f"output_dt = {output_dt} s must be a multiple of the sample period 1/{rate:g} s")
+    h, n_steps, every = sample_grid(t_final, rate, output_dt)
     if substeps < 1:
         raise ConfigError(f"substeps must be ≥ 1, got {substeps}")
 
@@ -509,17 +504,8 @@ def _sampled_generic(
         ref_next = Reference(refs_q[k + 1], v_d[k + 1], a_d[k + 1])
         state = obs.step(t, q_meas, ref, state, tau, h, ref_next)
         for _ in range(substeps):  # classical RK4 in the tangent chart at q, τ held
-            a1 = pin.aba(model, data, q, v, tau)
-            v2 = v + 0.5 * dt * a1
-            a2 = pin.aba(model, data, pin.integrate(model, q, 0.5 * dt * v), v2, tau)
-            v3 = v + 0.5 * dt * a2
-            a3 = pin.aba(model, data, pin.integrate(model, q, 0.5 * dt * v2), v3, tau)
-            v4 = v + dt * a3
-            a4 = pin.aba(model, data, pin.integrate(model, q, dt * v3), v4, tau)
-            dx = dt / 6.0 * (v + 2 * v2 + 2 * v3 + v4)
-            q = pin.integrate(model, q, dx)
+            q, v, dx = rk4_hold(model, data, q, v, tau, dt)
             x = x + dx
-            v = v + dt / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
         loop.check(t + h, x, v, state, series, info, hint)
         if report and k % 100 == 0:
             report(k / n_steps)
