@@ -30,12 +30,14 @@ def assert_same_run(got, want, tol: float = TOL) -> None:
 
 
 def single(robot, traj, g: GainSet, *, discretization="euler", **kw):
+    """The single-run reference (its stability pre-check is not what these tests are about)."""
     return simulate(
         robot,
         traj,
         BacksteppingController(robot, g.Lambda1, g.K1),
         LinearVelocityObserver(robot, g.L_d, discretization=discretization),
         mode="sampled",
+        check_stability=False,
         **kw,
     )
 

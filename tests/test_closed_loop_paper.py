@@ -14,6 +14,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate
+from armtrack.analysis.sampled import SampledLoopWarning
 from armtrack.errors import ConfigError, DivergenceError, GainError, ShapeError, TrajectoryError
 from armtrack.models import closed_form as cf
 from armtrack.trajectories import Sinusoid, paper_case
@@ -147,7 +148,10 @@ def test_panda_tracks_a_sinusoid_from_an_offset_start(panda: Robot) -> None:
 def test_sampled_panda_with_paper_gains_diverges(panda: Robot, rate: float) -> None:
     """K1 = 30 against the Panda's wrist inertia (~0.01 kg·m²) is far too stiff for these rates."""
     traj, offset = _panda_reference(panda)
-    with pytest.raises(DivergenceError, match="raise the rate, lower the gains") as info:
+    with (
+        pytest.warns(SampledLoopWarning, match="predicted UNSTABLE"),  # predicted before it runs
+        pytest.raises(DivergenceError, match="raise the rate, lower the gains") as info,
+    ):
         simulate(panda, traj, t_final=T_FINAL, q0=offset + 0.1, mode="sampled", rate=rate)
     err = info.value
     assert 0.0 < err.time < T_FINAL

@@ -16,6 +16,7 @@ import pytest
 from scipy.linalg import expm
 
 from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate
+from armtrack.analysis.sampled import SampledLoopWarning
 from armtrack.errors import DivergenceError
 from armtrack.models import planar_arm
 from armtrack.trajectories import Sinusoid, paper_case
@@ -245,7 +246,10 @@ def test_divergence_time_and_partial_match_the_reference(panda: Robot) -> None:
     theta = panda.to_coordinates(panda.reference_configuration())
     traj = Sinusoid(offset=theta, amplitude=0.2, frequency=np.linspace(0.2, 0.5, 7))
     q0 = theta + 0.1
-    with pytest.raises(DivergenceError, match="raise the rate, lower the gains") as info:
+    with (
+        pytest.warns(SampledLoopWarning, match="predicted UNSTABLE"),
+        pytest.raises(DivergenceError, match="raise the rate, lower the gains") as info,
+    ):
         simulate(panda, traj, mode="sampled", t_final=2.0, q0=q0)
     eye = np.eye(7)
     rows, div = reference_loop(

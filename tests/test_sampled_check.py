@@ -49,8 +49,9 @@ def _growth(robot: Robot, traj, ctrl, obs, rate: float, t_final: float) -> float
     """‖z1‖ at the end over ‖z1‖ at the start of a sampled run from q_d(0) + PERTURBATION (inf if diverged)."""
     th0, v0, _ = traj.evaluate(0.0)
     try:
+        # check_stability=False: the simulation is the independent judge of the prediction
         res = simulate(robot, traj, ctrl, obs, mode="sampled", rate=rate, t_final=t_final, q0=th0 + PERTURBATION,
-                       v0=v0)  # fmt: skip
+                       v0=v0, check_stability=False)  # fmt: skip
     except DivergenceError:
         return np.inf
     z1 = np.linalg.norm(res.tracking_error, axis=1)
@@ -65,7 +66,7 @@ def test_jacobian_reproduces_the_sampled_simulation(paper: Robot, rate: float) -
     E0 = np.array([1e-6, -2e-6, 0.0, 0.0, 3e-6, 1e-6])  # (q − q_d, q̇, q̂ − q_d)
     n_steps = 200
     res = simulate(paper, const, ctrl, obs, mode="sampled", rate=rate, t_final=n_steps / rate, q0=POSTURE + E0[:2],
-                   v0=E0[2:4], q_hat0=POSTURE + E0[4:])  # fmt: skip
+                   v0=E0[2:4], q_hat0=POSTURE + E0[4:], check_stability=False)  # fmt: skip
     E_sim = np.concatenate([res.q[n_steps] - POSTURE, res.v[n_steps], res.q_hat[n_steps] - POSTURE])
     E_lin = np.linalg.matrix_power(J, n_steps) @ E0
     # the map is smooth: the linearisation error is O(‖E‖) relative
