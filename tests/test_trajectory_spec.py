@@ -17,6 +17,7 @@ from armtrack.trajectories.spec import (
     FAMILIES,
     build_trajectory,
     check_position_limits,
+    check_velocity_limits,
     describe_trajectory,
     spec_help,
     split_spec,
@@ -208,3 +209,19 @@ def test_continuous_joints_have_no_limits() -> None:
     revolute = parse_trajectory("sinusoid:offset=1.57;2.618;4.71;3.14;2.618;0,amplitude=0;0;2;0;0;0", kinova)
     with pytest.raises(ConfigError, match=r"joint 'j2s6s200_joint_3'"):
         check_position_limits(revolute, kinova, 0.0, 5.0)
+
+
+# ---------------------------------------------------------------------- velocity limits
+def test_velocity_limit_check_names_joint_time_and_urdf_limit(panda: Robot) -> None:
+    import xml.etree.ElementTree as ET
+
+    from armtrack.models.examples import example_paths
+
+    urdf = ET.parse(example_paths("panda")[0]).getroot()
+    limit = float(urdf.find("joint[@name='panda_joint1']/limit").get("velocity"))
+    # q̇_d = 2π f A cos(2π f t) peaks at t = 0 with 2π · 1 · 0.5 = π rad/s > the URDF's limit
+    fast = parse_trajectory("sinusoid:amplitude=0.5,frequency=1", panda)
+    assert math.pi > limit
+    with pytest.raises(ConfigError, match=rf"joint 'panda_joint1': \|q̇_d\| = 3\.14159 rad/s at t = 0 s > {limit:g}"):
+        check_velocity_limits(fast, panda, 0.0, 1.0)
+    check_velocity_limits(parse_trajectory("sinusoid:amplitude=0.2,frequency=0.25", panda), panda, 0.0, 10.0)

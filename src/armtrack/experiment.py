@@ -67,6 +67,7 @@ from armtrack.trajectories.spec import (
     FAMILIES,
     build_trajectory,
     check_position_limits,
+    check_velocity_limits,
     describe_trajectory,
     number,
     per_joint,
@@ -203,6 +204,7 @@ class Experiment:
         state = self.initial_state()
         _check_inside_limits(self.robot, self.robot.to_coordinates(state.q), "q0")
         check_position_limits(self.trajectory, self.robot, 0.0, t_final)
+        check_velocity_limits(self.trajectory, self.robot, 0.0, t_final)
         self.controller_gains()
 
     # ------------------------------------------------------------------ derived settings

@@ -297,6 +297,31 @@ def check_position_limits(
     )
 
 
+def check_velocity_limits(
+    trajectory: Trajectory, robot: Robot, t0: float, t1: float, *, dt: float = LIMIT_CHECK_DT
+) -> None:
+    """Raise unless ``|q̇_d,j(t)| ≤ v_max,j`` (the URDF's velocity limits) on a grid of ``[t0, t1]``.
+
+    Joints whose URDF velocity limit is 0 or missing (often meaning "unset") are not checked.
+
+    Raises:
+        ConfigError: naming the first joint (in time) that exceeds its limit, the time and the values.
+    """
+    vmax = robot.velocity_limits
+    n = max(2, int(np.ceil((t1 - t0) / dt)) + 1)
+    ts = np.linspace(t0, t1, n)
+    _, v, _ = trajectory.evaluate_many(ts)
+    bad = (vmax > 0) & (np.abs(v) > vmax * (1 + 1e-9))
+    if not bad.any():
+        return
+    k, j = np.argwhere(bad)[0]
+    raise ConfigError(
+        f"the reference trajectory exceeds the velocity limit of joint '{robot.joint_names[j]}': "
+        f"|q̇_d| = {abs(v[k, j]):.6g} rad/s at t = {ts[k]:.4g} s > {vmax[j]:.6g} rad/s (URDF); lower the "
+        "trajectory's amplitude or frequency, or lengthen its duration"
+    )
+
+
 def describe_trajectory(trajectory: Trajectory) -> dict[str, Any]:
     """A JSON-ready description of a trajectory: its class name and its parameters."""
     out: dict[str, Any] = {"type": type(trajectory).__name__}
@@ -394,6 +419,7 @@ __all__ = [
     "Family",
     "build_trajectory",
     "check_position_limits",
+    "check_velocity_limits",
     "describe_trajectory",
     "parse_trajectory",
     "per_joint",
