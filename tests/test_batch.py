@@ -12,7 +12,7 @@ import pytest
 
 from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate
 from armtrack.batch import BatchResult, GainSet, simulate_batch
-from armtrack.errors import ConfigError, DivergenceError, GainError, ShapeError
+from armtrack.errors import ConfigError, DivergenceError, GainError, NonFiniteError, ShapeError
 from armtrack.trajectories import Sinusoid, paper_case
 
 SERIES = ("q", "v", "q_hat", "v_hat", "q_ref", "v_ref", "a_ref", "tau")
@@ -198,3 +198,13 @@ def test_timing_arguments_are_checked(paper: Robot) -> None:
         simulate_batch(paper, paper_case(2), t_final=0.1, output_dt=0.0015)
     with pytest.raises(ConfigError, match="discretization must be one of"):
         simulate_batch(paper, paper_case(2), t_final=0.1, discretization="tustin")
+
+
+def test_errors_name_the_run_and_the_expected_form(paper: Robot) -> None:
+    q0s = np.array([[0.0, 0.0], [np.nan, 0.1]])
+    with pytest.raises(NonFiniteError, match=r"q0s\[1\] contains NaN or inf"):
+        simulate_batch(paper, paper_case(2), q0s=q0s, t_final=0.1)
+    with pytest.raises(ShapeError, match=r"gains must be one GainSet for all runs, or one .* per run; got 5\.0"):
+        simulate_batch(paper, paper_case(2), gains=5.0, t_final=0.1)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="velocity_bound must be a positive speed in rad/s, got 0"):
+        simulate_batch(paper, paper_case(2), t_final=0.1, velocity_bound=0.0)

@@ -44,9 +44,12 @@ def test_quick_bench_writes_every_section(quick_run) -> None:
     for row in results["single_run"]:
         assert row["ratio_vs_bare"] > 0
         assert {"armtrack_s", "bare_s", "ratio_vs_bare_min", "ratio_vs_bare_max"} <= set(row)
+        # the pre-check simulate() runs by default is timed on its own and reported beside
+        assert {"stability_check_s", "stability_check_s_min", "ratio_vs_bare_with_check"} <= set(row)
         assert row["max_difference"] < 1e-9  # armtrack and the bare loop compute the same run
     assert [r["n_runs"] for r in results["batch"]] == [1, 10, 100, 1000]
     for row in results["batch"]:
+        assert {"robot_seconds_per_second_min", "robot_seconds_per_second_max"} <= set(row)
         assert row["robot_seconds_per_second"] > 0 and row["diverged"] == 0 and row["vs_simulate"] > 0
     assert [r["n"] for r in results["scaling"]] == [2, 4, 8, 16, 32, 64]
     for row in results["scaling"]:
@@ -65,3 +68,12 @@ def test_existing_output_is_not_replaced_without_force(tmp_path: Path, capsys: p
     assert main(["bench", "--quick", "--out", str(out)]) == 2
     assert "already exists; pass --force to replace it" in capsys.readouterr().err
     assert out.read_text() == "{}"
+
+
+def test_an_unusable_output_path_fails_before_measuring(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    assert main(["bench", "--quick", "--out", str(blocker / "bench.json")]) == 2
+    err = capsys.readouterr()
+    assert "cannot create the folder" in err.err and "a file is in the way" in err.err
+    assert err.out == ""  # nothing was measured

@@ -9,6 +9,7 @@ armtrack's controller, observer or simulator.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -17,8 +18,9 @@ from scipy.linalg import expm
 
 from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate
 from armtrack.analysis.sampled import SampledLoopWarning
-from armtrack.errors import DivergenceError
+from armtrack.errors import ConfigError, DivergenceError, ShapeError
 from armtrack.models import planar_arm
+from armtrack.sensing import Encoder
 from armtrack.trajectories import Sinusoid, paper_case
 
 SERIES = ("q", "v", "q_hat", "v_hat", "q_ref", "v_ref", "a_ref", "tau")
@@ -42,8 +44,11 @@ def reference_loop(
     substeps: int = 1,
     exact: bool = False,
     bound: float = 1e3,
-) -> tuple[dict[str, np.ndarray], float | None]:
-    """Rows of the loop; ``model`` is the controller's robot. Returns (rows, divergence time)."""
+    measure: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> tuple[dict[str, np.ndarray], tuple[float, int] | None]:
+    """Rows of the loop; ``model`` is the controller's robot; ``measure`` maps the true q to the
+    one controller and observer see (default: exact). Returns (rows, None) or, if the loop
+    diverged, (rows up to then, (time, index of the first joint whose speed left the bound))."""
     h = 1.0 / rate
     n = round(t_final * rate)
     dt = h / substeps
@@ -60,15 +65,16 @@ def reference_loop(
         t = k * h
         th_d, v_d, a_d = trajectory.evaluate(t)
         q_d = plant.to_configuration(th_d)
-        v_hat = v_d + Ld @ plant.difference(q_hat, q)  # (15)
-        z1 = plant.difference(q_d, q)  # (7)
+        y = q if measure is None else measure(q)  # what the encoders report
+        v_hat = v_d + Ld @ plant.difference(q_hat, y)  # (15)
+        z1 = plant.difference(q_d, y)  # (7)
         v_r = v_d - L1 @ z1  # (11)
         tau = (  # (14)
-            model.mass_matrix(q) @ a_d
-            + model.coriolis_matrix(q, v_hat) @ v_r
+            model.mass_matrix(y) @ a_d
+            + model.coriolis_matrix(y, v_hat) @ v_r
             - z1
             - K1 @ (v_hat - v_r)
-            + model.gravity(q)
+            + model.gravity(y)
         )
         if k % every == 0:
             theta = theta0 + x
@@ -82,7 +88,7 @@ def reference_loop(
             break
         if exact:
             th_next = trajectory.evaluate(t + h)[0]
-            step = plant.difference(q_d, plant.to_configuration(th_next)) + gain_exact @ plant.difference(q_hat, q)
+            step = plant.difference(q_d, plant.to_configuration(th_next)) + gain_exact @ plant.difference(q_hat, y)
         else:
             step = h * v_hat
         q_hat = plant.integrate(q_hat, step)
@@ -102,13 +108,9 @@ def reference_loop(
             q = plant.integrate(q, dx)
             x = x + dx
             v = v + dt / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
-        if (
-            not np.all(np.isfinite(v))
-            or np.any(np.abs(v) > bound)
-            or np.any(np.abs(x) > 1e3 * max(1.0, bound))
-            or not np.all(np.isfinite(q_hat))
-        ):
-            return {key: np.array(val) for key, val in rows.items()}, t + h
+        bad_v = [j for j in range(plant.nv) if not abs(v[j]) <= bound]  # NaN fails too
+        if bad_v or np.any(np.abs(x) > 1e3 * max(1.0, bound)) or not np.all(np.isfinite(q_hat)):
+            return {key: np.array(val) for key, val in rows.items()}, (t + h, bad_v[0] if bad_v else -1)
     return {key: np.array(val) for key, val in rows.items()}, None
 
 
@@ -231,14 +233,91 @@ def test_continuous_joints_take_the_generic_path() -> None:
     assert_same(res, rows)
 
 
-def test_subclassed_pair_takes_the_generic_path_with_the_same_result(paper: Robot) -> None:
-    class Plain(BacksteppingController):
-        pass
+class _Backstepping(BacksteppingController):
+    """The same controller under another type: simulate() then takes its generic loop."""
 
-    fast = simulate(paper, paper_case(2), mode="sampled", t_final=2.0, q0=[0.2, -0.1])
-    generic = simulate(paper, paper_case(2), Plain(paper), mode="sampled", t_final=2.0, q0=[0.2, -0.1])
-    for key in SERIES:
-        np.testing.assert_allclose(getattr(fast, key), getattr(generic, key), rtol=0, atol=1e-11)
+
+class _Linear(LinearVelocityObserver):
+    """The same observer under another type: simulate() then takes its generic loop."""
+
+
+def _spd(rng: np.random.Generator, n: int, lo: float, hi: float) -> np.ndarray:
+    Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    return Q @ np.diag(rng.uniform(lo, hi, n)) @ Q.T
+
+
+@pytest.fixture(scope="module")
+def planar4(tmp_path_factory: pytest.TempPathFactory) -> Robot:
+    path = tmp_path_factory.mktemp("planar") / "planar4.urdf"
+    planar_arm(4, path=path)
+    return Robot.from_urdf(path)
+
+
+@pytest.mark.parametrize("discretization", ["euler", "exact"])
+@pytest.mark.parametrize("form", ["matrix", "rnea"])
+@pytest.mark.parametrize("name", ["paper", "panda", "planar4"])
+def test_inlined_and_generic_loops_agree_with_full_gains(
+    name: str, form: str, discretization: str, request: pytest.FixtureRequest
+) -> None:
+    """Both loops against the reference, with full (non-diagonal) gains, 2 RK4 substeps and a
+    recording stride; K1 = D^½ S D^½ with D = diag(M(q0)) keeps the light wrists stable."""
+    robot: Robot = request.getfixturevalue(name)
+    n = robot.nv
+    rng = np.random.default_rng(7)
+    q_ref = robot.reference_configuration()
+    theta = robot.to_coordinates(q_ref)
+    traj = Sinusoid(offset=theta, amplitude=0.2, frequency=0.3)
+    d = np.sqrt(np.diag(robot.mass_matrix(q_ref)))
+    L1, K1, Ld = _spd(rng, n, 1.5, 3.0), d[:, None] * _spd(rng, n, 20.0, 40.0) * d, _spd(rng, n, 20.0, 40.0)
+    q0 = theta + rng.uniform(-0.05, 0.05, n)
+    kw = dict(mode="sampled", t_final=0.5, output_dt=0.002, substeps=2, q0=q0, check_stability=False)
+    fast = simulate(
+        robot, traj, BacksteppingController(robot, L1, K1, form=form),
+        LinearVelocityObserver(robot, Ld, discretization=discretization), **kw,
+    )  # fmt: skip
+    generic = simulate(
+        robot, traj, _Backstepping(robot, L1, K1, form=form),
+        _Linear(robot, Ld, discretization=discretization), **kw,
+    )  # fmt: skip
+    rows, div = reference_loop(
+        robot, robot, traj, L1, K1, Ld, q0=q0, v0=np.zeros(n), q_hat0=q0, t_final=0.5, every=2, substeps=2,
+        exact=discretization == "exact",
+    )  # fmt: skip
+    assert div is None and len(fast.t) == 251
+    assert_same(fast, rows)
+    assert_same(generic, rows)
+    for key in SERIES:  # the two loops differ only in the association of a few sums
+        scale = max(1.0, float(np.abs(getattr(generic, key)).max()))
+        assert np.abs(getattr(fast, key) - getattr(generic, key)).max() <= 1e-12 * scale, key
+
+
+def test_generic_loop_with_an_encoder_matches_the_reference(paper: Robot) -> None:
+    """sensor=: controller and observer see θ_meas = Δ · round((θ + n) / Δ), n ~ N(0, σ²) drawn per
+    sample from default_rng(seed); the result records the true state."""
+    step, sigma, seed = 2 * np.pi / 2**14, 2e-4, 11
+    enc = Encoder(resolution=step, noise_std=sigma, seed=seed)
+    noise = np.random.default_rng(seed)
+
+    def measure(q: np.ndarray) -> np.ndarray:  # the paper arm: joint coordinates are q
+        return step * np.round((q + sigma * noise.standard_normal(2)) / step)
+
+    q0 = np.array([0.1, -0.1])
+    rng = np.random.default_rng(8)
+    L1, K1, Ld = _spd(rng, 2, 1.5, 3.0), _spd(rng, 2, 20.0, 40.0), _spd(rng, 2, 20.0, 40.0)
+    res = simulate(
+        paper, paper_case(2), BacksteppingController(paper, L1, K1), LinearVelocityObserver(paper, Ld),
+        mode="sampled", t_final=2.0, q0=q0, sensor=enc,
+    )  # fmt: skip
+    rows, div = reference_loop(
+        paper, paper, paper_case(2), L1, K1, Ld, q0=q0, v0=np.zeros(2), q_hat0=q0, t_final=2.0, measure=measure
+    )
+    assert div is None
+    # the controller's inputs agree to round-off; the plant's round-off (≈1e-15 per step) is
+    # hidden from the feedback by the quantiser, so it is not damped and grows to ≈1e-10
+    assert_same(res, rows, tol=1e-9)
+    ideal, _ = reference_loop(paper, paper, paper_case(2), L1, K1, Ld, q0=q0, v0=np.zeros(2), q_hat0=q0, t_final=2.0)
+    assert np.abs(res.tau - ideal["tau"]).max() > 1e-2  # the encoder really was in the loop
+    assert res.info["sensor"] == "Encoder"
 
 
 def test_divergence_time_and_partial_match_the_reference(panda: Robot) -> None:
@@ -256,7 +335,28 @@ def test_divergence_time_and_partial_match_the_reference(panda: Robot) -> None:
         panda, panda, traj, 2.0 * eye, 30.0 * eye, 30.0 * eye, q0=q0, v0=np.zeros(7), q_hat0=q0, t_final=2.0
     )
     assert div is not None
-    assert info.value.time == pytest.approx(div, abs=1e-12)
-    partial = info.value.partial
-    assert partial.t[-1] == pytest.approx(div - 1e-3, abs=1e-12)
+    t_div, joint = div
+    err = info.value
+    assert err.time == pytest.approx(t_div, abs=1e-12)
+    assert err.joint == panda.joint_names[joint]
+    assert f"joint '{err.joint}' velocity reached" in str(err) and ".partial" in str(err)
+    partial = err.partial
+    assert partial.t[-1] == pytest.approx(t_div - 1e-3, abs=1e-12)
     assert_same(partial, rows, tol=1e-9)
+
+
+# ---------------------------------------------------------------------- bad input
+def test_a_controller_or_observer_of_another_robot_is_refused(paper: Robot, panda: Robot) -> None:
+    with pytest.raises(ShapeError, match=r"controller was built for robot 'panda' \(nq = 7, nv = 7\).*'two_link_arm'"):
+        simulate(paper, paper_case(2), BacksteppingController(panda), mode="sampled", t_final=0.1)
+    with pytest.raises(ShapeError, match=r"observer was built for robot 'panda'.*build the observer with the plant's"):
+        simulate(paper, paper_case(2), None, LinearVelocityObserver(panda), t_final=0.1)
+
+
+def test_settings_are_checked_before_running(paper: Robot) -> None:
+    with pytest.raises(ConfigError, match=r"substeps must be an integer ≥ 1, got 1\.5"):
+        simulate(paper, paper_case(2), mode="sampled", t_final=0.1, substeps=1.5, check_stability=False)
+    with pytest.raises(ConfigError, match="velocity_bound must be a positive speed in rad/s, got -1"):
+        simulate(paper, paper_case(2), mode="sampled", t_final=0.1, velocity_bound=-1)
+    with pytest.raises(ConfigError, match=r"output_dt must be a positive number of seconds ≤ t_final, got -0\.01"):
+        simulate(paper, paper_case(2), t_final=0.1, output_dt=-0.01)

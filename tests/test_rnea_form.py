@@ -142,8 +142,15 @@ def test_the_other_factorisation_is_a_valid_coriolis_matrix_that_breaks_property
 
 
 def test_pinocchio_coriolis_satisfies_property3_on_every_model(robot: Robot) -> None:
-    """Pinocchio's C is built from Christoffel symbols: the check passes on every model tried, so
-    the refusal below can only be shown with a user-supplied, non-Christoffel C."""
+    """Pinocchio's C is built from Christoffel symbols: C(q, x) y = C(q, y) x (checked here
+    directly) and the check agrees, so the refusal below can only be shown with a
+    user-supplied, non-Christoffel C."""
+    rng = np.random.default_rng(9)
+    for _ in range(10):
+        q = robot.random_configuration(rng)
+        x, y = rng.normal(size=(2, robot.nv))
+        Cxy, Cyx = robot.coriolis_matrix(q, x) @ y, robot.coriolis_matrix(q, y) @ x
+        assert np.linalg.norm(Cxy - Cyx) <= 1e-12 * max(1.0, np.linalg.norm(Cxy))
     asym, mismatch = property3_defect(robot)
     assert asym < 1e-12 and mismatch < 1e-12
     check_property3(robot)  # does not raise

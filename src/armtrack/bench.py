@@ -6,7 +6,10 @@ Four sections, each a list of rows (plain dicts, JSON-ready):
   against the bare Pinocchio calls the torque law needs (paper arm and Panda, both forms);
 * ``single_run`` — wall time of a 10 s sampled run (1 kHz, zero-order hold, RK4 plant) with
   :func:`armtrack.simulate` against :func:`bare_loop`, a hand-written loop doing the same
-  arithmetic, interleaved in the same process; key ``ratio_vs_bare``;
+  arithmetic, interleaved in the same process; key ``ratio_vs_bare``. The loop is timed
+  without simulate's one-off stability pre-check (which the bare loop does not do); the
+  pre-check is timed on its own (``stability_check_s``) and ``ratio_vs_bare_with_check``
+  includes it;
 * ``batch`` — throughput of :func:`armtrack.batch.simulate_batch` on the Panda for N runs,
   key ``robot_seconds_per_second`` (simulated seconds summed over runs per wall second);
 * ``scaling`` — controller cost on n-link planar chains, matrix form against RNEA form.
@@ -32,6 +35,8 @@ import pinocchio as pin
 
 from armtrack.batch import GainSet, simulate_batch
 from armtrack.controllers import BacksteppingController
+from armtrack.errors import ConfigError
+from armtrack.gains import Gain
 from armtrack.models import planar_arm
 from armtrack.observers import LinearVelocityObserver
 from armtrack.reference import Reference
@@ -61,6 +66,16 @@ class Setup:
 
     def observer(self) -> LinearVelocityObserver:
         return LinearVelocityObserver(self.robot, self.L_d)
+
+    def diagonal_gains(self) -> tuple[np.ndarray, ...]:
+        """Λ1, K1, L_d as per-joint diagonals ``(nv,)``, as a hand-written loop would hold them."""
+        out = []
+        for value, name in ((self.Lambda1, "Lambda1"), (self.K1, "K1"), (self.L_d, "L_d")):
+            g = Gain.of(value, self.robot.nv, name)
+            if not g.is_diagonal:
+                raise ConfigError(f"benchmark setup '{self.name}': {name} must be diagonal for the bare loop")
+            out.append(g.diagonal)
+        return tuple(out)
 
 
 def paper_setup() -> Setup:
@@ -99,9 +114,11 @@ def bare_loop(
 
     Per sample: observer (15) q̂̇ = q̇_d + L_d (q − q̂); torque (14) with M by CRBA, C by
     ``computeCoriolisMatrix`` and G; forward-Euler observer step q̂ += h q̂̇; one classical RK4
-    step of q̈ = ABA(q, q̇, τ) with τ held. Gains are ``(nv, nv)`` matrices; q(0) = ``q0``,
-    q̇(0) = 0, q̂(0) = q0. (Pinocchio's Python ``crba`` returns the symmetric M, so no
-    symmetrisation is needed.) Returns the recorded ``q, v, q_hat, v_hat, tau`` ``(T, nv)``.
+    step of q̈ = ABA(q, q̇, τ) with τ held. Gains are diagonal, given as scalars or per-joint
+    vectors ``(nv,)`` (so the products are elementwise, as a user with diagonal gains would
+    write them); q(0) = ``q0``, q̇(0) = 0, q̂(0) = q0. (Pinocchio's Python ``crba`` returns the
+    symmetric M, so no symmetrisation is needed.) Returns the recorded
+    ``q, v, q_hat, v_hat, tau`` ``(T, nv)``.
     """
     data = model.createData()
     h = 1.0 / rate
@@ -110,13 +127,13 @@ def bare_loop(
     out = {k: np.empty((n + 1, model.nv)) for k in ("q", "v", "q_hat", "v_hat", "tau")}
     q, v, q_hat = q0.copy(), np.zeros(model.nv), q0.copy()
     for k in range(n + 1):
-        v_hat = v_d[k] + L_d @ (q - q_hat)
+        v_hat = v_d[k] + L_d * (q - q_hat)
         z1 = q - q_d[k]
-        v_r = v_d[k] - Lambda1 @ z1
+        v_r = v_d[k] - Lambda1 * z1
         M = pin.crba(model, data, q)
         C = pin.computeCoriolisMatrix(model, data, q, v_hat)
         G = pin.computeGeneralizedGravity(model, data, q)
-        tau = M @ a_d[k] + C @ v_r - z1 - K1 @ (v_hat - v_r) + G
+        tau = M @ a_d[k] + C @ v_r - z1 - K1 * (v_hat - v_r) + G
         out["q"][k], out["v"][k], out["q_hat"][k], out["v_hat"][k], out["tau"][k] = q, v, q_hat, v_hat, tau
         if k == n:
             break
@@ -212,27 +229,30 @@ def controller_cost(setup: Setup, *, samples: int, repeats: int) -> list[dict[st
 
 
 def single_run(setup: Setup, *, t_final: float, repeats: int) -> dict[str, Any]:
-    """Wall time of ``simulate(..., mode="sampled")`` against :func:`bare_loop`, interleaved."""
-    robot = setup.robot
-    L1, K1, Ld = (g.matrix for g in (setup.controller().Lambda1, setup.controller().K1, setup.observer().L_d))
+    """Wall time of ``simulate(..., mode="sampled")`` against :func:`bare_loop`, interleaved.
 
-    def armtrack_run():
-        return simulate(
-            robot,
-            setup.trajectory,
-            setup.controller(),
-            setup.observer(),
-            mode="sampled",
-            t_final=t_final,
-            q0=setup.q0,
-        )
+    The timed ``simulate`` call builds its controller and observer and runs with
+    ``check_stability=False``; the pre-check it runs by default
+    (:func:`armtrack.analysis.warn_if_unstable`, once per call) is timed separately.
+    """
+    from armtrack.analysis import warn_if_unstable  # analysis imports simulation
 
-    def bare_run():
-        return bare_loop(robot.model, setup.trajectory, L1, K1, Ld, robot.to_configuration(setup.q0), t_final)
+    robot, traj = setup.robot, setup.trajectory
+    L1, K1, Ld = setup.diagonal_gains()
+    q0 = robot.to_configuration(setup.q0)
 
-    simulate(robot, setup.trajectory, setup.controller(), setup.observer(), mode="sampled", t_final=0.1, q0=setup.q0)
-    bare_loop(robot.model, setup.trajectory, L1, K1, Ld, robot.to_configuration(setup.q0), 0.1)  # warm-up
-    t_a, t_b, ratios = [], [], []
+    def armtrack_run(t: float = t_final):
+        ctrl, obs = setup.controller(), setup.observer()
+        return simulate(robot, traj, ctrl, obs, mode="sampled", t_final=t, q0=setup.q0, check_stability=False)
+
+    def bare_run(t: float = t_final):
+        return bare_loop(robot.model, traj, L1, K1, Ld, q0, t)
+
+    def pre_check():
+        return warn_if_unstable(robot, setup.controller(), setup.observer(), traj, 1000.0, t_final=t_final)
+
+    armtrack_run(0.1), bare_run(0.1), pre_check()  # warm-up
+    t_a, t_b, t_c, ratios, ratios_c = [], [], [], [], []
     for i in range(repeats):  # interleaved, alternating which goes first
         if i % 2:
             dt_a, res = _timed(armtrack_run)
@@ -240,9 +260,12 @@ def single_run(setup: Setup, *, t_final: float, repeats: int) -> dict[str, Any]:
         else:
             dt_b, ref = _timed(bare_run)
             dt_a, res = _timed(armtrack_run)
+        dt_c = _timed(pre_check)[0]
         t_a.append(dt_a)
         t_b.append(dt_b)
+        t_c.append(dt_c)
         ratios.append(dt_a / dt_b)
+        ratios_c.append((dt_a + dt_c) / dt_b)
     diff = max(float(np.max(np.abs(getattr(res, k) - ref[k]))) for k in ("q", "v", "v_hat", "tau"))
     return {
         "robot": setup.name,
@@ -252,6 +275,8 @@ def single_run(setup: Setup, *, t_final: float, repeats: int) -> dict[str, Any]:
         **_stats(t_a, "armtrack_s"),
         **_stats(t_b, "bare_s"),
         **_stats(ratios, "ratio_vs_bare"),
+        **_stats(t_c, "stability_check_s"),
+        **_stats(ratios_c, "ratio_vs_bare_with_check"),
         "max_difference": diff,
     }
 
@@ -402,14 +427,15 @@ def format_table(results: dict[str, Any]) -> str:
         )
     lines += [
         "",
-        "single sampled run (s)",
-        f"  {'robot':<10} {'T (s)':>6} {'armtrack':>9} {'bare':>7} {'ratio_vs_bare':>22}",
+        "single sampled run (s); the pre-check is simulate()'s stability check, once per call",
+        f"  {'robot':<10} {'T (s)':>6} {'armtrack':>9} {'bare':>7} {'ratio_vs_bare':>22} "
+        f"{'pre-check':>10} {'ratio with it':>14}",
     ]
     for r in results["single_run"]:
         rng = f"[{r['ratio_vs_bare_min']:.2f}–{r['ratio_vs_bare_max']:.2f}]"
         lines.append(
             f"  {r['robot']:<10} {r['t_final']:6g} {r['armtrack_s']:9.3f} {r['bare_s']:7.3f} "
-            f"{r['ratio_vs_bare']:6.3f} {rng:>15}"
+            f"{r['ratio_vs_bare']:6.3f} {rng:>15} {r['stability_check_s']:10.4f} {r['ratio_vs_bare_with_check']:14.3f}"
         )
     lines += ["", "batch (panda, simulate_batch; robot-seconds simulated per wall-clock second)"]
     lines.append(f"  {'N':>5} {'T (s)':>6} {'threads':>7} {'robot-s/s':>10} {'[min–max]':>12} {'× simulate()':>13}")

@@ -38,6 +38,7 @@ from scipy.linalg import expm
 
 from armtrack import _progress
 from armtrack.batch.result import BatchResult
+from armtrack.controllers.backstepping import check_property3
 from armtrack.errors import ConfigError, ShapeError
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, PAPER_LD, Gain, GainLike
 from armtrack.observers.linear import DISCRETIZATIONS
@@ -119,6 +120,13 @@ def simulate_batch(
 
     Returns:
         The :class:`BatchResult`; ``result.run(i)`` is run i as a ``SimulationResult``.
+
+    Raises:
+        ConditionError: the robot's Coriolis matrix is not in Christoffel form (Property 3),
+            which the RNEA form of eq. (14) needs; use :func:`armtrack.simulate` with
+            ``form="matrix"`` then.
+        ConfigError, ShapeError, GainError: bad settings, gains or initial states (the message
+            names the run).
     """
     if not (np.isfinite(t_final) and t_final > 0):
         raise ConfigError(f"t_final must be a positive number of seconds, got {t_final!r}")
@@ -128,9 +136,12 @@ def simulate_batch(
         raise ConfigError(f"discretization must be one of {DISCRETIZATIONS}, got {discretization!r}")
     if int(substeps) != substeps or substeps < 1:
         raise ConfigError(f"substeps must be an integer ≥ 1, got {substeps!r}")
+    if not velocity_bound > 0:
+        raise ConfigError(f"velocity_bound must be a positive speed in rad/s, got {velocity_bound!r}")
     h, n_steps, every = sample_grid(t_final, rate, output_dt)
 
     trajs = _trajectories(robot, trajectory, trajectories)
+    check_property3(robot, what="simulate_batch (the RNEA form of eq. 14)")
     n_runs = _batch_size(robot, q0s=q0s, v0s=v0s, q_hat0s=q_hat0s, gains=gains, trajectories=trajectories)
     gain_sets = _gain_sets(robot, gains, n_runs)
     states = _initial_states(robot, n_runs, q0s, v0s, q_hat0s)
@@ -214,14 +225,22 @@ def _trajectories(robot: Robot, trajectory, trajectories) -> list[Trajectory]:
     return trajs
 
 
-def _length(x: object) -> int | None:
+def _length(x: object, name: str) -> int | None:
     if x is None or isinstance(x, GainSet):
         return None
-    return len(x)  # type: ignore[arg-type]
+    try:
+        return len(x)  # type: ignore[arg-type]
+    except TypeError:
+        hint = (
+            "one GainSet for all runs, or one GainSet / (Lambda1, K1, L_d) per run"
+            if name == "gains"
+            else "an (N, n) array, one row per run"
+        )
+        raise ShapeError(f"simulate_batch: {name} must be {hint}; got {x!r}") from None
 
 
 def _batch_size(robot: Robot, **per_run: object) -> int:
-    sizes = {name: _length(value) for name, value in per_run.items()}
+    sizes = {name: _length(value, name) for name, value in per_run.items()}
     sizes = {k: n for k, n in sizes.items() if n is not None}
     if not sizes:
         return 1
@@ -278,7 +297,7 @@ def _rows(x: object, n: int, name: str) -> list[object]:
 
 def _initial_states(robot: Robot, n: int, q0s, v0s, q_hat0s):
     rows = zip(_rows(q0s, n, "q0s"), _rows(v0s, n, "v0s"), _rows(q_hat0s, n, "q_hat0s"), strict=True)
-    return [initial_state(robot, q0, v0, qh0) for q0, v0, qh0 in rows]
+    return [initial_state(robot, q0, v0, qh0, tag=f"s[{i}]") for i, (q0, v0, qh0) in enumerate(rows)]
 
 
 # ---------------------------------------------------------------------- the lockstep loop
@@ -442,6 +461,7 @@ class _Lockstep:
         X = 1e3 * max(1.0, B)
         chunk = 1000 if self.shared else max(8, min(1000, 2_000_000 // max(1, self.n * robot.nv)))
         theta, v, theta_hat = self.theta, self.v, self.theta_hat
+        q = chart.configuration(theta)  # kept in step with theta
         theta0 = self.theta0
         rec_q, rec_v, rec_qh, rec_vh, rec_tau = (self.rec[k] for k in ("q", "v", "q_hat", "v_hat", "tau"))
         na = self.n
@@ -463,11 +483,11 @@ class _Lockstep:
             v_hat = vel_d + self.Ld(e)
             z1 = chart.wrap(theta - th_d)
             v_r = vel_d - self.L1(z1)
-            q = chart.configuration(theta)
-            ff[:] = 0.5 * a_d
+            s = v_hat - v_r
+            np.multiply(a_d, 0.5, out=ff)
             rnea_par(num_threads, pool, q.T, ((v_hat + v_r) * c_u).T, ff.T, r1.T)
-            rnea_par(num_threads, pool, q.T, ((v_hat - v_r) * 0.5).T, zeros.T, r2.T)
-            tau = 2.0 * r1 - r2 - z1 - self.K1(v_hat - v_r)
+            rnea_par(num_threads, pool, q.T, (0.5 * s).T, zeros.T, r2.T)
+            tau = 2.0 * r1 - r2 - z1 - self.K1(s)
             if k % every == 0:
                 idx = slice(None) if all_active else self.active
                 rec_q[idx, row] = theta
@@ -486,7 +506,7 @@ class _Lockstep:
                 theta_hat = theta_hat + h * v_hat
             for _ in range(self.substeps):  # classical RK4, τ held
                 a1, a2, a3, a4 = acc
-                aba_par(num_threads, pool, chart.configuration(theta).T, v.T, tau.T, a1.T)
+                aba_par(num_threads, pool, q.T, v.T, tau.T, a1.T)
                 v2 = v + hdt * a1
                 aba_par(num_threads, pool, chart.configuration(theta + hdt * v).T, v2.T, tau.T, a2.T)
                 v3 = v + hdt * a2
@@ -495,6 +515,7 @@ class _Lockstep:
                 aba_par(num_threads, pool, chart.configuration(theta + dt * v3).T, v4.T, tau.T, a4.T)
                 theta = theta + dt6 * ((v + v4) + 2.0 * (v2 + v3))
                 v = v + dt6 * ((a1 + a4) + 2.0 * (a2 + a3))
+                q = chart.configuration(theta)
             x = theta - theta0
             # one test for the whole batch (NaN fails every comparison); per run only if it fails
             if not (np.abs(v).max() <= B and np.abs(x).max() <= X and np.isfinite(theta_hat).all()):
@@ -506,7 +527,7 @@ class _Lockstep:
             if ok is not None and not ok.all():
                 self._freeze(~ok, ok_v, ok_x, x, v, k * h + h)
                 keep = ok
-                theta, v, theta_hat, theta0 = theta[keep], v[keep], theta_hat[keep], theta0[keep]
+                theta, v, theta_hat, theta0, q = theta[keep], v[keep], theta_hat[keep], theta0[keep], q[keep]
                 for g in (self.L1, self.K1, self.Ld):
                     g.keep(keep)
                 if self.exact:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -40,9 +41,18 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--out {out} is a folder; give a file name such as {out / 'bench.json'}")
     if out.exists() and not args.force:
         raise OverwriteError(f"{out} already exists; pass --force to replace it, or choose another file with --out")
+    try:  # before the measurements, so that a bad --out fails at once
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        why = "a file is in the way" if isinstance(exc, (FileExistsError, NotADirectoryError)) else exc.strerror
+        raise ConfigError(f"--out {out}: cannot create the folder {out.parent} ({why}); choose another file") from exc
+    if not os.access(out.parent, os.W_OK):
+        raise ConfigError(f"--out {out}: the folder {out.parent} is not writable; choose another file")
     results = bench.run_all(quick=args.quick)
     print(bench.format_table(results))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results, indent=2) + "\n")
+    try:
+        out.write_text(json.dumps(results, indent=2) + "\n")
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot write it ({exc.strerror}); the tables above are the results") from exc
     print(f"wrote {out}", file=sys.stderr)
     return 0

@@ -16,8 +16,8 @@ from armtrack.robot import Robot
 #: the two ways of evaluating the model part of eq. (14), see :class:`BacksteppingController`
 FORMS = ("matrix", "rnea")
 
-#: 1/√2, the scale of the velocity argument of the RNEA form's first call
-_INV_SQRT2 = 1.0 / np.sqrt(2.0)
+#: 1/(2√2): u/√2 = (q̂̇ + q̇_r) · 1/(2√2) is the velocity argument of the RNEA form's first call
+_C_U = 0.5 / np.sqrt(2.0)
 
 CoriolisFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
@@ -40,15 +40,16 @@ class BacksteppingController(Controller):
       gravity, then two matrix–vector products. O(n²) memory and work per sample.
     * ``form="rnea"``: two RNEA calls and no n×n matrix, O(n) — the form for long chains and
       the one the batch engine uses. With rnea(q, w, α) = M α + C(q, w) w + G and
-      c(x, y) = C(q, x) y, Property 3 (c symmetric) and bilinearity give the polarisation
+      c(x, y) = C(q, x) y, Property 3 (eq. 5: c symmetric) and bilinearity give the polarisation
       identity c(a, b) = c(u, u) − c(d, d) with u = (a + b)/2, d = (a − b)/2, hence, for
       a = q̂̇, b = q̇_r,
 
           τ_m = 2 · rnea(q, u/√2, q̈_d/2) − rnea(q, d, 0)
 
       (the first call gives M q̈_d + c(u, u) + 2G, the second c(d, d) + G). One call cannot
-      do it (c(w, w) is a rank-one quadratic form, c(a, b) an indefinite rank-two one), so
-      two is the least. The identity needs Property 3; the constructor checks it
+      do it in general: it gives M α + c(w, w) + G, and c(w, w) need not reach c(a, b) (on the
+      paper's arm the second entry of c(w, w) is h w₁² ≥ 0, that of c(a, b) is h a₁ b₁, of
+      either sign), so two is the least. The identity needs Property 3; the constructor checks it
       (:func:`check_property3`) and refuses the form with :class:`ConditionError` where it
       fails.
 
@@ -86,7 +87,7 @@ class BacksteppingController(Controller):
         self._K = self.K1.matrix
         # x ↦ K x; elementwise for a diagonal K and ndarray.dot otherwise: the same numbers as
         # K @ x, at a third of the cost for small n
-        self._L1x, self._Kx = _product(self.Lambda1), _product(self.K1)
+        self._L1x, self._Kx = gain_product(self.Lambda1), gain_product(self.K1)
         self._zero = np.zeros(robot.nv)
         if form == "rnea":
             check_property3(robot, coriolis, what="the RNEA form of BacksteppingController")
@@ -101,11 +102,14 @@ class BacksteppingController(Controller):
 
     def model_torque(self, q: np.ndarray, v_hat: np.ndarray, v_r: np.ndarray, a_d: np.ndarray) -> np.ndarray:
         """τ_m = M(q) q̈_d + C(q, q̂̇) q̇_r + G(q) ``(nv,)`` (N·m), in the chosen form."""
+        return self._model_torque(q, v_hat, v_r, v_hat - v_r, a_d)
+
+    def _model_torque(self, q, v_hat, v_r, s, a_d) -> np.ndarray:
+        """:meth:`model_torque` given also s = q̂̇ − q̇_r, which :meth:`torque` needs anyway."""
         model, data = self._model, self._data
         if self.form == "rnea":
-            u = (v_hat + v_r) * (0.5 * _INV_SQRT2)
-            d = (v_hat - v_r) * 0.5
-            return 2.0 * pin.rnea(model, data, q, u, 0.5 * a_d) - pin.rnea(model, data, q, d, self._zero)
+            u = (v_hat + v_r) * _C_U
+            return 2.0 * pin.rnea(model, data, q, u, 0.5 * a_d) - pin.rnea(model, data, q, 0.5 * s, self._zero)
         M = self.mass_matrix(q)
         C = pin.computeCoriolisMatrix(model, data, q, v_hat) if self.coriolis is None else self.coriolis(q, v_hat)
         G = pin.computeGeneralizedGravity(model, data, q)
@@ -114,7 +118,8 @@ class BacksteppingController(Controller):
     def torque(self, t: float, q: np.ndarray, v_hat: np.ndarray, ref: Reference) -> np.ndarray:
         z1 = pin.difference(self._model, ref.q, q)
         v_r = ref.v - self._L1x(z1)
-        return self.model_torque(q, v_hat, v_r, ref.a) - z1 - self._Kx(v_hat - v_r)
+        s = v_hat - v_r
+        return self._model_torque(q, v_hat, v_r, s, ref.a) - z1 - self._Kx(s)
 
     def describe(self) -> dict:
         d = {
@@ -128,7 +133,9 @@ class BacksteppingController(Controller):
         return d
 
 
-def _product(gain: Gain) -> Callable[[np.ndarray], np.ndarray]:
+def gain_product(gain: Gain) -> Callable[[np.ndarray], np.ndarray]:
+    """x ↦ K x ``(nv,)``: elementwise for a diagonal K (the same numbers as K @ x, cheaper for
+    small n), ``ndarray.dot`` otherwise. Shared by the controller and the inlined sampled loop."""
     if gain.is_diagonal:
         return np.diag(gain.matrix).copy().__mul__
     return gain.matrix.dot
@@ -150,7 +157,7 @@ def property3_defect(
 
     At ``samples`` random (q, x, y) (fixed ``seed``) it measures
 
-    * the asymmetry  ‖C(q, x) y − C(q, y) x‖ / (‖C(q, x)‖ ‖y‖ + ‖C(q, y)‖ ‖x‖)   (Property 3);
+    * the asymmetry  ‖C(q, x) y − C(q, y) x‖ / (‖C(q, x)‖ ‖y‖ + ‖C(q, y)‖ ‖x‖)   (Property 3, eq. 5);
     * the mismatch  ‖C(q, x) x − (rnea(q, x, 0) − G(q))‖ / ‖rnea(q, x, 0) − G(q)‖
 
     and returns the largest of each. ``coriolis`` is C(q, q̇) → ``(nv, nv)``; default
@@ -193,7 +200,7 @@ def check_property3(
     seed: int = 0,
     what: str = "the RNEA form",
 ) -> None:
-    """Raise :class:`ConditionError` unless C(q, x) y = C(q, y) x (Property 3) and
+    """Raise :class:`ConditionError` unless C(q, x) y = C(q, y) x (Property 3, eq. 5) and
     C(q, x) x = rnea(q, x, 0) − G(q), to relative ``rtol``, at random states
     (see :func:`property3_defect`)."""
     asym, mismatch = property3_defect(robot, coriolis, samples=samples, seed=seed)

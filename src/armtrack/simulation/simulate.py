@@ -29,8 +29,8 @@ from scipy.linalg import expm
 
 from armtrack import _checks, _progress
 from armtrack.controllers import BacksteppingController, Controller
-from armtrack.errors import ConfigError, DivergenceError
-from armtrack.gains import Gain
+from armtrack.controllers.backstepping import gain_product
+from armtrack.errors import ConfigError, DivergenceError, ShapeError
 from armtrack.observers import LinearVelocityObserver, Observer
 from armtrack.reference import Reference
 from armtrack.robot import Robot
@@ -51,19 +51,22 @@ class InitialState:
     q_hat: np.ndarray
 
 
-def initial_state(robot: Robot, q0: object = None, v0: object = None, q_hat0: object = None) -> InitialState:
+def initial_state(
+    robot: Robot, q0: object = None, v0: object = None, q_hat0: object = None, *, tag: str = ""
+) -> InitialState:
     """Resolve the documented defaults: q0 = neutral (all joint coordinates 0), q̇0 = 0,
     q̂0 = q0. ``q0``/``q_hat0`` may be given as joint coordinates ``(nv,)`` or as
-    configurations ``(nq,)``."""
+    configurations ``(nq,)``. ``tag`` is appended to the names in error messages (the batch
+    engine passes ``"s[i]"``, so that they read ``q0s[i]``)."""
 
     def config(x: object, name: str) -> np.ndarray:
         if np.shape(x) == (robot.nq,):
             return robot.check_q(x, name)
         return robot.to_configuration(_checks.vector(x, robot.nv, name, labels=robot.joint_names))
 
-    q = robot.neutral() if q0 is None else config(q0, "q0")
-    v = np.zeros(robot.nv) if v0 is None else robot.check_v(v0, "v0")
-    q_hat = q.copy() if q_hat0 is None else config(q_hat0, "q_hat0")
+    q = robot.neutral() if q0 is None else config(q0, "q0" + tag)
+    v = np.zeros(robot.nv) if v0 is None else robot.check_v(v0, "v0" + tag)
+    q_hat = q.copy() if q_hat0 is None else config(q_hat0, "q_hat0" + tag)
     return InitialState(q, v, q_hat)
 
 
@@ -136,7 +139,10 @@ class _Loop:
             what = f"joint '{names[j]}' velocity reached {v[j]:.3g} rad/s (bound {self.bound:g})"
         elif bad_x.any():
             j = int(np.flatnonzero(bad_x)[0])
-            what = f"joint '{names[j]}' position reached {x[j]:.3g} rad"
+            what = (
+                f"joint '{names[j]}' moved {x[j]:.3g} rad from its initial position "
+                f"(bound {1e3 * max(1.0, self.bound):g})"
+            )
         else:
             j = None
             what = "the observer state became NaN/inf"
@@ -186,12 +192,15 @@ def simulate(
             every sample in sampled mode (where it must be a multiple of 1/rate).
         rtol, atol: tolerances of the continuous-mode solver.
         substeps: RK4 steps of the plant per sample in sampled mode.
-        velocity_bound: a joint speed above this (rad/s) counts as divergence.
+        velocity_bound: a joint speed above this (rad/s), or a displacement from q0 above 1000
+            times it (rad), counts as divergence.
         sensor: sampled mode only: an :class:`~armtrack.sensing.Encoder` (quantisation, noise)
             through which the controller and observer see q; the result records the true q.
         check_stability: sampled mode, paper controller + observer: linearise the sampled loop
             first (:func:`armtrack.analysis.warn_if_unstable`) and warn with
-            ``SampledLoopWarning`` when its spectral radius is ≥ 1.
+            ``SampledLoopWarning`` when its spectral radius is ≥ 1. It runs once per call
+            (about 4 ms on the paper arm, 11 ms on the Panda when stable; more when it must
+            search the largest stable rate).
         progress: ``True`` for a progress line on stderr, or a callable taking the
             completed fraction.
 
@@ -200,15 +209,20 @@ def simulate(
 
     Raises:
         DivergenceError: NaN/inf or a speed above ``velocity_bound``; its ``.partial`` holds
-            the result up to then.
+            the result up to then, its ``.joint`` names the first offending joint.
+        ConfigError, ShapeError: bad settings, or a controller/observer built for another robot.
     """
     if mode not in MODES:
         raise ConfigError(f"mode must be one of {MODES}, got {mode!r}")
     if not (np.isfinite(t_final) and t_final > 0):
         raise ConfigError(f"t_final must be a positive number of seconds, got {t_final!r}")
+    if not velocity_bound > 0:
+        raise ConfigError(f"velocity_bound must be a positive speed in rad/s, got {velocity_bound!r}")
     trajectory.check_size(robot.nv, f"robot '{robot.name}'")
     controller = controller or BacksteppingController(robot)
     observer = observer or LinearVelocityObserver(robot)
+    _check_same_joints(robot, controller, "controller")
+    _check_same_joints(robot, observer, "observer")
     x0 = initial_state(robot, q0, v0, q_hat0)
     info = {
         "robot": robot.name,
@@ -223,11 +237,16 @@ def simulate(
     if mode == "continuous":
         if sensor is not None:
             raise ConfigError("a sensor models sampled encoders: use mode='sampled' with sensor=")
+        if output_dt is not None and not (np.isfinite(output_dt) and 0 < output_dt <= t_final):
+            raise ConfigError(f"output_dt must be a positive number of seconds ≤ t_final, got {output_dt!r}")
         info.update(solver="DOP853", rtol=rtol, atol=atol)
         result = _continuous(loop, t_final, output_dt or 1e-3, rtol, atol, info, report)
     else:
         if not (np.isfinite(rate) and rate > 0):
             raise ConfigError(f"rate must be a positive frequency in Hz, got {rate!r}")
+        if int(substeps) != substeps or substeps < 1:
+            raise ConfigError(f"substeps must be an integer ≥ 1, got {substeps!r}")
+        grid = sample_grid(t_final, rate, output_dt)  # checked before the (costlier) pre-check
         info.update(rate=float(rate), plant_integrator=f"RK4 x{int(substeps)} per sample", hold="zero-order")
         if sensor is not None:
             info.update(sensor.describe())
@@ -237,10 +256,21 @@ def simulate(
             warn_if_unstable(
                 robot, controller, observer, trajectory, rate, t_final=t_final, substeps=substeps, stacklevel=3
             )
-        result = _sampled(loop, t_final, float(rate), output_dt, int(substeps), info, report, sensor)
+        result = _sampled(loop, grid, float(rate), int(substeps), info, report, sensor)
     if report:
         report(1.0)
     return result
+
+
+def _check_same_joints(robot: Robot, part: object, what: str) -> None:
+    """A controller or observer that carries its own model must have the plant's joints."""
+    other = getattr(part, "robot", None)
+    if isinstance(other, Robot) and (other.nq, other.nv) != (robot.nq, robot.nv):
+        raise ShapeError(
+            f"the {what} was built for robot '{other.name}' (nq = {other.nq}, nv = {other.nv}) but the plant "
+            f"'{robot.name}' has nq = {robot.nq}, nv = {robot.nv}; build the {what} with the plant's robot "
+            "(or a model of it with the same joints, e.g. robot.with_scaled_inertia(...))"
+        )
 
 
 def _continuous(loop: _Loop, t_final, output_dt, rtol, atol, info, report) -> SimulationResult:
@@ -302,11 +332,8 @@ def _continuous(loop: _Loop, t_final, output_dt, rtol, atol, info, report) -> Si
     return rec.result(robot, info)
 
 
-def _sampled(loop: _Loop, t_final, rate, output_dt, substeps, info, report, sensor=None) -> SimulationResult:
-    h, n_steps, every = sample_grid(t_final, rate, output_dt)
-    if substeps < 1:
-        raise ConfigError(f"substeps must be ≥ 1, got {substeps}")
-
+def _sampled(loop: _Loop, grid: tuple[float, int, int], rate, substeps, info, report, sensor=None) -> SimulationResult:
+    h, n_steps, every = grid
     ts = np.arange(n_steps + 1) * h
     th_d, v_d, a_d = loop.traj.evaluate_many(ts)
     series = _Series(loop.robot, n_steps // every + 1, th_d[::every], v_d[::every], a_d[::every])
@@ -368,19 +395,13 @@ def _fast_path_applies(loop: _Loop) -> bool:
     )
 
 
-def _gain_product(gain: Gain) -> Callable[[np.ndarray], np.ndarray]:
-    """x ↦ K x; a diagonal K multiplies elementwise (the same numbers as K @ x, cheaper)."""
-    if gain.is_diagonal:
-        return np.diag(gain.matrix).copy().__mul__
-    return gain.matrix.dot
-
-
 def _sampled_fast(loop: _Loop, h, n_steps, every, substeps, refs, series: _Series, info, hint, report) -> None:
     """The sampled loop of (BacksteppingController, LinearVelocityObserver) with nq == nv, inlined.
 
-    The same arithmetic as the generic loop through the Controller/Observer interfaces, without
+    The same equations as the generic loop through the Controller/Observer interfaces, without
     building Reference objects or calling Lie-group operations that are plain sums here
-    (q ⊕ δ = q + δ, q1 ⊖ q0 = q1 − q0):
+    (q ⊕ δ = q + δ, q1 ⊖ q0 = q1 − q0); only the association of a few sums differs, so the
+    two agree to round-off (≈1e-13 relative over a run, checked by the tests):
 
         q̂̇ₖ = q̇_d,k + L_d (qₖ − q̂ₖ)                                       (15)
         τₖ  = τ_m(qₖ, q̂̇ₖ, q̇_r,k, q̈_d,k) − z1,k − K1 (q̂̇ₖ − q̇_r,k)            (14)
@@ -399,7 +420,7 @@ def _sampled_fast(loop: _Loop, h, n_steps, every, substeps, refs, series: _Serie
     rnea_form = ctrl.form == "rnea"
     crba_full = ctrl._crba_is_full
     Lambda1, K1 = ctrl._L1x, ctrl._Kx
-    L_d = _gain_product(obs.L_d)
+    L_d = gain_product(obs.L_d)
     exact = obs.discretization == "exact"
     if exact:
         G_exact = np.eye(obs.robot.nv) - expm(-obs.L_d.matrix * h)
@@ -427,16 +448,17 @@ def _sampled_fast(loop: _Loop, h, n_steps, every, substeps, refs, series: _Serie
         v_hat = vel_d + L_d(e)
         z1 = q - q_d
         v_r = vel_d - Lambda1(z1)
+        s = v_hat - v_r
         if rnea_form:
             u = (v_hat + v_r) * c_u
-            tau = two * rnea(cmodel, cdata, q, u, half * a_d[k]) - rnea(cmodel, cdata, q, (v_hat - v_r) * half, zero)
+            tau = two * rnea(cmodel, cdata, q, u, half * a_d[k]) - rnea(cmodel, cdata, q, half * s, zero)
         else:
             M = crba(cmodel, cdata, q)
             if not crba_full:
                 M = np.triu(M) + np.triu(M, 1).T
             C = coriolis(cmodel, cdata, q, v_hat)
             tau = M.dot(a_d[k]) + C.dot(v_r) + gravity(cmodel, cdata, q)
-        tau = tau - z1 - K1(v_hat - v_r)
+        tau = tau - z1 - K1(s)
         if k == next_row:
             T[row] = k * h
             Q[row], V[row], QH[row], VH[row], TAU[row] = q, v, q_hat, v_hat, tau
