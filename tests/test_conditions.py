@@ -178,9 +178,39 @@ def test_gain_set_inputs_and_errors() -> None:
 def test_bad_inputs_are_refused(paper: Robot, paper_constants) -> None:
     with pytest.raises(ConfigError, match="V0 must be a finite number ≥ 0"):
         check_conditions(SMALL, 2.0, 30.0, 30.0, 1.0, -1.0)
+    with pytest.raises(ConfigError, match="V0 must be a finite number ≥ 0, got 'big'"):
+        check_conditions(SMALL, 2.0, 30.0, 30.0, 1.0, "big")
+    with pytest.raises(ConfigError, match="v_M must be a finite number ≥ 0, got nan"):
+        required_k_m(SMALL, 2.0, float("nan"), 1.0)
     with pytest.raises(ConfigError, match="form must be one of"):
         check_conditions(SMALL, 2.0, 30.0, 30.0, 1.0, 1.0, form="strict")
     with pytest.raises(ConfigError, match="either an initial state"):
         certify(paper, paper_case(1), q0=[0.1, 0.0], V0=1.0, constants=paper_constants)
     with pytest.raises(ConfigError, match="t_final must be a positive number"):
         certify(paper, paper_case(1), t_final=0.0, constants=paper_constants)
+
+
+def test_reference_and_start_must_stay_in_the_searched_region(paper: Robot) -> None:
+    # joint2 searched over [0, 1] only; joint1 has no effect on M and C, so its box does not matter
+    box = robot_constants(paper, ([-1.0, 0.0], [1.0, 1.0]), samples=100)
+    inside = Sinusoid(offset=[5.0, 0.5], amplitude=[3.0, 0.4], frequency=0.1)  # q2 ∈ [0.1, 0.9]
+    cert = certify(paper, inside, q0=[5.0, 0.5], constants=box, t_final=10.0)
+    assert cert.V0 > 0.0
+    # the same reference 2π further on: M and C are 2π-periodic in q2, so it is inside too
+    shifted = Sinusoid(offset=[5.0, 0.5 + 2 * np.pi], amplitude=[3.0, 0.4], frequency=0.1)
+    certify(paper, shifted, q0=[5.0, 0.5], constants=box, t_final=10.0)
+    # q2 = 0.5 + 0.6 sin(2π t / 10) first exceeds 1 at t = 10 asin(5/6)/(2π) = 1.5678 s: on the 1 ms
+    # grid the first sample outside is t = 1.568 s
+    leaving = Sinusoid(offset=[0.0, 0.5], amplitude=[0.0, 0.6], frequency=0.1)
+    with pytest.raises(ConfigError, match=r"reference leaves the region .*\(user box\): joint 'joint2' has "
+                       r"q_d = 1\.0000\d at t = 1\.568 s, outside \[0, 1\]"):  # fmt: skip
+        certify(paper, leaving, q0=[0.0, 0.5], constants=box)
+    with pytest.raises(ConfigError, match=r"initial state leaves the region .*joint 'joint2' starts at q0 = 1\.5"):
+        certify(paper, inside, q0=[0.0, 1.5], constants=box)
+    # a design bound V0 instead of a state: only the reference is checked
+    certify(paper, inside, constants=box, V0=1.0)
+    # the URDF box of the paper arm is the full circle: any reference is inside
+    far = Sinusoid(offset=[0.0, 0.0], amplitude=[9.0, 9.0], frequency=0.1)
+    certify(paper, far, constants=robot_constants(paper, samples=50), V0=1.0)
+    with pytest.raises(ConfigError, match="either constants or a region"):
+        certify(paper, inside, constants=box, region=([-1.0, 0.0], [1.0, 1.0]))

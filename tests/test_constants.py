@@ -147,7 +147,7 @@ def test_tensor_norm_against_sphere_grid() -> None:
 
 
 def test_bad_regions_are_refused(paper: Robot) -> None:
-    with pytest.raises(ConfigError, match="lower > upper for joints \\['joint2'\\]"):
+    with pytest.raises(ConfigError, match=r"lower > upper for joints \['joint2'\].*box is empty"):
         robot_constants(paper, ([0.0, 1.0], [1.0, 0.5]), samples=10)
     with pytest.raises(ShapeError, match="region lower must have shape \\(2,\\)"):
         robot_constants(paper, ([0.0], [1.0, 0.5]), samples=10)
@@ -155,3 +155,22 @@ def test_bad_regions_are_refused(paper: Robot) -> None:
         robot_constants(paper, 3.0, samples=10)
     with pytest.raises(ConfigError, match="samples must be a positive integer"):
         robot_constants(paper, samples=0)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"seed": -1}, "seed must be an integer ≥ 0, got -1"),
+        ({"seed": 1.5}, "seed must be an integer ≥ 0, got 1.5"),
+        ({"starts": -1}, "starts must be an integer ≥ 0, got -1"),
+        ({"samples": "many"}, "samples must be a positive integer, got 'many'"),
+    ],
+)
+def test_bad_search_settings_are_refused(paper: Robot, kwargs: dict, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        robot_constants(paper, **{"samples": 10, **kwargs})
+
+
+def test_without_local_optimisation_the_search_says_so(paper: Robot) -> None:
+    k = robot_constants(paper, samples=50, starts=0)
+    assert all("(no local optimisation)" in line and "L-BFGS-B" not in line for line in k.search)

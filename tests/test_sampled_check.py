@@ -139,3 +139,10 @@ def test_summary_and_errors(paper: Robot) -> None:
         sampled_loop_check(paper, traj, rate=0.0)
     with pytest.raises(ConfigError, match="t_lin must be one or more finite times"):
         sampled_loop_check(paper, traj, rate=1000.0, t_lin=[np.nan])
+    with pytest.raises(ConfigError, match="rate must be a positive frequency in Hz, got '1kHz'"):
+        sampled_loop_check(paper, traj, rate="1kHz")
+    ctrl, obs = BacksteppingController(paper), LinearVelocityObserver(paper)
+    with pytest.raises(ConfigError, match="substeps must be a positive integer, got 0"):
+        one_period_jacobian(paper, ctrl, obs, traj, 0.0, 1000.0, substeps=0)
+    with pytest.raises(ConfigError, match="rate must be a positive frequency in Hz, got -1"):
+        one_period_jacobian(paper, ctrl, obs, traj, 0.0, -1)

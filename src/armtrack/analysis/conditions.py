@@ -36,7 +36,9 @@ from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, PAPER_LD, Gain, GainLike
 from armtrack.robot import Robot
 from armtrack.simulation.simulate import initial_state
 from armtrack.trajectories import Trajectory, paper_case
+from armtrack.trajectories.spec import LIMIT_CHECK_DT
 
+from . import _args
 from .constants import DEFAULT_SAMPLES, RobotConstants, robot_constants
 
 FORMS = ("paper", "lemma")
@@ -189,10 +191,8 @@ def check_conditions(
         form: ``"paper"`` (as stated) or ``"lemma"`` (γ-weighted, ξ_1 = ½; module docstring).
     """
     gains = GainSet.of(constants.nv, Lambda1, K1, L_d)
-    v_M, V0 = float(v_M), float(V0)
-    for name, value in (("v_M", v_M), ("V0", V0)):
-        if not (np.isfinite(value) and value >= 0):
-            raise ConfigError(f"{name} must be a finite number ≥ 0, got {value!r}")
+    v_M = _args.real(v_M, "v_M", minimum=0.0, strict=False)
+    V0 = _args.real(V0, "V0", minimum=0.0, strict=False)
     lm, lM = gains.Lambda1.eigmin, gains.Lambda1.eigmax
     km, kM = gains.K1.eigmin, gains.K1.eigmax
     l_m = gains.L_d.eigmin
@@ -239,6 +239,8 @@ def required_k_m(constants: RobotConstants, lambda_M: float, v_M: float, V0: flo
     and in the paper's form ξ_1 = k_m/2, so the left side is k_m − (2 V0 / k_m)^½: increasing
     in k_m, solved by a 1-D root find (Brent) on a bracket where it changes sign.
     """
+    v_M = _args.real(v_M, "v_M", minimum=0.0, strict=False)
+    V0 = _args.real(V0, "V0", minimum=0.0, strict=False)
     m_m, m_M, c_M = constants.m_m, constants.m_M, constants.c_M
     eta = m_M * lambda_M**2
     xi, gamma = _xi_gamma(form, 1.0, m_m, c_M, lambda_M)
@@ -259,6 +261,8 @@ def required_l_m(
     constants: RobotConstants, k_m: float, k_M: float, lambda_M: float, v_M: float, V0: float, *, form: str = "paper"
 ) -> float:
     """The l_m at which condition 3 becomes an equality: (k_M + ½ + c_M v_M + S(V0)) / m_m."""
+    v_M = _args.real(v_M, "v_M", minimum=0.0, strict=False)
+    V0 = _args.real(V0, "V0", minimum=0.0, strict=False)
     xi, gamma = _xi_gamma(form, k_m, constants.m_m, constants.c_M, lambda_M)
     S = float(np.sum(gamma * np.sqrt(V0 / xi)))
     return (k_M + 0.5 + constants.c_M * v_M + S) / constants.m_m
@@ -310,8 +314,11 @@ def lyapunov_V(
     (q, q̇, q̂) (see :func:`error_coordinates` for the arguments). Units: J-like (kg·m²/s² for
     the velocity terms; the z1 term is in rad², as in the paper)."""
     z1, z2, qt = error_coordinates(robot, trajectory, Lambda1, L_d, q, v, q_hat, t)
-    x0 = initial_state(robot, q, v, q_hat)
-    M = robot.mass_matrix(x0.q)
+    return _V(robot.mass_matrix(initial_state(robot, q, v, q_hat).q), z1, z2, qt)
+
+
+def _V(M: np.ndarray, z1: np.ndarray, z2: np.ndarray, qt: np.ndarray) -> float:
+    """Eq. (16) from M(q) ``(nv, nv)`` and the errors z1, z2, q̃̇ ``(nv,)``."""
     return float(0.5 * z1 @ z1 + 0.5 * z2 @ M @ z2 + 0.5 * qt @ M @ qt)
 
 
@@ -516,7 +523,7 @@ class Certificate:
                 f"η²/2 = m_M² λ_M⁴/2 = {_num(c.eta**2 / 2)} grows as λ_M⁴"
             )
             if c.lambda_M > 1.2:
-                k12 = required_k_m(self.constants, 1.2, c.v_M, c.V0)
+                k12 = required_k_m(self.constants, 1.2, c.v_M, c.V0, form=c.form)
                 msg += f", so λ_M = 1.2 would need only k_m > {_num(k12)}"
             out.append(msg + ".")
         if not c.holds[2]:
@@ -527,6 +534,66 @@ class Certificate:
             )
         out.append("  - armtrack.analysis.design_gains proposes Λ1, K1, L_d that satisfy all three for a given V0.")
         return out
+
+
+def _check_in_region(
+    robot: Robot, constants: RobotConstants, trajectory: Trajectory, t_final: float, q0: np.ndarray | None
+) -> None:
+    """Raise unless q_d(t), t ∈ [0, t_final] (on a 1 ms grid), and q0 lie in the box the constants
+    were searched over: outside it m_m, m_M, c_M are not bounds, and the certificate says nothing.
+
+    Joints without effect on M and C are not checked, nor revolute/continuous joints whose box
+    spans the full circle (M and C are 2π-periodic in them); other angles are compared modulo 2π.
+    """
+    box = constants.region
+    free = set(constants.dropped.get("M", ())) & set(constants.dropped.get("C", ()))
+    idx, periodic = [], []
+    for j in robot.joints:
+        i = j.idx_v
+        rotary = j.kind in ("revolute", "continuous")
+        if j.name in free or (rotary and box.upper[i] - box.lower[i] >= 2.0 * np.pi - 1e-9):
+            continue
+        idx.append(i)
+        periodic.append(rotary)
+    if not idx:
+        return
+    idx_a, per = np.array(idx), np.array(periodic)
+    lo, hi = box.lower[idx_a], box.upper[idx_a]
+    tol = 1e-9
+
+    def outside(theta: np.ndarray) -> np.ndarray:
+        th = theta[..., idx_a]
+        th = np.where(per, lo + np.mod(th - lo + tol, 2.0 * np.pi) - tol, th)
+        return (th < lo - tol) | (th > hi + tol)
+
+    def where(col: int) -> tuple[str, str]:
+        i = idx_a[col]
+        return f"joint '{robot.joint_names[i]}'", f"[{_num(box.lower[i])}, {_num(box.upper[i])}]"
+
+    ts = np.linspace(0.0, t_final, max(2, int(np.ceil(t_final / LIMIT_CHECK_DT)) + 1))
+    th_d = trajectory.evaluate_many(ts)[0]
+    bad = outside(th_d)
+    if bad.any():
+        k, col = np.argwhere(bad)[0]
+        joint, interval = where(col)
+        raise ConfigError(
+            f"the reference leaves the region the robot constants were searched over ({box.source}): {joint} "
+            f"has q_d = {th_d[k, idx_a[col]]:.6g} at t = {ts[k]:.4g} s, outside {interval}. m_m, m_M and c_M "
+            "bound M and C only inside that region, so no certificate follows; change the reference (offset, "
+            "amplitude, goal) or t_final, or give a region that contains it"
+        )
+    if q0 is not None:
+        theta0 = robot.to_coordinates(q0)
+        bad0 = outside(theta0)
+        if bad0.any():
+            col = int(np.flatnonzero(bad0)[0])
+            joint, interval = where(col)
+            raise ConfigError(
+                f"the initial state leaves the region the robot constants were searched over ({box.source}): "
+                f"{joint} starts at q0 = {theta0[idx_a[col]]:.6g}, outside {interval} (q0 defaults to 0 in every "
+                "joint coordinate); start inside it (e.g. q0 = q_d(0) or robot.reference_configuration()) or give "
+                "a region that contains it"
+            )
 
 
 def certify(
@@ -562,20 +629,34 @@ def certify(
         form: ``"paper"`` (default) or ``"lemma"``, see the module docstring.
         V0: check for this value of V (eq. 16) instead of the initial state's (e.g. a design
             bound: the certificate then covers every initial state with V ≤ V0).
+
+    Raises:
+        ConfigError: bad numbers, an initial state together with ``V0``, ``constants`` together
+            with ``region``, or a reference q_d(t) on [0, t_final] or initial q0 outside the region
+            the constants were searched over (there they bound nothing).
     """
     trajectory.check_size(robot.nv, f"robot '{robot.name}'")
-    if not (np.isfinite(t_final) and t_final > 0):
-        raise ConfigError(f"t_final must be a positive number of seconds, got {t_final!r}")
+    t_final = _args.real(t_final, "t_final", minimum=0.0, expected="a positive number of seconds")
     gains = GainSet.of(robot.nv, Lambda1, K1, L_d)
-    if constants is None:
-        constants = robot_constants(robot, region, samples=samples, seed=seed)
-    elif constants.nv != robot.nv:
-        raise ConfigError(f"constants are for {constants.nv} joints, robot '{robot.name}' has {robot.nv}")
-    v_M = trajectory.velocity_bound(0.0, float(t_final))
+    if form not in FORMS:
+        raise ConfigError(f"form must be one of {FORMS}, got {form!r}")
     if V0 is None:
         x0 = initial_state(robot, q0, v0, q_hat0)
+    else:
+        V0 = _args.real(V0, "V0", minimum=0.0, strict=False)
+    if V0 is not None and (q0 is not None or v0 is not None or q_hat0 is not None):
+        raise ConfigError("give either an initial state (q0, v0, q_hat0) or V0, not both")
+    if constants is None:
+        constants = robot_constants(robot, region, samples=samples, seed=seed)
+    elif region is not None:
+        raise ConfigError("give either constants or a region to search them over, not both (constants.region is used)")
+    elif constants.nv != robot.nv:
+        raise ConfigError(f"constants are for {constants.nv} joints, robot '{robot.name}' has {robot.nv}")
+    _check_in_region(robot, constants, trajectory, t_final, None if V0 is not None else x0.q)
+    v_M = trajectory.velocity_bound(0.0, t_final)
+    if V0 is None:
         z1, z2, qt = error_coordinates(robot, trajectory, gains.Lambda1, gains.L_d, x0.q, x0.v, x0.q_hat)
-        V0 = lyapunov_V(robot, trajectory, gains.Lambda1, gains.L_d, x0.q, x0.v, x0.q_hat)
+        V0 = _V(robot.mass_matrix(x0.q), z1, z2, qt)
         start = {
             "q0": robot.to_coordinates(x0.q).tolist(),
             "v0": x0.v.tolist(),
@@ -583,8 +664,6 @@ def certify(
         }
         errors = {"z1": z1.tolist(), "z2": z2.tolist(), "qt_dot": qt.tolist()}
     else:
-        if q0 is not None or v0 is not None or q_hat0 is not None:
-            raise ConfigError("give either an initial state (q0, v0, q_hat0) or V0, not both")
         start, errors = None, None
     cond = check_conditions(constants, gains.Lambda1, gains.K1, gains.L_d, v_M, V0, form=form)
     lemma = check_conditions(constants, gains.Lambda1, gains.K1, gains.L_d, v_M, V0, form="lemma")
@@ -596,7 +675,7 @@ def certify(
         constants=constants,
         gains=gains,
         trajectory=trajectory_label or type(trajectory).__name__,
-        t_final=float(t_final),
+        t_final=t_final,
         initial_state=start,
         errors=errors,
         conditions=cond,

@@ -29,6 +29,7 @@ import pinocchio as pin
 from scipy.optimize import minimize
 
 from armtrack import _checks
+from armtrack.analysis import _args
 from armtrack.errors import ConfigError
 from armtrack.robot import Robot
 
@@ -148,6 +149,10 @@ def resolve_region(robot: Robot, region: tuple[object, object] | Region | None =
     each ``(nv,)``, with ``lower ≤ upper``.
     """
     if isinstance(region, Region):
+        if region.lower.shape != (robot.nv,) or region.upper.shape != (robot.nv,):
+            raise ConfigError(
+                f"region is a box of {region.lower.shape[0]} joint coordinates, robot '{robot.name}' has {robot.nv}"
+            )
         return region
     if region is None:
         lo, hi = robot.position_limits
@@ -171,7 +176,10 @@ def resolve_region(robot: Robot, region: tuple[object, object] | Region | None =
     hi = _checks.vector(upper, robot.nv, "region upper", labels=robot.joint_names)
     bad = [robot.joint_names[i] for i in np.flatnonzero(lo > hi)]
     if bad:
-        raise ConfigError(f"region: lower > upper for joints {bad} (lower {lo.tolist()}, upper {hi.tolist()})")
+        raise ConfigError(
+            f"region: lower > upper for joints {bad} (lower {lo.tolist()}, upper {hi.tolist()}), so the box is "
+            "empty; give every joint lower ≤ upper (rad, m for prismatic joints)"
+        )
     return Region(lo, hi, "user box")
 
 
@@ -322,7 +330,8 @@ def robot_constants(
         robot: the arm.
         region: ``None`` (URDF position limits; full circle for continuous joints) or a box
             ``(lower, upper)`` of joint coordinates, each ``(nv,)`` (rad, m).
-        samples: uniform random configurations per constant (seeded by ``seed``).
+        samples: configurations per constant: the box centre, then uniform random ones (seeded by
+            ``seed``).
         seed: seed of the random search (results are reproducible).
         optimize: refine the best ``starts`` samples with L-BFGS-B (bounds = the box).
         starts: number of local optimisations per constant.
@@ -330,15 +339,14 @@ def robot_constants(
     Returns:
         :class:`RobotConstants`, with where each extreme was found and how it was searched.
     """
-    if isinstance(samples, bool) or int(samples) != samples or samples < 1:
-        raise ConfigError(f"samples must be a positive integer, got {samples!r}")
-    samples = int(samples)
+    samples = _args.integer(samples, "samples", minimum=1)
+    seed = _args.seed(seed)
+    n_starts = _args.integer(starts, "starts", minimum=0) if optimize else 0
     box = resolve_region(robot, region)
     dyn = _Dynamics(robot)
     rng = np.random.default_rng(seed)
     names = robot.joint_names
     nv = robot.nv
-    n_starts = int(starts) if optimize else 0
 
     drop_M = _irrelevant_joints(box, dyn.M, rng)
     drop_C = _irrelevant_joints(box, dyn.tensor, rng)
@@ -364,19 +372,20 @@ def robot_constants(
         "c_M": extremum(cM, th_cM, x_cM, ev_cM),
     }
     dropped = {"M": tuple(names[j] for j in drop_M), "C": tuple(names[j] for j in drop_C)}
-    how = f"L-BFGS-B (finite-difference gradients, box bounds) from the {n_starts} best samples" if optimize else ""
-    joined = " then " + how if optimize else " (no local optimisation)"
+    if n_starts:
+        joined = f" then L-BFGS-B (finite-difference gradients, box bounds) from the {n_starts} best samples"
+    else:
+        joined = " (no local optimisation)"
 
     def dims(free, drop):
         skipped = f"; dropped {list(drop)} (no effect, tested numerically)" if drop else ""
         return f"{free.size}-D search over {[names[j] for j in free]}{skipped}"
 
+    sampled = f"{samples} configurations (the box centre, then uniform random ones, seed {seed})"
     search = (
-        f"m_m = min λ_min(M(q)): {samples} uniform random configurations (seed {seed}){joined}; "
-        f"{dims(free_M, dropped['M'])}; {ev_mm} evaluations of M",
-        f"m_M = max λ_max(M(q)): {samples} uniform random configurations (seed {seed}){joined}; "
-        f"{dims(free_M, dropped['M'])}; {ev_mM} evaluations of M",
-        f"c_M = max σ_max(C(q, x)) over unit x: {samples} random configurations (seed {seed}), inner maximum "
+        f"m_m = min λ_min(M(q)): {sampled}{joined}; {dims(free_M, dropped['M'])}; {ev_mm} evaluations of M",
+        f"m_M = max λ_max(M(q)): {sampled}{joined}; {dims(free_M, dropped['M'])}; {ev_mM} evaluations of M",
+        f"c_M = max σ_max(C(q, x)) over unit x: {sampled}, inner maximum "
         f"over x by alternating power iteration{joined} jointly over (q, x); {dims(free_C, dropped['C'])}; "
         f"{ev_cM} evaluations of C",
     )
@@ -424,7 +433,7 @@ def _search_c(
     i_best = int(values.argmax())
     best = (float(values[i_best]), full(zs[i_best]), results[i_best][1])
 
-    if starts and n_free + nv > 0:
+    if starts:
         bounds = [*zip(lo[free], hi[free], strict=True), *[(-2.0, 2.0)] * nv]
 
         def neg_sigma(p: np.ndarray) -> float:

@@ -35,6 +35,7 @@ from armtrack.robot import Robot
 from armtrack.simulation import SimulationResult, simulate
 from armtrack.trajectories import Trajectory
 
+from . import _args
 from .conditions import Certificate, GainSet, _num, certify, check_conditions, required_k_m, required_l_m
 from .constants import DEFAULT_SAMPLES, RobotConstants, robot_constants
 from .sampled import SampledCheck, sampled_loop_check
@@ -146,9 +147,7 @@ class GainDesign:
 def _v0_bound(radius: float, kind: str, constants: RobotConstants) -> tuple[float, str]:
     if kind not in RADIUS_KINDS:
         raise ConfigError(f"radius_kind must be one of {RADIUS_KINDS}, got {kind!r}")
-    radius = float(radius)
-    if not (np.isfinite(radius) and radius > 0):
-        raise ConfigError(f"radius must be a finite number > 0, got {radius!r}")
+    radius = _args.real(radius, "radius", minimum=0.0)
     if kind == "V0":
         return radius, f"V0 ≤ {_num(radius)} (a bound on V, eq. 16)"
     V0 = 0.5 * max(1.0, constants.m_M) * radius**2
@@ -205,19 +204,22 @@ def design_gains(
             message says what limits the design and what would be needed.
     """
     trajectory.check_size(robot.nv, f"robot '{robot.name}'")
-    if not (np.isfinite(t_final) and t_final > 0):
-        raise ConfigError(f"t_final must be a positive number of seconds, got {t_final!r}")
-    lam = float(Lambda1)
-    if not np.isfinite(lam) or lam <= 1.0:
+    t_final = _args.real(t_final, "t_final", minimum=0.0, expected="a positive number of seconds")
+    lam = _args.real(Lambda1, "Lambda1", expected="a number (λ of Λ1 = λ I, 1/s)")
+    if lam <= 1.0:
         raise ConditionError(
             f"condition 1 needs λ_m > 1 and Λ1 = {Lambda1!r} I does not satisfy it; choose Lambda1 > 1 "
             f"(default {DEFAULT_LAMBDA})"
         )
-    safety = float(safety)
-    if not (np.isfinite(safety) and safety > 1.0):
-        raise ConfigError(f"safety must be a number > 1 (k and l above their limits), got {safety!r}")
+    safety = _args.real(safety, "safety", minimum=1.0, expected="a number > 1 (k and l above their limits)")
+    if max_gain is not None:
+        max_gain = _args.real(max_gain, "max_gain", minimum=0.0)
+    if rate is not None:
+        rate = _args.real(rate, "rate", minimum=0.0, expected="a positive frequency in Hz")
     if constants is None:
         constants = robot_constants(robot, region, samples=samples, seed=seed)
+    elif region is not None:
+        raise ConfigError("give either constants or a region to search them over, not both (constants.region is used)")
     V0, v0_text = _v0_bound(radius, radius_kind, constants)
     v_M = trajectory.velocity_bound(0.0, float(t_final))
     m_m, m_M, c_M = constants.m_m, constants.m_M, constants.c_M
@@ -236,26 +238,25 @@ def design_gains(
         f"(Brent); k = {_num(safety)}·k* = {_num(k)}",
         f"condition 3: l* = (k + ½ + c_M v_M + S)/m_m = {_num(l_root)}; l = {_num(safety)}·l* = {_num(ell)}",
     )
-    if max_gain is not None:
-        max_gain = float(max_gain)
-        if not (np.isfinite(max_gain) and max_gain > 0):
-            raise ConfigError(f"max_gain must be a finite number > 0, got {max_gain!r}")
-        if max(k, ell) > max_gain:
-            best_v0, best_k = _largest_v0(constants, lam, v_M, max_gain)
-            if best_v0 > 0.0:
-                best = (
-                    f"the largest certifiable V0 is {_num(best_v0)} (K1 = {_num(best_k)} I, L_d = {_num(max_gain)} I)"
-                )
-            else:
-                k0 = required_k_m(constants, lam, v_M, 0.0)
-                l0 = required_l_m(constants, k0, k0, lam, v_M, 0.0)
-                best = f"no V0 at all is certifiable: even V0 → 0 needs K1 > {_num(k0)} and L_d > {_num(l0)}"
-            raise ConditionError(
-                f"no gains with K1, L_d ≤ {_num(max_gain)} satisfy the conditions for V0 = {_num(V0)}: they need "
-                f"K1 = {_num(k)} and L_d = {_num(ell)} (k* = {_num(k_root)}, l* = {_num(l_root)}, safety "
-                f"{_num(safety)}). With λ = {_num(lam)} and gains ≤ {_num(max_gain)}, {best}; raise max_gain, "
-                "lower λ toward 1 or shrink the radius"
+    if max_gain is not None and max(k, ell) > max_gain:
+        best_v0, best_k = _largest_v0(constants, lam, v_M, max_gain)
+        if best_v0 > 0.0:
+            best = (
+                f"the largest certifiable V0 is {_num(best_v0)} (K1 = {_num(best_k)} I, L_d = {_num(max_gain)} I, "
+                "margins just above 0); raise max_gain, lower λ toward 1 or shrink the radius below that"
             )
+        else:
+            k0 = required_k_m(constants, lam, v_M, 0.0)
+            l0 = required_l_m(constants, k0, k0, lam, v_M, 0.0)
+            best = (
+                f"no V0 at all is certifiable: even V0 → 0 needs K1 > {_num(k0)} and L_d > {_num(l0)}; raise "
+                "max_gain or lower λ toward 1 (a smaller radius does not help)"
+            )
+        raise ConditionError(
+            f"no gains with K1, L_d ≤ {_num(max_gain)} satisfy the conditions for V0 = {_num(V0)}: they need "
+            f"K1 = {_num(k)} and L_d = {_num(ell)} (k* = {_num(k_root)}, l* = {_num(l_root)}, safety "
+            f"{_num(safety)}). With λ = {_num(lam)} and gains ≤ {_num(max_gain)}, {best}"
+        )
     gains = GainSet.of(robot.nv, lam, k, ell)
     cert = certify(
         robot,

@@ -29,6 +29,7 @@ from armtrack.robot import Robot
 from armtrack.simulation import simulate
 from armtrack.trajectories import Trajectory
 
+from . import _args
 from .conditions import GainSet, lyapunov_V
 
 DEFAULT_DISTANCES = (0.1, 0.3, 1.0, 3.0, 10.0)
@@ -59,6 +60,11 @@ class EmpiricalRegion:
     t_final: float
     mode: str
     seed: int
+
+    @property
+    def _smallest_failed_V0(self) -> float:
+        failed = self.V0[~self.converged]
+        return float(failed.min()) if failed.size else np.inf
 
     @property
     def largest_V0_all_converged(self) -> float:
@@ -95,7 +101,11 @@ class EmpiricalRegion:
             lines.append(
                 f"  ‖(z1, z2, q̃̇)‖ = {d:g}: {100 * f:5.1f}% converged   (V0 from {v.min():.4g} to {v.max():.4g})"
             )
-        lines.append(f"  every sample with V0 < {self.largest_V0_all_converged:.4g} converged")
+        if self.converged.all():
+            lines.append(f"  every sample converged (largest V0 {self.V0.max():.4g})")
+        else:
+            v = self._smallest_failed_V0
+            lines.append(f"  every sample with V0 < {v:.4g} converged ({v:.4g}: the smallest V0 of one that did not)")
         return "\n".join(lines)
 
 
@@ -142,14 +152,16 @@ def empirical_region(
     """
     trajectory.check_size(robot.nv, f"robot '{robot.name}'")
     gs = GainSet.coerce(gains, robot.nv)
-    dist = np.array(distances, dtype=float).ravel()
+    try:
+        dist = np.array(distances, dtype=float).ravel()
+    except (TypeError, ValueError):
+        dist = np.array([np.nan])
     if dist.size == 0 or not np.all(np.isfinite(dist)) or np.any(dist < 0):
         raise ConfigError(f"distances must be finite numbers ≥ 0, got {distances!r}")
-    if isinstance(samples_per_distance, bool) or int(samples_per_distance) != samples_per_distance:
-        raise ConfigError(f"samples_per_distance must be a positive integer, got {samples_per_distance!r}")
-    n_s = int(samples_per_distance)
-    if n_s < 1:
-        raise ConfigError(f"samples_per_distance must be a positive integer, got {samples_per_distance!r}")
+    n_s = _args.integer(samples_per_distance, "samples_per_distance", minimum=1)
+    seed = _args.seed(seed)
+    t_final = _args.real(t_final, "t_final", minimum=0.0, expected="a positive number of seconds")
+    tol = _args.real(tol, "tol", minimum=0.0, expected="a positive distance (rad)")
     n = robot.nv
     rng = np.random.default_rng(seed)
     ctrl = BacksteppingController(robot, gs.Lambda1, gs.K1)
@@ -224,7 +236,7 @@ def plot_region(cert: object, empirical: EmpiricalRegion, ax=None):
         ax.text(0.02, 0.15, "certified region empty (V0_max = 0)", transform=ax.transAxes, fontsize=9, va="center")
     ax.set_xscale("log")
     ax.set_ylim(-0.1, 1.1)
-    ax.set_xlabel("V0 = V(z1(0), z2(0), q̃̇(0))  (eq. 16)")
+    ax.set_xlabel("V0 = V at t = 0 of each initial state  (eq. 16)")
     ax.set_ylabel("converged (fraction)")
     ax.set_title(f"{empirical.robot}: observed vs certified region")
     ax.legend(loc="center right", fontsize=8)

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from armtrack.analysis import _args
 from armtrack.controllers import BacksteppingController, Controller
 from armtrack.errors import ConfigError
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, PAPER_LD, Gain, GainLike
@@ -208,13 +209,27 @@ class _Map:
 # ---------------------------------------------------------------------------- checks
 def _times(t_lin: float | Sequence[float] | None, t_final: float) -> tuple[float, ...]:
     if t_lin is None:
-        if not (np.isfinite(t_final) and t_final >= 0):
-            raise ConfigError(f"t_final must be a finite time ≥ 0 (s), got {t_final!r}")
-        return tuple(float(t) for t in np.linspace(0.0, float(t_final), DEFAULT_INSTANTS))
-    times = tuple(float(t) for t in np.atleast_1d(np.asarray(t_lin, dtype=float)))
+        t_final = _args.real(t_final, "t_final", minimum=0.0, strict=False, expected="a finite time ≥ 0 (s)")
+        return tuple(float(t) for t in np.linspace(0.0, t_final, DEFAULT_INSTANTS))
+    try:
+        times = tuple(float(t) for t in np.atleast_1d(np.asarray(t_lin, dtype=float)).ravel())
+    except (TypeError, ValueError):
+        times = ()
     if not times or not all(np.isfinite(times)):
         raise ConfigError(f"t_lin must be one or more finite times (s), got {t_lin!r}")
     return times
+
+
+def _check_inputs(
+    robot: Robot, observer: object, trajectory: Trajectory, rate: object, substeps: object
+) -> tuple[float, float, int]:
+    """Validate what the one-period map needs; returns ``(rate, h, substeps)``."""
+    if not isinstance(observer, LinearVelocityObserver):
+        raise ConfigError(f"the sampled-loop check supports LinearVelocityObserver only, got {type(observer).__name__}")
+    rate = _args.real(rate, "rate", minimum=0.0, expected="a positive frequency in Hz")
+    steps = _args.integer(substeps, "substeps", minimum=1)
+    trajectory.check_size(robot.nv, f"robot '{robot.name}'")
+    return rate, 1.0 / rate, steps
 
 
 def largest_stable_period(loop: _Map, times: Sequence[float], h: float, rho_h: float | None = None) -> float:
@@ -264,23 +279,16 @@ def check_loop(
 ) -> SampledCheck:
     """ρ of the sampled loop of ``controller`` + ``observer`` at ``rate`` (Hz), and optionally
     its largest stable period. The observer must be a :class:`LinearVelocityObserver`."""
-    if not isinstance(observer, LinearVelocityObserver):
-        raise ConfigError(f"the sampled-loop check supports LinearVelocityObserver only, got {type(observer).__name__}")
-    if not (np.isfinite(rate) and rate > 0):
-        raise ConfigError(f"rate must be a positive frequency in Hz, got {rate!r}")
-    if int(substeps) != substeps or substeps < 1:
-        raise ConfigError(f"substeps must be an integer ≥ 1, got {substeps!r}")
-    trajectory.check_size(robot.nv, f"robot '{robot.name}'")
+    rate, h, substeps = _check_inputs(robot, observer, trajectory, rate, substeps)
     times = _times(t_lin, t_final)
     loop = _Map(robot, controller, observer, trajectory, substeps)
-    h = 1.0 / float(rate)
     rhos = loop.rho(times, h)
     rho = max(rhos)
     h_max = largest_stable_period(loop, times, h, rho) if find_h_max else None
     rate_min = None if h_max is None else (0.0 if np.isinf(h_max) else (np.inf if h_max == 0 else 1.0 / h_max))
     return SampledCheck(
         robot=robot.name,
-        rate=float(rate),
+        rate=rate,
         h=h,
         times=times,
         rho_per_time=tuple(rhos),
@@ -308,12 +316,9 @@ def one_period_jacobian(
 ) -> np.ndarray:
     """J = ∂Eₖ₊₁/∂Eₖ, ``(3n, 3n)``, of the sampled loop's one-period map at time ``t`` (s), in the
     error coordinates E = (q ⊖ q_d, q̇ − q̇_d, q̂ ⊖ q_d) (rad, rad/s, rad), about E = 0."""
-    if not isinstance(observer, LinearVelocityObserver):
-        raise ConfigError(f"the sampled-loop check supports LinearVelocityObserver only, got {type(observer).__name__}")
-    if not (np.isfinite(rate) and rate > 0):
-        raise ConfigError(f"rate must be a positive frequency in Hz, got {rate!r}")
-    trajectory.check_size(robot.nv, f"robot '{robot.name}'")
-    return _Map(robot, controller, observer, trajectory, substeps).jacobian(float(t), 1.0 / float(rate))
+    _, h, substeps = _check_inputs(robot, observer, trajectory, rate, substeps)
+    t = _args.real(t, "t", expected="a finite time (s)")
+    return _Map(robot, controller, observer, trajectory, substeps).jacobian(t, h)
 
 
 def sampled_loop_check(

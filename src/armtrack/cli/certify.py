@@ -90,6 +90,21 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run)
 
 
+def _check_numbers(args: argparse.Namespace) -> None:
+    """Refuse bad numbers before the (slow) search, naming the option."""
+    if not (np.isfinite(args.t_final) and args.t_final > 0):
+        raise ConfigError(f"--t-final must be a positive number of seconds, got {args.t_final}")
+    if args.rate is not None and not (np.isfinite(args.rate) and args.rate > 0):
+        raise ConfigError(f"--rate must be a positive sampling rate in Hz, got {args.rate}")
+    if args.samples < 1:
+        raise ConfigError(f"--samples must be a positive number of configurations, got {args.samples}")
+    if args.empirical_samples < 1:
+        n = args.empirical_samples
+        raise ConfigError(f"--empirical-samples must be a positive number of initial states, got {n}")
+    if args.seed < 0:
+        raise ConfigError(f"--seed must be an integer ≥ 0, got {args.seed}")
+
+
 def _outputs(out: Path, empirical: bool, force: bool) -> list[Path]:
     if out.exists() and not out.is_dir():
         raise ConfigError(f"output folder {out} exists and is not a folder; choose another with --out DIR")
@@ -107,12 +122,11 @@ def run(args: argparse.Namespace) -> int:
     """``armtrack certify``."""
     from armtrack.analysis import certify, empirical_region, plot_region, sampled_loop_check
 
+    _check_numbers(args)
     table = robot_table(args)
     robot = load_robot(table)
     out = args.out if args.out is not None else DEFAULT_OUT_ROOT / robot.name
     files = _outputs(out, args.empirical, args.force)
-    if not (np.isfinite(args.t_final) and args.t_final > 0):
-        raise ConfigError(f"--t-final must be a positive number of seconds, got {args.t_final}")
     trajectory = parse_trajectory(args.trajectory, robot)
     theta0, _, _ = trajectory.evaluate(0.0)
     q0 = robot.to_configuration(theta0)
@@ -161,7 +175,8 @@ def run(args: argparse.Namespace) -> int:
             atol=1e-8,
         )
         print(emp.summary())
-        print(f"certified: V0 < {cert.max_certified_V0:.4g}")
+        v0_max = cert.max_certified_V0
+        print(f"Certified region: V0 < {v0_max:.4g}" if v0_max > 0 else "Certified region: empty (V0_max = 0)")
         files[1].write_text(json.dumps(emp.to_dict(), indent=2, default=_json_default) + "\n", encoding="utf-8")
         from armtrack.plotting import save_figure
 
