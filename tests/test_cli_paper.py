@@ -10,6 +10,7 @@ import contextlib
 import csv
 import io
 import json
+import re
 import shutil
 import struct
 import subprocess
@@ -62,10 +63,10 @@ def _read_csv(path: Path) -> tuple[list[str], np.ndarray]:
 @pytest.fixture(scope="module")
 def paper_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int, str]:
     """``armtrack paper --out DIR --t-final 6`` into a folder holding a foreign file and a stale
-    ``case1.csv`` of an earlier run."""
+    ``case1.csv`` of an earlier run (its header is the command's, its one row is not)."""
     out = tmp_path_factory.mktemp("paper")
     (out / "notes.txt").write_text("my notes\n")
-    (out / "case1.csv").write_text("stale\n")
+    (out / "case1.csv").write_text(",".join(HEADER) + "\n" + ",".join(["9"] * len(HEADER)) + "\n")
     stdout = io.StringIO()
     with contextlib.redirect_stdout(stdout):
         code = main(["paper", "--out", str(out), "--t-final", str(T_FINAL)])
@@ -81,6 +82,45 @@ def test_exit_code_and_files(paper_run: tuple[Path, int, str]) -> None:
 def test_foreign_file_untouched(paper_run: tuple[Path, int, str]) -> None:
     out, _, _ = paper_run
     assert (out / "notes.txt").read_text() == "my notes\n"
+
+
+def test_figures_carry_the_armtrack_stamp(paper_run: tuple[Path, int, str], tmp_path: Path) -> None:
+    out, _, _ = paper_run
+    assert all(plotting.saved_by_armtrack(out / name) for name in ("fig1.png", "fig2.png", "fig3.png", "fig4.png"))
+    # a PNG saved by plain matplotlib, a non-PNG and a missing file are not armtrack's
+    fig = Figure()
+    fig.add_subplot().plot([0, 1], [1, 0])
+    fig.savefig(tmp_path / "other.png")
+    assert _png_size(tmp_path / "other.png")[0] > 0
+    assert not plotting.saved_by_armtrack(tmp_path / "other.png")
+    assert not plotting.saved_by_armtrack(out / "case1.csv")
+    assert not plotting.saved_by_armtrack(tmp_path / "missing.png")
+
+
+@pytest.mark.parametrize("name", ["fig1.png", "case2.csv", "summary.json"])
+def test_files_it_did_not_write_are_kept(paper_run: tuple[Path, int, str], tmp_path: Path, name: str) -> None:
+    """A user's file that has one of the command's names stops the run before anything is
+    written; ``overwrite=True`` (``--force``) replaces it. Files of an earlier run are replaced."""
+    out = tmp_path / "out"
+    shutil.copytree(paper_run[0], out)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    (out / name).write_text("mine\n")
+    with pytest.raises(
+        OverwriteError, match=rf"holds \['{re.escape(name)}'\], which armtrack paper did not write.*--force"
+    ):
+        run_paper(out, t_final=T_FINAL)
+    assert (out / name).read_text() == "mine\n"
+    assert all((out / n).read_bytes() == b for n, b in before.items() if n != name)  # nothing rewritten
+    run_paper(out, cases=(1,) if name == "fig1.png" else (2,), t_final=T_FINAL, overwrite=True)
+    assert (out / name).read_text(errors="replace") != "mine\n"
+
+
+def test_force_flag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "fig3.png").write_text("mine\n")
+    assert main(["paper", "--out", str(tmp_path), "--case", "2", "--t-final", str(T_FINAL)]) == 2
+    assert "did not write" in capsys.readouterr().err and (tmp_path / "fig3.png").read_text() == "mine\n"
+    assert main(["paper", "--out", str(tmp_path), "--case", "2", "--t-final", str(T_FINAL), "--force"]) == 0
+    assert plotting.saved_by_armtrack(tmp_path / "fig3.png")
 
 
 @pytest.mark.parametrize("case", [1, 2])
@@ -184,7 +224,13 @@ def test_sampled_mode(tmp_path: Path) -> None:
     assert {p.name for p in tmp_path.iterdir()} == CASE2_FILES | {"summary.json"}
     header, table = _read_csv(tmp_path / "case2.csv")
     assert header == HEADER and len(table) == 601
-    assert summary["cases"]["2"]["metrics"]["max_tracking_error"] < 2e-3
+    m = summary["cases"]["2"]["metrics"]
+    assert m["max_tracking_error"] < 2e-3
+    # At 1 kHz ‖z1‖ decays to a sampling floor of a few 1e-4 rad by t ≈ 3 s and stays there;
+    # the rate is fitted on the decay before it: near Λ1 = 2 1/s (the slow mode ż1 = −Λ1 z1 + z2),
+    # not the ≈ 0.5 1/s of a line drawn through the floor.
+    assert 1.8 < m["convergence_rate"] < 3.0
+    assert m["fit_window"][1] < 3.5
 
 
 @pytest.mark.parametrize(
@@ -292,6 +338,15 @@ def test_unknown_joint(result: SimulationResult) -> None:
         plotting.plot_torque(result, joints=["elbow"])
     with pytest.raises(UnknownNameError, match="joint index 5 is out of range"):
         plotting.plot_torque(result, joints=[5])
+    with pytest.raises(ConfigError, match="selects no joint"):
+        plotting.plot_torque(result, joints=[])
+
+
+def test_unwritable_output_folder(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(ConfigError, match="cannot create the output folder"):
+        run_paper(blocker / "sub", t_final=T_FINAL)
 
 
 def test_plotting_does_not_touch_pyplot() -> None:

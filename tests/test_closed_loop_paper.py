@@ -86,6 +86,25 @@ def test_simulate_matches_independent_closed_loop(continuous: dict, case: int) -
     assert np.abs(res.q - q_ref).max() < 1e-6
 
 
+def _slow_rates_at_rest(q_rest: np.ndarray) -> np.ndarray:
+    """Decay rates (1/s) of the two slowest modes of the closed loop linearised about rest at
+    q = q̂ = q_d = q_rest (q̇ = q̇_d = q̈_d = 0): minus the real parts of the eigenvalues of the
+    Jacobian of (q̇, q̈, q̂̇) by central differences, with eqs. (14), (15) and the closed form."""
+
+    def rhs(y: np.ndarray) -> np.ndarray:
+        q, qdot, q_hat = y[:2], y[2:4], y[4:]
+        v_hat = L_D @ (q - q_hat)
+        z1 = q - q_rest
+        v_r = -LAMBDA1 @ z1
+        tau = cf.coriolis_matrix(q, v_hat) @ v_r - z1 - K1 @ (v_hat - v_r) + cf.gravity(q)
+        qddot = np.linalg.solve(cf.mass_matrix(q), tau - cf.coriolis_matrix(q, qdot) @ qdot - cf.gravity(q))
+        return np.concatenate([qdot, qddot, v_hat])
+
+    y0, h = np.concatenate([q_rest, np.zeros(2), q_rest]), 1e-6
+    J = np.column_stack([(rhs(y0 + h * e) - rhs(y0 - h * e)) / (2 * h) for e in np.eye(6)])
+    return np.sort(-np.linalg.eigvals(J).real)[:2]
+
+
 @pytest.mark.parametrize("case", [1, 2])
 def test_paper_cases_converge(continuous: dict, case: int) -> None:
     res = continuous[case]
@@ -93,7 +112,13 @@ def test_paper_cases_converge(continuous: dict, case: int) -> None:
     assert np.linalg.norm(res.tracking_error[late], axis=1).max() < 1e-4
     assert np.linalg.norm(res.velocity_error[late], axis=1).max() < 1e-3
     m = res.metrics(settle_time=SETTLE)
-    assert m.convergence_rate > 0.0
+    if case == 1:
+        # q_d → 1.25 rad: the decay is set by the two slow modes of the loop at rest there
+        # (≈ 1.93 and 2.31 1/s; the other four decay at ≈ 14 1/s), so the fitted rate lies between
+        slow = _slow_rates_at_rest(np.full(2, 1.25))
+        assert slow[0] * 0.98 < m.convergence_rate < slow[1] * 1.02
+    else:
+        assert 1.8 < m.convergence_rate < 3.0  # near Λ1 = 2, the rate of ż1 = −Λ1 z1 + z2
     # the reference itself is the paper's, independently of armtrack's trajectories
     expected = np.array([_reference(case, t)[0] for t in res.t])
     np.testing.assert_allclose(res.q_ref, expected, rtol=0, atol=1e-12)

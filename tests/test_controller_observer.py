@@ -12,7 +12,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from armtrack import BacksteppingController, LinearVelocityObserver, Reference, Robot
+from armtrack import BacksteppingController, Gain, LinearVelocityObserver, Reference, Robot
 from armtrack.errors import ConfigError, GainError
 from armtrack.models import closed_form as cf
 
@@ -230,6 +230,19 @@ def test_bad_gains_are_refused(paper: Robot, gain: object, match: str) -> None:
         BacksteppingController(paper, K1=gain)
     with pytest.raises(GainError, match=match):
         LinearVelocityObserver(paper, L_d=gain)
+
+
+def test_gain_built_directly_and_compared() -> None:
+    k1 = Gain("K1", [[30.0, 1.0], [1.0, 20.0]])
+    assert k1.matrix.flags.writeable is False
+    # eigenvalues of [[a, b], [b, c]]: (a + c)/2 ± √(((a − c)/2)² + b²) = 25 ± √26
+    assert (k1.eigmin, k1.eigmax) == pytest.approx((25.0 - np.sqrt(26.0), 25.0 + np.sqrt(26.0)), rel=1e-14)
+    assert k1 == Gain.of(np.array([[30.0, 1.0], [1.0, 20.0]]), 2, "K1") and hash(k1) == hash(Gain("K1", k1.matrix))
+    assert k1 != Gain.of(30.0, 2, "K1") and k1 != Gain("L_d", k1.matrix)
+    with pytest.raises(GainError, match=r"gain K1 must be a square matrix, got shape \(\); use Gain.of"):
+        Gain("K1", 30.0)  # type: ignore[arg-type]
+    with pytest.raises(GainError, match=r"must be a square matrix, got shape \(2, 3\)"):
+        Gain("K1", np.ones((2, 3)))
 
 
 def test_unknown_discretization(paper: Robot) -> None:

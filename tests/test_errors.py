@@ -14,6 +14,7 @@ import pytest
 from armtrack.errors import (
     ArmtrackError,
     ArmtrackFileNotFoundError,
+    ConfigError,
     DynamicsLintError,
     InvalidConfigurationError,
     NonFiniteError,
@@ -133,7 +134,73 @@ def test_srdf_missing(tmp_path: Path) -> None:
         (
             "non_numeric_mass",
             lambda t: t.replace('<mass value="3.0"/>', '<mass value="heavy"/>'),
-            r"link 'link2' has a non-numeric <inertial> value.*heavy",
+            r"<mass> in the <inertial> of link 'link2' has value='heavy', which is not a finite number",
+        ),
+        # NaN/inf and missing entries: urdfdom would drop or zero the <inertial> without a word
+        (
+            "nan_mass",
+            lambda t: t.replace('<mass value="3.0"/>', '<mass value="nan"/>'),
+            r"<mass> in the <inertial> of link 'link2' has value='nan', which is not a finite number",
+        ),
+        (
+            "inf_inertia",
+            lambda t: t.replace('ixx="0.2"', 'ixx="inf"'),
+            r"<inertia> in the <inertial> of link 'link2' has ixx='inf'",
+        ),
+        (
+            "missing_inertia_entry",
+            lambda t: t.replace('ixx="0.2" ixy="0.0"', 'ixx="0.2"'),
+            r"<inertia> in the <inertial> of link 'link2' lacks the attribute ixy=",
+        ),
+        (
+            "missing_mass",
+            lambda t: t.replace('<mass value="3.0"/>', ""),
+            r"the <inertial> of link 'link2' lacks <mass value=\.\.\.>",
+        ),
+        (
+            "nan_centre_of_mass",
+            lambda t: LINK2_INERTIAL.sub(lambda m: m.group(0).replace('xyz="0.0 0.25 0.0"', 'xyz="0.0 nan 0.0"'), t),
+            r"the <origin> of the <inertial> of link 'link2' has xyz='0.0 nan 0.0'; it must be three finite",
+        ),
+        (
+            "joint_origin_two_numbers",
+            lambda t: t.replace('<origin xyz="0.0 0.5 0.0"', '<origin xyz="0.0 0.5"'),
+            r"the <origin> of joint 'joint2' has xyz='0.0 0.5'; it must be three finite numbers",
+        ),
+        (
+            "zero_axis",
+            lambda t: t.replace('<axis xyz="1.0 0.0 0.0"/>', '<axis xyz="0 0 0"/>', 1),
+            r"the <axis> of joint 'joint1' is the zero vector, so the joint would move nothing",
+        ),
+        (
+            "axis_without_xyz",
+            lambda t: t.replace('<axis xyz="1.0 0.0 0.0"/>', "<axis/>", 1),
+            r"the <axis> of joint 'joint1' has no xyz attribute",
+        ),
+        (
+            "revolute_without_limit",
+            lambda t: re.sub(r"<limit [^>]*/>", "", t, count=1),
+            r"joint 'joint1' is revolute but has no <limit>",
+        ),
+        (
+            "limit_without_effort",
+            lambda t: t.replace('effort="500.0" ', "", 1),
+            r"the <limit> of joint 'joint1' lacks the attribute effort=",
+        ),
+        (
+            "nan_limit",
+            lambda t: t.replace(f'lower="{-np.pi!r}"', 'lower="nan"', 1),
+            r"the <limit> of joint 'joint1' has lower='nan', which is not a finite number",
+        ),
+        (
+            "robot_without_name",
+            lambda t: re.sub(r'<robot name="[^"]*">', "<robot>", t),
+            r"<robot> has no name",
+        ),
+        (
+            "joint_without_name",
+            lambda t: t.replace('name="joint1" ', ""),
+            r"<joint> number 1 in the file has no name attribute",
         ),
         (
             "duplicate_joint",
@@ -175,7 +242,7 @@ def test_unsupported_joint_types(tmp_path: Path, kind: str) -> None:
         rf"{kind}\.urdf: joint 'joint1' is {kind}; armtrack controls fixed-base arms",
         lambda: Robot.from_urdf(path),
     )
-    assert "revolute, continuous, prismatic" in str(err)
+    assert "revolute, continuous, prismatic" in str(err) and "fixed" in str(err)
 
 
 def test_only_fixed_joints(tmp_path: Path) -> None:
@@ -304,6 +371,21 @@ def test_locked_value_not_finite() -> None:
     )
 
 
+def test_locked_value_not_a_number() -> None:
+    _raises(
+        ConfigError,
+        ValueError,
+        r"locked joint 'joint2': value 'straight' is not a number",
+        lambda: Robot.from_urdf(paper_arm_urdf(), locked_joints={"joint2": "straight"}),
+    )
+
+
+def test_one_locked_joint_given_as_a_string() -> None:
+    """A bare name is one joint, not a sequence of one-letter names."""
+    robot = Robot.from_urdf(paper_arm_urdf(), locked_joints="joint2")
+    assert robot.joint_names == ("joint1",) and robot.locked == {"joint2": 0.0}
+
+
 def test_unknown_joint_index(paper: Robot) -> None:
     _raises(
         UnknownNameError,
@@ -423,6 +505,38 @@ def test_non_finite_values(paper: Robot, method: str, value: float) -> None:
         # velocities, accelerations, torques and joint coordinates name the joint
         where = r"\[1\]" if name.startswith("q") else r"\['joint2'\]"
         _raises(NonFiniteError, ValueError, rf"^{name} contains NaN or inf at {where}", lambda args=args: func(*args))
+
+
+@pytest.mark.parametrize(
+    ("dt", "exc", "match"),
+    [
+        (float("nan"), NonFiniteError, r"^dt must be finite"),
+        (np.inf, NonFiniteError, r"^dt must be finite"),
+        ("0.1", ShapeError, r"^dt must be a single number"),
+        ([0.1, 0.2], ShapeError, r"^dt must be a single number"),
+    ],
+)
+def test_integrate_time_step(paper: Robot, dt: object, exc: type[Exception], match: str) -> None:
+    _raises(exc, ValueError, match, lambda: paper.integrate(np.zeros(2), np.ones(2), dt))
+
+
+def test_random_configuration_needs_a_generator(paper: Robot) -> None:
+    _raises(
+        ConfigError,
+        ValueError,
+        r"needs a numpy Generator, got 3.*default_rng\(seed\)",
+        lambda: paper.random_configuration(3),
+    )
+
+
+def test_scaled_inertia_needs_one_factor_per_joint(paper: Robot) -> None:
+    _raises(
+        ShapeError,
+        ValueError,
+        r"scale must be one number or 2 numbers \(one per joint \['joint1', 'joint2'\]\), got \[1\.0, 2\.0, 3\.0\]",
+        lambda: paper.with_scaled_inertia([1.0, 2.0, 3.0]),
+    )
+    _raises(ShapeError, ValueError, r"scale must be one number", lambda: paper.with_scaled_inertia("heavy"))
 
 
 def test_kinova_shapes_distinguish_nq_and_nv(kinova: Robot) -> None:

@@ -91,6 +91,44 @@ def test_convergence_rate_needs_ten_samples() -> None:
     assert math.isnan(short.metrics(settle_time=0.0).convergence_rate)
 
 
+def test_convergence_rate_leaves_a_residual_floor_out_of_the_fit(result: SimulationResult) -> None:
+    """‖z1‖ = max(e^(−3t), 1e-4): a decay onto a floor (sampling, quantisation, mismatch).
+
+    The run ends at the floor, 1e-4, so the fit stops where ‖z1‖ first drops to 3 · 1e-4:
+    e^(−3t) > 3e-4 for t < ln(1/3e-4)/3 = 2.7039 s, last grid sample 2.70 s. On that window
+    ‖z1‖ is the pure exponential, rate 3 (a line through the floor as well would give 0.68).
+    """
+    d = result.to_dict()
+    t = np.asarray(d["t"])
+    floor = np.maximum(np.exp(-RATE * t), 1e-4)[:, None] * np.array([0.6, 0.8])
+    d["q"] = (np.asarray(d["q_ref"]) + floor).tolist()
+    m = SimulationResult.from_dict(d).metrics(settle_time=5.0)
+    assert m.fit_window[0] == 0.0
+    assert m.fit_window[1] == pytest.approx(2.70, abs=1e-12)
+    assert m.convergence_rate == pytest.approx(RATE, rel=1e-9)
+    assert m.max_tracking_error == pytest.approx(1e-4, rel=1e-12)
+
+
+def test_no_decay_no_rate(result: SimulationResult) -> None:
+    d = result.to_dict()
+    d["q"] = (np.asarray(d["q_ref"]) + 0.01).tolist()  # a constant error
+    m = SimulationResult.from_dict(d).metrics()
+    assert math.isnan(m.convergence_rate)
+    assert m.max_tracking_error == pytest.approx(0.01 * math.sqrt(2), rel=1e-9)
+
+
+def test_metrics_of_an_empty_window(result: SimulationResult) -> None:
+    with pytest.raises(ConfigError, match="no samples"):
+        result.window(20.0).metrics()
+
+
+def test_from_dict_names_the_missing_series(result: SimulationResult) -> None:
+    d = result.to_dict()
+    del d["v_hat"], d["joint_names"]
+    with pytest.raises(ConfigError, match=r"missing \['v_hat', 'joint_names'\]"):
+        SimulationResult.from_dict(d)
+
+
 def test_tracking_error_wraps_continuous_joints(result: SimulationResult) -> None:
     d = result.to_dict()
     d["q"] = (np.asarray(d["q"]) + np.array([2.0 * np.pi - 0.1, 0.0])).tolist()
@@ -110,7 +148,9 @@ def test_resample_takes_the_grid_samples(result: SimulationResult) -> None:
     assert coarse.joint_names == JOINTS and coarse.info == result.info
 
 
-@pytest.mark.parametrize(("dt", "match"), [(0.015, "not a multiple"), (0.0, "positive"), (-0.01, "positive")])
+@pytest.mark.parametrize(
+    ("dt", "match"), [(0.015, "not a multiple"), (0.0, "positive"), (-0.01, "positive"), ("0.01", "positive")]
+)
 def test_resample_refuses_bad_spacing(result: SimulationResult, dt: float, match: str) -> None:
     with pytest.raises(ConfigError, match=match):
         result.resample(dt)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate
-from armtrack.errors import ConfigError, DynamicsLintError
+from armtrack.errors import ConfigError, DynamicsLintError, ShapeError
 from armtrack.models import closed_form as cf
 from armtrack.sensing import Encoder
 from armtrack.trajectories import paper_case
@@ -57,8 +57,23 @@ def test_encoder_rejects_negative_settings() -> None:
         Encoder(noise_std=-1.0)
     with pytest.raises(ConfigError, match="bits must be a positive integer"):
         Encoder.bits(0)
+    with pytest.raises(ConfigError, match="bits must be a positive integer, got 'x'"):
+        Encoder.bits("x")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="resolution must be finite and ≥ 0, one number or one per joint"):
+        Encoder(resolution="fine")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="seed must be an integer, got 'x'"):
+        Encoder(seed="x")  # type: ignore[arg-type]
+    assert Encoder.bits(16.0).resolution == 2 * np.pi / 2**16
     with pytest.raises(dataclasses.FrozenInstanceError):
         Encoder().seed = 3  # type: ignore[misc]
+
+
+def test_encoder_with_the_wrong_number_of_joints(arm: Robot) -> None:
+    enc = Encoder(resolution=(1e-3, 1e-3, 1e-3))
+    with pytest.raises(ShapeError, match=r"resolution has 3 entries but robot 'two_link_arm' has 2 joints"):
+        enc.measure(arm, np.zeros(2), enc.generator())
+    with pytest.raises(ShapeError, match="has 2 joints"):
+        simulate(arm, paper_case(2), t_final=0.01, mode="sampled", sensor=enc)
 
 
 def test_scaled_inertia_scales_the_closed_form(arm: Robot) -> None:

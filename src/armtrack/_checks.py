@@ -44,10 +44,19 @@ def finite(arr: np.ndarray, name: str, *, labels: Sequence[str] | None = None) -
         )
 
 
-def matrix(x: object, shape: tuple[int, int], name: str) -> np.ndarray:
-    """Return ``x`` as a fresh finite float matrix of the given shape."""
-    arr = np.array(x, dtype=float)
-    if arr.shape != shape:
-        raise ShapeError(f"{name} must have shape {shape}, got shape {arr.shape}")
-    finite(arr, name)
-    return arr
+def scalar(x: object, name: str) -> float:
+    """Return ``x`` as a finite float; an array, a string or NaN/inf is refused.
+
+    Raises:
+        ShapeError: ``x`` is not a single real number.
+        NonFiniteError: ``x`` is NaN or inf.
+    """
+    if isinstance(x, (str, bytes)) or np.ndim(x) != 0:
+        raise ShapeError(f"{name} must be a single number, got {x!r}")
+    try:
+        value = float(x)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"{name} must be a single number, got {x!r}") from exc
+    if not np.isfinite(value):
+        raise NonFiniteError(f"{name} must be finite, got {value}")
+    return value

@@ -21,12 +21,12 @@ PAPER_K1 = 30.0
 PAPER_LD = 30.0
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Gain:
     """A symmetric positive-definite gain matrix, shape ``(n, n)``.
 
     Build with :meth:`of`. ``eigmin``/``eigmax`` are the λ_m/λ_M (or k_m/k_M, l_m/l_M) of
-    the paper's Section 4.
+    the paper's Section 4. Two gains are equal when their names and matrices are.
     """
 
     name: str
@@ -36,10 +36,15 @@ class Gain:
     is_diagonal: bool = field(init=False)
 
     def __post_init__(self) -> None:
-        K = np.array(self.matrix, dtype=float)
-        n = K.shape[0]
-        if K.ndim != 2 or K.shape != (n, n):
-            raise GainError(f"gain {self.name} must be a square matrix, got shape {K.shape}")
+        try:
+            K = np.array(self.matrix, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise GainError(f"gain {self.name} must be a matrix of numbers; got {self.matrix!r}") from exc
+        if K.ndim != 2 or K.shape[0] != K.shape[1] or K.shape[0] == 0:
+            raise GainError(
+                f"gain {self.name} must be a square matrix, got shape {K.shape}; use Gain.of(value, n, name) "
+                "for a scalar or a vector"
+            )
         if not np.all(np.isfinite(K)):
             raise GainError(f"gain {self.name} contains NaN or inf: {K.tolist()}")
         scale = max(1.0, float(np.abs(K).max()))
@@ -80,6 +85,14 @@ class Gain:
         elif arr.shape != (n, n):
             raise GainError(f"gain {name} must be {n}×{n} for this robot, got shape {arr.shape}")
         return cls(name, arr)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Gain):
+            return NotImplemented
+        return self.name == other.name and np.array_equal(self.matrix, other.matrix)
+
+    def __hash__(self) -> int:
+        return hash((self.name, self.matrix.tobytes()))
 
     @property
     def n(self) -> int:

@@ -32,6 +32,9 @@ OVERVIEW_FIGSIZE = (12.0, 8.0)
 DPI = 150
 
 T_LABEL = "t [s]"
+#: the name :func:`save_figure` writes into a PNG's ``Software`` text chunk
+SOFTWARE = "armtrack"
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 def plot_tracking(
@@ -119,17 +122,45 @@ def plot_overview(result: SimulationResult, joints: JointSelection = None, title
 def save_figure(fig: Figure, path: str | Path, *, overwrite: bool = False) -> Path:
     """Save ``fig`` as a PNG (150 dpi, Agg renderer) at ``path`` (which must end in ``.png``).
 
+    The PNG's ``Software`` text chunk names armtrack (see :func:`saved_by_armtrack`).
+
     Raises:
         OverwriteError: ``path`` exists and ``overwrite`` is false.
         ConfigError: ``path`` does not end in ``.png``.
     """
+    from armtrack import __version__
+
     path = Path(path)
     if path.suffix.lower() != ".png":
         raise ConfigError(f"save_figure writes PNG files; give a path ending in .png, got {str(path)!r}")
     if path.exists() and not overwrite:
         raise OverwriteError(f"{path} exists; pass overwrite=True to replace it")
-    fig.savefig(path, format="png", dpi=DPI, backend="agg", bbox_inches="tight")
+    metadata = {"Software": f"{SOFTWARE} {__version__}"}
+    fig.savefig(path, format="png", dpi=DPI, backend="agg", bbox_inches="tight", metadata=metadata)
     return path
+
+
+def saved_by_armtrack(path: str | Path) -> bool:
+    """Whether ``path`` is a PNG written by :func:`save_figure` (its ``Software`` text chunk).
+
+    Reads the chunks before the image data only; a missing or unreadable file is ``False``.
+    """
+    try:
+        with Path(path).open("rb") as fh:
+            if fh.read(8) != _PNG_SIGNATURE:
+                return False
+            while True:
+                head = fh.read(8)
+                if len(head) < 8:
+                    return False
+                length, kind = int.from_bytes(head[:4], "big"), head[4:]
+                if kind in (b"IDAT", b"IEND"):
+                    return False
+                data = fh.read(length + 4)[:length]  # the chunk and its CRC
+                if kind == b"tEXt" and data.startswith(b"Software\x00" + SOFTWARE.encode()):
+                    return True
+    except OSError:
+        return False
 
 
 # ---------------------------------------------------------------------- helpers
@@ -146,6 +177,8 @@ def _joints(result: SimulationResult, joints: JointSelection) -> list[tuple[int,
         return [(i, f"C{i % 10}") for i in range(len(names))]
     if isinstance(joints, (str, int)):
         joints = [joints]
+    if len(joints) == 0:
+        raise ConfigError(f"joints= selects no joint; give names or indices of {names}, or None for all")
     out = []
     for j in joints:
         if isinstance(j, (int, np.integer)) and not isinstance(j, bool):
@@ -185,4 +218,5 @@ __all__ = [
     "plot_tracking_error",
     "plot_velocity_error",
     "save_figure",
+    "saved_by_armtrack",
 ]

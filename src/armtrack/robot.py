@@ -24,9 +24,11 @@ import pinocchio as pin
 from armtrack import _checks
 from armtrack.errors import (
     ArmtrackFileNotFoundError,
+    ConfigError,
     DynamicsLintError,
     InvalidConfigurationError,
     NonFiniteError,
+    ShapeError,
     UnknownNameError,
     UnsupportedRobotError,
     URDFParseError,
@@ -178,7 +180,14 @@ class Robot:
         original's when ``scale`` is a scalar. Use it as the controller's (wrong) model of the
         plant: ``BacksteppingController(robot.with_scaled_inertia(1.1))``.
         """
-        factors = np.broadcast_to(np.asarray(scale, dtype=float), (self._model.njoints - 1,))
+        n_bodies = self._model.njoints - 1
+        try:
+            factors = np.broadcast_to(np.asarray(scale, dtype=float), (n_bodies,))
+        except (TypeError, ValueError) as exc:
+            raise ShapeError(
+                f"with_scaled_inertia: scale must be one number or {n_bodies} numbers (one per joint "
+                f"{list(self.joint_names)}), got {scale!r}"
+            ) from exc
         if not np.all(np.isfinite(factors)) or np.any(factors <= 0):
             raise DynamicsLintError(f"with_scaled_inertia: scales must be finite and > 0, got {scale!r}")
         model = self._model.copy()
@@ -188,6 +197,7 @@ class Robot:
         clone = Robot.__new__(Robot)
         clone.__dict__.update(self.__dict__)
         clone._model, clone._data = model, model.createData()
+        clone.locked = dict(self.locked)
         clone.name = f"{self.name} (inertia x{np.round(factors, 3).tolist()})"
         return clone
 
@@ -279,7 +289,7 @@ class Robot:
 
     # ------------------------------------------------------------------ dynamics
     def mass_matrix(self, q: object) -> np.ndarray:
-        """M(q), ``(nv, nv)``, symmetric positive definite (kg·m²), by CRBA."""
+        """M(q), ``(nv, nv)``, symmetric positive definite (Property 1, eq. 3) (kg·m²), by CRBA."""
         q = self.check_q(q)
         M = pin.crba(self._model, self._data, q)
         return np.triu(M) + np.triu(M, 1).T
@@ -287,13 +297,13 @@ class Robot:
     def coriolis_matrix(self, q: object, v: object) -> np.ndarray:
         """C(q, q̇), ``(nv, nv)`` (N·m·s), Pinocchio's Christoffel-consistent form.
 
-        Ṁ − 2C is skew-symmetric (Property 2) and C(q, x) y = C(q, y) x (Property 3).
+        Ṁ − 2C is skew-symmetric (Property 2, eq. 4) and C(q, x) y = C(q, y) x (Property 3, eq. 5).
         """
         q, v = self.check_q(q), self.check_v(v)
         return np.array(pin.computeCoriolisMatrix(self._model, self._data, q, v))
 
     def gravity(self, q: object) -> np.ndarray:
-        """G(q), ``(nv,)`` (N·m)."""
+        """G(q), ``(nv,)`` (N·m): the torque that holds the arm still against gravity, ∂U/∂q."""
         return np.array(pin.computeGeneralizedGravity(self._model, self._data, self.check_q(q)))
 
     def forward_dynamics(self, q: object, v: object, tau: object) -> np.ndarray:
@@ -302,15 +312,15 @@ class Robot:
         return np.array(pin.aba(self._model, self._data, q, v, tau))
 
     def inverse_dynamics(self, q: object, v: object, a: object) -> np.ndarray:
-        """τ = M(q) q̈ + C(q, q̇) q̇ + G(q), ``(nv,)``, by RNEA."""
+        """τ = M(q) q̈ + C(q, q̇) q̇ + G(q) (eq. 1), ``(nv,)``, by RNEA."""
         q, v, a = self.check_q(q), self.check_v(v), self.check_v(a, "a")
         return np.array(pin.rnea(self._model, self._data, q, v, a))
 
     # ------------------------------------------------------------------ configuration space
     def integrate(self, q: object, v: object, dt: float = 1.0) -> np.ndarray:
-        """q ⊕ v·dt on the configuration manifold, ``(nq,)``."""
+        """q ⊕ v·dt on the configuration manifold, ``(nq,)``; ``dt`` in s (any finite sign)."""
         q, v = self.check_q(q), self.check_v(v)
-        return np.array(pin.integrate(self._model, q, v * float(dt)))
+        return np.array(pin.integrate(self._model, q, v * _checks.scalar(dt, "dt")))
 
     def difference(self, q0: object, q1: object) -> np.ndarray:
         """The velocity that takes q0 to q1 in unit time (q1 ⊖ q0), ``(nv,)``.
@@ -360,6 +370,11 @@ class Robot:
         [−π, π] (rad) or [−1, 1] (m). Uses ``rng`` (not Pinocchio's global generator), so
         results are reproducible from a seed.
         """
+        if not isinstance(rng, np.random.Generator):
+            raise ConfigError(
+                f"random_configuration needs a numpy Generator, got {rng!r}; "
+                "pass np.random.default_rng(seed) with a fixed seed"
+            )
         lo, hi = self.position_limits
         default = np.array([1.0 if j.kind == "prismatic" else np.pi for j in self.joints])
         lo = np.where(np.isfinite(lo), lo, -default)
@@ -415,6 +430,8 @@ def _reduce(
     """Lock joints (hold them at a value) and return the reduced model."""
     if not locked_joints:
         return full, {}, None
+    if isinstance(locked_joints, str):  # one name, not a sequence of one-letter names
+        locked_joints = (locked_joints,)
     values = dict(locked_joints) if isinstance(locked_joints, Mapping) else dict.fromkeys(locked_joints, 0.0)
     moving = [full.names[i] for i in range(1, full.njoints)]
     q_full = pin.neutral(full)
@@ -426,7 +443,13 @@ def _reduce(
             )
         jid = full.getJointId(jname)
         joint = full.joints[jid]
-        value = float(value)
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(
+                f"locked joint '{jname}': value {value!r} is not a number; give the angle (rad) or "
+                "position (m) to hold it at"
+            ) from None
         if not np.isfinite(value):
             raise NonFiniteError(f"locked joint '{jname}': value {value} is not finite")
         if joint.nq == 2:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from armtrack.errors import ConfigError
+from armtrack.errors import ConfigError, ShapeError
 from armtrack.robot import Robot
 
 
@@ -38,14 +38,24 @@ class Encoder:
 
     def __post_init__(self) -> None:
         for name in ("resolution", "noise_std"):
-            arr = np.asarray(getattr(self, name), dtype=float)
-            if not np.all(np.isfinite(arr)) or np.any(arr < 0):
-                raise ConfigError(f"Encoder: {name} must be finite and ≥ 0, got {getattr(self, name)!r}")
+            value = getattr(self, name)
+            try:
+                arr = np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                arr = np.full(1, np.nan)
+            if arr.ndim > 1 or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+                raise ConfigError(f"Encoder: {name} must be finite and ≥ 0, one number or one per joint; got {value!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
+            raise ConfigError(f"Encoder: seed must be an integer, got {self.seed!r}")
 
     @classmethod
     def bits(cls, bits: int, noise_std: float = 0.0, seed: int = 0) -> Encoder:
         """An encoder of ``bits`` bits per revolution (resolution 2π / 2^bits)."""
-        if int(bits) != bits or bits < 1:
+        try:
+            whole = not isinstance(bits, bool) and int(bits) == bits >= 1
+        except (TypeError, ValueError, OverflowError):
+            whole = False
+        if not whole:
             raise ConfigError(f"Encoder.bits: bits must be a positive integer, got {bits!r}")
         return cls(resolution=2 * np.pi / 2 ** int(bits), noise_std=noise_std, seed=seed)
 
@@ -58,13 +68,23 @@ class Encoder:
         model = robot.model
         neutral = pin.neutral(model)
         theta = pin.difference(model, neutral, q)
-        std = np.broadcast_to(np.asarray(self.noise_std, dtype=float), theta.shape)
+        std = self._per_joint("noise_std", robot)
         if np.any(std > 0):
             theta = theta + std * rng.standard_normal(theta.shape)
-        res = np.broadcast_to(np.asarray(self.resolution, dtype=float), theta.shape)
+        res = self._per_joint("resolution", robot)
         step = np.where(res > 0, res, 1.0)
         theta = np.where(res > 0, step * np.round(theta / step), theta)
         return pin.integrate(model, neutral, theta)
+
+    def _per_joint(self, name: str, robot: Robot) -> np.ndarray:
+        """``resolution`` or ``noise_std`` as an ``(nv,)`` array."""
+        value = np.asarray(getattr(self, name), dtype=float)
+        if value.ndim == 1 and value.shape != (robot.nv,):
+            raise ShapeError(
+                f"Encoder: {name} has {value.size} entries but robot '{robot.name}' has {robot.nv} joints "
+                f"{list(robot.joint_names)}; give one number or one per joint"
+            )
+        return np.broadcast_to(value, (robot.nv,))
 
     def describe(self) -> dict:
         return {

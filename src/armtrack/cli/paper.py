@@ -10,6 +10,11 @@ are written to the output folder (only these names; other files there are left a
 * ``fig2.png``/``fig4.png`` — Case 1/2 velocity estimation error q̇ − q̂̇;
 * ``summary.json`` — the run settings and, per case, the metrics over t ≥ 5 s and wall time.
 
+A file of one of these names that is already there is replaced only if an earlier
+``armtrack paper`` wrote it (recognised by its content: the CSV header, the PNG's
+``Software`` stamp, the summary's keys); anything else stops the run before it simulates,
+unless ``--force`` is given.
+
 References: Case 1 q_d(t) = 1.25 − 1.25 e^(−t), Case 2 q_d(t) = sin t (rad, both joints).
 """
 
@@ -27,11 +32,12 @@ import numpy as np
 from armtrack import __version__, plotting
 from armtrack._progress import ProgressLine
 from armtrack.controllers import BacksteppingController
-from armtrack.errors import ConfigError
+from armtrack.errors import ConfigError, OverwriteError
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, PAPER_LD
 from armtrack.observers import LinearVelocityObserver
 from armtrack.robot import Robot
 from armtrack.simulation import MODES, SimulationResult, simulate
+from armtrack.simulation.result import csv_header
 from armtrack.trajectories import PAPER_CASES, paper_case
 
 DEFAULT_OUT = Path("armtrack-out/paper")
@@ -62,31 +68,40 @@ def run_paper(
     rate: float = 1000.0,
     *,
     progress: bool = False,
+    overwrite: bool = False,
 ) -> dict[str, Any]:
     """Simulate the paper's cases and write their CSV, figures and ``summary.json`` to ``out_dir``.
 
     Args:
         out_dir: output folder (created if missing). Only the files of :func:`case_files` and
             ``summary.json`` are (over)written; ``summary.json`` describes this run's cases only.
+            Nothing is written unless every case has run.
         cases: which of the paper's cases (1, 2) to run.
         t_final: duration (s); a multiple of 0.01 s, longer than the 5 s settling time.
         mode: ``"continuous"`` (DOP853, rtol = atol = 1e-10) or ``"sampled"`` (zero-order hold).
         rate: sampling rate in sampled mode (Hz); 0.01 s must be a whole number of periods.
         progress: show a progress line per case on stderr.
+        overwrite: also replace files of those names that ``armtrack paper`` did not write.
 
     Returns:
         The summary written to ``summary.json`` (JSON-ready; NaN stored as ``None``).
 
     Raises:
         ConfigError: an unknown case or mode, or a duration/rate that does not fit the 0.01 s grid.
+        OverwriteError: a file to be written exists and was not written by ``armtrack paper``
+            (and ``overwrite`` is false).
     """
     cases, t_final, rate = _check_settings(cases, t_final, mode, rate)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} exists and is not a folder; choose a folder for the outputs")
-    out.mkdir(parents=True, exist_ok=True)
-
     robot = Robot.paper_arm()
+    if not overwrite:
+        _check_foreign_files(out, cases, robot)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"cannot create the output folder {out}: {exc}; choose another with --out DIR") from exc
     controller = BacksteppingController(robot, Lambda1=PAPER_LAMBDA1, K1=PAPER_K1)
     observer = LinearVelocityObserver(robot, L_d=PAPER_LD)
     initial = {name: np.zeros(robot.nv) for name in ("q0", "v0", "q_hat0")}  # the documented default
@@ -109,7 +124,7 @@ def run_paper(
         "settle_time": SETTLE_TIME,
         "csv_dt": CSV_DT,
     }
-    per_case: dict[str, dict[str, Any]] = {}
+    results: dict[int, tuple[SimulationResult, float]] = {}
     wall0 = time.perf_counter()
     for case in cases:
         tick = time.perf_counter()
@@ -126,13 +141,17 @@ def run_paper(
             atol=ATOL,
             progress=ProgressLine(f"case {case} ({mode})") if progress else None,
         )
-        files = _write_case(out, case, result)
-        per_case[str(case)] = {
+        results[case] = (result, time.perf_counter() - tick)
+    # every case has run: only now replace the files of an earlier run
+    per_case = {
+        str(case): {
             "reference": REFERENCES[case],
             "metrics": result.metrics(settle_time=SETTLE_TIME).to_dict(),
-            "wall_time_s": time.perf_counter() - tick,
-            "files": files,
+            "wall_time_s": wall,
+            "files": _write_case(out, case, result),
         }
+        for case, (result, wall) in results.items()
+    }
     summary = _jsonable(build_summary(robot, settings, per_case, time.perf_counter() - wall0))
     (out / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n")
     return summary
@@ -195,19 +214,22 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="reproduce the paper's Section 5 (two-link arm, Cases 1 and 2)",
         description="Simulate the paper's two-link arm with the paper's gains (Λ1 = 2, K1 = 30, L_d = 30) "
         "from q = q̇ = q̂ = 0, and write case1.csv, case2.csv, fig1-4.png and summary.json to DIR "
-        "(only those files are overwritten).",
+        "(only those files; one that an earlier `armtrack paper` did not write is kept unless --force).",
     )
     parser.add_argument("--out", metavar="DIR", type=Path, default=DEFAULT_OUT, help=f"output folder ({DEFAULT_OUT})")
     parser.add_argument("--case", choices=("1", "2", "all"), default="all", help="which case to run (all)")
     parser.add_argument("--t-final", metavar="T", type=float, default=10.0, help="duration in s (10)")
     parser.add_argument("--mode", choices=MODES, default="continuous", help="closed-loop model (continuous)")
     parser.add_argument("--rate", metavar="HZ", type=float, default=1000.0, help="sampling rate, sampled mode (1000)")
+    parser.add_argument(
+        "--force", action="store_true", help="also replace files of those names that armtrack paper did not write"
+    )
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     cases = PAPER_CASES if args.case == "all" else (int(args.case),)
-    summary = run_paper(args.out, cases, args.t_final, args.mode, args.rate, progress=True)
+    summary = run_paper(args.out, cases, args.t_final, args.mode, args.rate, progress=True, overwrite=args.force)
     print(format_table(summary))
     print(
         f"\nStability certificate of the paper's gains (sufficient conditions of its Section 4):\n"
@@ -240,6 +262,35 @@ def _check_settings(cases, t_final, mode, rate) -> tuple[tuple[int, ...], float,
             f"(e.g. 100, 500, 1000, 2000 Hz), got {rate:g} Hz"
         )
     return cases, t_final, rate
+
+
+def _check_foreign_files(out: Path, cases: tuple[int, ...], robot: Robot) -> None:
+    """Raise :class:`OverwriteError` if a file this run would write exists and is not one that
+    ``armtrack paper`` wrote (so the user's own ``fig1.png`` or ``summary.json`` survives)."""
+    names = [name for case in cases for name in case_files(case)] + [SUMMARY]
+    header = ",".join(csv_header(robot.joint_names))
+    foreign = [name for name in names if (out / name).exists() and not _written_by_paper(out / name, header)]
+    if foreign:
+        raise OverwriteError(
+            f"{out} holds {foreign}, which armtrack paper did not write; move them, choose another "
+            "folder with --out DIR, or pass --force (overwrite=True) to replace them"
+        )
+
+
+def _written_by_paper(path: Path, csv_header_line: str) -> bool:
+    """Whether ``path`` is a CSV, figure or summary of an earlier ``armtrack paper`` run."""
+    if not path.is_file():
+        return False
+    if path.suffix == ".png":
+        return plotting.saved_by_armtrack(path)
+    try:
+        with path.open(encoding="utf-8") as fh:
+            if path.suffix == ".csv":
+                return fh.readline().rstrip("\r\n") == csv_header_line
+            summary = json.load(fh)
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return isinstance(summary, dict) and {"armtrack_version", "settings", "cases"} <= summary.keys()
 
 
 def _whole(x: float) -> bool:

@@ -38,7 +38,7 @@ PAPER_PARAMS = TwoLinkParams()
 
 
 def mass_matrix(q: np.ndarray, p: TwoLinkParams = PAPER_PARAMS) -> np.ndarray:
-    """Inertia matrix M(q), shape (2, 2), kg·m².
+    """Inertia matrix M(q), shape (2, 2), kg·m², symmetric positive definite (eq. 3).
 
     M11 = m1 lc1² + I1 + m2 (l1² + lc2² + 2 l1 lc2 cos q2) + I2
     M12 = M21 = m2 l1 lc2 cos q2 + m2 lc2² + I2
@@ -55,7 +55,8 @@ def coriolis_matrix(q: np.ndarray, v: np.ndarray, p: TwoLinkParams = PAPER_PARAM
     """Coriolis/centripetal matrix C(q, q̇), shape (2, 2), N·m·s.
 
     With h = m2 l1 lc2 sin q2:  C = [[−h q̇2, −h (q̇1 + q̇2)], [h q̇1, 0]].
-    This is the Christoffel form, so Ṁ − 2C is skew-symmetric and C(q, x) y = C(q, y) x.
+    This is the Christoffel form, so Ṁ − 2C is skew-symmetric (eq. 4) and C(q, x) y = C(q, y) x
+    (eq. 5).
     """
     h = p.m2 * p.l1 * p.lc2 * np.sin(q[1])
     return np.array([[-h * v[1], -h * (v[0] + v[1])], [h * v[0], 0.0]])

@@ -65,18 +65,66 @@ def read_urdf(path: str | Path) -> ET.Element:
     return root
 
 
+_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def _number(el: ET.Element, attr: str, path: Path, where: str, default: float | None = None) -> float:
+    """The finite number in attribute ``attr`` of ``el``; ``default`` when absent (None: required).
+
+    urdfdom (Pinocchio's parser) refuses NaN and inf, or silently drops the element that holds
+    them, so they are refused here with the element named.
+    """
+    text = el.get(attr)
+    if text is None:
+        if default is None:
+            raise URDFParseError(f'{path}: {where} lacks the attribute {attr}="..."; add it (SI units)')
+        return default
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not np.isfinite(value):
+        raise URDFParseError(f"{path}: {where} has {attr}={text!r}, which is not a finite number; fix the value")
+    return value
+
+
+def _vector3(el: ET.Element | None, attr: str, path: Path, where: str) -> np.ndarray | None:
+    """The three finite numbers of attribute ``attr`` (``xyz``, ``rpy``), or None when absent."""
+    if el is None or el.get(attr) is None:
+        return None
+    text = el.get(attr, "")
+    try:
+        values = np.array([float(x) for x in text.split()])
+    except ValueError:
+        values = np.full(1, np.nan)
+    if values.shape != (3,) or not np.all(np.isfinite(values)):
+        raise URDFParseError(
+            f"{path}: {where} has {attr}={text!r}; it must be three finite numbers separated by spaces"
+        )
+    return values
+
+
+def _check_origin(parent: ET.Element, path: Path, where: str) -> None:
+    origin = parent.find("origin")
+    for attr in ("xyz", "rpy"):
+        _vector3(origin, attr, path, f"the <origin> of {where}")
+
+
 def _inertial(link: ET.Element, path: Path) -> LinkInertial | None:
+    """The link's ``<inertial>``, or None. Mass and all six inertia entries are required:
+    urdfdom drops an ``<inertial>`` without ``<mass>`` and zeroes a tensor with a missing entry,
+    which would silently change the dynamics."""
     el = link.find("inertial")
     if el is None:
         return None
-    name = link.get("name")
+    where = f"the <inertial> of link '{link.get('name')}'"
     mass_el, inertia_el = el.find("mass"), el.find("inertia")
-    try:
-        mass = float(mass_el.get("value")) if mass_el is not None else 0.0
-        keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
-        i = {k: float(inertia_el.get(k, 0.0)) if inertia_el is not None else 0.0 for k in keys}
-    except (TypeError, ValueError) as exc:
-        raise URDFParseError(f"{path}: link '{name}' has a non-numeric <inertial> value: {exc}") from exc
+    if mass_el is None or inertia_el is None:
+        missing = "<mass value=...>" if mass_el is None else "<inertia ixx=... izz=...>"
+        raise URDFParseError(f"{path}: {where} lacks {missing}; give the link's mass (kg) and inertia (kg·m²)")
+    mass = _number(mass_el, "value", path, f"<mass> in {where}")
+    i = {k: _number(inertia_el, k, path, f"<inertia> in {where}") for k in _INERTIA_KEYS}
+    _check_origin(el, path, where)
     tensor = np.array([[i["ixx"], i["ixy"], i["ixz"]], [i["ixy"], i["iyy"], i["iyz"]], [i["ixz"], i["iyz"], i["izz"]]])
     return LinkInertial(mass=mass, inertia=tensor)
 
@@ -116,37 +164,65 @@ def _check_tree(path: Path, link_names: list[str | None], joints: list[JointInfo
         )
 
 
-def _check_limits(path: Path, joint: ET.Element) -> None:
-    """A revolute or prismatic joint's ``<limit lower upper>`` must be numbers with lower ≤ upper."""
-    limit = joint.find("limit")
-    if joint.get("type") not in ("revolute", "prismatic") or limit is None:
+def _check_joint(path: Path, joint: ET.Element) -> None:
+    """Origin, axis and limits of one ``<joint>``, as urdfdom requires them.
+
+    A moving joint's ``<axis xyz>`` must be a non-zero vector (Pinocchio would silently build a
+    joint that moves nothing); a revolute or prismatic joint needs ``<limit effort velocity>``
+    (``lower``/``upper`` default to 0) with lower ≤ upper.
+    """
+    name, kind = joint.get("name"), joint.get("type")
+    where = f"joint '{name}'"
+    _check_origin(joint, path, where)
+    axis_el = joint.find("axis")
+    if kind in SUPPORTED_JOINTS and axis_el is not None:
+        axis = _vector3(axis_el, "xyz", path, f"the <axis> of {where}")
+        if axis is None or not np.linalg.norm(axis) > 0:
+            problem = "has no xyz attribute" if axis is None else "is the zero vector"
+            raise URDFParseError(
+                f"{path}: the <axis> of {where} {problem}, so the joint would move nothing; "
+                'give its direction, e.g. <axis xyz="0 0 1"/>'
+            )
+    if kind not in ("revolute", "prismatic"):
         return
-    try:
-        lower, upper = float(limit.get("lower", 0.0)), float(limit.get("upper", 0.0))
-    except ValueError as exc:
-        raise URDFParseError(f"{path}: joint '{joint.get('name')}' has a non-numeric <limit>: {exc}") from exc
-    if lower > upper:
+    limit = joint.find("limit")
+    if limit is None:
         raise URDFParseError(
-            f"{path}: joint '{joint.get('name')}' has lower limit {lower} > upper limit {upper}; swap them"
+            f"{path}: {where} is {kind} but has no <limit>; add "
+            '<limit lower="..." upper="..." effort="..." velocity="..."/> (or make it continuous)'
         )
+    for attr in ("effort", "velocity"):
+        _number(limit, attr, path, f"the <limit> of {where}")
+    lower = _number(limit, "lower", path, f"the <limit> of {where}", default=0.0)
+    upper = _number(limit, "upper", path, f"the <limit> of {where}", default=0.0)
+    if lower > upper:
+        raise URDFParseError(f"{path}: {where} has lower limit {lower} > upper limit {upper}; swap them")
 
 
 def lint_urdf(path: str | Path) -> list[JointInfo]:
     """Check that a URDF describes a fixed-base arm whose mass matrix can be positive definite.
 
-    Checks, in order: the file exists and is XML with a ``<robot>`` root; every joint is
-    revolute, continuous, prismatic or fixed (floating and planar joints are refused: armtrack
-    controls fixed-base arms); at least one joint moves; links and joints form one tree
-    (unique names, one root link, every link connected to it); every link has a non-negative mass
-    and a positive-semidefinite inertia tensor; every rigid body moved by a joint (its child
-    link together with the links welded to it by fixed joints) has inertial data and a
-    positive mass.
+    Checks, in order: the file exists and is XML with a ``<robot>`` root; the robot, its links
+    and joints are named; every joint is revolute, continuous, prismatic or fixed (floating and
+    planar joints are refused: armtrack controls fixed-base arms); origins, axes and limits are
+    finite numbers, moving axes non-zero, revolute/prismatic joints have a ``<limit>``; at least
+    one joint moves; links and joints form one tree (unique names, one root link, every link
+    connected to it); every ``<inertial>`` has a finite mass and all six finite inertia entries,
+    the mass is non-negative and the inertia tensor positive semidefinite; every rigid body
+    moved by a joint (its child link together with the links welded to it by fixed joints) has
+    inertial data and a positive mass.
 
     Returns:
         The moving joints, in file order.
     """
     path = Path(path)
     root = read_urdf(path)
+    if not root.get("name"):
+        raise URDFParseError(f'{path}: <robot> has no name; add one, e.g. <robot name="my_arm">')
+    for kind in ("link", "joint"):
+        for k, el in enumerate(root.findall(kind), start=1):
+            if not el.get("name"):
+                raise URDFParseError(f"{path}: <{kind}> number {k} in the file has no name attribute; name it")
     links = {link.get("name"): link for link in root.findall("link")}
     joints: list[JointInfo] = []
     for j in root.findall("joint"):
@@ -159,8 +235,8 @@ def lint_urdf(path: str | Path) -> list[JointInfo]:
         if j.type in _UNSUPPORTED_JOINTS:
             raise UnsupportedRobotError(
                 f"{path}: joint '{j.name}' is {j.type}; armtrack controls fixed-base arms whose "
-                f"joints are {', '.join(SUPPORTED_JOINTS)} (or fixed). Remove the {j.type} joint "
-                "(weld the base to the world) or lock it"
+                f"joints are {', '.join(SUPPORTED_JOINTS)} (or fixed). Make the {j.type} joint fixed "
+                "(weld the base to the world)"
             )
         if j.type not in SUPPORTED_JOINTS + _IGNORED_JOINTS:
             raise URDFParseError(f"{path}: joint '{j.name}' has unknown type '{j.type}'")
@@ -168,7 +244,7 @@ def lint_urdf(path: str | Path) -> list[JointInfo]:
             if end not in links:
                 raise URDFParseError(f"{path}: joint '{j.name}' refers to link '{end}', which is not defined")
     for el in root.findall("joint"):
-        _check_limits(path, el)
+        _check_joint(path, el)
 
     moving = [j for j in joints if j.type in SUPPORTED_JOINTS]
     if not moving:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,6 +17,8 @@ from armtrack.errors import ConfigError, OverwriteError
 CSV_FIELDS = ("q", "q_ref", "v", "v_hat", "tau")
 #: the time series a result holds, in order
 SERIES = ("t", "q", "v", "q_hat", "v_hat", "q_ref", "v_ref", "a_ref", "tau")
+#: the rate fit stops where ‖z1‖ comes within this factor of the level the run ends at
+PLATEAU_FACTOR = 3.0
 
 
 @dataclass(frozen=True)
@@ -27,11 +30,17 @@ class Metrics:
         max_tracking_error: max over the window of ‖z1(t)‖₂ = ‖q − q_d‖ (rad).
         rms_tracking_error: RMS over the window of ‖z1(t)‖₂ (rad).
         max_velocity_error: max over the window of ‖q̇ − q̂̇‖₂ (rad/s).
-        convergence_rate: λ (1/s) of the least-squares fit log‖z1‖ ≈ a − λ t, from the peak
-            of ‖z1‖ until it first falls below ``fit_floor`` (or the end); NaN when fewer than
-            ten samples are available.
+        convergence_rate: λ (1/s) of the least-squares fit log‖z1‖ ≈ a − λ t over the decay:
+            from the peak of ‖z1‖ until it first falls below the larger of ``fit_floor`` and
+            ``PLATEAU_FACTOR`` × the error level the run ends at (the max of ‖z1‖ over its last
+            10 %), or the end. The second bound keeps a residual floor (sampling, quantisation,
+            model mismatch) out of the fit. NaN when fewer than ten samples are in that window
+            (no decay to fit).
         fit_window: the (start, end) times (s) used for the fit.
         peak_torque: max |τ_j| over the whole run, per joint (N·m).
+
+    A run that ends before ``settle_time`` (e.g. the partial result of a divergence) is
+    evaluated over its last sample.
     """
 
     settle_time: float
@@ -115,7 +124,7 @@ class SimulationResult:
 
     def resample(self, dt: float) -> SimulationResult:
         """The samples on the grid 0, dt, 2 dt, … (each grid time must be a sample time)."""
-        if not (np.isfinite(dt) and dt > 0):
+        if not (isinstance(dt, (int, float, np.integer, np.floating)) and np.isfinite(dt) and dt > 0):
             raise ConfigError(f"resample: dt must be a positive number of seconds, got {dt!r}")
         grid = np.arange(0.0, self.t[-1] + 0.5 * dt, dt) if len(self.t) else np.empty(0)
         idx = np.searchsorted(self.t, grid - 1e-9)
@@ -133,6 +142,8 @@ class SimulationResult:
     # ------------------------------------------------------------------ metrics
     def metrics(self, settle_time: float = 5.0, fit_floor: float = 1e-9) -> Metrics:
         """The figures of merit of :class:`Metrics` over ``t ≥ settle_time``."""
+        if len(self.t) == 0:
+            raise ConfigError("metrics: the result holds no samples (an empty window?)")
         z = np.linalg.norm(self.tracking_error, axis=1)
         e = np.linalg.norm(self.velocity_error, axis=1)
         win = self.t >= settle_time - 1e-12
@@ -152,7 +163,8 @@ class SimulationResult:
 
     # ------------------------------------------------------------------ export
     def csv_header(self) -> list[str]:
-        return ["t"] + [f"{f}[{j}]" for j in self.joint_names for f in CSV_FIELDS]
+        """The CSV's column names (see :func:`csv_header`)."""
+        return csv_header(self.joint_names)
 
     def to_csv(self, path: str | Path, *, overwrite: bool = False) -> Path:
         """Write ``t`` then, per joint j, ``q[j], q_ref[j], v[j], v_hat[j], tau[j]``."""
@@ -186,6 +198,10 @@ class SimulationResult:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> SimulationResult:
+        """The inverse of :meth:`to_dict`."""
+        missing = [k for k in (*SERIES, "joint_names") if k not in d]
+        if missing:
+            raise ConfigError(f"SimulationResult.from_dict: missing {missing}; expected the keys of to_dict()")
         return cls(
             **{k: np.asarray(d[k], dtype=float) for k in SERIES},
             joint_names=tuple(d["joint_names"]),
@@ -194,15 +210,23 @@ class SimulationResult:
         )
 
 
+def csv_header(joint_names: Sequence[str]) -> list[str]:
+    """``t`` then, per joint j, ``q[j], q_ref[j], v[j], v_hat[j], tau[j]``."""
+    return ["t"] + [f"{f}[{j}]" for j in joint_names for f in CSV_FIELDS]
+
+
 def _fit_rate(t: np.ndarray, z: np.ndarray, floor: float) -> tuple[float, tuple[float, float]]:
-    """Least-squares slope of log‖z1‖ from its peak until it first drops below ``floor``."""
+    """Least-squares slope of log‖z1‖ from its peak until it first drops below ``floor`` or
+    ``PLATEAU_FACTOR`` × its level over the last 10 % of the run (see :class:`Metrics`)."""
     if len(t) < 10:
         return float("nan"), (float("nan"), float("nan"))
     start = int(np.argmax(z))
-    below = np.flatnonzero(z[start:] < floor)
+    tail = z[t >= t[-1] - 0.1 * (t[-1] - t[0])]
+    level = max(floor, PLATEAU_FACTOR * float(tail.max()))
+    below = np.flatnonzero(z[start:] <= level)
     stop = start + (int(below[0]) if below.size else len(z) - start)
     if stop - start < 10:
-        return float("nan"), (float(t[start]), float(t[stop - 1]))
+        return float("nan"), (float(t[start]), float(t[max(stop - 1, start)]))
     tt, lz = t[start:stop], np.log(z[start:stop])
     slope = np.polyfit(tt, lz, 1)[0]
     return float(-slope), (float(tt[0]), float(tt[-1]))
