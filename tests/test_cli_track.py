@@ -4,6 +4,7 @@ one-line errors, and the HTML replay with ``package://`` meshes."""
 
 from __future__ import annotations
 
+import base64
 import csv
 import json
 import math
@@ -235,8 +236,41 @@ def test_html_replay_resolves_package_meshes(tmp_path: Path, mesh_arm: tuple[Pat
     argv = ["track", "--urdf", str(urdf), "--package-dir", str(packages), "--trajectory", "paper2"]
     assert main([*argv, "--t-final", "0.3", "--out", str(tmp_path / "out"), "--html", str(html)]) == 0
     text = html.read_text()
-    assert "<html" in text.lower() and len(text) > 10_000
+    assert "<html" in text.lower()
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(OUTPUT_FILES)
+    # the page carries the STL file itself as link 1 of the robot (and of its ghost)
+    for node in ("robot", "reference"):
+        (geometry,) = _scene_objects(text)[f"/meshcat/{node}/visuals/link1_0"]["geometries"]
+        assert geometry["format"] == "stl"
+        assert bytes(geometry["data"].data).decode() == TETRAHEDRON_STL
+
+
+def _scene_objects(document: str) -> dict[str, dict]:
+    """path → object of the meshcat ``set_object`` commands embedded (base64 msgpack) in a page."""
+    import umsgpack
+
+    blobs = re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", document)
+    commands = [umsgpack.unpackb(base64.b64decode(blob)) for blob in blobs]
+    return {c["path"]: c["object"] for c in commands if c["type"] == "set_object"}
+
+
+def test_html_path_that_cannot_be_written_is_refused_before_the_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    assert main([*PAPER_FAST, "--out", str(out), "--html", str(tmp_path / "missing" / "replay.html")]) == 2
+    assert "the folder" in _one_line_error(capsys, "track") and not out.exists()
+    (tmp_path / "folder.html").mkdir()
+    assert main([*PAPER_FAST, "--out", str(out), "--html", str(tmp_path / "folder.html"), "--force"]) == 2
+    assert "is a folder; give a file name" in _one_line_error(capsys, "track") and not out.exists()
+
+
+def test_missing_package_dir_is_refused(tmp_path: Path, mesh_arm: tuple[Path, Path], capsys) -> None:
+    urdf, _ = mesh_arm
+    argv = ["track", "--urdf", str(urdf), "--package-dir", str(tmp_path / "nope"), "--trajectory", "paper2"]
+    assert main([*argv, "--out", str(tmp_path / "out")]) == 2
+    line = _one_line_error(capsys, "track")
+    assert f"{tmp_path / 'nope'} is not a folder" in line and "--package-dir" in line
 
 
 def test_missing_package_dir_is_reported_before_the_run(

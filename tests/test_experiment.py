@@ -84,6 +84,23 @@ def test_panda_example_scales_k1_by_the_inertias() -> None:
     np.testing.assert_allclose(exp.controller_gains()["L_d"].matrix, 30.0 * np.eye(7))
 
 
+@pytest.mark.slow
+def test_panda_example_error_floor_is_the_sampling_lag() -> None:
+    """After the transient, the sampled loop's tracking error is the lag of the zero-order hold
+    and the Euler observer, first order in the period h: doubling the rate halves it, and the
+    continuous loop (h → 0) is far below both."""
+    exp = dataclasses.replace(load_experiment(EXAMPLES / "panda.toml"), t_final=8.0, settle_time=6.0)
+    # [6, 8] s: the transient (≈ e^(−2t)) is gone, and the window covers one period of |sin| of
+    # the 0.25 Hz reference, where the lag peaks
+    floor = {
+        rate: dataclasses.replace(exp, rate=rate).simulate().metrics(6.0).max_tracking_error for rate in (1e3, 2e3)
+    }
+    continuous = dataclasses.replace(exp, mode="continuous").simulate().metrics(6.0).max_tracking_error
+    assert floor[1e3] < 1e-3  # inside the 1e-3 rad of the tracking requirement
+    assert floor[1e3] / floor[2e3] == pytest.approx(2.0, rel=0.1)
+    assert continuous < 0.1 * floor[2e3]
+
+
 def test_paper_example_runs_like_a_direct_simulation(tmp_path: Path) -> None:
     exp = dataclasses.replace(load_experiment(EXAMPLES / "paper_arm.toml"), t_final=2.0, settle_time=1.0)
     result, summary = run_experiment(exp, tmp_path, progress=False)
@@ -218,6 +235,22 @@ def test_missing_file(tmp_path: Path) -> None:
 
 def test_invalid_toml(tmp_path: Path) -> None:
     _raises(tmp_path, "[robot\nexample = 1", ConfigError, r"exp\.toml: not a valid TOML file: .*line 1")
+    err = _raises(
+        tmp_path,
+        PAPER.replace('"paper2"', "paper2"),
+        ConfigError,
+        r"exp\.toml: not a valid TOML file: Invalid value \(at line 5, column 10\) \(text values need double quotes",
+    )
+    assert isinstance(err.__cause__, Exception) and "\n" not in str(err)
+
+
+def test_a_file_that_is_not_utf8_text_or_is_a_folder(tmp_path: Path) -> None:
+    (tmp_path / "exp.toml").write_bytes(b"\xff\xfe[robot]\n")
+    with pytest.raises(ConfigError, match=r"exp\.toml: not a text file in UTF-8 \(byte 0 cannot be decoded\)"):
+        load_experiment(tmp_path / "exp.toml")
+    (tmp_path / "dir.toml").mkdir()
+    with pytest.raises(ConfigError, match=r"dir\.toml is a folder; give the experiment file itself"):
+        load_experiment(tmp_path / "dir.toml")
 
 
 def test_unknown_section_suggests_the_closest(tmp_path: Path) -> None:
@@ -297,6 +330,23 @@ def test_robot_section_forms(tmp_path: Path) -> None:
         ArmtrackFileNotFoundError,
         r"exp\.toml: URDF file not found: .*missing\.urdf",
     )
+
+
+def test_missing_package_dir_is_named(tmp_path: Path) -> None:
+    text = PAPER.replace('example = "paper_arm"', 'urdf = "arm.urdf"\npackage_dirs = ["meshes"]')
+    (tmp_path / "arm.urdf").write_text("<robot name='a'/>")
+    _raises(
+        tmp_path,
+        text,
+        ArmtrackFileNotFoundError,
+        r"exp\.toml: \[robot\] package_dirs \(CLI: --package-dir\): .*meshes is not a folder",
+    )
+
+
+def test_unset_limits_are_pointed_out() -> None:
+    # example-robot-data's double pendulum writes <limit lower="0" upper="0"> on both joints
+    with pytest.raises(ConfigError, match=r"joint 'joint1'.*limits \[0, 0\].*which usually means its limits were"):
+        experiment_from_dict({"robot": {"example": "double_pendulum"}, "trajectory": {"family": "paper2"}})
 
 
 def test_paths_are_relative_to_the_file(tmp_path: Path) -> None:

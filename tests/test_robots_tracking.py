@@ -60,6 +60,10 @@ def _reference(robot: Robot, posture: list[float], amplitude: list[float]) -> Si
     )
 
 
+def _outside(q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> list[int]:
+    return np.flatnonzero(((q < lo) | (q > hi)).any(axis=0)).tolist()
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(ARMS))
 def test_tracking_on_real_arms(name: str) -> None:
@@ -69,9 +73,10 @@ def test_tracking_on_real_arms(name: str) -> None:
 
     # the reference stays inside the joint limits (continuous joints: ±inf) over [0, T_FINAL]
     lo, hi = robot.position_limits
+    assert np.all(lo < hi)  # every limited joint has a real range (none left unset as [0, 0])
     ts = np.linspace(0.0, T_FINAL, 6001)
     q_d, v_d, _ = traj.evaluate_many(ts)
-    assert np.all(q_d >= lo) and np.all(q_d <= hi)
+    assert np.all(q_d >= lo) and np.all(q_d <= hi), f"q_d leaves the limits on joints {_outside(q_d, lo, hi)}"
     v_max = robot.velocity_limits  # and below the URDF's velocity limits
     assert np.all(np.abs(v_d).max(axis=0) <= np.where(v_max > 0, v_max, np.inf))
     theta0 = traj.evaluate(0.0)[0] + OFFSET * (-1.0) ** np.arange(robot.nv)
@@ -93,6 +98,8 @@ def test_tracking_on_real_arms(name: str) -> None:
         ]
     )
     norm = np.linalg.norm(z1, axis=1)
+    # the arm itself, not only its reference, stays inside the limits through the transient
+    assert np.all(result.q >= lo) and np.all(result.q <= hi), f"q leaves the limits on {_outside(result.q, lo, hi)}"
     assert norm[0] == pytest.approx(OFFSET * np.sqrt(robot.nv), rel=1e-9)
     after = result.t >= SETTLE
     assert norm[after].max() < TOLERANCE

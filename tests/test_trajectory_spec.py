@@ -130,6 +130,11 @@ def test_unknown_family_lists_families(arm: Robot) -> None:
         parse_trajectory("sinus:amplitude=0.1", arm)
 
 
+def test_unknown_family_in_other_case_is_recognised(arm: Robot) -> None:
+    with pytest.raises(UnknownNameError, match=r"unknown trajectory family 'PAPER2' \(did you mean 'paper2'\?\)"):
+        parse_trajectory("PAPER2", arm)
+
+
 def test_unknown_key_names_key_and_lists_valid(arm: Robot) -> None:
     with pytest.raises(
         ConfigError, match=r"unknown key 'amplitud' \(did you mean 'amplitude'\?\); valid keys: offset, amplitude"

@@ -326,6 +326,8 @@ def test_export_html_is_standalone_and_never_overwrites(paper, paper_result, tmp
     assert all(len(track[".position"]) == 41 for track in tracks.values())  # 4 s at 10 frames/s + 1
     with pytest.raises(ConfigError, match="does not exist"):
         export_html(paper, paper_result, tmp_path / "missing" / "replay.html")
+    with pytest.raises(ConfigError, match="is a folder; give a file name"):
+        export_html(paper, paper_result, tmp_path, overwrite=True)
 
 
 # ---------------------------------------------------------------------------------------- browser

@@ -34,7 +34,6 @@ Experiment files are TOML (paths inside are relative to the file)::
 
 from __future__ import annotations
 
-import difflib
 import json
 import math
 import sys
@@ -69,8 +68,10 @@ from armtrack.trajectories.spec import (
     check_position_limits,
     check_velocity_limits,
     describe_trajectory,
+    did_you_mean,
     number,
     per_joint,
+    unset_limits_hint,
 )
 
 if sys.version_info >= (3, 11):
@@ -194,7 +195,8 @@ class Experiment:
         unknown = [k for k in self.gains if k not in GAIN_NAMES]
         if unknown:
             raise ConfigError(
-                f"unknown gain '{unknown[0]}'{_suggest(unknown[0], GAIN_NAMES)}; valid gains: {', '.join(GAIN_NAMES)}"
+                f"unknown gain '{unknown[0]}'{did_you_mean(unknown[0], GAIN_NAMES)}; "
+                f"valid gains: {', '.join(GAIN_NAMES)}"
             )
         object.__setattr__(self, "gains", dict(self.gains))
         object.__setattr__(self, "trajectory_spec", dict(self.trajectory_spec))
@@ -315,7 +317,7 @@ def parse_gains(text: str) -> dict[str, str]:
             raise ConfigError(f"--gains: '{item}' is not NAME=VALUE; write e.g. 'Lambda1=2,K1=mdiag:30,L_d=30'")
         if name not in GAIN_NAMES:
             raise ConfigError(
-                f"unknown gain '{name}'{_suggest(name, GAIN_NAMES)}; valid gains: {', '.join(GAIN_NAMES)}"
+                f"unknown gain '{name}'{did_you_mean(name, GAIN_NAMES)}; valid gains: {', '.join(GAIN_NAMES)}"
             )
         if name in gains:
             raise ConfigError(f"--gains: gain '{name}' is given twice")
@@ -363,14 +365,22 @@ def load_experiment(path: str | Path) -> Experiment:
         UnknownNameError: an unknown robot, joint or trajectory family.
     """
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{path} is a folder; give the experiment file itself, e.g. {path / 'experiment.toml'}")
     if not path.is_file():
         raise ArmtrackFileNotFoundError(
             f"experiment file not found: {path} (resolved to {path.resolve()}); check the path"
         )
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{path}: not a text file in UTF-8 (byte {exc.start} cannot be decoded); an experiment file is TOML text"
+        ) from None
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not a valid TOML file: {exc}") from exc
+        unquoted = str(exc).startswith("Invalid value")
+        hint = ' (text values need double quotes, e.g. family = "paper2")' if unquoted else ""
+        raise ConfigError(f"{path}: not a valid TOML file: {exc}{hint}") from exc
     try:
         return experiment_from_dict(data, base_dir=path.parent, source=str(path))
     except DivergenceError:  # pragma: no cover - nothing is simulated while loading
@@ -390,7 +400,7 @@ def experiment_from_dict(data: Mapping[str, Any], *, base_dir: str | Path = ".",
         if key not in SECTIONS and key not in TOP_LEVEL_KEYS:
             kind, name = ("section", f"[{key}]") if isinstance(value, Mapping) else ("key", f"'{key}'")
             raise ConfigError(
-                f"top level of the file: unknown {kind} {name}{_suggest(key, (*SECTIONS, *TOP_LEVEL_KEYS))}; "
+                f"top level of the file: unknown {kind} {name}{did_you_mean(key, (*SECTIONS, *TOP_LEVEL_KEYS))}; "
                 f"valid sections: {', '.join(SECTIONS)}; top-level keys: {', '.join(TOP_LEVEL_KEYS)}"
             )
     for name in SECTIONS:
@@ -475,17 +485,24 @@ def load_robot(table: Mapping[str, Any], base_dir: str | Path = ".") -> Robot:
             return Robot.paper_arm()
         if example not in EXAMPLES:
             raise UnknownNameError(
-                f"unknown robot '{example}'{_suggest(example, ROBOT_NAMES)}; valid names: {', '.join(ROBOT_NAMES)}"
+                f"unknown robot '{example}'{did_you_mean(example, ROBOT_NAMES)}; valid names: {', '.join(ROBOT_NAMES)}"
             )
         return Robot.from_example(example, locked_joints=lock)
     dirs = table.get("package_dirs", [])
     if not isinstance(dirs, list) or not all(isinstance(d, str) for d in dirs):
         raise ConfigError(f"[robot] package_dirs: expected a list of strings (folders), got {dirs!r}")
+    package_dirs = [_relative(d, base) for d in dirs]
+    for folder in package_dirs:
+        if not folder.is_dir():
+            raise ArmtrackFileNotFoundError(
+                f"[robot] package_dirs (CLI: --package-dir): {folder} is not a folder (resolved to "
+                f"{folder.resolve()}); give the folder that holds the package named in the URDF's package:// paths"
+            )
     srdf = _get(table, "srdf", str, "a string (a path)", "[robot]")
     return Robot.from_urdf(
         _relative(urdf, base),
         locked_joints=lock,
-        package_dirs=[_relative(d, base) for d in dirs],
+        package_dirs=package_dirs,
         srdf=None if srdf is None else _relative(srdf, base),
         name=_get(table, "name", str, "a string", "[robot]"),
     )
@@ -610,7 +627,7 @@ def _check_inside_limits(robot: Robot, theta: np.ndarray, name: str) -> None:
         j = int(bad[0])
         raise ConfigError(
             f"{name}: joint '{robot.joint_names[j]}' starts at {theta[j]:.6g} rad, outside its limits "
-            f"[{lo[j]:.6g}, {hi[j]:.6g}]; choose an initial state inside the limits"
+            f"[{lo[j]:.6g}, {hi[j]:.6g}]; choose an initial state inside the limits{unset_limits_hint(robot, j)}"
         )
 
 
@@ -652,14 +669,7 @@ def _get(table: Mapping[str, Any], key: str, kind: type, expected: str, where: s
 def _check_keys(table: Mapping[str, Any], valid: Sequence[str], where: str) -> None:
     for key in table:
         if key not in valid:
-            raise ConfigError(f"{where}: unknown key '{key}'{_suggest(key, valid)}; valid keys: {', '.join(valid)}")
-
-
-def _suggest(name: str, valid: Sequence[str]) -> str:
-    close = difflib.get_close_matches(str(name), list(valid), n=1, cutoff=0.6)
-    if not close:
-        close = [v for v in valid if v.lower() == str(name).lower()]
-    return f" (did you mean '{close[0]}'?)" if close else ""
+            raise ConfigError(f"{where}: unknown key '{key}'{did_you_mean(key, valid)}; valid keys: {', '.join(valid)}")
 
 
 def _relative(path: str, base: Path) -> Path:

@@ -136,13 +136,15 @@ def experiment_from_args(args: argparse.Namespace) -> Experiment:
 def _execute(exp: Experiment, args: argparse.Namespace) -> int:
     """Check the outputs and the viewer's needs, run, write, print, then replay if asked."""
     out = args.out if args.out is not None else exp.output_dir
-    extra = [args.html] if args.html is not None else []
-    check_outputs(out, overwrite=args.force, extra=extra)
     viz = None
     if args.view or args.html is not None:
         from armtrack import viz  # meshcat is imported only when a replay is asked for
 
-        exp.robot.visual_model()  # missing meshes are reported now, not after the simulation
+        if args.html is not None:  # a path that cannot be written is reported now, not after the run
+            viz.check_html_path(args.html, overwrite=args.force)
+    check_outputs(out, overwrite=args.force, extra=[args.html] if args.html is not None else [])
+    if viz is not None:
+        exp.robot.visual_model()  # so are missing meshes
     print(_headline(exp), file=sys.stderr)
     result, summary = run_experiment(exp, out, overwrite=args.force, progress=True)
     print(format_summary(summary, out))

@@ -20,7 +20,7 @@ prismatic joint), times in s, frequencies in Hz. The "reference posture" is
 from __future__ import annotations
 
 import difflib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, fields, is_dataclass
 from pathlib import Path
 from typing import Any
@@ -237,14 +237,15 @@ def build_trajectory(
     """
     if family not in FAMILIES:
         raise UnknownNameError(
-            f"unknown trajectory family {family!r}{_suggest(family, FAMILIES)}; valid families: {', '.join(FAMILIES)}"
+            f"unknown trajectory family {family!r}{did_you_mean(family, FAMILIES)}; "
+            f"valid families: {', '.join(FAMILIES)}"
         )
     fam = FAMILIES[family]
     for key in params:
         if key not in fam.keys:
             valid = ", ".join(fam.keys) if fam.keys else "none (this family takes no keys)"
             raise ConfigError(
-                f"trajectory '{family}': unknown key '{key}'{_suggest(key, fam.keys)}; valid keys: {valid}"
+                f"trajectory '{family}': unknown key '{key}'{did_you_mean(key, fam.keys)}; valid keys: {valid}"
             )
     base = None if base_dir is None else Path(base_dir)
     try:
@@ -293,7 +294,7 @@ def check_position_limits(
         f"the reference trajectory leaves the position limits of joint '{robot.joint_names[j]}': "
         f"q_d = {value:.6g} rad at t = {ts[k]:.4g} s, {side} limit {limit:.6g} rad "
         f"(limits [{lo[j]:.6g}, {hi[j]:.6g}]); change the trajectory's offset, amplitude or goal, "
-        "or shorten t_final"
+        f"or shorten t_final{unset_limits_hint(robot, int(j))}"
     )
 
 
@@ -408,9 +409,27 @@ def _describe(value: object) -> str:
     return f"{type(value).__name__} {value!r}"
 
 
-def _suggest(name: str, valid: Mapping[str, object] | tuple[str, ...]) -> str:
-    close = difflib.get_close_matches(name, list(valid), n=1)
+def did_you_mean(name: object, valid: Iterable[str]) -> str:
+    """``" (did you mean 'X'?)"`` for the valid name closest to ``name`` (or one equal to it
+    but for case), else ``""``; for the error messages of unknown names."""
+    valid = list(valid)
+    close = difflib.get_close_matches(str(name), valid, n=1, cutoff=0.6)
+    if not close:
+        close = [v for v in valid if v.lower() == str(name).lower()]
     return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def unset_limits_hint(robot: Robot, j: int) -> str:
+    """A hint for joint ``j`` whose URDF range is a single point (``lower == upper``, often
+    ``0`` and ``0`` written as placeholders), else ``""``."""
+    lo, hi = robot.position_limits
+    if lo[j] != hi[j]:
+        return ""
+    return (
+        f"; the URDF gives joint '{robot.joint_names[j]}' the range [{lo[j]:g}, {hi[j]:g}], which usually means "
+        "its limits were left unset: write its real <limit lower=... upper=...> in the URDF, make it a continuous "
+        "joint, or lock it"
+    )
 
 
 __all__ = [
@@ -421,8 +440,10 @@ __all__ = [
     "check_position_limits",
     "check_velocity_limits",
     "describe_trajectory",
+    "did_you_mean",
     "parse_trajectory",
     "per_joint",
     "spec_help",
     "split_spec",
+    "unset_limits_hint",
 ]

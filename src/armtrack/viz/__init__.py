@@ -5,10 +5,20 @@ from armtrack.viz.meshcat_viewer import (
     GHOST_COLOR,
     GHOST_OPACITY,
     Viewer,
+    check_html_path,
     export_html,
     html_string,
     replay_cell,
     serve_replay,
 )
 
-__all__ = ["GHOST_COLOR", "GHOST_OPACITY", "Viewer", "export_html", "html_string", "replay_cell", "serve_replay"]
+__all__ = [
+    "GHOST_COLOR",
+    "GHOST_OPACITY",
+    "Viewer",
+    "check_html_path",
+    "export_html",
+    "html_string",
+    "replay_cell",
+    "serve_replay",
+]

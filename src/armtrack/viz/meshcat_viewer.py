@@ -446,6 +446,25 @@ def replay_cell(
     return _iframe(html_string(robot, result, ghost=ghost, fps=fps), height)
 
 
+def check_html_path(path: str | Path, *, overwrite: bool = False) -> Path:
+    """``path`` as a :class:`~pathlib.Path` if :func:`export_html` may write it.
+
+    Raises:
+        ConfigError: ``path`` is a folder, or its folder does not exist.
+        OverwriteError: ``path`` exists and ``overwrite`` is false.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(
+            f"cannot write the HTML replay to {path}: it is a folder; give a file name, e.g. {path / 'replay.html'}"
+        )
+    if path.exists() and not overwrite:
+        raise OverwriteError(f"{path} already exists; pass overwrite=True (CLI: --force) to replace it")
+    if not path.parent.is_dir():
+        raise ConfigError(f"cannot write {path}: the folder {path.parent} does not exist; create it first")
+    return path
+
+
 def export_html(
     robot: Robot,
     result: SimulationResult,
@@ -461,11 +480,7 @@ def export_html(
     Raises:
         OverwriteError: ``path`` exists and ``overwrite`` is false.
     """
-    path = Path(path)
-    if path.exists() and not overwrite:
-        raise OverwriteError(f"{path} exists; pass overwrite=True (CLI: --force) to replace it")
-    if not path.parent.is_dir():
-        raise ConfigError(f"cannot write {path}: the folder {path.parent} does not exist")
+    path = check_html_path(path, overwrite=overwrite)
     document = html_string(robot, result, ghost=ghost, fps=fps)
     path.write_text(document, encoding="utf-8")
     return path
@@ -477,6 +492,7 @@ __all__ = [
     "GHOST_OPACITY",
     "ROBOT_NODE",
     "Viewer",
+    "check_html_path",
     "export_html",
     "html_string",
     "replay_cell",

@@ -5,7 +5,7 @@ meshcat's own server (``meshcat.servers.zmqserver``) binds its ZeroMQ socket to
 every interface (``0.0.0.0`` and ``::``), so anyone on the network could watch the scene.
 :class:`LoopbackBridge` is the same bridge with both sockets on 127.0.0.1.
 
-Run as ``python -m armtrack.viz._server [--zmq-url tcp://127.0.0.1:PORT]``: the process
+Run as ``python -m armtrack.viz.server [--zmq-url tcp://127.0.0.1:PORT]``: the process
 prints ``zmq_url=...`` and ``web_url=...`` on two lines of stdout, then serves until it is
 terminated or its parent process exits.
 """
