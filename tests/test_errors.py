@@ -362,6 +362,16 @@ def test_locking_all_joints() -> None:
     )
 
 
+def test_locked_value_outside_the_limits() -> None:
+    # panda.urdf limits panda_finger_joint1 to [0, 0.04] m
+    _raises(
+        ConfigError,
+        ValueError,
+        r"locked joint 'panda_finger_joint1': value 5 is outside its limits \[0, 0\.04\]",
+        lambda: Robot.from_example("panda", locked_joints={"panda_finger_joint1": 5.0, "panda_finger_joint2": 0.0}),
+    )
+
+
 def test_locked_value_not_finite() -> None:
     _raises(
         NonFiniteError,

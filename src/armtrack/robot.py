@@ -452,6 +452,12 @@ def _reduce(
             ) from None
         if not np.isfinite(value):
             raise NonFiniteError(f"locked joint '{jname}': value {value} is not finite")
+        lo, hi = full.lowerPositionLimit[joint.idx_q], full.upperPositionLimit[joint.idx_q]
+        if joint.nq == 1 and lo < hi and not lo - 1e-12 <= value <= hi + 1e-12:
+            raise ConfigError(
+                f"locked joint '{jname}': value {value:g} is outside its limits [{lo:g}, {hi:g}] in {path.name}; "
+                f"give a value inside them (e.g. {jname}={0.5 * (lo + hi):g})"
+            )
         if joint.nq == 2:
             q_full[joint.idx_q : joint.idx_q + 2] = (np.cos(value), np.sin(value))
         else:

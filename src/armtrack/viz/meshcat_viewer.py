@@ -419,9 +419,9 @@ def serve_replay(
     stream = stream if stream is not None else sys.stdout
     with Viewer(robot, open=open) as viewer:
         viewer.replay(result, ghost=ghost, fps=fps)
-        print(f"meshcat replay of '{robot.name}' at {viewer.url}  (Ctrl-C to stop)", file=stream, flush=True)
         server = viewer._server.process
-        try:
+        try:  # entered before the URL is printed, so a Ctrl-C right after it is still a clean stop
+            print(f"meshcat replay of '{robot.name}' at {viewer.url}  (Ctrl-C to stop)", file=stream, flush=True)
             while server.poll() is None:
                 time.sleep(0.5)
         except KeyboardInterrupt:
