@@ -11,11 +11,19 @@ ProgressFn = Callable[[float], None]
 
 class ProgressLine:
     """Callable taking a fraction in [0, 1]; redraws ``label [#####     ]  50%  3.2 s``
-    at most every ``interval`` seconds, and once more (with a newline) at 1.0."""
+    at most every ``interval`` seconds, and once more (with a newline) at 1.0.
 
-    def __init__(self, label: str, *, width: int = 30, interval: float = 0.2, stream=None) -> None:
-        self.label, self.width, self.interval = label, width, interval
+    On a terminal the line is redrawn in place; into a file or pipe (logs, CI) it writes a
+    new line at most every ``log_interval`` seconds instead, so logs stay readable.
+    """
+
+    def __init__(
+        self, label: str, *, width: int = 30, interval: float = 0.2, log_interval: float = 5.0, stream=None
+    ) -> None:
+        self.label, self.width = label, width
         self.stream = stream if stream is not None else sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.interval = interval if self.tty else log_interval
         self._t0 = time.perf_counter()
         self._last = -1.0
         self._done = False
@@ -28,8 +36,8 @@ class ProgressLine:
         fraction = min(max(fraction, 0.0), 1.0)
         filled = round(fraction * self.width)
         bar = "#" * filled + " " * (self.width - filled)
-        end = "\n" if fraction >= 1.0 else ""
-        self.stream.write(f"\r{self.label} [{bar}] {100 * fraction:5.1f}%  {now - self._t0:6.1f} s{end}")
+        start, end = ("\r", "\n" if fraction >= 1.0 else "") if self.tty else ("", "\n")
+        self.stream.write(f"{start}{self.label} [{bar}] {100 * fraction:5.1f}%  {now - self._t0:6.1f} s{end}")
         self.stream.flush()
         self._done = fraction >= 1.0
 
