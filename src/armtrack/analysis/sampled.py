@@ -1,5 +1,7 @@
 """Local stability of the sampled (digital) closed loop: the spectral radius of its one-period map.
 
+Summary and reasoning: docs/derivations.md, section 3.
+
 The sampled loop of :func:`armtrack.simulate` (``mode="sampled"``, period h = 1/rate) maps the
 state (q, q̇, q̂) at tₖ to the state at tₖ₊₁:
 

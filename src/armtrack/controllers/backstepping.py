@@ -1,4 +1,7 @@
-"""The paper's backstepping tracking controller (eqs. 7–14), in matrix or RNEA form."""
+"""The paper's backstepping tracking controller (eqs. 7–14), in matrix or RNEA form.
+
+The RNEA form is derived in docs/derivations.md, section 1.
+"""
 
 from __future__ import annotations
 
