@@ -132,6 +132,11 @@ def test_euler_step(paper: Robot) -> None:
         expected = q_hat + h * (ref.v + 30.0 * (q - q_hat))
         got = obs.step(0.0, q, ref, obs.initial_state(q_hat), np.zeros(2), h, ref_next)
         np.testing.assert_allclose(obs.position(got), expected, rtol=1e-14, atol=1e-14)
+        # the loop passes the estimate it already has; the step must use it, not recompute it
+        reused = obs.step(0.0, q, ref, q_hat, np.zeros(2), h, ref_next, v_hat=ref.v + 30.0 * (q - q_hat))
+        np.testing.assert_allclose(reused, expected, rtol=1e-14, atol=1e-14)
+        marker = obs.step(0.0, q, ref, q_hat, np.zeros(2), h, ref_next, v_hat=np.array([1.0, -2.0]))
+        np.testing.assert_allclose(marker, q_hat + h * np.array([1.0, -2.0]), rtol=1e-14, atol=1e-14)
 
 
 def test_exact_step_is_the_matrix_exponential_formula(paper: Robot) -> None:

@@ -173,7 +173,7 @@ class _Map:
         model, data, obs, ctrl = self.model, self.data, self.obs, self.ctrl
         v_hat = obs.velocity(t, q, ref, state)
         tau = ctrl.torque(t, q, v_hat, ref)
-        state = obs.step(t, q, ref, state, tau, h, ref_next)
+        state = obs.step(t, q, ref, state, tau, h, ref_next, v_hat=v_hat)
         dt = h / self.substeps
         for _ in range(self.substeps):  # the simulator's RK4 in the tangent chart at q, τ held
             q, v, _ = rk4_hold(model, data, q, v, tau, dt)

@@ -39,8 +39,20 @@ class Observer(ABC):
         """The position estimate q̂ ``(nq,)`` held in ``state``."""
 
     @abstractmethod
-    def derivative(self, t: float, q: np.ndarray, ref: Reference, state: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """Time derivative of the state as a tangent vector ``(tangent_size,)``."""
+    def derivative(
+        self,
+        t: float,
+        q: np.ndarray,
+        ref: Reference,
+        state: np.ndarray,
+        tau: np.ndarray,
+        *,
+        v_hat: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Time derivative of the state as a tangent vector ``(tangent_size,)``.
+
+        ``v_hat``, if given, is :meth:`velocity` of the same arguments, already computed by the
+        caller; observers whose derivative contains it reuse it instead of recomputing it."""
 
     @abstractmethod
     def retract(self, state: np.ndarray, delta: np.ndarray) -> np.ndarray:
@@ -56,11 +68,13 @@ class Observer(ABC):
         tau: np.ndarray,
         dt: float,
         ref_next: Reference,
+        *,
+        v_hat: np.ndarray | None = None,
     ) -> np.ndarray:
         """The state at ``t + dt`` under the observer's discrete-time rule (sampled mode).
 
         ``q`` and ``tau`` are the sample taken and the torque applied at ``t``; ``ref_next``
-        is the reference at ``t + dt``."""
+        is the reference at ``t + dt``; ``v_hat`` as in :meth:`derivative`."""
 
     def describe(self) -> dict:
         """A JSON-ready description (name and gains) for results and summaries."""

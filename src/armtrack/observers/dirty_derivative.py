@@ -38,14 +38,14 @@ class DirtyDerivativeObserver(Observer):
     def velocity(self, t: float, q: np.ndarray, ref: Reference, state: np.ndarray) -> np.ndarray:
         return self._B @ pin.difference(self._model, state, q)
 
-    def derivative(self, t, q, ref, state, tau):
-        return self.velocity(t, q, ref, state)
+    def derivative(self, t, q, ref, state, tau, *, v_hat=None):
+        return self.velocity(t, q, ref, state) if v_hat is None else v_hat
 
     def retract(self, state: np.ndarray, delta: np.ndarray) -> np.ndarray:
         return pin.integrate(self._model, state, delta)
 
-    def step(self, t, q, ref, state, tau, dt, ref_next):
-        return pin.integrate(self._model, state, dt * self.velocity(t, q, ref, state))
+    def step(self, t, q, ref, state, tau, dt, ref_next, *, v_hat=None):
+        return pin.integrate(self._model, state, dt * self.derivative(t, q, ref, state, tau, v_hat=v_hat))
 
     def describe(self) -> dict:
         return {"observer": "DirtyDerivativeObserver", "bandwidth": self.bandwidth.to_list()}

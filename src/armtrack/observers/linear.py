@@ -54,15 +54,15 @@ class LinearVelocityObserver(Observer):
     def velocity(self, t: float, q: np.ndarray, ref: Reference, state: np.ndarray) -> np.ndarray:
         return ref.v + self._L @ pin.difference(self._model, state, q)
 
-    def derivative(self, t, q, ref, state, tau):
-        return self.velocity(t, q, ref, state)
+    def derivative(self, t, q, ref, state, tau, *, v_hat=None):
+        return self.velocity(t, q, ref, state) if v_hat is None else v_hat
 
     def retract(self, state: np.ndarray, delta: np.ndarray) -> np.ndarray:
         return pin.integrate(self._model, state, delta)
 
-    def step(self, t, q, ref, state, tau, dt, ref_next):
+    def step(self, t, q, ref, state, tau, dt, ref_next, *, v_hat=None):
         if self.discretization == "euler":
-            return pin.integrate(self._model, state, dt * self.velocity(t, q, ref, state))
+            return pin.integrate(self._model, state, dt * self.derivative(t, q, ref, state, tau, v_hat=v_hat))
         gain = self._expm_cache.get(dt)
         if gain is None:
             gain = self._expm_cache.setdefault(dt, np.eye(self.robot.nv) - expm(-self._L * dt))

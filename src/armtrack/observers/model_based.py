@@ -46,7 +46,7 @@ class ModelBasedObserver(Observer):
         e = pin.difference(self._model, state[: self._nq], q)
         return state[self._nq :] + self.L_p.matrix @ e
 
-    def derivative(self, t, q, ref, state, tau):
+    def derivative(self, t, q, ref, state, tau, *, v_hat=None):  # its derivative is not q̂̇: v_hat unused
         q_hat, v_hat = state[: self._nq], state[self._nq :]
         e = pin.difference(self._model, q_hat, q)
         a = pin.aba(self._model, self._data, q, v_hat, tau)
@@ -57,7 +57,7 @@ class ModelBasedObserver(Observer):
         q_hat = pin.integrate(self._model, state[: self._nq], delta[:nv])
         return np.concatenate([q_hat, state[self._nq :] + delta[nv:]])
 
-    def step(self, t, q, ref, state, tau, dt, ref_next):
+    def step(self, t, q, ref, state, tau, dt, ref_next, *, v_hat=None):
         return self.retract(state, dt * self.derivative(t, q, ref, state, tau))
 
     def describe(self) -> dict:

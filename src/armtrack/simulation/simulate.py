@@ -290,7 +290,7 @@ def _continuous(loop: _Loop, t_final, output_dt, rtol, atol, info, report) -> Si
         v_hat = obs.velocity(t, q, ref, state)
         tau = ctrl.torque(t, q, v_hat, ref)
         a = pin.aba(model, data, q, v, tau)
-        return np.concatenate([v, a, obs.derivative(t, q, ref, state, tau)])
+        return np.concatenate([v, a, obs.derivative(t, q, ref, state, tau, v_hat=v_hat)])
 
     y0 = np.concatenate([np.zeros(nv), loop.x0.v, np.zeros(obs.tangent_size)])
     n_out = round(t_final / output_dt)
@@ -524,7 +524,7 @@ def _sampled_generic(
         if k == n_steps:
             break
         ref_next = Reference(refs_q[k + 1], v_d[k + 1], a_d[k + 1])
-        state = obs.step(t, q_meas, ref, state, tau, h, ref_next)
+        state = obs.step(t, q_meas, ref, state, tau, h, ref_next, v_hat=v_hat)
         for _ in range(substeps):  # classical RK4 in the tangent chart at q, τ held
             q, v, dx = rk4_hold(model, data, q, v, tau, dt)
             x = x + dx
