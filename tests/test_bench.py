@@ -59,9 +59,11 @@ def test_quick_bench_writes_every_section(quick_run) -> None:
         assert {"matrix_us", "rnea_us", "speedup"} <= set(row)
     for row in results["single_run"]:  # the same run on the Python sample period, beside
         assert row["implementation"] in ("compiled", "python") and row["python_ratio_vs_bare"] > 0
-    (cont,) = results["continuous"]
-    assert cont["ratio_vs_bare"] > 0 and cont["tolerance"] == 1e-8 and cont["output_dt"] == 1e-3
-    assert cont["max_difference"] < 1e-5  # the same ODE at tolerance 1e-8 (DOP853 and RK45)
+    assert [r["robot"] for r in results["continuous"]] == ["paper arm", "panda"]
+    for cont in results["continuous"]:
+        assert cont["ratio_vs_bare"] > 0 and cont["tolerance"] == 1e-8 and cont["output_dt"] == 1e-3
+        assert cont["max_difference"] < 1e-5  # the same ODE at tolerance 1e-8 (DOP853 and RK45)
+        assert cont["rhs"] in ("compiled", "python")
     for row in results["mujoco"]:  # present when mujoco is installed
         assert row["ratio_vs_mujoco"] > 0 and row["max_difference"] < 1e-6
     for row in results["floor"]:  # present when the compiled extension is built

@@ -259,3 +259,118 @@ def test_batch_thread_choice_does_not_change_the_numbers(paper: Robot) -> None:
     got, want = both(lambda: simulate_batch(paper, paper_case(2), q0s=q0s, gains=gains, t_final=0.5))
     assert sum(got.info["thread_runs"].values()) == 64
     assert float(np.abs(got.q - want.q).max()) <= TOL_Q
+
+
+# ---------------------------------------------------------------------- forms and full gains
+def test_auto_form_runs_rnea_compiled_and_equals_the_python_matrix_form(panda: Robot) -> None:
+    """The default form ("auto") runs the RNEA form in C++ and the matrix form in Python: the
+    same numbers to round-off (Property 3), here over 10 s on the Panda."""
+    traj, theta, K1 = _about_posture(panda, 0.2)
+    got, want = both(
+        lambda: _sampled(panda, traj, BacksteppingController(panda, 2.0, K1), LinearVelocityObserver(panda),
+                         t_final=10.0, q0=theta + 0.1)
+    )  # fmt: skip
+    assert_equal_runs(got, want)
+    assert got.info["sample_period"]["torque_form"] == "rnea"
+    explicit = _sampled(
+        panda, traj, BacksteppingController(panda, 2.0, K1, form="matrix"), LinearVelocityObserver(panda),
+        t_final=0.01, q0=theta,
+    )  # fmt: skip
+    assert explicit.info["sample_period"]["torque_form"] == "matrix"  # an explicit form is kept
+
+
+def test_full_gain_matrices(paper: Robot) -> None:
+    """Symmetric positive-definite gains with off-diagonal terms (the dense products in C++)."""
+    L1 = np.array([[2.0, 0.4], [0.4, 1.5]])
+    K1 = np.array([[30.0, -5.0], [-5.0, 20.0]])
+    Ld = np.array([[40.0, 6.0], [6.0, 25.0]])
+    got, want = both(
+        lambda: _sampled(paper, paper_case(2), BacksteppingController(paper, L1, K1), LinearVelocityObserver(paper, Ld),
+                         t_final=10.0, q0=[0.3, -0.2])
+    )  # fmt: skip
+    assert_equal_runs(got, want)
+
+
+# ---------------------------------------------------------------------- continuous mode
+def _continuous(robot, traj, ctrl, obs, **kw):
+    return simulate(robot, traj, ctrl, obs, mode="continuous", rtol=1e-9, atol=1e-9, output_dt=1e-3, **kw)
+
+
+def assert_equal_continuous(got, want, tol_q: float = TOL_Q) -> None:
+    """Compiled and Python right-hand sides: the same solver steps, the same trajectories."""
+    assert got.info["rhs"]["implementation"] == "compiled"
+    assert want.info["rhs"]["implementation"] == "python"
+    np.testing.assert_array_equal(got.t, want.t)
+    for key in ("q", "q_hat"):
+        err = float(np.abs(getattr(got, key) - getattr(want, key)).max())
+        assert err <= tol_q, f"{key}: max difference {err:.3g} rad > {tol_q:g}"
+    for key in ("v", "v_hat", "tau"):
+        a, b = getattr(got, key), getattr(want, key)
+        assert float(np.abs(a - b).max()) <= 1e-10 * max(1.0, float(np.abs(b).max())), key
+
+
+def test_continuous_paper_arm_with_friction_and_disturbance(paper: Robot) -> None:
+    plant = PinocchioPlant(paper, damping=0.1, friction=0.3, friction_velocity=0.1, armature=0.01, disturbance=[0.2, -0.1])
+    got, want = both(
+        lambda: _continuous(paper, paper_case(2), BacksteppingController(paper), LinearVelocityObserver(paper),
+                            t_final=10.0, q0=[0.3, -0.2], plant=plant)
+    )  # fmt: skip
+    assert_equal_continuous(got, want)
+
+
+def test_continuous_saturation_within_the_solvers_own_round_off_sensitivity(paper: Robot) -> None:
+    """With torque limits the right-hand side has kinks, where the adaptive solver's step
+    choice amplifies round-off: the Python path itself moves by ~1e-9 rad when q(0) moves by
+    1e-15 rad. The compiled path must stay within a small multiple of that spread."""
+    act = Actuator(limits=[60.0, 12.0])
+
+    def run(q0):
+        return _continuous(paper, paper_case(2), BacksteppingController(paper), LinearVelocityObserver(paper),
+                           t_final=10.0, q0=q0, actuator=act)  # fmt: skip
+
+    got = run([0.3, -0.2])
+    with native.disabled():
+        want, nudged = run([0.3, -0.2]), run([0.3 + 1e-15, -0.2])
+    assert got.info["rhs"]["implementation"] == "compiled"
+    assert float(np.abs(got.tau[:, 1]).max()) == pytest.approx(12.0)  # the limit did act
+    spread = float(np.abs(nudged.q - want.q).max())
+    err = float(np.abs(got.q - want.q).max())
+    assert 0 < spread < 1e-7
+    assert err <= 20 * spread, f"compiled − Python {err:.3g} rad against the Python path's own spread {spread:.3g}"
+
+
+def test_continuous_panda_10s(panda: Robot) -> None:
+    traj, theta, K1 = _about_posture(panda, 0.2)
+    got, want = both(
+        lambda: _continuous(panda, traj, BacksteppingController(panda, 2.0, K1), LinearVelocityObserver(panda, 30.0),
+                            t_final=10.0, q0=theta + 0.05)
+    )  # fmt: skip
+    assert_equal_continuous(got, want)
+
+
+def test_continuous_kinova_within_the_solvers_own_round_off_sensitivity(kinova: Robot) -> None:
+    """Continuous joints. On this run the solver meets a borderline step decision, so even the
+    Python path moves by ~1e-8 rad when q(0) moves by 1e-15 rad; the compiled path must stay
+    within a small multiple of that spread (and is exact to 1e-12 where no such decision
+    occurs: the paper arm and the Panda above)."""
+    traj, theta, K1 = _about_posture(kinova, 0.2)
+    q0 = theta + 0.05
+
+    def run(q):
+        return _continuous(kinova, traj, BacksteppingController(kinova, 2.0, K1), LinearVelocityObserver(kinova, 30.0),
+                           t_final=10.0, q0=q)  # fmt: skip
+
+    got = run(q0)
+    with native.disabled():
+        want, nudged = run(q0), run(q0 + np.r_[1e-15, np.zeros(kinova.nv - 1)])
+    assert got.info["rhs"]["implementation"] == "compiled"
+    spread = float(np.abs(nudged.q - want.q).max())
+    err = float(np.abs(got.q - want.q).max())
+    assert err <= max(TOL_Q, 20 * spread), f"compiled − Python {err:.3g} rad, Python's own spread {spread:.3g}"
+    assert err < 1e-6
+
+
+def test_continuous_without_compiled_form_runs_in_python(paper: Robot) -> None:
+    res = _continuous(paper, paper_case(2), None, DirtyDerivativeObserver(paper, 200.0), t_final=0.1)
+    assert res.info["rhs"]["implementation"] == "python"
+    assert "observer DirtyDerivativeObserver has no compiled continuous form" in res.info["rhs"]["reason"]

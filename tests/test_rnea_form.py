@@ -93,8 +93,9 @@ def test_rnea_form_matches_the_matrix_form(robot: Robot) -> None:
     n = robot.nv
     L1, K1 = _spd(rng, n, 1.5, 4.0), _spd(rng, n, 10.0, 50.0)
     rnea_form = BacksteppingController(robot, L1, K1, form="rnea")
-    matrix_form = BacksteppingController(robot, L1, K1)
-    assert matrix_form.form == "matrix"  # the default
+    matrix_form = BacksteppingController(robot, L1, K1, form="matrix")
+    auto_form = BacksteppingController(robot, L1, K1)
+    assert auto_form.form == "auto"  # the default: the matrix form in Python, the RNEA form compiled
     for q, v_hat, ref in _cases(robot, 4):
         z1 = robot.difference(ref.q, q)
         v_r = ref.v - L1 @ z1
@@ -103,15 +104,17 @@ def test_rnea_form_matches_the_matrix_form(robot: Robot) -> None:
         tau = model_part - z1 - K1 @ (v_hat - v_r)
         assert _rel(rnea_form.torque(0.0, q, v_hat, ref), tau) < RTOL
         assert _rel(matrix_form.torque(0.0, q, v_hat, ref), tau) < RTOL
+        assert _rel(auto_form.torque(0.0, q, v_hat, ref), tau) < RTOL
 
 
 def test_describe_names_the_form(paper: Robot) -> None:
-    assert BacksteppingController(paper).describe()["form"] == "matrix"
+    assert BacksteppingController(paper).describe()["form"] == "auto"
+    assert BacksteppingController(paper, form="matrix").describe()["form"] == "matrix"
     assert BacksteppingController(paper, form="rnea").describe()["form"] == "rnea"
 
 
 def test_unknown_form_is_refused(paper: Robot) -> None:
-    with pytest.raises(ConfigError, match=r"form must be one of \('matrix', 'rnea'\), got 'christoffel'"):
+    with pytest.raises(ConfigError, match=r"form must be one of \('auto', 'matrix', 'rnea'\), got 'christoffel'"):
         BacksteppingController(paper, form="christoffel")
 
 

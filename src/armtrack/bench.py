@@ -73,7 +73,7 @@ class Setup:
     L_d: Any
     q0: np.ndarray
 
-    def controller(self, form: str = "matrix") -> BacksteppingController:
+    def controller(self, form: str = "auto") -> BacksteppingController:
         return BacksteppingController(self.robot, self.Lambda1, self.K1, form=form)
 
     def observer(self) -> LinearVelocityObserver:
@@ -512,8 +512,9 @@ def compiled_sections(out: dict[str, Any], setups: list[Setup], *, t_single: flo
     from armtrack import bench_compiled as bc
 
     log(f"[+] continuous {t_single:g} s (tolerance {bc.CONTINUOUS_TOL:g}, 1 ms output) vs a plain solve_ivp loop")
-    out["continuous"] = [bc.continuous_run(setups[0], t_final=t_single, repeats=reps)]
-    log(f"  {setups[0].name}: ratio_vs_bare = {out['continuous'][0]['ratio_vs_bare']:.3f}")
+    out["continuous"] = [bc.continuous_run(s, t_final=t_single, repeats=reps) for s in setups]
+    for r in out["continuous"]:
+        log(f"  {r['robot']}: ratio_vs_bare = {r['ratio_vs_bare']:.3f} ({r['rhs']} right-hand side)")
     rows = [bc.mujoco_run(s, t_final=t_single, repeats=reps) for s in setups]
     out["mujoco"] = [r for r in rows if r is not None]
     for r in out["mujoco"]:

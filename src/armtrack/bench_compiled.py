@@ -103,6 +103,7 @@ def continuous_run(setup, *, t_final: float, repeats: int) -> dict[str, Any]:
         "output_dt": CONTINUOUS_DT,
         "t_final": t_final,
         "solver": "DOP853 (armtrack) / RK45 (bare)",
+        "rhs": res.info["rhs"]["implementation"],
         **_stats(t_a, "armtrack_s"),
         **_stats(t_b, "bare_s"),
         **_stats(ratios, "ratio_vs_bare"),

@@ -18,8 +18,8 @@ from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, Gain, GainLike
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 
-#: the two ways of evaluating the model part of eq. (14), see :class:`BacksteppingController`
-FORMS = ("matrix", "rnea")
+#: the ways of evaluating the model part of eq. (14), see :class:`BacksteppingController`
+FORMS = ("auto", "matrix", "rnea")
 
 #: 1/(2√2): u/√2 = (q̂̇ + q̇_r) · 1/(2√2) is the velocity argument of the RNEA form's first call
 _C_U = 0.5 / np.sqrt(2.0)
@@ -39,9 +39,14 @@ class BacksteppingController(Controller):
     positive-definite ``(nv, nv)``. ``z1`` is taken on the configuration manifold
     (``Robot.difference(q_d, q)``).
 
-    Two forms compute the model part  τ_m = M(q) q̈_d + C(q, q̂̇) q̇_r + G(q):
+    Two forms compute the model part  τ_m = M(q) q̈_d + C(q, q̂̇) q̇_r + G(q) (the same numbers
+    to round-off):
 
-    * ``form="matrix"`` (default): M by CRBA, C by ``computeCoriolisMatrix``, G by generalised
+    * ``form="auto"`` (default): whichever is faster where the law runs — the matrix form in the
+      Python single-run path, the RNEA form in the compiled sample period and in batches (with
+      Pinocchio's C, which satisfies Property 3; a user-supplied ``coriolis`` always gets the
+      matrix form). ``result.info["sample_period"]["torque_form"]`` says which ran.
+    * ``form="matrix"``: M by CRBA, C by ``computeCoriolisMatrix``, G by generalised
       gravity, then two matrix–vector products. O(n²) memory and work per sample.
     * ``form="rnea"``: two RNEA calls and no n×n matrix, O(n) — the form for long chains and
       the one the batch engine uses. With rnea(q, w, α) = M α + C(q, w) w + G and
@@ -61,7 +66,7 @@ class BacksteppingController(Controller):
     Args:
         robot: the controller's model of the arm.
         Lambda1, K1: gains (scalar, per-joint vector or ``(nv, nv)`` matrix).
-        form: ``"matrix"`` or ``"rnea"``.
+        form: ``"auto"``, ``"matrix"`` or ``"rnea"``.
         coriolis: optional C(q, q̇) ``(nv, nv)`` to use instead of Pinocchio's (e.g. a
             closed-form factorisation). The matrix form uses it as given; the RNEA form can
             only reproduce a C that satisfies Property 3 and C(q, q̇) q̇ = RNEA's velocity
@@ -74,7 +79,7 @@ class BacksteppingController(Controller):
         Lambda1: GainLike | Gain = PAPER_LAMBDA1,
         K1: GainLike | Gain = PAPER_K1,
         *,
-        form: str = "matrix",
+        form: str = "auto",
         coriolis: CoriolisFn | None = None,
     ) -> None:
         if form not in FORMS:
@@ -85,6 +90,8 @@ class BacksteppingController(Controller):
         self.Lambda1 = Gain.of(Lambda1, robot.nv, "Lambda1")
         self.K1 = Gain.of(K1, robot.nv, "K1")
         self.form = form
+        #: the form the Python per-sample paths evaluate ("auto" runs the matrix form there)
+        self._rnea = form == "rnea"
         self.coriolis = coriolis
         self._model = robot.model
         self._data = robot.model.createData()
@@ -113,7 +120,7 @@ class BacksteppingController(Controller):
     def _model_torque(self, q, v_hat, v_r, s, a_d) -> np.ndarray:
         """:meth:`model_torque` given also s = q̂̇ − q̇_r, which :meth:`torque` needs anyway."""
         model, data = self._model, self._data
-        if self.form == "rnea":
+        if self._rnea:
             u = (v_hat + v_r) * _C_U
             return 2.0 * pin.rnea(model, data, q, u, 0.5 * a_d) - pin.rnea(model, data, q, 0.5 * s, self._zero)
         M = self.mass_matrix(q)
@@ -139,11 +146,14 @@ class BacksteppingController(Controller):
         return d
 
     def native_form(self) -> dict | None:
-        """Eq. (14) for the compiled sample period: form, Λ1 and K1 ``(nv, nv)`` and the model;
-        None with a user-supplied ``coriolis`` (or in a subclass that changes the law)."""
-        if self.coriolis is not None or type(self).torque is not BacksteppingController.torque:
+        """Eq. (14) for the compiled sample period: form (``"auto"`` gives the RNEA form, the
+        cheaper one in C++), Λ1 and K1 ``(nv, nv)`` and the model; None with a user-supplied
+        ``coriolis`` (or in a subclass that changes the law)."""
+        own = BacksteppingController
+        if self.coriolis is not None or type(self).torque is not own.torque or type(self).start is not own.start:
             return None
-        return {"kind": "backstepping", "form": self.form, "Lambda1": self._L1, "K1": self._K, "model": self._model}
+        form = "matrix" if self.form == "matrix" else "rnea"
+        return {"kind": "backstepping", "form": form, "Lambda1": self._L1, "K1": self._K, "model": self._model}
 
     def start(self, h: float) -> ControllerRun:
         """Per-run form: for nq == nv, eq. (14) with plain differences (z1 = q − q_d) and the
@@ -178,7 +188,7 @@ class _FlatBacksteppingRun:
         L1, K1 = gain_product(ctrl.Lambda1), gain_product(ctrl.K1)
         nv = ctrl.robot.nv
         crba, coriolis, gravity, rnea = pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity, pin.rnea
-        if ctrl.form == "rnea":
+        if ctrl._rnea:
             c_u, half, two, zero = np.full(nv, _C_U), np.full(nv, 0.5), np.full(nv, 2.0), np.zeros(nv)
 
             def torque(t, q, v_hat, ref):

@@ -81,7 +81,7 @@ class LinearVelocityObserver(Observer):
         """Eq. (15) for the compiled sample period: rule, L_d and, for the exact rule,
         I − e^{−L_d h} ``(nv, nv)``; None in a subclass that changes the rule."""
         own = LinearVelocityObserver
-        if type(self).step is not own.step or type(self).velocity is not own.velocity:
+        if any(getattr(type(self), f) is not getattr(own, f) for f in ("step", "velocity", "derivative", "retract")):
             return None
         exact = None
         if self.discretization == "exact":

@@ -172,7 +172,8 @@ class PinocchioPlant(Plant):
     def native_form(self) -> dict | None:
         """The RK4 hold for the compiled sample period: the model (armature included), b, f_c,
         v_s and a constant τ_ext; None for a disturbance given as a function of time."""
-        if self._tau_ext is not None or type(self).step is not PinocchioPlant.step:
+        own = PinocchioPlant
+        if self._tau_ext is not None or type(self).step is not own.step or type(self).forward_dynamics is not own.forward_dynamics:
             return None
         return {
             "model": self.model,

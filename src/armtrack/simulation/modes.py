@@ -114,7 +114,7 @@ def continuous(loop: Loop, t_final, output_dt, rtol, atol, info, report, actuato
     torque, velocity, derivative = ctrl.start(output_dt).torque, obs.velocity, obs.derivative
     dynamics = plant.forward_dynamics
 
-    def rhs(t: float, y: np.ndarray) -> np.ndarray:
+    def python_rhs(t: float, y: np.ndarray) -> np.ndarray:
         _x, v, q, state = unpack(y)
         ref, _ = loop.reference(t)
         v_hat = velocity(t, q, ref, state, plant_velocity=v) if needs_v else velocity(t, q, ref, state)
@@ -122,6 +122,16 @@ def continuous(loop: Loop, t_final, output_dt, rtol, atol, info, report, actuato
         if tau_max is not None:
             tau = np.clip(tau, -tau_max, tau_max)
         return np.concatenate([v, dynamics(t, q, v, tau), derivative(t, q, ref, state, tau, v_hat=v_hat)])
+
+    # the same right-hand side in C++ when the parts have compiled forms (the reference stays here)
+    compiled, info["rhs"] = native.continuous_rhs(robot, ctrl, obs, plant, tau_max, q0, s0)
+    evaluate = loop.traj.evaluate
+
+    def compiled_rhs(t: float, y: np.ndarray) -> np.ndarray:
+        th, v_d, a_d = evaluate(t)
+        return compiled(y, th, v_d, a_d)
+
+    rhs = python_rhs if compiled is None else compiled_rhs
 
     y0 = np.concatenate([np.zeros(nv), loop.x0.v, np.zeros(obs.tangent_size)])
     n_out = round(t_final / output_dt)

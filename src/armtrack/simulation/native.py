@@ -37,6 +37,7 @@ from types import ModuleType
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 #: environment variable that disables the compiled sample period (any value but "" and "0")
 ENV_DISABLE = "ARMTRACK_NO_NATIVE"
@@ -45,6 +46,7 @@ MODULE = "_armtrack_native"
 _log = logging.getLogger("armtrack")
 _loaded: dict[str, Any] = {}
 _FORMS = {"matrix": 0, "rnea": 1}
+_FORM_NAMES = {v: k for k, v in _FORMS.items()}
 _OBSERVERS = {("linear", "euler"): 0, ("linear", "exact"): 1, ("dirty_derivative", "euler"): 2}
 
 
@@ -161,26 +163,76 @@ def choose(robot, controllers, observers, plant, sensor, actuator, h, substeps, 
     return Plan(mod, models, spec, ctrl, obs, sensor, actuator), None
 
 
-_model_cache: dict[tuple[str, str, str], Any] = {}
+#: (copies of the plant's, controller's and observer's models, their C++ form), newest last
+_model_cache: list[tuple[tuple[Any, Any, Any], Any]] = []
 
 
 def _models(mod: ModuleType, plant, ctrl, obs):
-    """The three models in C++, through Pinocchio's own serialisation; cached by their text
-    (saving is cheap, loading is not; a plant's model is a fresh copy at every run)."""
-    key = (plant.saveToString(), ctrl.saveToString(), obs.saveToString())
-    models = _model_cache.get(key)
-    if models is None:
-        if len(_model_cache) >= 8:
-            _model_cache.pop(next(iter(_model_cache)))
-        models = _model_cache[key] = mod.Models(*key)
+    """The three models in C++, through Pinocchio's own serialisation. Cached: a model equal
+    (``pin.Model.__eq__``, every field) to one already loaded reuses it — a plant's model is a
+    fresh copy at every run, and saving three models costs more than a short run."""
+    for (p, c, o), models in reversed(_model_cache):
+        if p == plant and c == ctrl and o == obs:
+            return models
+    models = mod.Models(plant.saveToString(), ctrl.saveToString(), obs.saveToString())
+    if len(_model_cache) >= 8:
+        _model_cache.pop(0)
+    _model_cache.append(((pin.Model(plant), pin.Model(ctrl), pin.Model(obs)), models))
     return models
+
+
+def continuous_rhs(robot, controller, observer, plant, tau_max, q0, q_hat0):
+    """``(rhs, info)``: the continuous closed loop's right-hand side in C++ when the controller,
+    the observer (the linear one, eq. 15) and the plant have compiled forms, else ``(None, info)``.
+
+    ``rhs(y, θ_d, q̇_d, q̈_d) -> ẏ`` ``(3 nv,)`` at y = (x, q̇, s) (q = q0 ⊕ x, q̂ = q̂0 ⊕ s) and
+    the reference at t, the numbers of the Python right-hand side of
+    :func:`armtrack.simulation.modes.continuous` to round-off; ``tau_max`` ``(nv,)`` or None
+    clips the torque. ``info`` is ``result.info["rhs"]``: which implementation and why."""
+    mod = module()
+    if mod is None:
+        return None, {"implementation": "python", "reason": unavailable_reason()}
+    ctrl, obs, pl = controller.native_form(), observer.native_form(1.0), plant.native_form()
+    why = (
+        f"the controller {type(controller).__name__} has no compiled form" if ctrl is None
+        else f"the observer {type(observer).__name__} has no compiled continuous form"
+        if obs is None or obs["kind"] != "linear"
+        else f"the plant {type(plant).__name__} has no compiled form with these settings" if pl is None
+        else None
+    )  # fmt: skip
+    if why is not None:
+        return None, {"implementation": "python", "reason": why}
+    spec = mod.LoopSpec()
+    spec.form = _FORMS[ctrl["form"]]
+    spec.has_friction = pl["has_friction"]
+    spec.damping, spec.coulomb = pl["damping"], pl["friction"]
+    spec.friction_scale = pl["friction_velocity"]
+    if pl["disturbance"] is not None:
+        spec.disturbance = pl["disturbance"]
+    if tau_max is not None:
+        spec.effort_limit = np.asarray(tau_max, dtype=float)
+    models = _models(mod, pl["model"], ctrl["model"], obs["model"])
+    gains = (np.array(g, dtype=float, order="C") for g in (ctrl["Lambda1"], ctrl["K1"], obs["gain"]))
+    rhs = mod.ContinuousRhs(models, spec, *gains, np.asarray(q0, dtype=float), np.asarray(q_hat0, dtype=float))
+    info = {
+        "implementation": "compiled",
+        "module": MODULE,
+        "pinocchio": mod.PINOCCHIO_VERSION,
+        "torque_form": ctrl["form"],
+    }
+    return rhs, info
 
 
 def describe(plan: Plan | None, reason: str | None) -> dict:
     """``result.info["sample_period"]``: which implementation ran the periods, and why."""
     if plan is None:
         return {"implementation": "python", "reason": reason}
-    return {"implementation": "compiled", "module": MODULE, "pinocchio": plan.mod.PINOCCHIO_VERSION}
+    return {
+        "implementation": "compiled",
+        "module": MODULE,
+        "pinocchio": plan.mod.PINOCCHIO_VERSION,
+        "torque_form": _FORM_NAMES[plan.spec.form],
+    }
 
 
 # ---------------------------------------------------------------------- running

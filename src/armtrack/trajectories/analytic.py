@@ -90,6 +90,9 @@ class Sinusoid(_Vectorised):
         )
         for name, value in arrays.items():
             object.__setattr__(self, name, value)
+        # the coefficients of _at, computed once (the same products, in the same order)
+        w = 2.0 * np.pi * arrays["frequency"]
+        object.__setattr__(self, "_coef", (w, self.amplitude * w, -self.amplitude * w**2))
 
     @property
     def n(self) -> int:
@@ -101,10 +104,10 @@ class Sinusoid(_Vectorised):
         return 2.0 * np.pi * self.frequency
 
     def _at(self, t: np.ndarray) -> Triple:
-        w = self.omega
+        w, aw, naw2 = self._coef
         arg = w * np.asarray(t)[..., None] + self.phase
         s, c = np.sin(arg), np.cos(arg)
-        return self.offset + self.amplitude * s, self.amplitude * w * c, -self.amplitude * w**2 * s
+        return self.offset + self.amplitude * s, aw * c, naw2 * s
 
     def velocity_bound(self, t0: float, t1: float) -> float:
         """``sqrt(Σ_j (|a_j ω_j| max_{[t0,t1]} |cos(ω_j t + φ_j)|)²)``.

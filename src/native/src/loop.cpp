@@ -34,27 +34,83 @@ struct Delay {
   }
 };
 
+// A gain matrix (nv, nv) and, when it is diagonal, its diagonal: G x is then the elementwise
+// product, the same numbers as the dense product (the zero terms are exact).
+struct Gain {
+  Mat m;
+  Vec d;
+  bool diag = false;
+  void set(const double* p, Eigen::Index n) {
+    m = ConstRowMap(p, n, n);
+    d = m.diagonal();
+    Mat off = m;
+    off.diagonal().setZero();
+    diag = off.cwiseAbs().maxCoeff() == 0.0;
+  }
+  template <class X>
+  void apply(const X& x, Vec& out) const {
+    if (diag) {
+      out = d.cwiseProduct(x);
+    } else {
+      out.noalias() = m * x;
+    }
+  }
+};
+
+// Pinocchio's algorithms are called with the argument types its library instantiates
+// (Eigen::Ref<const VectorXd> for the dynamics, VectorXd for the configuration operations), so
+// this unit links to them instead of instantiating them again (build time and memory).
+using CRef = Eigen::Ref<const Vec>;
+
+// q1 ⊖ q0 and q ⊕ v on `m`, as plain sums where the model is a vector space (`flat`).
+inline void diff(const pinocchio::Model& m, bool flat, const Vec& q0, const Vec& q1, Vec& out) {
+  if (flat) {
+    out = q1 - q0;
+  } else {
+    pinocchio::difference(m, q0, q1, out);
+  }
+}
+inline void integ(const pinocchio::Model& m, bool flat, const Vec& q, const Vec& v, Vec& out) {
+  if (flat) {
+    out = q + v;
+  } else {
+    pinocchio::integrate(m, q, v, out);
+  }
+}
+
 class Period {
  public:
   Period(const Models& m, const LoopSpec& s)
       : models_(m), spec_(s), pdata_(m.plant), cdata_(m.ctrl), nv_(m.plant.nv), nq_(m.plant.nq),
-        neutral_(pinocchio::neutral(m.plant)) {
+        neutral_(pinocchio::neutral(m.plant)), flat_p_(is_vector_space(m.plant)),
+        flat_c_(is_vector_space(m.ctrl)), flat_o_(is_vector_space(m.obs)) {
     for (Vec* x : {&theta_, &meas_, &e_, &v_hat_, &z1_, &v_r_, &s_, &u_, &w_, &tau_, &last_, &arg1_, &arg2_, &dx_,
                    &step_, &total_, &a1_, &a2_, &a3_, &a4_, &v2_, &v3_, &v4_, &tau_net_, &zero_, &tmp_, &x_, &v_,
                    &delta_, &theta_rec_})
       x->setZero(nv_);
-    for (Vec* x : {&q_meas_, &q_stage_, &q_, &state_, &next_}) x->setZero(nq_);
-    for (Mat* x : {&L1_, &K1_, &L_, &G_}) x->setZero(nv_, nv_);
+    for (Vec* x : {&q_meas_, &q_stage_, &q_, &state_, &next_, &q_d_, &q_next_}) x->setZero(nq_);
+    for (Vec* x : {&th_, &s_tan_, &delayed_}) x->setZero(nv_);
     c_u_ = 0.5 / std::sqrt(2.0);
+  }
+
+  // Λ1, K1, L (and the exact rule's G, or nullptr): row-major (nv, nv).
+  void set_gains(const double* Lambda1, const double* K1, const double* L, const double* G) {
+    L1_.set(Lambda1, nv_);
+    K1_.set(K1, nv_);
+    L_.set(L, nv_);
+    if (G != nullptr) G_.set(G, nv_);
   }
 
   void run(const RunIn& in, RunOut& out);
 
+  // ẏ of the continuous loop (ContinuousRhs) at y = (x, q̇, s), from q0 and q̂0.
+  void continuous_rhs(const Vec& q0, const Vec& q_hat0, const double* y, const double* th_d, const double* v_d,
+                      const double* a_d, double* ydot);
+
  private:
   const Vec& measure(const Vec& q, const double* noise, long k, RunOut& out);
-  const Vec& estimate(const Vec& y, const Eigen::Ref<const Vec>& v_d);
-  const Vec& torque(const Vec& y, const Eigen::Ref<const Vec>& q_d, const Eigen::Ref<const Vec>& v_d,
-                    const Eigen::Ref<const Vec>& a_d);
+  const Vec& estimate(const Vec& y, const CRef& v_d);
+  const Vec& torque(const Vec& y, const Vec& q_d, const CRef& v_d, const CRef& a_d);
   const Vec& actuate(long k, RunOut& out);
   void joint_torque(const Vec& v, const Vec& tau);
   void rk4(const Vec& tau, double dt);
@@ -65,18 +121,19 @@ class Period {
   pinocchio::Data pdata_, cdata_;
   Eigen::Index nv_, nq_;
   Vec neutral_;
-  Mat L1_, K1_, L_, G_;
+  bool flat_p_, flat_c_, flat_o_;
+  Gain L1_, K1_, L_, G_;
   double c_u_;
   Delay sensor_line_, actuator_line_;
   Vec theta_, meas_, e_, v_hat_, z1_, v_r_, s_, u_, w_, tau_, last_, arg1_, arg2_, dx_, step_, total_;
   Vec a1_, a2_, a3_, a4_, v2_, v3_, v4_, tau_net_, zero_, tmp_, x_, v_, delta_, theta_rec_;
-  Vec q_meas_, q_stage_, q_, state_, next_;
+  Vec q_meas_, q_stage_, q_, state_, next_, q_d_, q_next_, th_, s_tan_, delayed_;
 };
 
 // y_k: the encoder's reading of q at sample k (quantised, noisy, delayed), or q itself.
 const Vec& Period::measure(const Vec& q, const double* noise, long k, RunOut& out) {
   if (!spec_.has_sensor) return q;
-  pinocchio::difference(models_.plant, neutral_, q, theta_);
+  diff(models_.plant, flat_p_, neutral_, q, theta_);
   if (noise != nullptr) {
     meas_ = theta_ + Eigen::Map<const Vec>(noise + k * nv_, nv_);
   } else {
@@ -87,44 +144,44 @@ const Vec& Period::measure(const Vec& q, const double* noise, long k, RunOut& ou
     if (r > 0) meas_[j] = r * std::nearbyint(meas_[j] / r);  // round half to even, as numpy
   }
   out.sensor_max_error = std::max(out.sensor_max_error, (meas_ - theta_).cwiseAbs().maxCoeff());
-  pinocchio::integrate(models_.plant, neutral_, sensor_line_.push(k, meas_), q_meas_);
+  delayed_ = sensor_line_.push(k, meas_);
+  integ(models_.plant, flat_p_, neutral_, delayed_, q_meas_);
   return q_meas_;
 }
 
 // q̂̇_k (eq. 15 or the dirty derivative) from the observer state.
-const Vec& Period::estimate(const Vec& y, const Eigen::Ref<const Vec>& v_d) {
-  pinocchio::difference(models_.obs, state_, y, e_);
-  v_hat_.noalias() = L_ * e_;
+const Vec& Period::estimate(const Vec& y, const CRef& v_d) {
+  diff(models_.obs, flat_o_, state_, y, e_);
+  L_.apply(e_, v_hat_);
   if (spec_.observer != ObserverKind::DirtyDerivative) v_hat_ = v_d + v_hat_;
   return v_hat_;
 }
 
 // u_k of eq. (14).
-const Vec& Period::torque(const Vec& y, const Eigen::Ref<const Vec>& q_d, const Eigen::Ref<const Vec>& v_d,
-                          const Eigen::Ref<const Vec>& a_d) {
+const Vec& Period::torque(const Vec& y, const Vec& q_d, const CRef& v_d, const CRef& a_d) {
   const pinocchio::Model& cm = models_.ctrl;
-  pinocchio::difference(cm, q_d, y, z1_);
-  tmp_.noalias() = L1_ * z1_;
+  diff(cm, flat_c_, q_d, y, z1_);
+  L1_.apply(z1_, tmp_);
   v_r_ = v_d - tmp_;
   s_ = v_hat_ - v_r_;
   if (spec_.form == Form::Rnea) {  // 2 rnea(q, u/√2, q̈_d/2) − rnea(q, s/2, 0)
     arg1_ = (v_hat_ + v_r_) * c_u_;
     arg2_ = 0.5 * a_d;
-    u_ = 2.0 * pinocchio::rnea(cm, cdata_, y, arg1_, arg2_);
+    u_ = 2.0 * pinocchio::rnea(cm, cdata_, CRef(y), CRef(arg1_), CRef(arg2_));
     arg1_ = 0.5 * s_;
-    u_ -= pinocchio::rnea(cm, cdata_, y, arg1_, zero_);
+    u_ -= pinocchio::rnea(cm, cdata_, CRef(y), CRef(arg1_), CRef(zero_));
   } else {
-    pinocchio::crba(cm, cdata_, y);
+    pinocchio::crba(cm, cdata_, CRef(y));
     cdata_.M.triangularView<Eigen::StrictlyLower>() = cdata_.M.transpose().triangularView<Eigen::StrictlyLower>();
-    pinocchio::computeCoriolisMatrix(cm, cdata_, y, v_hat_);
-    pinocchio::computeGeneralizedGravity(cm, cdata_, y);
+    pinocchio::computeCoriolisMatrix(cm, cdata_, CRef(y), CRef(v_hat_));
+    pinocchio::computeGeneralizedGravity(cm, cdata_, CRef(y));
     u_.noalias() = cdata_.M * a_d;
     tmp_.noalias() = cdata_.C * v_r_;
     u_ += tmp_;
     u_ += cdata_.g;
   }
   u_ -= z1_;
-  tmp_.noalias() = K1_ * s_;
+  K1_.apply(s_, tmp_);
   u_ -= tmp_;
   return u_;
 }
@@ -178,24 +235,24 @@ void Period::rk4(const Vec& tau, double dt) {
   const pinocchio::Model& pm = models_.plant;
   const double hdt = 0.5 * dt, dt6 = dt / 6.0;
   joint_torque(v_, tau);
-  a1_ = pinocchio::aba(pm, pdata_, q_, v_, tau_net_);
+  a1_ = pinocchio::aba(pm, pdata_, CRef(q_), CRef(v_), CRef(tau_net_));
   v2_ = v_ + hdt * a1_;
   step_ = hdt * v_;
-  pinocchio::integrate(pm, q_, step_, q_stage_);
+  integ(pm, flat_p_, q_, step_, q_stage_);
   joint_torque(v2_, tau);
-  a2_ = pinocchio::aba(pm, pdata_, q_stage_, v2_, tau_net_);
+  a2_ = pinocchio::aba(pm, pdata_, CRef(q_stage_), CRef(v2_), CRef(tau_net_));
   v3_ = v_ + hdt * a2_;
   step_ = hdt * v2_;
-  pinocchio::integrate(pm, q_, step_, q_stage_);
+  integ(pm, flat_p_, q_, step_, q_stage_);
   joint_torque(v3_, tau);
-  a3_ = pinocchio::aba(pm, pdata_, q_stage_, v3_, tau_net_);
+  a3_ = pinocchio::aba(pm, pdata_, CRef(q_stage_), CRef(v3_), CRef(tau_net_));
   v4_ = v_ + dt * a3_;
   step_ = dt * v3_;
-  pinocchio::integrate(pm, q_, step_, q_stage_);
+  integ(pm, flat_p_, q_, step_, q_stage_);
   joint_torque(v4_, tau);
-  a4_ = pinocchio::aba(pm, pdata_, q_stage_, v4_, tau_net_);
+  a4_ = pinocchio::aba(pm, pdata_, CRef(q_stage_), CRef(v4_), CRef(tau_net_));
   dx_ = dt6 * ((v_ + v4_) + 2.0 * (v2_ + v3_));
-  pinocchio::integrate(pm, q_, dx_, q_stage_);
+  integ(pm, flat_p_, q_, dx_, q_stage_);
   q_ = q_stage_;
   v_ = v_ + dt6 * ((a1_ + a4_) + 2.0 * (a2_ + a3_));
   x_ += dx_;
@@ -210,10 +267,7 @@ bool Period::inside() const {
 
 void Period::run(const RunIn& in, RunOut& out) {
   const long n_steps = in.n_steps;
-  L1_ = ConstRowMap(in.Lambda1, nv_, nv_);
-  K1_ = ConstRowMap(in.K1, nv_, nv_);
-  L_ = ConstRowMap(in.L, nv_, nv_);
-  if (in.G_exact != nullptr) G_ = ConstRowMap(in.G_exact, nv_, nv_);
+  set_gains(in.Lambda1, in.K1, in.L, in.G_exact);
   sensor_line_.reset(nv_, spec_.sensor_delay);
   actuator_line_.reset(nv_, spec_.actuator_delay);
   q_ = Eigen::Map<const Vec>(in.q0, nq_);
@@ -229,7 +283,8 @@ void Period::run(const RunIn& in, RunOut& out) {
       a_ref(in.a_ref, n_steps + 1, nv_);
   for (long k = 0; k <= n_steps; ++k) {
     const Vec& y = measure(q_, in.noise, k, out);
-    auto q_d = q_ref.row(k).transpose();
+    q_d_ = q_ref.row(k).transpose();
+    const Vec& q_d = q_d_;
     auto v_d = v_ref.row(k).transpose();
     auto a_d = a_ref.row(k).transpose();
     estimate(y, v_d);
@@ -242,18 +297,19 @@ void Period::run(const RunIn& in, RunOut& out) {
       RowMap(out.v, r + 1, nv_).row(r) = v_.transpose();
       RowMap(out.v_hat, r + 1, nv_).row(r) = v_hat_.transpose();
       RowMap(out.tau, r + 1, nv_).row(r) = tau.transpose();
-      pinocchio::difference(models_.obs, state_, q_, delta_);  // q̂ in unwrapped coordinates: θ − (q ⊖ q̂)
+      diff(models_.obs, flat_o_, state_, q_, delta_);  // q̂ in unwrapped coordinates: θ − (q ⊖ q̂)
       RowMap(out.q_hat, r + 1, nv_).row(r) = (theta_rec_ - delta_).transpose();
     }
     if (k == n_steps) break;
     if (spec_.observer == ObserverKind::LinearExact) {
-      pinocchio::difference(models_.obs, q_d, q_ref.row(k + 1).transpose(), delta_);
-      tmp_.noalias() = G_ * e_;
+      q_next_ = q_ref.row(k + 1).transpose();
+      diff(models_.obs, flat_o_, q_d, q_next_, delta_);
+      G_.apply(e_, tmp_);
       delta_ += tmp_;
     } else {
       delta_ = h * v_hat_;
     }
-    pinocchio::integrate(models_.obs, state_, delta_, next_);
+    integ(models_.obs, flat_o_, state_, delta_, next_);
     state_ = next_;
     for (int i = 0; i < spec_.substeps; ++i) rk4(tau, dt);
     if (!inside()) {
@@ -266,7 +322,64 @@ void Period::run(const RunIn& in, RunOut& out) {
   Eigen::Map<Vec>(out.state_end, nq_) = state_;
 }
 
+void Period::continuous_rhs(const Vec& q0, const Vec& q_hat0, const double* y, const double* th_d,
+                            const double* v_d, const double* a_d, double* ydot) {
+  const Eigen::Map<const Vec> x(y, nv_), v(y + nv_, nv_), s(y + 2 * nv_, nv_), th(th_d, nv_), vd(v_d, nv_),
+      ad(a_d, nv_);
+  x_ = x;
+  s_tan_ = s;
+  th_ = th;
+  integ(models_.plant, flat_p_, q0, x_, q_);
+  integ(models_.obs, flat_o_, q_hat0, s_tan_, state_);
+  integ(models_.ctrl, flat_c_, neutral_, th_, q_d_);
+  estimate(q_, vd);
+  torque(q_, q_d_, vd, ad);
+  if (spec_.effort_limit.size() > 0) u_ = u_.cwiseMax(-spec_.effort_limit).cwiseMin(spec_.effort_limit);
+  v_ = v;
+  joint_torque(v_, u_);
+  Eigen::Map<Vec> out(ydot, 3 * nv_);
+  out.head(nv_) = v;
+  out.segment(nv_, nv_) = pinocchio::aba(models_.plant, pdata_, CRef(q_), CRef(v_), CRef(tau_net_));
+  out.tail(nv_) = v_hat_;
+}
+
 }  // namespace
+
+bool is_vector_space(const pinocchio::Model& model) {
+  if (model.nq != model.nv) return false;
+  Vec q0(model.nq), q1(model.nq), v(model.nv), out(model.nq), d(model.nv);
+  for (int trial = 0; trial < 3; ++trial) {  // fixed, non-round numbers: exact equality or not
+    for (Eigen::Index i = 0; i < model.nq; ++i) {
+      q0[i] = std::sin(1.7 * (i + 1) + trial) * 2.3;
+      q1[i] = std::cos(0.9 * (i + 1) - trial) * 1.9;
+      v[i] = std::sin(0.37 * (i + 1) * (trial + 2)) * 3.1;
+    }
+    pinocchio::integrate(model, q0, v, out);
+    if (!(out.array() == (q0 + v).array()).all()) return false;
+    pinocchio::difference(model, q0, q1, d);
+    if (!(d.array() == (q1 - q0).array()).all()) return false;
+  }
+  return true;
+}
+
+struct ContinuousRhs::Impl {
+  Impl(const Models& m, const LoopSpec& s, const Vec& q0_, const Vec& qh0) : spec(s), period(m, spec), q0(q0_), q_hat0(qh0) {}
+  LoopSpec spec;
+  Period period;
+  Vec q0, q_hat0;
+};
+
+ContinuousRhs::ContinuousRhs(const Models& models, const LoopSpec& spec, const double* Lambda1, const double* K1,
+                             const double* L, const Vec& q0, const Vec& q_hat0)
+    : impl_(std::make_unique<Impl>(models, spec, q0, q_hat0)) {
+  impl_->period.set_gains(Lambda1, K1, L, nullptr);
+}
+
+ContinuousRhs::~ContinuousRhs() = default;
+
+void ContinuousRhs::eval(const double* y, const double* th_d, const double* v_d, const double* a_d, double* ydot) {
+  impl_->period.continuous_rhs(impl_->q0, impl_->q_hat0, y, th_d, v_d, a_d, ydot);
+}
 
 void run_sampled(const Models& models, const LoopSpec& spec, const RunIn& in, RunOut& out) {
   Period period(models, spec);
@@ -292,8 +405,8 @@ double floor_seconds(const Models& models, const Vec& q, const Vec& v, const Vec
   Vec acc = Vec::Zero(pm.nv), vv = v;
   const auto t0 = std::chrono::steady_clock::now();
   for (long i = 0; i < n; ++i) {
-    for (int j = 0; j < 4; ++j) acc += pinocchio::aba(pm, data, q, vv, tau);
-    for (int j = 0; j < 2; ++j) acc += pinocchio::rnea(pm, data, q, vv, tau);
+    for (int j = 0; j < 4; ++j) acc += pinocchio::aba(pm, data, CRef(q), CRef(vv), CRef(tau));
+    for (int j = 0; j < 2; ++j) acc += pinocchio::rnea(pm, data, CRef(q), CRef(vv), CRef(tau));
     vv[0] = v[0] + 1e-300 * acc[0];  // keeps the calls from being hoisted out of the loop
   }
   const auto t1 = std::chrono::steady_clock::now();

@@ -15,6 +15,7 @@
 #pragma once
 
 #include <Eigen/Dense>
+#include <memory>
 #include <string>
 
 #include "models.hpp"
@@ -74,6 +75,30 @@ void run_sampled(const Models& models, const LoopSpec& spec, const RunIn& in, Ru
 
 // Runs many, on `threads` threads (each run on one thread; results independent of the count).
 void run_batch(const Models& models, const LoopSpec& spec, const RunIn* in, RunOut* out, long n_runs, int threads);
+
+// The continuous closed loop (eqs. 1, 14, 15) as the right-hand side of an ODE, for the same
+// parts in continuous time: state y = (x, q̇, s) (3 nv), q = q0 ⊕ x, q̂ = q̂0 ⊕ s,
+//   q̂̇ = q̇_d + L_d (q ⊖ q̂),  u = eq. (14) at (q, q̂̇),  τ = clip(u, ±τ_max),
+//   ẏ = (q̇, ABA(q, q̇, τ − τ_f(q̇) + τ_ext), q̂̇)
+// (q̂̇ is the tangent rate of s, as in the Python form; exact where q ⊕ δ = q + δ).
+// The reference (θ_d, q̇_d, q̈_d) at t comes from the caller; θ_d are joint coordinates,
+// q_d = neutral ⊕ θ_d. Only the linear observer has a continuous form here.
+class ContinuousRhs {
+ public:
+  ContinuousRhs(const Models& models, const LoopSpec& spec, const double* Lambda1, const double* K1,
+                const double* L, const Vec& q0, const Vec& q_hat0);
+  ~ContinuousRhs();
+  // ẏ (3 nv) at y (3 nv) and the reference θ_d (nv), q̇_d (nv), q̈_d (nv).
+  void eval(const double* y, const double* th_d, const double* v_d, const double* a_d, double* ydot);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Whether q ⊕ δ = q + δ and q1 ⊖ q0 = q1 − q0 exactly on `model` (every joint a vector space:
+// revolute with limits, prismatic, ...), so those calls may be plain sums (the same numbers).
+bool is_vector_space(const pinocchio::Model& model);
 
 // Seconds per step of the floor of a sampled step: 4 ABA (RK4) + 2 RNEA (eq. 14) on `plant`,
 // over n steps at (q, v, tau).

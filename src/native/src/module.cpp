@@ -19,10 +19,23 @@ using namespace armtrack;
 namespace {
 
 using Array = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
+using InArray = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
 
 struct NativeModels {
   Models models;
 };
+
+struct NativeRhs {
+  std::unique_ptr<ContinuousRhs> rhs;
+  size_t nv = 0;
+};
+
+const double* in_data(const InArray& a, size_t size, const char* name) {
+  if (a.size() != size)
+    throw std::invalid_argument(std::string(name) + ": expected " + std::to_string(size) + " numbers, got " +
+                                std::to_string(a.size()));
+  return a.data();
+}
 
 // The data pointer of `a` after checking it holds `size` numbers (nullptr for an empty array if allowed).
 double* data(Array& a, size_t size, const char* name, bool optional = false) {
@@ -197,6 +210,33 @@ NB_MODULE(_armtrack_native, mod) {
       nb::arg("v_end"), nb::arg("state_end"), nb::arg("threads"),
       "Runs n_runs sampled loops (one per thread at a time) and writes the recorded rows into q, v, q_hat, "
       "v_hat, tau ((n_runs, rows, nv)); returns the per-run counters.");
+  nb::class_<NativeRhs>(mod, "ContinuousRhs")
+      .def("__init__",
+           [](NativeRhs* self, const NativeModels& m, const LoopSpec& spec, InArray Lambda1, InArray K1, InArray L,
+              const Vec& q0, const Vec& q_hat0) {
+             check_models(m);
+             check_spec(spec, m.models.plant.nv);
+             const size_t nv = m.models.plant.nv, nq = m.models.plant.nq;
+             if (static_cast<size_t>(q0.size()) != nq || static_cast<size_t>(q_hat0.size()) != nq)
+               throw std::invalid_argument("q0 and q_hat0: expected " + std::to_string(nq) + " numbers");
+             new (self) NativeRhs{std::make_unique<ContinuousRhs>(m.models, spec, in_data(Lambda1, nv * nv, "Lambda1"),
+                                                                  in_data(K1, nv * nv, "K1"), in_data(L, nv * nv, "L"),
+                                                                  q0, q_hat0),
+                                  nv};
+           },
+           nb::keep_alive<1, 2>(), nb::arg("models"), nb::arg("spec"), nb::arg("Lambda1"), nb::arg("K1"),
+           nb::arg("L"), nb::arg("q0"), nb::arg("q_hat0"))
+      .def(
+          "__call__",
+          [](NativeRhs& r, InArray y, InArray th_d, InArray v_d, InArray a_d) {
+            const size_t nv = r.nv;
+            Vec out(3 * nv);
+            r.rhs->eval(in_data(y, 3 * nv, "y"), in_data(th_d, nv, "theta_d"), in_data(v_d, nv, "v_d"),
+                        in_data(a_d, nv, "a_d"), out.data());
+            return out;
+          },
+          nb::arg("y"), nb::arg("theta_d"), nb::arg("v_d"), nb::arg("a_d"),
+          "ẏ (3 nv) of the continuous closed loop at y = (x, q̇, s) and the reference at t.");
   mod.def(
       "floor_seconds",
       [](const NativeModels& m, const Vec& q, const Vec& v, const Vec& tau, long n) {
