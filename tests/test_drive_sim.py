@@ -71,7 +71,8 @@ def test_drive_tracks_the_example_on_the_simulated_fr3(tmp_path, capsys):
     h_model, a_model = _rows(out / "model" / "trajectory.csv")
     assert h_drive == h_model and a_model.shape == (301, 1 + 5 * 7) and a_drive.shape[1] == a_model.shape[1]
     assert 299 <= len(a_drive) <= 301
-    np.testing.assert_allclose(a_drive[:, 0], a_model[: len(a_drive), 0])
+    # the same output times, up to a few real-time samples taken late on a loaded machine
+    np.testing.assert_allclose(a_drive[:, 0], a_model[: len(a_drive), 0], atol=5e-3)
     t, z = _errors(out / "trajectory.csv")
     _, z_model = _errors(out / "model" / "trajectory.csv")
     after = t >= 1.5

@@ -5,6 +5,10 @@ time, with Robot's M, C, G, ABA and Lie-group operations and plain numpy gains: 
 with forward Euler (or its exact rule), torque (14), zero-order hold, ``substeps`` RK4 steps of
 the plant, divergence test after each period, a row every ``every`` samples. It does not use
 armtrack's controller, observer or simulator.
+
+These are the tests of the Python sample period (its per-run "inlined" forms and the generic
+one), so the compiled sample period is switched off here; ``tests/test_native.py`` holds the
+compiled path to this Python one.
 """
 
 from __future__ import annotations
@@ -21,10 +25,17 @@ from armtrack.analysis.sampled import SampledLoopWarning
 from armtrack.errors import ConfigError, DivergenceError, ShapeError
 from armtrack.models import planar_arm
 from armtrack.sensing import Encoder
+from armtrack.simulation import native
 from armtrack.trajectories import Sinusoid, paper_case
 
 SERIES = ("q", "v", "q_hat", "v_hat", "q_ref", "v_ref", "a_ref", "tau")
 TOL = 1e-12  # relative to each series' largest magnitude
+
+
+@pytest.fixture(autouse=True)
+def _python_sample_period():
+    with native.disabled():
+        yield
 
 
 def reference_loop(

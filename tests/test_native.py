@@ -23,6 +23,7 @@ from armtrack.observers import DirtyDerivativeObserver
 from armtrack.plants import PinocchioPlant
 from armtrack.sensing import Encoder
 from armtrack.simulation import native
+from armtrack.models import planar_arm
 from armtrack.trajectories import Sinusoid, paper_case
 
 _MISSING = native.module() is None
@@ -374,3 +375,38 @@ def test_continuous_without_compiled_form_runs_in_python(paper: Robot) -> None:
     res = _continuous(paper, paper_case(2), None, DirtyDerivativeObserver(paper, 200.0), t_final=0.1)
     assert res.info["rhs"]["implementation"] == "python"
     assert "observer DirtyDerivativeObserver has no compiled continuous form" in res.info["rhs"]["reason"]
+
+
+def test_planar_chain_full_gains_substeps_and_stride(tmp_path) -> None:
+    """A 4-link planar chain with full gains, 2 RK4 substeps and a row every 2 samples, in a
+    fast transient (|q̇| up to ~160 rad/s), where round-off grows: even the Python path moves
+    by ~5e-13 rad when q(0) moves by 1e-15 rad. Compiled against Python within a small
+    multiple of that spread, in both forms and both observer rules."""
+    planar_arm(4, path=tmp_path / "planar4.urdf")
+    robot = Robot.from_urdf(tmp_path / "planar4.urdf")
+    n, rng = robot.nv, np.random.default_rng(7)
+    theta = robot.to_coordinates(robot.reference_configuration())
+    traj = Sinusoid(offset=theta, amplitude=0.2, frequency=0.3)
+    d = np.sqrt(np.diag(robot.mass_matrix(robot.reference_configuration())))
+
+    def spd(lo, hi):
+        Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+        return Q @ np.diag(rng.uniform(lo, hi, n)) @ Q.T
+
+    L1, K1, Ld = spd(1.5, 3.0), d[:, None] * spd(20.0, 40.0) * d, spd(20.0, 40.0)
+    q0 = theta + rng.uniform(-0.05, 0.05, n)
+    for form in ("matrix", "rnea"):
+        for rule in ("euler", "exact"):
+
+            def run(q, form=form, rule=rule):
+                return _sampled(robot, traj, BacksteppingController(robot, L1, K1, form=form),
+                                LinearVelocityObserver(robot, Ld, discretization=rule), t_final=0.5,
+                                output_dt=0.002, substeps=2, q0=q)  # fmt: skip
+
+            got = run(q0)
+            with native.disabled():
+                want, nudged = run(q0), run(q0 + np.r_[1e-15, np.zeros(n - 1)])
+            assert got.info["sample_period"]["implementation"] == "compiled"
+            spread = float(np.abs(nudged.q - want.q).max())
+            err = float(np.abs(got.q - want.q).max())
+            assert err <= max(TOL_Q, 10 * spread), f"{form}/{rule}: {err:.3g} rad, Python's own spread {spread:.3g}"

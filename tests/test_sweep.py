@@ -317,7 +317,9 @@ def test_empirical_region_gives_the_same_region_in_process_and_on_workers():
                 robot, traj, BacksteppingController(robot, 2.0, 30.0), LinearVelocityObserver(robot, 30.0),
                 t_final=1.0, mode="sampled", rate=500.0, q0=q0, v0=v0, q_hat0=qh0,
             )  # fmt: skip
-            assert here.final_error[i, j] == np.linalg.norm(res.tracking_error[-1])
+            # ‖z1(T)‖ as the region computes it: the row norms of the (T, nv) array (a 1-D norm
+            # goes through BLAS ddot, whose fused multiply-add can differ in the last bit)
+            assert here.final_error[i, j] == np.linalg.norm(res.tracking_error, axis=1)[-1]
 
 
 def test_component_keys_are_axes_too(tmp_path):

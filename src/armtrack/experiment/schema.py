@@ -25,8 +25,7 @@ from armtrack.simulation import MODES, InitialState, SimulationResult, simulate
 from armtrack.simulation._validate import check_size
 from armtrack.trajectories import Trajectory
 from armtrack.trajectories.spec import (
-    check_position_limits,
-    check_velocity_limits,
+    check_limits,
     describe_trajectory,
     did_you_mean,
     number,
@@ -149,8 +148,7 @@ class Experiment:
         self.trajectory.check_size(self.robot.nv, f"robot '{self.robot.name}'")
         state = self.initial_state()
         _check_inside_limits(self.robot, self.robot.to_coordinates(state.q), "q0")
-        check_position_limits(self.trajectory, self.robot, 0.0, self.t_final)
-        check_velocity_limits(self.trajectory, self.robot, 0.0, self.t_final)
+        check_limits(self.trajectory, self.robot, 0.0, self.t_final)
         self.parts()  # every component is built (and so checked) once here
 
     def _check_timing(self) -> None:

@@ -24,7 +24,8 @@ from armtrack.reference import Reference
 from armtrack.robot import Robot
 from armtrack.sensing import Encoder
 from armtrack.trajectories import Trajectory
-from armtrack.trajectories.spec import check_position_limits, check_velocity_limits, unset_limits_hint
+from armtrack.trajectories.spec import check_limits as check_reference_limits
+from armtrack.trajectories.spec import unset_limits_hint
 
 #: memory (bytes) a single run may use for its recorded samples and reference grid
 MEMORY_LIMIT = 4 * 2**30
@@ -180,8 +181,7 @@ def check_start(
                 f"simulate outside them on purpose{unset_limits_hint(robot, j)}"
             )
         try:
-            check_position_limits(trajectory, robot, 0.0, t_final)
-            check_velocity_limits(trajectory, robot, 0.0, t_final)
+            check_reference_limits(trajectory, robot, 0.0, t_final)
         except ConfigError as exc:
             raise ConfigError(f"{exc}; or pass check_limits=False to simulate outside them on purpose") from None
     if mode == "continuous":

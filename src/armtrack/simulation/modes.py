@@ -299,19 +299,30 @@ class _Series:
     def result(self, robot: Robot, info: dict) -> SimulationResult:
         """The rows recorded so far (also the ``partial`` of a divergence, via :meth:`Loop.check`)."""
         n = self.n
-        q_ref, v_ref, a_ref = (r[:n] for r in self.refs)
+        # read-only views of the recording: the result takes them without a copy (the loop
+        # writes no further row once a result is made: at the end, or at a divergence)
+        t, q, v, q_hat, v_hat, tau, q_ref, v_ref, a_ref = (
+            _read_only(a[:n]) for a in (self.t, self.q, self.v, self.q_hat, self.v_hat, self.tau, *self.refs)
+        )
         cont = tuple(j.kind == "continuous" for j in robot.joints)
         return SimulationResult(
-            t=self.t[:n],
-            q=self.q[:n],
-            v=self.v[:n],
-            q_hat=self.q_hat[:n],
-            v_hat=self.v_hat[:n],
+            t=t,
+            q=q,
+            v=v,
+            q_hat=q_hat,
+            v_hat=v_hat,
             q_ref=q_ref,
             v_ref=v_ref,
             a_ref=a_ref,
-            tau=self.tau[:n],
+            tau=tau,
             joint_names=robot.joint_names,
             info=info,
             continuous_joints=cont,
         )
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only float64 view of ``a`` (a copy if it is not float64)."""
+    view = np.asarray(a, dtype=float).view()
+    view.setflags(write=False)
+    return view

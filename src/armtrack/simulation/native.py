@@ -219,6 +219,7 @@ def continuous_rhs(robot, controller, observer, plant, tau_max, q0, q_hat0):
         "module": MODULE,
         "pinocchio": mod.PINOCCHIO_VERSION,
         "torque_form": ctrl["form"],
+        "aba_convention": "world",
     }
     return rhs, info
 
@@ -232,6 +233,7 @@ def describe(plan: Plan | None, reason: str | None) -> dict:
         "module": MODULE,
         "pinocchio": plan.mod.PINOCCHIO_VERSION,
         "torque_form": _FORM_NAMES[plan.spec.form],
+        "aba_convention": "world",
     }
 
 
@@ -266,12 +268,11 @@ def run(
         runs: which of the plan's per-run controllers/observers these N runs are (default all).
     """
     nq, nv = robot.nq, robot.nv
-    # inputs are copied into fresh C-ordered float64 arrays (the module takes writable buffers;
-    # gains and references may be read-only views)
-    q0, v0, q_hat0, theta0 = (np.array(x, dtype=float, order="C") for x in (q0, v0, q_hat0, theta0))
+    # C-ordered float64 inputs, read only in C++ (no copy where they already are)
+    q0, v0, q_hat0, theta0 = (np.ascontiguousarray(x, dtype=float) for x in (q0, v0, q_hat0, theta0))
     n = q0.shape[0]
     rows = n_steps // plan.spec.every + 1
-    q_d, v_d, a_d = (np.array(r, dtype=float, order="C") for r in refs)
+    q_d, v_d, a_d = (np.ascontiguousarray(r, dtype=float) for r in refs)
     shared = q_d.ndim == 2
     noise = _noise(plan.sensor, robot, n_steps + 1)
 

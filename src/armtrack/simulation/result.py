@@ -73,6 +73,10 @@ class SimulationResult:
         tau: applied torque (N·m); in sampled mode the value held from that sample on.
         joint_names: names of the nv joints.
         info: JSON-ready description of the run (robot, mode, rate, gains, solver).
+
+    Every series is stored read-only: a float64 array that is already read-only is kept as
+    given (no copy; the simulators hand over their own buffers this way), anything else is
+    copied first.
     """
 
     t: np.ndarray
@@ -90,8 +94,10 @@ class SimulationResult:
 
     def __post_init__(self) -> None:
         for name in SERIES:
-            arr = np.array(getattr(self, name), dtype=float)
-            arr.setflags(write=False)
+            arr = getattr(self, name)
+            if not (isinstance(arr, np.ndarray) and arr.dtype == np.float64 and not arr.flags.writeable):
+                arr = np.array(arr, dtype=float)
+                arr.setflags(write=False)
             object.__setattr__(self, name, arr)
         if not self.continuous_joints:
             object.__setattr__(self, "continuous_joints", (False,) * len(self.joint_names))

@@ -282,21 +282,34 @@ def check_position_limits(
             value and the limit crossed.
         TrajectoryError: the trajectory returns NaN or inf on the grid.
     """
+    for ts, (q, _, _) in _on_grid(trajectory, t0, t1, dt):
+        _position_violation(robot, ts, q)
+
+
+def check_limits(trajectory: Trajectory, robot: Robot, t0: float, t1: float, *, dt: float = LIMIT_CHECK_DT) -> None:
+    """:func:`check_position_limits` and :func:`check_velocity_limits` from one evaluation of the
+    grid (positions first in each chunk); the same errors."""
+    for ts, (q, v, _) in _on_grid(trajectory, t0, t1, dt):
+        _position_violation(robot, ts, q)
+        _velocity_violation(robot, ts, v)
+
+
+def _position_violation(robot: Robot, ts: np.ndarray, q: np.ndarray) -> None:
+    """Raise :class:`ConfigError` at the first sample of ``q`` ``(T, nv)`` outside the limits."""
     lo, hi = robot.position_limits
     tol = 1e-9
-    for ts, (q, _, _) in _on_grid(trajectory, t0, t1, dt):
-        bad = (q < lo - tol) | (q > hi + tol)
-        if not bad.any():
-            continue
-        k, j = np.argwhere(bad)[0]
-        value = q[k, j]
-        side, limit = ("lower", lo[j]) if value < lo[j] else ("upper", hi[j])
-        raise ConfigError(
-            f"the reference trajectory leaves the position limits of joint '{robot.joint_names[j]}': "
-            f"q_d = {value:.6g} rad at t = {ts[k]:.4g} s, {side} limit {limit:.6g} rad "
-            f"(limits [{lo[j]:.6g}, {hi[j]:.6g}]); change the trajectory's offset, amplitude or goal, "
-            f"or shorten t_final{unset_limits_hint(robot, int(j))}"
-        )
+    bad = (q < lo - tol) | (q > hi + tol)
+    if not bad.any():
+        return
+    k, j = np.argwhere(bad)[0]
+    value = q[k, j]
+    side, limit = ("lower", lo[j]) if value < lo[j] else ("upper", hi[j])
+    raise ConfigError(
+        f"the reference trajectory leaves the position limits of joint '{robot.joint_names[j]}': "
+        f"q_d = {value:.6g} rad at t = {ts[k]:.4g} s, {side} limit {limit:.6g} rad "
+        f"(limits [{lo[j]:.6g}, {hi[j]:.6g}]); change the trajectory's offset, amplitude or goal, "
+        f"or shorten t_final{unset_limits_hint(robot, int(j))}"
+    )
 
 
 #: times evaluated at once by the limit checks (bounds their memory on long runs)
@@ -335,17 +348,22 @@ def check_velocity_limits(
     Raises:
         ConfigError: naming the first joint (in time) that exceeds its limit, the time and the values.
     """
-    vmax = robot.velocity_limits
     for ts, (_, v, _) in _on_grid(trajectory, t0, t1, dt):
-        bad = (vmax > 0) & (np.abs(v) > vmax * (1 + 1e-9))
-        if not bad.any():
-            continue
-        k, j = np.argwhere(bad)[0]
-        raise ConfigError(
-            f"the reference trajectory exceeds the velocity limit of joint '{robot.joint_names[j]}': "
-            f"|q̇_d| = {abs(v[k, j]):.6g} rad/s at t = {ts[k]:.4g} s > {vmax[j]:.6g} rad/s (URDF); lower the "
-            "trajectory's amplitude or frequency, or lengthen its duration"
-        )
+        _velocity_violation(robot, ts, v)
+
+
+def _velocity_violation(robot: Robot, ts: np.ndarray, v: np.ndarray) -> None:
+    """Raise :class:`ConfigError` at the first sample of ``v`` ``(T, nv)`` above the URDF's limits."""
+    vmax = robot.velocity_limits
+    bad = (vmax > 0) & (np.abs(v) > vmax * (1 + 1e-9))
+    if not bad.any():
+        return
+    k, j = np.argwhere(bad)[0]
+    raise ConfigError(
+        f"the reference trajectory exceeds the velocity limit of joint '{robot.joint_names[j]}': "
+        f"|q̇_d| = {abs(v[k, j]):.6g} rad/s at t = {ts[k]:.4g} s > {vmax[j]:.6g} rad/s (URDF); lower the "
+        "trajectory's amplitude or frequency, or lengthen its duration"
+    )
 
 
 def describe_trajectory(trajectory: Trajectory) -> dict[str, Any]:
@@ -463,6 +481,7 @@ __all__ = [
     "LIMIT_CHECK_DT",
     "Family",
     "build_trajectory",
+    "check_limits",
     "check_position_limits",
     "check_velocity_limits",
     "describe_trajectory",

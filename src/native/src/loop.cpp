@@ -235,22 +235,22 @@ void Period::rk4(const Vec& tau, double dt) {
   const pinocchio::Model& pm = models_.plant;
   const double hdt = 0.5 * dt, dt6 = dt / 6.0;
   joint_torque(v_, tau);
-  a1_ = pinocchio::aba(pm, pdata_, CRef(q_), CRef(v_), CRef(tau_net_));
+  a1_ = pinocchio::aba(pm, pdata_, CRef(q_), CRef(v_), CRef(tau_net_), pinocchio::Convention::WORLD);
   v2_ = v_ + hdt * a1_;
   step_ = hdt * v_;
   integ(pm, flat_p_, q_, step_, q_stage_);
   joint_torque(v2_, tau);
-  a2_ = pinocchio::aba(pm, pdata_, CRef(q_stage_), CRef(v2_), CRef(tau_net_));
+  a2_ = pinocchio::aba(pm, pdata_, CRef(q_stage_), CRef(v2_), CRef(tau_net_), pinocchio::Convention::WORLD);
   v3_ = v_ + hdt * a2_;
   step_ = hdt * v2_;
   integ(pm, flat_p_, q_, step_, q_stage_);
   joint_torque(v3_, tau);
-  a3_ = pinocchio::aba(pm, pdata_, CRef(q_stage_), CRef(v3_), CRef(tau_net_));
+  a3_ = pinocchio::aba(pm, pdata_, CRef(q_stage_), CRef(v3_), CRef(tau_net_), pinocchio::Convention::WORLD);
   v4_ = v_ + dt * a3_;
   step_ = dt * v3_;
   integ(pm, flat_p_, q_, step_, q_stage_);
   joint_torque(v4_, tau);
-  a4_ = pinocchio::aba(pm, pdata_, CRef(q_stage_), CRef(v4_), CRef(tau_net_));
+  a4_ = pinocchio::aba(pm, pdata_, CRef(q_stage_), CRef(v4_), CRef(tau_net_), pinocchio::Convention::WORLD);
   dx_ = dt6 * ((v_ + v4_) + 2.0 * (v2_ + v3_));
   integ(pm, flat_p_, q_, dx_, q_stage_);
   q_ = q_stage_;
@@ -339,7 +339,7 @@ void Period::continuous_rhs(const Vec& q0, const Vec& q_hat0, const double* y, c
   joint_torque(v_, u_);
   Eigen::Map<Vec> out(ydot, 3 * nv_);
   out.head(nv_) = v;
-  out.segment(nv_, nv_) = pinocchio::aba(models_.plant, pdata_, CRef(q_), CRef(v_), CRef(tau_net_));
+  out.segment(nv_, nv_) = pinocchio::aba(models_.plant, pdata_, CRef(q_), CRef(v_), CRef(tau_net_), pinocchio::Convention::WORLD);
   out.tail(nv_) = v_hat_;
 }
 
@@ -405,7 +405,7 @@ double floor_seconds(const Models& models, const Vec& q, const Vec& v, const Vec
   Vec acc = Vec::Zero(pm.nv), vv = v;
   const auto t0 = std::chrono::steady_clock::now();
   for (long i = 0; i < n; ++i) {
-    for (int j = 0; j < 4; ++j) acc += pinocchio::aba(pm, data, CRef(q), CRef(vv), CRef(tau));
+    for (int j = 0; j < 4; ++j) acc += pinocchio::aba(pm, data, CRef(q), CRef(vv), CRef(tau), pinocchio::Convention::WORLD);
     for (int j = 0; j < 2; ++j) acc += pinocchio::rnea(pm, data, CRef(q), CRef(vv), CRef(tau));
     vv[0] = v[0] + 1e-300 * acc[0];  // keeps the calls from being hoisted out of the loop
   }

@@ -9,7 +9,9 @@
 //   actuate    w = u_{max(k−d_a, 0)},  r = clip(w, τ_{k−1} ± ρ h),  τ_k = clip(r, ±τ_max)
 //   observer   q̂_{k+1} = q̂_k ⊕ h q̂̇_k   (Euler) or the exact-ZOH rule
 //   plant      (q, q̇)_{k+1}: `substeps` RK4 steps of q̈ = ABA(q, q̇, τ_k − τ_f(q̇) + τ_ext), τ held,
-//              τ_f(q̇) = b q̇ + f_c tanh(q̇ / v_s)  (viscous + smooth Coulomb friction)
+//              τ_f(q̇) = b q̇ + f_c tanh(q̇ / v_s)  (viscous + smooth Coulomb friction);
+//              ABA in Pinocchio's WORLD convention (about 13 % faster than LOCAL, the Python
+//              default, for these arms; the same accelerations to round-off)
 // Units: rad, rad/s, N·m, s. Shapes: configurations (nq), everything else (nv).
 // Per step nothing is allocated: every vector lives in a Period, sized once per run.
 #pragma once

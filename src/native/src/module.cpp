@@ -1,6 +1,6 @@
 // Python bindings of the compiled sample period (module _armtrack_native). All arrays are
-// float64, C-contiguous, allocated by the caller (armtrack.simulation.native); outputs are
-// written in place.
+// float64, C-contiguous, allocated by the caller (armtrack.simulation.native); inputs are read
+// only (read-only views are fine), outputs are written in place.
 #include <nanobind/eigen/dense.h>
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
@@ -30,12 +30,6 @@ struct NativeRhs {
   size_t nv = 0;
 };
 
-const double* in_data(const InArray& a, size_t size, const char* name) {
-  if (a.size() != size)
-    throw std::invalid_argument(std::string(name) + ": expected " + std::to_string(size) + " numbers, got " +
-                                std::to_string(a.size()));
-  return a.data();
-}
 
 // The data pointer of `a` after checking it holds `size` numbers (nullptr for an empty array if allowed).
 double* data(Array& a, size_t size, const char* name, bool optional = false) {
@@ -61,9 +55,19 @@ void check_spec(const LoopSpec& s, Eigen::Index nv) {
     throw std::invalid_argument("LoopSpec: a per-joint vector has the wrong size");
 }
 
+// A read-only input's data pointer after checking it holds `size` numbers (nullptr for an empty
+// array if allowed).
+const double* in_data(const InArray& a, size_t size, const char* name, bool optional = false) {
+  if (optional && a.size() == 0) return nullptr;
+  if (a.size() != size)
+    throw std::invalid_argument(std::string(name) + ": expected " + std::to_string(size) + " numbers, got " +
+                                std::to_string(a.size()));
+  return a.data();
+}
+
 // One run's pointers into row i of the batch arrays (or the single run's arrays, i = 0).
 struct Arrays {
-  Array q_ref, v_ref, a_ref, noise, q0, v0, q_hat0, theta0, Lambda1, K1, L, G;
+  InArray q_ref, v_ref, a_ref, noise, q0, v0, q_hat0, theta0, Lambda1, K1, L, G;
   Array q, v, q_hat, v_hat, tau, x_end, v_end, state_end;
 };
 
@@ -71,14 +75,15 @@ void bind(const NativeModels& m, const LoopSpec& spec, Arrays& a, long n_runs, b
           std::vector<RunIn>& in, std::vector<RunOut>& out) {
   const size_t nq = m.models.plant.nq, nv = m.models.plant.nv, n = n_runs, s = n_steps + 1;
   const size_t rows = n_steps / spec.every + 1, refs = shared_ref ? 1 : n;
-  double* q_ref = data(a.q_ref, refs * s * nq, "q_ref");
-  double* v_ref = data(a.v_ref, refs * s * nv, "v_ref");
-  double* a_ref = data(a.a_ref, refs * s * nv, "a_ref");
-  double* noise = data(a.noise, s * nv, "noise", true);
-  double *q0 = data(a.q0, n * nq, "q0"), *v0 = data(a.v0, n * nv, "v0"), *qh0 = data(a.q_hat0, n * nq, "q_hat0");
-  double* th0 = data(a.theta0, n * nv, "theta0");
-  double *L1 = data(a.Lambda1, n * nv * nv, "Lambda1"), *K1 = data(a.K1, n * nv * nv, "K1");
-  double *L = data(a.L, n * nv * nv, "L"), *G = data(a.G, n * nv * nv, "G_exact", true);
+  const double* q_ref = in_data(a.q_ref, refs * s * nq, "q_ref");
+  const double* v_ref = in_data(a.v_ref, refs * s * nv, "v_ref");
+  const double* a_ref = in_data(a.a_ref, refs * s * nv, "a_ref");
+  const double* noise = in_data(a.noise, s * nv, "noise", true);
+  const double *q0 = in_data(a.q0, n * nq, "q0"), *v0 = in_data(a.v0, n * nv, "v0");
+  const double* qh0 = in_data(a.q_hat0, n * nq, "q_hat0");
+  const double* th0 = in_data(a.theta0, n * nv, "theta0");
+  const double *L1 = in_data(a.Lambda1, n * nv * nv, "Lambda1"), *K1 = in_data(a.K1, n * nv * nv, "K1");
+  const double *L = in_data(a.L, n * nv * nv, "L"), *G = in_data(a.G, n * nv * nv, "G_exact", true);
   if (spec.observer == ObserverKind::LinearExact && G == nullptr)
     throw std::invalid_argument("the exact observer rule needs G_exact");
   double *oq = data(a.q, n * rows * nv, "q"), *ov = data(a.v, n * rows * nv, "v");
@@ -195,9 +200,9 @@ NB_MODULE(_armtrack_native, mod) {
       .def_rw("velocity_bound", &LoopSpec::velocity_bound);
   mod.def(
       "run",
-      [](const NativeModels& m, const LoopSpec& spec, long n_runs, bool shared_ref, long n_steps, Array q_ref,
-         Array v_ref, Array a_ref, Array noise, Array q0, Array v0, Array q_hat0, Array theta0, Array Lambda1,
-         Array K1, Array L, Array G, Array q, Array v, Array q_hat, Array v_hat, Array tau, Array x_end,
+      [](const NativeModels& m, const LoopSpec& spec, long n_runs, bool shared_ref, long n_steps, InArray q_ref,
+         InArray v_ref, InArray a_ref, InArray noise, InArray q0, InArray v0, InArray q_hat0, InArray theta0,
+         InArray Lambda1, InArray K1, InArray L, InArray G, Array q, Array v, Array q_hat, Array v_hat, Array tau, Array x_end,
          Array v_end, Array state_end, int threads) {
         Arrays a{q_ref, v_ref, a_ref, noise, q0,    v0,     q_hat0, theta0, Lambda1,  K1,        L,
                  G,     q,     v,     q_hat, v_hat, tau, x_end,  v_end,  state_end};
