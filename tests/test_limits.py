@@ -161,6 +161,24 @@ def test_a_stiff_loop_is_warned_about_before_the_run_with_its_cost(paper: Robot)
     assert "Lower the gains (K1, L_d)" in message
 
 
+def test_the_stiffness_warning_sees_the_plants_friction(paper: Robot) -> None:
+    """The check linearises the loop's own right-hand side, plant included: steep smooth
+    Coulomb friction (f_c / v_s = 3e4 N·m·s/rad) makes the paper gains' loop stiff, with its
+    fastest mode at (f_c / v_s + b) / λ_min(M(q0)) (closed-form M; the gains add < 1 %)."""
+    from armtrack.plants import PinocchioPlant
+
+    fc, vs, b = 3.0, 1e-4, 0.1
+    plant = PinocchioPlant(paper, damping=b, friction=fc, friction_velocity=vs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", StiffLoopWarning)
+        simulate(paper, paper_case(2), t_final=0.01)  # the ideal plant: not stiff
+        with pytest.raises(StiffLoopWarning, match=r"the closed loop is stiff") as info:
+            simulate(paper, paper_case(2), t_final=10.0, plant=plant)
+    rho = float(re.search(r"fastest mode is ([0-9.e+]+) 1/s", str(info.value)).group(1))
+    m_min = float(np.linalg.eigvalsh(closed_form.mass_matrix(np.zeros(2), closed_form.PAPER_PARAMS)).min())
+    assert rho == pytest.approx((fc / vs + b) / m_min, rel=0.01)
+
+
 def test_the_paper_gains_are_not_stiff(paper: Robot) -> None:
     assert 10.0 * _paper_loop_rho(30.0, 30.0) / 6.39 < _validate.STIFF_STEPS
     with warnings.catch_warnings():

@@ -19,11 +19,11 @@ from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simu
 from armtrack.actuators import Actuator
 from armtrack.batch import GainSet, simulate_batch
 from armtrack.errors import DivergenceError
+from armtrack.models import planar_arm
 from armtrack.observers import DirtyDerivativeObserver
 from armtrack.plants import PinocchioPlant
 from armtrack.sensing import Encoder
 from armtrack.simulation import native
-from armtrack.models import planar_arm
 from armtrack.trajectories import Sinusoid, paper_case
 
 _MISSING = native.module() is None
@@ -311,7 +311,9 @@ def assert_equal_continuous(got, want, tol_q: float = TOL_Q) -> None:
 
 
 def test_continuous_paper_arm_with_friction_and_disturbance(paper: Robot) -> None:
-    plant = PinocchioPlant(paper, damping=0.1, friction=0.3, friction_velocity=0.1, armature=0.01, disturbance=[0.2, -0.1])
+    plant = PinocchioPlant(
+        paper, damping=0.1, friction=0.3, friction_velocity=0.1, armature=0.01, disturbance=[0.2, -0.1]
+    )
     got, want = both(
         lambda: _continuous(paper, paper_case(2), BacksteppingController(paper), LinearVelocityObserver(paper),
                             t_final=10.0, q0=[0.3, -0.2], plant=plant)

@@ -173,7 +173,11 @@ class PinocchioPlant(Plant):
         """The RK4 hold for the compiled sample period: the model (armature included), b, f_c,
         v_s and a constant τ_ext; None for a disturbance given as a function of time."""
         own = PinocchioPlant
-        if self._tau_ext is not None or type(self).step is not own.step or type(self).forward_dynamics is not own.forward_dynamics:
+        if (
+            self._tau_ext is not None
+            or type(self).step is not own.step
+            or type(self).forward_dynamics is not own.forward_dynamics
+        ):
             return None
         return {
             "model": self.model,

@@ -14,13 +14,11 @@ from collections.abc import Callable
 from typing import Any, NamedTuple, cast
 
 import numpy as np
-import pinocchio as pin
 
 from armtrack import _checks
 from armtrack.controllers import Controller
 from armtrack.errors import ConfigError, TrajectoryError
 from armtrack.observers import Observer
-from armtrack.reference import Reference
 from armtrack.robot import Robot
 from armtrack.sensing import Encoder
 from armtrack.trajectories import Trajectory
@@ -157,15 +155,13 @@ def check_start(
     check_limits: bool,
 ) -> None:
     """The checks that need the initial state: the reference's shape and values, the joint
-    limits (unless ``check_limits`` is false), and in continuous mode the stiffness warning.
+    limits (unless ``check_limits`` is false). (Continuous mode's stiffness warning,
+    :func:`warn_if_stiff`, is given the loop's own right-hand side by the mode itself.)
 
     Raises:
         TrajectoryError: the reference returns arrays of the wrong shape, or NaN/inf.
         ConfigError: q0 outside the joint position limits, or the reference leaving the
             position or velocity limits on [0, t_final] (``check_limits=True``).
-    Warns:
-        StiffLoopWarning: continuous mode, when the loop's fastest mode forces DOP853 to more
-            than :data:`STIFF_STEPS` steps (with the estimated number of steps and wall time).
     """
     t_final = settings.t_final
     check_reference(trajectory, robot.nv, t_final)
@@ -184,8 +180,6 @@ def check_start(
             check_reference_limits(trajectory, robot, 0.0, t_final)
         except ConfigError as exc:
             raise ConfigError(f"{exc}; or pass check_limits=False to simulate outside them on purpose") from None
-    if mode == "continuous":
-        warn_if_stiff(robot, trajectory, controller, observer, q0, q_hat0, v0, t_final)
 
 
 def check_reference(trajectory: Trajectory, nv: int, t_final: float, probes: int = 101) -> None:
@@ -211,24 +205,17 @@ def check_reference(trajectory: Trajectory, nv: int, t_final: float, probes: int
 
 
 def warn_if_stiff(
-    robot: Robot,
-    trajectory: Trajectory,
-    controller: Controller,
-    observer: Observer,
-    q0: np.ndarray,
-    q_hat0: np.ndarray,
-    v0: np.ndarray,
-    t_final: float,
+    f: Callable[[np.ndarray], np.ndarray], y0: np.ndarray, t_final: float, *, stacklevel: int = 3
 ) -> None:
     """Warn once (:class:`StiffLoopWarning`) if the continuous loop is too stiff for DOP853.
 
-    The right-hand side f(y) of the loop (plant eq. 1 with τ of eq. 14, observer eq. 15) is
-    linearised at the start by central differences; with ρ the largest modulus of the
+    ``f(y)`` is the loop's right-hand side at t = 0 (plant eq. 1 with its friction, damping and
+    armature, τ of eq. 14 after the actuator's saturation, the observer's eq. 15), ``y0`` the
+    initial state. It is linearised by central differences; with ρ the largest modulus of the
     eigenvalues of ∂f/∂y (1/s), stability alone caps DOP853's step at h ≈ 6.39/ρ, so the run
     takes at least t_final ρ / 6.39 steps of 12 evaluations each. The wall time is estimated
     from the evaluations the linearisation itself timed.
     """
-    f, y0 = _loop_rhs(robot, trajectory, controller, observer, q0, q_hat0, v0)
     tick = time.perf_counter()
     n = y0.size
     jac = np.empty((n, n))
@@ -251,32 +238,11 @@ def warn_if_stiff(
         f"(about {_duration(seconds)} on this machine). Lower the gains (K1, L_d), or use mode='sampled' "
         "at a rate above the fastest mode",
         StiffLoopWarning,
-        stacklevel=3,
+        stacklevel=stacklevel + 1,
     )
 
 
 # ---------------------------------------------------------------------- helpers
-def _loop_rhs(robot, trajectory, controller, observer, q0, q_hat0, v0) -> tuple[Callable, np.ndarray]:
-    """The continuous loop's right-hand side at t = 0 in the state ``[x, q̇, s]`` (see
-    ``simulate.py``), and the initial state."""
-    model, data, nv = robot.model, robot.model.createData(), robot.nv
-    th, v_d, a_d = trajectory.evaluate(0.0)
-    ref = Reference(pin.integrate(model, pin.neutral(model), th), v_d, a_d)
-    s0 = observer.initial_state(q_hat0)
-
-    def f(y: np.ndarray) -> np.ndarray:
-        q, v, state = pin.integrate(model, q0, y[:nv]), y[nv : 2 * nv], observer.retract(s0, y[2 * nv :])
-        if observer.needs_plant_velocity:  # a true-velocity source reads the plant's q̇
-            v_hat = observer.velocity(0.0, q, ref, state, plant_velocity=v)
-        else:
-            v_hat = observer.velocity(0.0, q, ref, state)
-        tau = controller.torque(0.0, q, v_hat, ref)
-        a = pin.aba(model, data, q, v, tau)
-        return np.concatenate([v, a, observer.derivative(0.0, q, ref, state, tau, v_hat=v_hat)])
-
-    return f, np.concatenate([np.zeros(nv), v0, np.zeros(observer.tangent_size)])
-
-
 def _triple(call: Callable, what: str, names, shape: tuple[int, ...], t: float) -> tuple[np.ndarray, ...]:
     """``call()`` as three float arrays of ``shape``, or a :class:`TrajectoryError`."""
     got = call()

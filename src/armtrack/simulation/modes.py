@@ -14,8 +14,8 @@ from armtrack.errors import DivergenceError
 from armtrack.plants import Plant
 from armtrack.reference import Reference
 from armtrack.robot import Robot
+from armtrack.simulation import _validate, native
 from armtrack.simulation import loop as core
-from armtrack.simulation import native
 from armtrack.simulation.dense import DenseRecorder
 from armtrack.simulation.initial import InitialState, start_coordinates
 from armtrack.simulation.result import SERIES, SimulationResult
@@ -134,6 +134,8 @@ def continuous(loop: Loop, t_final, output_dt, rtol, atol, info, report, actuato
     rhs = python_rhs if compiled is None else compiled_rhs
 
     y0 = np.concatenate([np.zeros(nv), loop.x0.v, np.zeros(obs.tangent_size)])
+    # the loop's own right-hand side (plant, saturation and all) linearised at the start
+    _validate.warn_if_stiff(lambda y: rhs(0.0, y), y0, t_final, stacklevel=3)
     n_out = round(t_final / output_dt)
     t_out = np.arange(n_out + 1) * output_dt
     t_out[-1] = min(t_out[-1], t_final)
