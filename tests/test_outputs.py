@@ -154,3 +154,36 @@ def test_tilde_in_cli_paths_expands(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     assert (args.out, args.html) == (tmp_path / "out", tmp_path / "r.html")
     assert build_parser().parse_args(["paper", "--out", "~/p"]).out == tmp_path / "p"
     assert os.path.expanduser("~") == str(tmp_path)
+
+
+@pytest.mark.parametrize("writer", ["csv", "json", "parquet", "figure"])
+def test_library_writers_do_not_write_through_links(tmp_path: Path, writer: str) -> None:
+    """``SimulationResult.to_csv``/``to_json``/``to_parquet`` and ``save_figure`` called from
+    Python: a dangling link is refused even with overwrite=True, the file it points to is not
+    created, and an existing file is kept without overwrite=True."""
+    from matplotlib.figure import Figure
+
+    from armtrack import Robot, simulate
+    from armtrack.plotting import save_figure
+    from armtrack.trajectories import paper_case
+
+    res = simulate(Robot.paper_arm(), paper_case(2), t_final=0.01, mode="sampled", check_stability=False)
+    suffix = {"csv": ".csv", "json": ".json", "parquet": ".parquet", "figure": ".png"}[writer]
+
+    def write(path: Path, overwrite: bool) -> object:
+        if writer == "figure":
+            return save_figure(Figure(), path, overwrite=overwrite)
+        return getattr(res, f"to_{writer}")(path, overwrite=overwrite)
+
+    target, link = tmp_path / f"elsewhere{suffix}", tmp_path / f"out{suffix}"
+    link.symlink_to(target)
+    with pytest.raises(OverwriteError, match="is a symbolic link; armtrack does not write through links"):
+        write(link, True)
+    assert not target.exists()
+    kept = tmp_path / f"kept{suffix}"
+    kept.write_text("mine")
+    with pytest.raises(OverwriteError, match="exists; pass overwrite=True"):
+        write(kept, False)
+    assert kept.read_text() == "mine"
+    write(kept, True)
+    assert kept.read_bytes() != b"mine"

@@ -71,6 +71,25 @@ def check_file(path: str | Path, *, overwrite: bool, what: str = "file", hint: s
     return path
 
 
+def replaceable(path: str | Path, *, overwrite: bool) -> Path:
+    """``path`` if the library may write a file there (``SimulationResult.to_csv`` and the
+    like): not a symbolic link, and not an existing file unless ``overwrite``.
+
+    Raises:
+        OverwriteError: the file exists and ``overwrite`` is false, or it is a symbolic link.
+    """
+    path = Path(path)
+    if path.is_symlink():
+        raise OverwriteError(
+            f"{path} -> {os.readlink(path)} is a symbolic link; armtrack does not write through links "
+            "(even with overwrite=True), which would create or replace a file elsewhere: remove the link "
+            "or choose another path"
+        )
+    if path.exists() and not overwrite:
+        raise OverwriteError(f"{path} exists; pass overwrite=True to replace it")
+    return path
+
+
 def check_no_links(paths: Iterable[str | Path]) -> None:
     """Raise :class:`OverwriteError` if any of ``paths`` is a symbolic link (dangling or not).
 

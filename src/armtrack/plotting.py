@@ -24,7 +24,8 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from armtrack.errors import ConfigError, OverwriteError, UnknownNameError
+from armtrack._outputs import replaceable
+from armtrack.errors import ConfigError, UnknownNameError
 from armtrack.simulation.result import SimulationResult
 
 JointSelection = Sequence[str | int] | None
@@ -233,8 +234,7 @@ def save_figure(fig: Figure, path: str | Path, *, overwrite: bool = False) -> Pa
             f"save_figure writes {', '.join(FORMATS)} files; give a path ending in "
             f"{', '.join('.' + f for f in FORMATS)}, got {str(path)!r}"
         )
-    if path.exists() and not overwrite:
-        raise OverwriteError(f"{path} exists; pass overwrite=True to replace it")
+    path = replaceable(path, overwrite=overwrite)
     stamp = f"{SOFTWARE} {__version__}"
     metadata = {"Software": stamp} if fmt == "png" else {"Creator": stamp}
     backend = "agg" if fmt == "png" else None

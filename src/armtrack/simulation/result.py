@@ -12,7 +12,8 @@ from typing import Any
 import numpy as np
 
 from armtrack import _checks
-from armtrack.errors import ConfigError, OverwriteError
+from armtrack._outputs import replaceable
+from armtrack.errors import ConfigError
 
 #: the per-joint CSV columns, in order; each becomes ``name[joint]``
 CSV_FIELDS = ("q", "q_ref", "v", "v_hat", "tau")
@@ -186,9 +187,7 @@ class SimulationResult:
 
     def to_csv(self, path: str | Path, *, overwrite: bool = False) -> Path:
         """Write ``t`` then, per joint j, ``q[j], q_ref[j], v[j], v_hat[j], tau[j]``."""
-        path = Path(path)
-        if path.exists() and not overwrite:
-            raise OverwriteError(f"{path} exists; pass overwrite=True to replace it")
+        path = replaceable(path, overwrite=overwrite)
         cols = [self.t[:, None]]
         for i in range(self.n):
             cols.append(np.stack([getattr(self, f)[:, i] for f in CSV_FIELDS], axis=1))
@@ -208,9 +207,7 @@ class SimulationResult:
         return d
 
     def to_json(self, path: str | Path, *, overwrite: bool = False) -> Path:
-        path = Path(path)
-        if path.exists() and not overwrite:
-            raise OverwriteError(f"{path} exists; pass overwrite=True to replace it")
+        path = replaceable(path, overwrite=overwrite)
         path.write_text(json.dumps(self.to_dict()))
         return path
 

@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from armtrack.errors import ConfigError, OverwriteError
+from armtrack._outputs import replaceable
+from armtrack.errors import ConfigError
 
 LAYOUTS = ("wide", "long")
 #: the per-joint series of a table, in column order
@@ -49,9 +50,7 @@ def batch_frame(batch: Any, layout: str = "wide"):
 
 def write_parquet(frame: Any, path: str | Path, *, overwrite: bool = False) -> Path:
     """Write ``frame`` to ``path`` (Parquet, pyarrow); an existing file needs ``overwrite=True``."""
-    path = Path(path)
-    if path.exists() and not overwrite:
-        raise OverwriteError(f"{path} exists; pass overwrite=True to replace it")
+    path = replaceable(path, overwrite=overwrite)
     frame.to_parquet(path, index=False)
     return path
 
