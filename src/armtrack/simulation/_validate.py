@@ -22,8 +22,8 @@ from armtrack.observers import Observer
 from armtrack.robot import Robot
 from armtrack.sensing import Encoder
 from armtrack.trajectories import Trajectory
+from armtrack.trajectories.spec import LIMIT_CHECK_DT, check_finite, check_limits_at, unset_limits_hint
 from armtrack.trajectories.spec import check_limits as check_reference_limits
-from armtrack.trajectories.spec import unset_limits_hint
 
 #: memory (bytes) a single run may use for its recorded samples and reference grid
 MEMORY_LIMIT = 4 * 2**30
@@ -153,10 +153,15 @@ def check_start(
     settings: Settings,
     mode: str,
     check_limits: bool,
-) -> None:
+    grid: tuple[float, int, int] | None = None,
+) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]] | None:
     """The checks that need the initial state: the reference's shape and values, the joint
     limits (unless ``check_limits`` is false). (Continuous mode's stiffness warning,
     :func:`warn_if_stiff`, is given the loop's own right-hand side by the mode itself.)
+
+    With ``grid`` (sampled mode's ``(h, n_steps, every)``) the reference is evaluated once on
+    the run's own times t_k = k h, checked there (finite everywhere; the limits when h is at
+    most the limit check's spacing) and returned as ``(ts, (θ_d, q̇_d, q̈_d))`` for the run.
 
     Raises:
         TrajectoryError: the reference returns arrays of the wrong shape, or NaN/inf.
@@ -165,6 +170,13 @@ def check_start(
     """
     t_final = settings.t_final
     check_reference(trajectory, robot.nv, t_final)
+    samples = None
+    if grid is not None:
+        h, n_steps, _ = grid
+        ts = np.arange(n_steps + 1) * h
+        samples = ts, tuple(np.asarray(x, dtype=float) for x in trajectory.evaluate_many(ts))
+        if not check_limits or h > LIMIT_CHECK_DT:
+            check_finite(*samples)
     if check_limits:
         theta = robot.to_coordinates(q0)
         lo, hi = robot.position_limits
@@ -177,9 +189,13 @@ def check_start(
                 f"simulate outside them on purpose{unset_limits_hint(robot, j)}"
             )
         try:
-            check_reference_limits(trajectory, robot, 0.0, t_final)
+            if samples is not None and grid[0] <= LIMIT_CHECK_DT:
+                check_limits_at(robot, *samples)  # on the run's own samples: one evaluation
+            else:
+                check_reference_limits(trajectory, robot, 0.0, t_final)
         except ConfigError as exc:
             raise ConfigError(f"{exc}; or pass check_limits=False to simulate outside them on purpose") from None
+    return samples
 
 
 def check_reference(trajectory: Trajectory, nv: int, t_final: float, probes: int = 101) -> None:

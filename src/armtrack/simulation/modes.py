@@ -180,12 +180,13 @@ def continuous(loop: Loop, t_final, output_dt, rtol, atol, info, report, actuato
     return result
 
 
-def sampled(loop: Loop, grid, rate, substeps, info, report, sensor=None, actuator=None) -> SimulationResult:
-    """The sampled loop of :mod:`armtrack.simulation.loop` with the per-run forms of the parts."""
+def sampled(loop: Loop, grid, rate, substeps, info, report, sensor=None, actuator=None, refs=None) -> SimulationResult:
+    """The sampled loop of :mod:`armtrack.simulation.loop` with the per-run forms of the parts;
+    ``refs``: (θ_d, q̇_d, q̈_d) ``(n_steps + 1, nv)`` at t_k = k h if already evaluated."""
     robot, model = loop.robot, loop.model
     h, n_steps, every = grid
     ts = np.arange(n_steps + 1) * h
-    th_d, v_d, a_d = loop.traj.evaluate_many(ts)
+    th_d, v_d, a_d = loop.traj.evaluate_many(ts) if refs is None else refs
     flat = robot.nq == robot.nv and not np.any(loop.neutral)
     series = _Series(robot, n_steps // every + 1, th_d[::every], v_d[::every], a_d[::every])
     hint = (

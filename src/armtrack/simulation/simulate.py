@@ -136,7 +136,17 @@ def simulate(
     plant = PinocchioPlant.ideal(robot) if plant is None else plant
     _check_same_joints(robot, plant, "plant")
     x0 = initial_state(robot, q0, v0, q_hat0)
-    _validate.check_start(robot, trajectory, controller, observer, x0.q, x0.q_hat, x0.v, checked, mode, check_limits)
+    grid = None
+    if mode == "sampled":
+        if not (np.isfinite(rate) and rate > 0):
+            raise ConfigError(f"rate must be a positive frequency in Hz, got {rate!r}")
+        if int(substeps) != substeps or substeps < 1:
+            raise ConfigError(f"substeps must be an integer ≥ 1, got {substeps!r}")
+        grid = sample_grid(t_final, rate, output_dt)  # checked before the (costlier) pre-check
+    # the reference on the sampled run's own grid, evaluated once (checked there, used by the run)
+    samples = _validate.check_start(
+        robot, trajectory, controller, observer, x0.q, x0.q_hat, x0.v, checked, mode, check_limits, grid
+    )
     info = {
         "robot": robot.name,
         "mode": mode,
@@ -161,11 +171,6 @@ def simulate(
         info.update(solver="DOP853", rtol=rtol, atol=atol)
         result = continuous(loop, t_final, output_dt or 1e-3, rtol, atol, info, report, actuator)
     else:
-        if not (np.isfinite(rate) and rate > 0):
-            raise ConfigError(f"rate must be a positive frequency in Hz, got {rate!r}")
-        if int(substeps) != substeps or substeps < 1:
-            raise ConfigError(f"substeps must be an integer ≥ 1, got {substeps!r}")
-        grid = sample_grid(t_final, rate, output_dt)  # checked before the (costlier) pre-check
         plant.check_step(grid[0], int(substeps), x0.q)
         info.update(rate=float(rate), plant_integrator=f"RK4 x{int(substeps)} per sample", hold="zero-order")
         if check_stability:
@@ -173,7 +178,7 @@ def simulate(
                 robot, controller, observer, trajectory, rate, t_final=t_final, substeps=substeps, stacklevel=3,
                 plant=plant,
             )  # fmt: skip
-        result = sampled(loop, grid, float(rate), int(substeps), info, report, sensor, actuator)
+        result = sampled(loop, grid, float(rate), int(substeps), info, report, sensor, actuator, samples and samples[1])
     if report:
         report(1.0)
     return result

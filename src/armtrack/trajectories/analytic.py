@@ -105,9 +105,14 @@ class Sinusoid(_Vectorised):
 
     def _at(self, t: np.ndarray) -> Triple:
         w, aw, naw2 = self._coef
-        arg = w * np.asarray(t)[..., None] + self.phase
-        s, c = np.sin(arg), np.cos(arg)
-        return self.offset + self.amplitude * s, aw * c, naw2 * s
+        arg = w * np.asarray(t)[..., None]
+        arg += self.phase
+        s = np.sin(arg)
+        c = np.cos(arg, out=arg)
+        q = self.amplitude * s
+        q += self.offset
+        # the same numbers as offset + amplitude·s, aw·c, naw2·s, with three arrays fewer
+        return q, np.multiply(aw, c, out=c), np.multiply(naw2, s, out=s)
 
     def velocity_bound(self, t0: float, t1: float) -> float:
         """``sqrt(Σ_j (|a_j ω_j| max_{[t0,t1]} |cos(ω_j t + φ_j)|)²)``.

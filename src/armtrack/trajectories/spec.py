@@ -294,6 +294,15 @@ def check_limits(trajectory: Trajectory, robot: Robot, t0: float, t1: float, *, 
         _velocity_violation(robot, ts, v)
 
 
+def check_limits_at(robot: Robot, ts: np.ndarray, triple) -> None:
+    """The checks of :func:`check_limits` on samples already evaluated: ``triple`` =
+    ``(q_d, q̇_d, q̈_d)`` ``(T, nv)`` at the times ``ts`` ``(T,)`` (a run's own grid, when its
+    spacing is at most :data:`LIMIT_CHECK_DT`). The same errors."""
+    check_finite(ts, triple)
+    _position_violation(robot, ts, triple[0])
+    _velocity_violation(robot, ts, triple[1])
+
+
 def _position_violation(robot: Robot, ts: np.ndarray, q: np.ndarray) -> None:
     """Raise :class:`ConfigError` at the first sample of ``q`` ``(T, nv)`` outside the limits."""
     lo, hi = robot.position_limits
@@ -327,15 +336,20 @@ def _on_grid(trajectory: Trajectory, t0: float, t1: float, dt: float):
     for start in range(0, n, _CHUNK):
         ts = t0 + (t1 - t0) * np.arange(start, min(n, start + _CHUNK)) / (n - 1)
         triple = trajectory.evaluate_many(ts)
-        for what, arr in zip(("q_d", "q̇_d", "q̈_d"), triple, strict=True):
-            bad = ~np.isfinite(arr)
-            if bad.any():
-                k, j = np.argwhere(bad)[0]
-                raise TrajectoryError(
-                    f"the reference trajectory returns {what}[{j}] = {arr[k, j]} at t = {ts[k]:.6g} s; "
-                    "a reference must be finite at every time of the run"
-                )
+        check_finite(ts, triple)
         yield ts, triple
+
+
+def check_finite(ts: np.ndarray, triple) -> None:
+    """Raise :class:`TrajectoryError` at the first NaN or inf of ``(q_d, q̇_d, q̈_d)`` at ``ts``."""
+    for what, arr in zip(("q_d", "q̇_d", "q̈_d"), triple, strict=True):
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            k, j = np.argwhere(bad)[0]
+            raise TrajectoryError(
+                f"the reference trajectory returns {what}[{j}] = {arr[k, j]} at t = {ts[k]:.6g} s; "
+                "a reference must be finite at every time of the run"
+            )
 
 
 def check_velocity_limits(
@@ -481,7 +495,9 @@ __all__ = [
     "LIMIT_CHECK_DT",
     "Family",
     "build_trajectory",
+    "check_finite",
     "check_limits",
+    "check_limits_at",
     "check_position_limits",
     "check_velocity_limits",
     "describe_trajectory",
