@@ -3,6 +3,8 @@ sample for sample; its clock checks and its record."""
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 
@@ -10,6 +12,7 @@ from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simu
 from armtrack.errors import ConfigError, ShapeError
 from armtrack.online import Tracker
 from armtrack.plants import PinocchioPlant
+from armtrack.simulation import native
 from armtrack.trajectories import Sinusoid
 
 RATE = 1000.0
@@ -71,14 +74,20 @@ def test_record_and_latency(panda):
     assert tracker.error_norm == pytest.approx(np.linalg.norm(res.tracking_error[-1]), rel=1e-12)
 
 
-def test_skipped_samples_advance_the_observer_over_the_gap(panda):
+@pytest.mark.parametrize("path", ["compiled", "python"])
+def test_skipped_samples_advance_the_observer_over_the_gap(panda, path):
     """Without a sample at t = h the Euler observer (15) takes two steps with q(0) held:
     q̂₁ = q̂₀ + h (q̇_d(0) + L_d (q₀ − q̂₀)),  q̂₂ = q̂₁ + h (q̇_d(h) + L_d (q₀ − q̂₁))."""
+    if path == "compiled" and native.module() is None:
+        pytest.skip("compiled sample period not built")
     traj, ctrl, obs, q0 = _setup(panda)
-    tracker = Tracker(panda, traj, ctrl, obs, RATE, duration=1.0)
+    with contextlib.ExitStack() as stack:
+        if path == "python":
+            stack.enter_context(native.disabled())
+        tracker = Tracker(panda, traj, ctrl, obs, RATE, duration=1.0)
+    assert tracker.step_info["implementation"] == path
     q_hat0 = q0 - 0.01  # the observer starts off: the L_d term is not zero
-    tracker.start(0.0, q0)
-    tracker._obs.state[:] = q_hat0
+    tracker.start(0.0, q0, q_hat0=q_hat0)
     tracker.step(0.0, q0)
     tracker.step(2e-3, q0)
     assert tracker.skipped == 1
@@ -152,3 +161,38 @@ def test_steps_do_not_accumulate_memory(panda):
     grown = sum(s.size_diff for s in after.compare_to(before, "filename"))
     assert tracker.n == 2100
     assert grown < 4096, f"{grown} bytes kept by 2000 steps"
+
+
+@pytest.mark.parametrize("name", ["panda", "kinova"])
+@pytest.mark.parametrize("discretization", ["euler", "exact"])
+def test_compiled_step_equals_the_python_step(panda, name, discretization):
+    """The same tracker in C++ and in Python, driven by armtrack's plant with a few missed
+    samples: the same record to round-off (1e-12 rad), continuous joints included (Kinova)."""
+    if native.module() is None:
+        pytest.skip("compiled sample period not built")
+    robot = panda if name == "panda" else Robot.from_example("kinova")
+    traj, ctrl, obs, q0 = _setup(robot, discretization)
+    h, plant = 1.0 / RATE, PinocchioPlant.ideal(robot).start(1.0 / RATE)
+    missed = {7, 8, 300}
+
+    def drive():
+        tracker = Tracker(robot, traj, ctrl, obs, RATE, duration=1.0)
+        q, v = q0.copy(), np.zeros(robot.nv)
+        tracker.start(3.0, q, q_hat0=q0)
+        tau = np.zeros(robot.nv)
+        for k in range(1001):
+            if k not in missed:
+                tau = tracker.step(3.0 + k * h, q, v).copy()
+            q, v, _ = plant.step(k * h, q, v, tau)
+        return tracker
+
+    got = drive()
+    with native.disabled():
+        want = drive()
+    assert got.step_info["implementation"] == "compiled" and want.step_info["implementation"] == "python"
+    assert got.skipped == want.skipped == 3
+    a, b = got.result(), want.result()
+    for key in ("q", "q_hat"):
+        assert float(np.abs(getattr(a, key) - getattr(b, key)).max()) <= 1e-12, key
+    for key in ("v_hat", "tau"):
+        assert float(np.abs(getattr(a, key) - getattr(b, key)).max()) <= 1e-10 * max(1.0, np.abs(getattr(b, key)).max())

@@ -15,6 +15,10 @@ on the same per-run forms of the observer and controller (``Observer.start``, ``
     observer.advance(tₖ, qₖ, refₖ, τₖ, refₖ₊₁, q̂̇ₖ)  (taken at the next call)
 
 so driven by armtrack's own plant it gives the same numbers as ``simulate`` sample for sample.
+Where the controller and observer have compiled forms (and the extension is built) the step
+runs in C++ (``_armtrack_native.OnlineStep``, the same period as the compiled sampled loop;
+the same numbers to round-off); :attr:`Tracker.step_info` and ``result().info["step"]`` say
+which.
 When the driver skips samples, the observer advances once per missing period with the last
 measurement and torque held.
 Only positions enter the loop; a velocity the driver measures may be passed for the record
@@ -41,6 +45,7 @@ from armtrack.errors import ConfigError, ShapeError
 from armtrack.observers import LinearVelocityObserver, Observer
 from armtrack.reference import Reference
 from armtrack.robot import Robot
+from armtrack.simulation import native
 from armtrack.simulation.result import SimulationResult
 from armtrack.trajectories import Trajectory
 
@@ -118,25 +123,37 @@ class Tracker:
         self._k = np.zeros(n, dtype=np.int64)
         self._q, self._v, self._q_hat, self._v_hat, self._tau = np.empty((5, n, nv))
         self._z = np.empty(nv)
+        # the step in C++ when the controller and observer have compiled forms (same numbers to
+        # round-off; the arrays it reads are the ones above, left unchanged)
+        self._native, self.step_info = native.online_step(self.controller, self.observer, self.h, q_d, v_d, a_d)
+        self._q_hat_conf = np.empty(robot.nq)
 
-    def start(self, t0: float, q0: object) -> None:
+    def start(self, t0: float, q0: object, q_hat0: object = None) -> None:
         """Arm the tracker: the reference's time 0 is ``t0`` (s, the driver's clock) and the
-        observer starts at q̂(t0) = ``q0`` (the first measurement, ``(nq,)`` or joint coordinates
-        ``(nv,)``). Empties the record; the reference grid was built with the tracker, so this
-        is cheap enough to call inside a driver's first control cycle."""
-        robot, nv = self.robot, self.robot.nv
+        observer starts at q̂(t0) = ``q_hat0``, by default ``q0`` (the first measurement;
+        either ``(nq,)`` or joint coordinates ``(nv,)``). Empties the record; the reference
+        grid was built with the tracker, so this is cheap enough to call inside a driver's
+        first control cycle."""
+        robot = self.robot
         self.t0 = _checks.scalar(t0, "t0")
-        q0 = (
-            robot.check_q(q0, "q0")
-            if np.shape(q0) == (robot.nq,)
-            else robot.to_configuration(_checks.vector(q0, nv, "q0", labels=robot.joint_names))
-        )
+        q0 = self._configuration(q0, "q0")
+        q_hat0 = q0 if q_hat0 is None else self._configuration(q_hat0, "q_hat0")
         self._v.fill(np.nan)
-        self._obs, self._ctrl = self.observer.start(q0, self.h), self.controller.start(self.h)
+        if self._native is not None:
+            self._native.start(q_hat0)
+        else:
+            self._obs, self._ctrl = self.observer.start(q_hat0, self.h), self.controller.start(self.h)
         self._q_prev, self._theta = q0.copy(), np.array(robot.to_coordinates(q0))
-        self._k_prev, self._v_hat_prev, self._tau_prev = -1, np.zeros(nv), np.zeros(nv)
+        self._k_prev, self._v_hat_prev, self._tau_prev = -1, np.zeros(robot.nv), np.zeros(robot.nv)
         self.n, self.skipped, self.error_norm = 0, 0, 0.0
         self._started = True
+
+    def _configuration(self, q: object, what: str) -> np.ndarray:
+        """``q`` as a configuration ``(nq,)``, from a configuration or joint coordinates ``(nv,)``."""
+        robot = self.robot
+        if np.shape(q) == (robot.nq,):
+            return robot.check_q(q, what)
+        return robot.to_configuration(_checks.vector(q, robot.nv, what, labels=robot.joint_names))
 
     # ------------------------------------------------------------------ one sample
     def step(self, t: float, q: np.ndarray, v: np.ndarray | None = None) -> np.ndarray:
@@ -161,18 +178,25 @@ class Tracker:
         q = np.asarray(q, dtype=float)
         if q.shape != self._q_prev.shape:
             raise ShapeError(f"Tracker.step: q must have shape ({self.robot.nq},), got {q.shape}")
-        obs, n, h, refs = self._obs, self.n, self.h, self._refs
-        k0 = self._k_prev
-        if k0 >= 0:  # the observer's discrete rule over each period since the last sample
-            y, tau0, v_hat0 = self._q_prev, self._tau_prev, self._v_hat_prev
-            for j in range(k0, k):
-                if j > k0:  # a missed sample: the last measurement held
-                    v_hat0 = obs.velocity(j * h, y, refs[j])
-                obs.advance(j * h, y, refs[j], tau0, refs[j + 1], v_hat0)
+        n, h, k0 = self.n, self.h, self._k_prev
+        if k0 >= 0:
             self.skipped += k - k0 - 1
-        ref, tk = refs[k], k * h
-        v_hat = obs.velocity(tk, q, ref)
-        tau = self._ctrl.torque(tk, q, v_hat, ref)
+        tk = k * h
+        if self._native is not None:  # the same periods in C++: advance, q̂̇_k, τ_k
+            v_hat, tau, q_hat = self._v_hat[n], self._tau[n], self._q_hat_conf
+            self._native.step(k, q, tau, v_hat, q_hat)
+        else:
+            obs, refs = self._obs, self._refs
+            if k0 >= 0:  # the observer's discrete rule over each period since the last sample
+                y, tau0, v_hat0 = self._q_prev, self._tau_prev, self._v_hat_prev
+                for j in range(k0, k):
+                    if j > k0:  # a missed sample: the last measurement held
+                        v_hat0 = obs.velocity(j * h, y, refs[j])
+                    obs.advance(j * h, y, refs[j], tau0, refs[j + 1], v_hat0)
+            ref = refs[k]
+            v_hat = obs.velocity(tk, q, ref)
+            tau = self._ctrl.torque(tk, q, v_hat, ref)
+            q_hat = obs.position()
         theta = self._theta
         if self._same:
             theta[:] = q
@@ -181,9 +205,9 @@ class Tracker:
         self._t[n], self._k[n] = tk, k
         self._q[n], self._v_hat[n], self._tau[n] = theta, v_hat, tau
         if self._same:  # θ − (q − q̂) = q̂
-            self._q_hat[n] = obs.position()
+            self._q_hat[n] = q_hat
         else:
-            np.subtract(theta, pin.difference(self._model, obs.position(), q), out=self._q_hat[n])
+            np.subtract(theta, pin.difference(self._model, q_hat, q), out=self._q_hat[n])
         if v is not None:
             self._v[n] = v
         self._q_prev[:] = q
@@ -244,6 +268,7 @@ class Tracker:
             **self.controller.describe(),
             **self.observer.describe(),
             "skipped_samples": int(self.skipped),
+            "step": self.step_info,
             "step_latency_us": self.latency_stats(),
             **(info or {}),
         }

@@ -224,6 +224,32 @@ def continuous_rhs(robot, controller, observer, plant, tau_max, q0, q_hat0):
     return rhs, info
 
 
+def online_step(controller, observer, h: float, q_ref: np.ndarray, v_ref: np.ndarray, a_ref: np.ndarray):
+    """``(step, info)``: the measurement half of the period in C++ for
+    :class:`armtrack.online.Tracker` (``_armtrack_native.OnlineStep``) when the controller and
+    the observer have compiled forms, else ``(None, info)``. ``q_ref`` ``(n, nq)``
+    (configurations), ``v_ref``, ``a_ref`` ``(n, nv)``: the reference on the grid k h, read in
+    place (keep them unchanged). ``info`` says which implementation and why."""
+    mod = module()
+    if mod is None:
+        return None, {"implementation": "python", "reason": unavailable_reason()}
+    ctrl, obs = controller.native_form(), observer.native_form(h)
+    if ctrl is None or obs is None:
+        part = controller if ctrl is None else observer
+        return None, {"implementation": "python", "reason": f"{type(part).__name__} has no compiled form"}
+    spec = mod.LoopSpec()
+    spec.form = _FORMS[ctrl["form"]]
+    spec.observer = _OBSERVERS[(obs["kind"], obs["rule"])]
+    spec.h = float(h)
+    models = _models(mod, ctrl["model"], ctrl["model"], obs["model"])
+    gains = [np.ascontiguousarray(g, dtype=float) for g in (ctrl["Lambda1"], ctrl["K1"], obs["gain"])]
+    G = np.empty(0) if obs["G_exact"] is None else np.ascontiguousarray(obs["G_exact"], dtype=float)
+    refs = [np.ascontiguousarray(r, dtype=float) for r in (q_ref, v_ref, a_ref)]
+    step = mod.OnlineStep(models, spec, *gains, G, *refs)
+    info = {"implementation": "compiled", "module": MODULE, "torque_form": ctrl["form"]}
+    return step, info
+
+
 def describe(plan: Plan | None, reason: str | None) -> dict:
     """``result.info["sample_period"]``: which implementation ran the periods, and why."""
     if plan is None:

@@ -7,6 +7,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <stdexcept>
 #include <thread>
 #include <vector>
 
@@ -88,7 +89,7 @@ class Period {
                    &step_, &total_, &a1_, &a2_, &a3_, &a4_, &v2_, &v3_, &v4_, &tau_net_, &zero_, &tmp_, &x_, &v_,
                    &delta_, &theta_rec_})
       x->setZero(nv_);
-    for (Vec* x : {&q_meas_, &q_stage_, &q_, &state_, &next_, &q_d_, &q_next_}) x->setZero(nq_);
+    for (Vec* x : {&q_meas_, &q_stage_, &q_, &state_, &next_, &q_d_, &q_next_, &y_prev_}) x->setZero(nq_);
     for (Vec* x : {&th_, &s_tan_, &delayed_}) x->setZero(nv_);
     c_u_ = 0.5 / std::sqrt(2.0);
   }
@@ -103,6 +104,16 @@ class Period {
 
   void run(const RunIn& in, RunOut& out);
 
+  // The measurement half of one period for an outside clock (OnlineStep): the observer
+  // advances from the last sample k_prev to k (the last measurement and torque held), then
+  // q̂̇_k and u_k from q_k. Writes u_k, q̂̇_k and the observer's q̂ after the advance.
+  void online_start(const Vec& q_hat0) {
+    state_ = q_hat0;
+    k_prev_ = -1;
+  }
+  void online_step(long k, const Eigen::Map<const Vec>& q, const ConstRowMap& q_ref, const ConstRowMap& v_ref,
+                   const ConstRowMap& a_ref, double* tau, double* v_hat, double* q_hat);
+
   // ẏ of the continuous loop (ContinuousRhs) at y = (x, q̇, s), from q0 and q̂0.
   void continuous_rhs(const Vec& q0, const Vec& q_hat0, const double* y, const double* th_d, const double* v_d,
                       const double* a_d, double* ydot);
@@ -112,6 +123,9 @@ class Period {
   const Vec& estimate(const Vec& y, const CRef& v_d);
   const Vec& torque(const Vec& y, const Vec& q_d, const CRef& v_d, const CRef& a_d);
   const Vec& actuate(long k, RunOut& out);
+  // q̂ ← q̂ ⊕ δ over one period: δ = h q̂̇ (Euler, dirty derivative) or, for the exact rule,
+  // q_d ⊖ q_next + G e (e = y ⊖ q̂ from the last estimate()).
+  void advance(const Vec& q_d, const Vec& q_next);
   void joint_torque(const Vec& v, const Vec& tau);
   void rk4(const Vec& tau, double dt);
   bool inside() const;
@@ -127,7 +141,8 @@ class Period {
   Delay sensor_line_, actuator_line_;
   Vec theta_, meas_, e_, v_hat_, z1_, v_r_, s_, u_, w_, tau_, last_, arg1_, arg2_, dx_, step_, total_;
   Vec a1_, a2_, a3_, a4_, v2_, v3_, v4_, tau_net_, zero_, tmp_, x_, v_, delta_, theta_rec_;
-  Vec q_meas_, q_stage_, q_, state_, next_, q_d_, q_next_, th_, s_tan_, delayed_;
+  Vec q_meas_, q_stage_, q_, state_, next_, q_d_, q_next_, th_, s_tan_, delayed_, y_prev_;
+  long k_prev_ = -1;
 };
 
 // y_k: the encoder's reading of q at sample k (quantised, noisy, delayed), or q itself.
@@ -219,6 +234,18 @@ const Vec& Period::actuate(long k, RunOut& out) {
   return tau_;
 }
 
+void Period::advance(const Vec& q_d, const Vec& q_next) {
+  if (spec_.observer == ObserverKind::LinearExact) {
+    diff(models_.obs, flat_o_, q_d, q_next, delta_);
+    G_.apply(e_, tmp_);
+    delta_ += tmp_;
+  } else {
+    delta_ = spec_.h * v_hat_;
+  }
+  integ(models_.obs, flat_o_, state_, delta_, next_);
+  state_ = next_;
+}
+
 // What reaches the rigid body: τ − (b ⊙ q̇ + f_c ⊙ tanh(q̇ / v_s)) + τ_ext, into tau_net_.
 void Period::joint_torque(const Vec& v, const Vec& tau) {
   if (spec_.has_friction) {
@@ -301,16 +328,8 @@ void Period::run(const RunIn& in, RunOut& out) {
       RowMap(out.q_hat, r + 1, nv_).row(r) = (theta_rec_ - delta_).transpose();
     }
     if (k == n_steps) break;
-    if (spec_.observer == ObserverKind::LinearExact) {
-      q_next_ = q_ref.row(k + 1).transpose();
-      diff(models_.obs, flat_o_, q_d, q_next_, delta_);
-      G_.apply(e_, tmp_);
-      delta_ += tmp_;
-    } else {
-      delta_ = h * v_hat_;
-    }
-    integ(models_.obs, flat_o_, state_, delta_, next_);
-    state_ = next_;
+    if (spec_.observer == ObserverKind::LinearExact) q_next_ = q_ref.row(k + 1).transpose();
+    advance(q_d, q_next_);
     for (int i = 0; i < spec_.substeps; ++i) rk4(tau, dt);
     if (!inside()) {
       out.diverged_step = k;
@@ -320,6 +339,25 @@ void Period::run(const RunIn& in, RunOut& out) {
   Eigen::Map<Vec>(out.x_end, nv_) = x_;
   Eigen::Map<Vec>(out.v_end, nv_) = v_;
   Eigen::Map<Vec>(out.state_end, nq_) = state_;
+}
+
+void Period::online_step(long k, const Eigen::Map<const Vec>& q, const ConstRowMap& q_ref,
+                         const ConstRowMap& v_ref, const ConstRowMap& a_ref, double* tau, double* v_hat,
+                         double* q_hat) {
+  for (long j = k_prev_; k_prev_ >= 0 && j < k; ++j) {  // the periods since the last sample
+    q_d_ = q_ref.row(j).transpose();
+    if (j > k_prev_) estimate(y_prev_, v_ref.row(j).transpose());  // a missed sample: y held
+    if (spec_.observer == ObserverKind::LinearExact) q_next_ = q_ref.row(j + 1).transpose();
+    advance(q_d_, q_next_);
+  }
+  y_prev_ = q;
+  q_d_ = q_ref.row(k).transpose();
+  estimate(y_prev_, v_ref.row(k).transpose());
+  torque(y_prev_, q_d_, v_ref.row(k).transpose(), a_ref.row(k).transpose());
+  k_prev_ = k;
+  Eigen::Map<Vec>(tau, nv_) = u_;
+  Eigen::Map<Vec>(v_hat, nv_) = v_hat_;
+  Eigen::Map<Vec>(q_hat, nq_) = state_;
 }
 
 void Period::continuous_rhs(const Vec& q0, const Vec& q_hat0, const double* y, const double* th_d,
@@ -379,6 +417,33 @@ ContinuousRhs::~ContinuousRhs() = default;
 
 void ContinuousRhs::eval(const double* y, const double* th_d, const double* v_d, const double* a_d, double* ydot) {
   impl_->period.continuous_rhs(impl_->q0, impl_->q_hat0, y, th_d, v_d, a_d, ydot);
+}
+
+struct OnlineStep::Impl {
+  Impl(const Models& m, const LoopSpec& s, long n, const double* q, const double* v, const double* a)
+      : spec(s), period(m, spec), q_ref(q, n, m.plant.nq), v_ref(v, n, m.plant.nv), a_ref(a, n, m.plant.nv) {}
+  LoopSpec spec;
+  Period period;
+  ConstRowMap q_ref, v_ref, a_ref;
+  long n;
+};
+
+OnlineStep::OnlineStep(const Models& models, const LoopSpec& spec, const double* Lambda1, const double* K1,
+                       const double* L, const double* G, long n, const double* q_ref, const double* v_ref,
+                       const double* a_ref)
+    : impl_(std::make_unique<Impl>(models, spec, n, q_ref, v_ref, a_ref)), nq_(models.plant.nq) {
+  impl_->n = n;
+  impl_->period.set_gains(Lambda1, K1, L, G);
+}
+
+OnlineStep::~OnlineStep() = default;
+
+void OnlineStep::start(const double* q_hat0) { impl_->period.online_start(Eigen::Map<const Vec>(q_hat0, nq_)); }
+
+void OnlineStep::step(long k, const double* q, double* tau, double* v_hat, double* q_hat) {
+  if (k < 0 || k >= impl_->n) throw std::out_of_range("OnlineStep: sample index outside the reference grid");
+  impl_->period.online_step(k, Eigen::Map<const Vec>(q, nq_), impl_->q_ref, impl_->v_ref, impl_->a_ref, tau, v_hat,
+                            q_hat);
 }
 
 void run_sampled(const Models& models, const LoopSpec& spec, const RunIn& in, RunOut& out) {

@@ -98,6 +98,28 @@ class ContinuousRhs {
   std::unique_ptr<Impl> impl_;
 };
 
+// The measurement half of the period for an outside clock (armtrack.online.Tracker): at
+// sample k the observer first advances over the periods since the last sample (the last
+// measurement held; eq. 15's Euler or exact rule, or the dirty derivative), then
+//   q̂̇_k = q̇_d,k + L_d (q_k ⊖ q̂_k),  u_k = eq. (14) at (q_k, q̂̇_k).
+// The reference (q_d as configurations (n, nq), q̇_d, q̈_d (n, nv), row-major) is the
+// caller's, on the grid k h, and must outlive this object. No plant, sensor or actuator stage.
+class OnlineStep {
+ public:
+  OnlineStep(const Models& models, const LoopSpec& spec, const double* Lambda1, const double* K1, const double* L,
+             const double* G, long n, const double* q_ref, const double* v_ref, const double* a_ref);
+  ~OnlineStep();
+  // q̂(t0) (nq); forgets the previous samples.
+  void start(const double* q_hat0);
+  // u_k (nv) into tau, q̂̇_k (nv) into v_hat, the observer's q̂ (nq) into q_hat, for q_k (nq).
+  void step(long k, const double* q, double* tau, double* v_hat, double* q_hat);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  Eigen::Index nq_;
+};
+
 // Whether q ⊕ δ = q + δ and q1 ⊖ q0 = q1 − q0 exactly on `model` (every joint a vector space:
 // revolute with limits, prismatic, ...), so those calls may be plain sums (the same numbers).
 bool is_vector_space(const pinocchio::Model& model);

@@ -25,6 +25,12 @@ struct NativeModels {
   Models models;
 };
 
+struct NativeOnline {
+  std::unique_ptr<OnlineStep> step;
+  InArray q_ref, v_ref, a_ref;  // the reference the C++ side reads, kept alive here
+  size_t nq = 0, nv = 0, n = 0;
+};
+
 struct NativeRhs {
   std::unique_ptr<ContinuousRhs> rhs;
   size_t nv = 0;
@@ -163,6 +169,9 @@ nb::dict run(const NativeModels& m, const LoopSpec& spec, long n_runs, bool shar
 NB_MODULE(_armtrack_native, mod) {
   mod.doc() = "armtrack's compiled sample period (Pinocchio C++); see armtrack.simulation.native";
   mod.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
+  // Trackers (and their models) held by a driver's callback may still be alive when the
+  // interpreter exits; that is not a leak worth a message on every exit.
+  nb::set_leak_warnings(false);
   nb::class_<NativeModels>(mod, "Models")
       .def("__init__",
            [](NativeModels* self, const std::string& plant, const std::string& ctrl, const std::string& obs) {
@@ -215,6 +224,36 @@ NB_MODULE(_armtrack_native, mod) {
       nb::arg("v_end"), nb::arg("state_end"), nb::arg("threads"),
       "Runs n_runs sampled loops (one per thread at a time) and writes the recorded rows into q, v, q_hat, "
       "v_hat, tau ((n_runs, rows, nv)); returns the per-run counters.");
+  nb::class_<NativeOnline>(mod, "OnlineStep")
+      .def("__init__",
+           [](NativeOnline* self, const NativeModels& m, const LoopSpec& spec, InArray Lambda1, InArray K1, InArray L,
+              InArray G, InArray q_ref, InArray v_ref, InArray a_ref) {
+             check_models(m);
+             check_spec(spec, m.models.plant.nv);
+             const size_t nq = m.models.plant.nq, nv = m.models.plant.nv;
+             const size_t n = v_ref.ndim() > 0 ? v_ref.shape(0) : 0;
+             if (n == 0) throw std::invalid_argument("OnlineStep: an empty reference grid");
+             if (spec.observer == ObserverKind::LinearExact && G.size() == 0)
+               throw std::invalid_argument("the exact observer rule needs G_exact");
+             auto* st = new OnlineStep(m.models, spec, in_data(Lambda1, nv * nv, "Lambda1"), in_data(K1, nv * nv, "K1"),
+                                       in_data(L, nv * nv, "L"), in_data(G, nv * nv, "G_exact", true),
+                                       static_cast<long>(n), in_data(q_ref, n * nq, "q_ref"),
+                                       in_data(v_ref, n * nv, "v_ref"), in_data(a_ref, n * nv, "a_ref"));
+             new (self) NativeOnline{std::unique_ptr<OnlineStep>(st), q_ref, v_ref, a_ref, nq, nv, n};
+           },
+           nb::keep_alive<1, 2>(), nb::arg("models"), nb::arg("spec"), nb::arg("Lambda1"), nb::arg("K1"),
+           nb::arg("L"), nb::arg("G_exact"), nb::arg("q_ref"), nb::arg("v_ref"), nb::arg("a_ref"))
+      .def(
+          "start", [](NativeOnline& o, InArray q_hat0) { o.step->start(in_data(q_hat0, o.nq, "q_hat0")); },
+          nb::arg("q_hat0"), "Sets q̂(t0) and forgets the previous samples.")
+      .def(
+          "step",
+          [](NativeOnline& o, long k, InArray q, Array tau, Array v_hat, Array q_hat) {
+            o.step->step(k, in_data(q, o.nq, "q"), data(tau, o.nv, "tau"), data(v_hat, o.nv, "v_hat"),
+                         data(q_hat, o.nq, "q_hat"));
+          },
+          nb::arg("k"), nb::arg("q"), nb::arg("tau"), nb::arg("v_hat"), nb::arg("q_hat"),
+          "Sample k: writes u_k into tau, q̂̇_k into v_hat and the observer's q̂ into q_hat.");
   nb::class_<NativeRhs>(mod, "ContinuousRhs")
       .def("__init__",
            [](NativeRhs* self, const NativeModels& m, const LoopSpec& spec, InArray Lambda1, InArray K1, InArray L,
