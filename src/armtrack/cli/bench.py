@@ -27,9 +27,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "bench",
         help="measure controller, single-run and batch speed",
-        description="Time armtrack's controller, its 10 s sampled run against a hand-written Pinocchio loop, "
-        "the batch engine on the Panda and the matrix/RNEA forms on planar chains. A full run took 35 s on a "
-        "quiet 2-core machine, --quick 6 s; the command prints its own total at the end.",
+        description="Time armtrack's controller, its 10 s sampled run against a hand-written Pinocchio loop "
+        "and MuJoCo, the batch engine on the Panda, the matrix/RNEA forms on planar chains, the compiled "
+        "sample period against its floor, continuous mode, sweep executors and the online step. A full "
+        "run takes about 2.5 min on a quiet 2-core machine, --quick about 10 s; the command prints its own "
+        "total at the end.",
     )
     p.add_argument("--quick", action="store_true", help="short measurements (a smoke test, < 1 min)")
     p.add_argument("--out", metavar="FILE", type=Path, default=DEFAULT_OUT, help=f"JSON output (default {DEFAULT_OUT})")
