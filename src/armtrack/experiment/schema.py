@@ -26,11 +26,11 @@ from armtrack.simulation._validate import check_size
 from armtrack.trajectories import Trajectory
 from armtrack.trajectories.spec import (
     check_limits,
+    check_start_inside_limits,
     describe_trajectory,
     did_you_mean,
     number,
     per_joint,
-    unset_limits_hint,
 )
 
 #: the robot name that loads the paper's two-link arm (the other names are example-robot-data's)
@@ -147,7 +147,9 @@ class Experiment:
         self._check_parts_and_names()
         self.trajectory.check_size(self.robot.nv, f"robot '{self.robot.name}'")
         state = self.initial_state()
-        _check_inside_limits(self.robot, self.robot.to_coordinates(state.q), "q0")
+        check_start_inside_limits(
+            self.robot, self.robot.to_coordinates(state.q), "q0", "choose an initial state inside the limits"
+        )
         check_limits(self.trajectory, self.robot, 0.0, self.t_final)
         self.parts()  # every component is built (and so checked) once here
 
@@ -386,17 +388,6 @@ def _coordinates(
             forms = [*map(repr, named), *(["'offset:X'"] if base is not None else []), "joint values 'a;b;…'"]
             raise ConfigError(f"{name}: unknown value {value!r}; valid: {', '.join(forms)}")
     return per_joint(value, robot, name)
-
-
-def _check_inside_limits(robot: Robot, theta: np.ndarray, name: str) -> None:
-    lo, hi = robot.position_limits
-    bad = np.flatnonzero((theta < lo - 1e-9) | (theta > hi + 1e-9))
-    if bad.size:
-        j = int(bad[0])
-        raise ConfigError(
-            f"{name}: joint '{robot.joint_names[j]}' starts at {theta[j]:.6g} rad, outside its limits "
-            f"[{lo[j]:.6g}, {hi[j]:.6g}]; choose an initial state inside the limits{unset_limits_hint(robot, j)}"
-        )
 
 
 def _whole(x: float) -> bool:

@@ -22,7 +22,7 @@ from armtrack.observers import Observer
 from armtrack.robot import Robot
 from armtrack.sensing import Encoder
 from armtrack.trajectories import Trajectory
-from armtrack.trajectories.spec import LIMIT_CHECK_DT, check_finite, check_limits_at, unset_limits_hint
+from armtrack.trajectories.spec import LIMIT_CHECK_DT, check_finite, check_limits_at, check_start_inside_limits
 from armtrack.trajectories.spec import check_limits as check_reference_limits
 
 #: memory (bytes) a single run may use for its recorded samples and reference grid
@@ -178,16 +178,10 @@ def check_start(
         if not check_limits or h > LIMIT_CHECK_DT:
             check_finite(*samples)
     if check_limits:
-        theta = robot.to_coordinates(q0)
-        lo, hi = robot.position_limits
-        bad = np.flatnonzero((theta < lo - 1e-9) | (theta > hi + 1e-9))
-        if bad.size:
-            j = int(bad[0])
-            raise ConfigError(
-                f"q0: joint '{robot.joint_names[j]}' starts at {theta[j]:.6g} rad, outside its limits "
-                f"[{lo[j]:.6g}, {hi[j]:.6g}]; choose q0 inside the limits, or pass check_limits=False to "
-                f"simulate outside them on purpose{unset_limits_hint(robot, j)}"
-            )
+        check_start_inside_limits(
+            robot, robot.to_coordinates(q0), "q0",
+            "choose q0 inside the limits, or pass check_limits=False to simulate outside them on purpose",
+        )  # fmt: skip
         try:
             if samples is not None and grid[0] <= LIMIT_CHECK_DT:
                 check_limits_at(robot, *samples)  # on the run's own samples: one evaluation
@@ -210,14 +204,7 @@ def check_reference(trajectory: Trajectory, nv: int, t_final: float, probes: int
     for t in (ts[0], ts[probes // 2], ts[-1]):
         _triple(lambda t=t: trajectory.evaluate(float(t)), f"evaluate({t:g})", names, (nv,), t)
     many = _triple(lambda: trajectory.evaluate_many(ts), f"evaluate_many(<{probes} times>)", names, (probes, nv), 0.0)
-    for name, arr in zip(names, many, strict=True):
-        bad = ~np.isfinite(arr)
-        if bad.any():
-            k, j = np.argwhere(bad)[0]
-            raise TrajectoryError(
-                f"the reference trajectory returns {name}[{j}] = {arr[k, j]} at t = {ts[k]:.6g} s; a reference "
-                "must be finite at every time of the run"
-            )
+    check_finite(ts, many)
 
 
 def warn_if_stiff(

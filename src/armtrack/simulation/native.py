@@ -140,14 +140,7 @@ def choose(robot, controllers, observers, plant, sensor, actuator, h, substeps, 
         return None, "the runs' observers differ in kind, rule or model"
     sens = None if sensor is None else sensor.native_form(robot)
     act = None if actuator is None or actuator.is_identity else actuator.native_form(robot, h)
-    spec = mod.LoopSpec()
-    spec.form = _FORMS[ctrl[0]["form"]]
-    spec.observer = _OBSERVERS[(obs[0]["kind"], obs[0]["rule"])]
-    spec.has_friction = pl["has_friction"]
-    spec.damping, spec.coulomb = pl["damping"], pl["friction"]
-    spec.friction_scale = pl["friction_velocity"]
-    if pl["disturbance"] is not None:
-        spec.disturbance = pl["disturbance"]
+    spec = _spec(mod, ctrl[0], obs[0], pl)
     if sens is not None:
         spec.has_sensor = True
         spec.resolution = sens["resolution"]
@@ -161,6 +154,21 @@ def choose(robot, controllers, observers, plant, sensor, actuator, h, substeps, 
     spec.h, spec.substeps, spec.every, spec.velocity_bound = float(h), int(substeps), int(every), float(bound)
     models = _models(mod, pl["model"], ctrl[0]["model"], obs[0]["model"])
     return Plan(mod, models, spec, ctrl, obs, sensor, actuator), None
+
+
+def _spec(mod: ModuleType, ctrl: dict, obs: dict, plant: dict | None = None):
+    """A ``LoopSpec`` with the controller's form, the observer's kind and rule and, given the
+    plant's compiled form, its friction and constant disturbance."""
+    spec = mod.LoopSpec()
+    spec.form = _FORMS[ctrl["form"]]
+    spec.observer = _OBSERVERS[(obs["kind"], obs["rule"])]
+    if plant is not None:
+        spec.has_friction = plant["has_friction"]
+        spec.damping, spec.coulomb = plant["damping"], plant["friction"]
+        spec.friction_scale = plant["friction_velocity"]
+        if plant["disturbance"] is not None:
+            spec.disturbance = plant["disturbance"]
+    return spec
 
 
 #: (copies of the plant's, controller's and observer's models, their C++ form), newest last
@@ -202,13 +210,7 @@ def continuous_rhs(robot, controller, observer, plant, tau_max, q0, q_hat0):
     )  # fmt: skip
     if why is not None:
         return None, {"implementation": "python", "reason": why}
-    spec = mod.LoopSpec()
-    spec.form = _FORMS[ctrl["form"]]
-    spec.has_friction = pl["has_friction"]
-    spec.damping, spec.coulomb = pl["damping"], pl["friction"]
-    spec.friction_scale = pl["friction_velocity"]
-    if pl["disturbance"] is not None:
-        spec.disturbance = pl["disturbance"]
+    spec = _spec(mod, ctrl, obs, pl)
     if tau_max is not None:
         spec.effort_limit = np.asarray(tau_max, dtype=float)
     models = _models(mod, pl["model"], ctrl["model"], obs["model"])
@@ -237,9 +239,7 @@ def online_step(controller, observer, h: float, q_ref: np.ndarray, v_ref: np.nda
     if ctrl is None or obs is None:
         part = controller if ctrl is None else observer
         return None, {"implementation": "python", "reason": f"{type(part).__name__} has no compiled form"}
-    spec = mod.LoopSpec()
-    spec.form = _FORMS[ctrl["form"]]
-    spec.observer = _OBSERVERS[(obs["kind"], obs["rule"])]
+    spec = _spec(mod, ctrl, obs)
     spec.h = float(h)
     models = _models(mod, ctrl["model"], ctrl["model"], obs["model"])
     gains = [np.ascontiguousarray(g, dtype=float) for g in (ctrl["Lambda1"], ctrl["K1"], obs["gain"])]

@@ -303,6 +303,19 @@ def check_limits_at(robot: Robot, ts: np.ndarray, triple) -> None:
     _velocity_violation(robot, ts, triple[1])
 
 
+def check_start_inside_limits(robot: Robot, theta: np.ndarray, name: str, remedy: str) -> None:
+    """Raise :class:`ConfigError` if the joint coordinates ``theta`` ``(nv,)`` of a starting
+    configuration leave the position limits; the message names the joint, then ``remedy``."""
+    lo, hi = robot.position_limits
+    bad = np.flatnonzero((theta < lo - 1e-9) | (theta > hi + 1e-9))
+    if bad.size:
+        j = int(bad[0])
+        raise ConfigError(
+            f"{name}: joint '{robot.joint_names[j]}' starts at {theta[j]:.6g} rad, outside its limits "
+            f"[{lo[j]:.6g}, {hi[j]:.6g}]; {remedy}{unset_limits_hint(robot, j)}"
+        )
+
+
 def _position_violation(robot: Robot, ts: np.ndarray, q: np.ndarray) -> None:
     """Raise :class:`ConfigError` at the first sample of ``q`` ``(T, nv)`` outside the limits."""
     lo, hi = robot.position_limits
@@ -499,6 +512,7 @@ __all__ = [
     "check_limits",
     "check_limits_at",
     "check_position_limits",
+    "check_start_inside_limits",
     "check_velocity_limits",
     "describe_trajectory",
     "did_you_mean",
