@@ -24,7 +24,7 @@ demo: $(VENV)/.installed
 	$(BIN)/armtrack paper
 
 test: $(VENV)/.installed-test
-	$(BIN)/python -m pytest -n 2
+	$(BIN)/python -m pytest -n 2 --dist loadgroup
 
 lint: $(VENV)/.installed-test
 	$(BIN)/ruff check src tests

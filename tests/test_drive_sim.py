@@ -27,7 +27,9 @@ pytest.importorskip("franky")
 pytest.importorskip("franky_sim")
 from armtrack.drive.sim import EmbeddedSim
 
-pytestmark = pytest.mark.slow
+# slow; and on one worker, one after the other: two real-time simulators at once on a 2-core
+# machine miss samples (`make test` distributes with --dist loadgroup)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("realtime")]
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "drive_fr3.toml"
 

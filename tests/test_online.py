@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate
-from armtrack.errors import ConfigError, ShapeError
+from armtrack.errors import ConfigError, NonFiniteError, ShapeError
 from armtrack.online import Tracker
 from armtrack.plants import PinocchioPlant
 from armtrack.simulation import native
@@ -119,6 +119,18 @@ def test_clock_errors(panda):
         tracker.step(1.001, q0[:3])
     with pytest.raises(ConfigError, match=r"rate must be a positive"):
         Tracker(panda, traj, ctrl, obs, -1.0)
+
+
+def test_a_measurement_with_nan_is_refused_and_the_record_kept(panda):
+    traj, ctrl, obs, q0 = _setup(panda)
+    tracker = Tracker(panda, traj, ctrl, obs, RATE, duration=1.0)
+    tracker.start(0.0, q0)
+    tracker.step(0.0, q0)
+    bad = q0.copy()
+    bad[3] = np.nan
+    with pytest.raises(NonFiniteError, match=r"Tracker.step: the measured q at t = 0.001 s contains NaN or inf"):
+        tracker.step(1e-3, bad)
+    assert tracker.n == 1 and tracker.result().t.shape == (1,)
 
 
 def test_an_observer_that_needs_the_true_velocity_is_refused(panda):

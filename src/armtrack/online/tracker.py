@@ -41,7 +41,7 @@ import pinocchio as pin
 
 from armtrack import _checks
 from armtrack.controllers import BacksteppingController, Controller
-from armtrack.errors import ConfigError, ShapeError
+from armtrack.errors import ConfigError, NonFiniteError, ShapeError
 from armtrack.observers import LinearVelocityObserver, Observer
 from armtrack.reference import Reference
 from armtrack.robot import Robot
@@ -167,6 +167,7 @@ class Tracker:
 
         Raises:
             ConfigError: not started, ``t`` off the grid, not advancing, or past ``duration``.
+            ShapeError, NonFiniteError: ``q`` of the wrong shape, or with NaN or inf.
         """
         tick = time.perf_counter()
         if not self._started:
@@ -178,6 +179,11 @@ class Tracker:
         q = np.asarray(q, dtype=float)
         if q.shape != self._q_prev.shape:
             raise ShapeError(f"Tracker.step: q must have shape ({self.robot.nq},), got {q.shape}")
+        if not math.isfinite(q.dot(q)):  # NaN and inf propagate into the sum of squares
+            raise NonFiniteError(
+                f"Tracker.step: the measured q at t = {t:.6g} s contains NaN or inf ({q!r}); no torque can be "
+                "computed from it: stop the robot (the samples before this one are kept in the record)"
+            )
         n, h, k0 = self.n, self.h, self._k_prev
         if k0 >= 0:
             self.skipped += k - k0 - 1
