@@ -13,32 +13,20 @@
 
 from __future__ import annotations
 
-import statistics
-import time
 import xml.etree.ElementTree as ET
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
+from armtrack.bench import _stats, _timed  # the bench's medians and timer, shared
 from armtrack.simulation import native, simulate
 from armtrack.trajectories import Trajectory
 
 #: tolerance and output spacing of the continuous rows
 CONTINUOUS_TOL = 1e-8
 CONTINUOUS_DT = 1e-3
-
-
-def _stats(values: list[float], key: str) -> dict[str, float]:
-    return {key: float(statistics.median(values)), f"{key}_min": float(min(values)), f"{key}_max": float(max(values))}
-
-
-def _timed(fn: Callable[[], object]) -> tuple[float, object]:
-    t0 = time.perf_counter()
-    out = fn()
-    return time.perf_counter() - t0, out
 
 
 def _law(model, data, L1, K1, Ld, q, q_hat, th, vd, ad):
