@@ -241,14 +241,16 @@ def _sweep(*args: str, **kw) -> subprocess.Popen:
 
 @pytest.mark.slow
 def test_sigint_then_resume_gives_the_uninterrupted_table(tmp_path):
-    path = write_study(tmp_path, t_final=4.0, chunk=1)
+    # runs long enough (~0.1 s each even on the compiled sample period) that an interrupt sent
+    # when the first chunk is stored lands before the last one
+    path = write_study(tmp_path, t_final=60.0, chunk=1)
     full = _sweep(str(path), "--out", str(tmp_path / "full"), "--workers", "1")
     assert full.wait(timeout=300) == 0, full.stderr.read()
     proc = _sweep(str(path), "--out", str(tmp_path / "cut"), "--workers", "1")
     parts = tmp_path / "cut" / "parts"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not list(parts.glob("chunk-*.parquet")):
-        time.sleep(0.05)
+        time.sleep(0.01)
     proc.send_signal(signal.SIGINT)
     assert proc.wait(timeout=60) == 130
     stored = len(pd.read_parquet(tmp_path / "cut" / "results.parquet"))
