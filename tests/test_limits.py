@@ -15,7 +15,7 @@ from scipy.integrate._ivp import dop853_coefficients
 
 from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate
 from armtrack.cli import main
-from armtrack.errors import ConfigError, DivergenceError
+from armtrack.errors import ConfigError, DivergenceError, TrajectoryError
 from armtrack.experiment import load_experiment
 from armtrack.models import closed_form
 from armtrack.simulation import StiffLoopWarning, _validate
@@ -257,3 +257,20 @@ def test_metrics_of_a_diverged_partial_run_are_nan_in_the_window(paper: Robot) -
         simulate(paper, paper_case(1), t_final=1.0, mode="sampled", velocity_bound=1e-3, check_stability=False)
     m = info.value.partial.metrics(settle_time=0.5)
     assert math.isnan(m.max_tracking_error) and math.isnan(m.rms_tracking_error)
+
+
+@pytest.mark.parametrize("check", [True, False])
+def test_a_reference_with_nan_inside_the_run_is_refused_in_sampled_mode(paper: Robot, check: bool) -> None:
+    """The sampled run's own grid is checked to be finite before the run, with or without the
+    limit checks (a NaN at t = 5 s, between the probes)."""
+
+    class Holed(Sinusoid):
+        def _at(self, t):
+            q, v, a = super()._at(t)
+            if np.ndim(t) and np.size(t) > 200:  # the full grid, not the probes
+                q[5000] = np.nan
+            return q, v, a
+
+    with pytest.raises(TrajectoryError, match=r"returns q_d\[0\] = nan at t = 5 s; a reference must be finite"):
+        simulate(paper, Holed(offset=[0.0, 0.0], amplitude=0.1, frequency=0.2), mode="sampled", t_final=10.0,
+                 check_stability=False, check_limits=check)  # fmt: skip

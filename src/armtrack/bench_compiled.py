@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -27,6 +28,22 @@ from armtrack.trajectories import Trajectory
 #: tolerance and output spacing of the continuous rows
 CONTINUOUS_TOL = 1e-8
 CONTINUOUS_DT = 1e-3
+
+
+def _interleaved(a: Callable[[], object], b: Callable[[], object], repeats: int):
+    """``(times of a, times of b, their ratios, a's last result, b's last result)`` over
+    ``repeats`` rounds, alternating which of the two goes first."""
+    t_a, t_b, ratios = [], [], []
+    res_a = res_b = None
+    for i in range(repeats):
+        if i % 2:
+            (da, res_a), (db, res_b) = _timed(a), _timed(b)
+        else:
+            (db, res_b), (da, res_a) = _timed(b), _timed(a)
+        t_a.append(da)
+        t_b.append(db)
+        ratios.append(da / db)
+    return t_a, t_b, ratios, res_a, res_b
 
 
 def _law(model, data, L1, K1, Ld, q, q_hat, th, vd, ad):
@@ -76,15 +93,7 @@ def continuous_run(setup, *, t_final: float, repeats: int) -> dict[str, Any]:
         return bare_continuous(robot.model, traj, L1, K1, Ld, q0, t)
 
     armtrack_run(0.1), bare_run(0.1)
-    t_a, t_b, ratios = [], [], []
-    for i in range(repeats):
-        first, second = (armtrack_run, bare_run) if i % 2 else (bare_run, armtrack_run)
-        d1, r1 = _timed(first)
-        d2, r2 = _timed(second)
-        (dt_a, res), (dt_b, ref) = ((d1, r1), (d2, r2)) if i % 2 else ((d2, r2), (d1, r1))
-        t_a.append(dt_a)
-        t_b.append(dt_b)
-        ratios.append(dt_a / dt_b)
+    t_a, t_b, ratios, res, ref = _interleaved(armtrack_run, bare_run, repeats)
     return {
         "robot": setup.name,
         "tolerance": CONTINUOUS_TOL,
@@ -177,13 +186,7 @@ def mujoco_run(setup, *, t_final: float, repeats: int) -> dict[str, Any] | None:
         return mujoco_loop(robot, traj, L1, K1, Ld, q0, t, mj=mj)
 
     armtrack_run(0.1), mj_run(0.1)
-    t_a, t_m, ratios = [], [], []
-    for _ in range(repeats):
-        dt_a, res = _timed(armtrack_run)
-        dt_m, ref = _timed(mj_run)
-        t_a.append(dt_a)
-        t_m.append(dt_m)
-        ratios.append(dt_a / dt_m)
+    t_a, t_m, ratios, res, ref = _interleaved(armtrack_run, mj_run, repeats)
     return {
         "robot": setup.name,
         "t_final": t_final,

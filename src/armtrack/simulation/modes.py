@@ -124,7 +124,7 @@ def continuous(loop: Loop, t_final, output_dt, rtol, atol, info, report, actuato
         return np.concatenate([v, dynamics(t, q, v, tau), derivative(t, q, ref, state, tau, v_hat=v_hat)])
 
     # the same right-hand side in C++ when the parts have compiled forms (the reference stays here)
-    compiled, info["rhs"] = native.continuous_rhs(robot, ctrl, obs, plant, tau_max, q0, s0)
+    compiled, info["rhs"] = native.continuous_rhs(ctrl, obs, plant, tau_max, q0, s0)
     evaluate = loop.traj.evaluate
 
     def compiled_rhs(t: float, y: np.ndarray) -> np.ndarray:

@@ -189,7 +189,7 @@ def _models(mod: ModuleType, plant, ctrl, obs):
     return models
 
 
-def continuous_rhs(robot, controller, observer, plant, tau_max, q0, q_hat0):
+def continuous_rhs(controller, observer, plant, tau_max, q0, q_hat0):
     """``(rhs, info)``: the continuous closed loop's right-hand side in C++ when the controller,
     the observer (the linear one, eq. 15) and the plant have compiled forms, else ``(None, info)``.
 
@@ -199,31 +199,21 @@ def continuous_rhs(robot, controller, observer, plant, tau_max, q0, q_hat0):
     clips the torque. ``info`` is ``result.info["rhs"]``: which implementation and why."""
     mod = module()
     if mod is None:
-        return None, {"implementation": "python", "reason": unavailable_reason()}
+        return None, describe(None, unavailable_reason())
     ctrl, obs, pl = controller.native_form(), observer.native_form(1.0), plant.native_form()
-    why = (
-        f"the controller {type(controller).__name__} has no compiled form" if ctrl is None
-        else f"the observer {type(observer).__name__} has no compiled continuous form"
-        if obs is None or obs["kind"] != "linear"
-        else f"the plant {type(plant).__name__} has no compiled form with these settings" if pl is None
-        else None
-    )  # fmt: skip
-    if why is not None:
-        return None, {"implementation": "python", "reason": why}
+    if ctrl is None:
+        return None, describe(None, f"the controller {type(controller).__name__} has no compiled form")
+    if obs is None or obs["kind"] != "linear":
+        return None, describe(None, f"the observer {type(observer).__name__} has no compiled continuous form")
+    if pl is None:
+        return None, describe(None, f"the plant {type(plant).__name__} has no compiled form with these settings")
     spec = _spec(mod, ctrl, obs, pl)
     if tau_max is not None:
         spec.effort_limit = np.asarray(tau_max, dtype=float)
     models = _models(mod, pl["model"], ctrl["model"], obs["model"])
     gains = (np.array(g, dtype=float, order="C") for g in (ctrl["Lambda1"], ctrl["K1"], obs["gain"]))
     rhs = mod.ContinuousRhs(models, spec, *gains, np.asarray(q0, dtype=float), np.asarray(q_hat0, dtype=float))
-    info = {
-        "implementation": "compiled",
-        "module": MODULE,
-        "pinocchio": mod.PINOCCHIO_VERSION,
-        "torque_form": ctrl["form"],
-        "aba_convention": "world",
-    }
-    return rhs, info
+    return rhs, _compiled(mod, spec)
 
 
 def online_step(controller, observer, h: float, q_ref: np.ndarray, v_ref: np.ndarray, a_ref: np.ndarray):
@@ -234,33 +224,34 @@ def online_step(controller, observer, h: float, q_ref: np.ndarray, v_ref: np.nda
     place (keep them unchanged). ``info`` says which implementation and why."""
     mod = module()
     if mod is None:
-        return None, {"implementation": "python", "reason": unavailable_reason()}
+        return None, describe(None, unavailable_reason())
     ctrl, obs = controller.native_form(), observer.native_form(h)
     if ctrl is None or obs is None:
         part = controller if ctrl is None else observer
-        return None, {"implementation": "python", "reason": f"{type(part).__name__} has no compiled form"}
+        return None, describe(None, f"{type(part).__name__} has no compiled form")
     spec = _spec(mod, ctrl, obs)
     spec.h = float(h)
     models = _models(mod, ctrl["model"], ctrl["model"], obs["model"])
     gains = [np.ascontiguousarray(g, dtype=float) for g in (ctrl["Lambda1"], ctrl["K1"], obs["gain"])]
     G = np.empty(0) if obs["G_exact"] is None else np.ascontiguousarray(obs["G_exact"], dtype=float)
     refs = [np.ascontiguousarray(r, dtype=float) for r in (q_ref, v_ref, a_ref)]
-    step = mod.OnlineStep(models, spec, *gains, G, *refs)
-    info = {"implementation": "compiled", "module": MODULE, "torque_form": ctrl["form"]}
-    return step, info
+    return mod.OnlineStep(models, spec, *gains, G, *refs), _compiled(mod, spec, plant=False)
 
 
 def describe(plan: Plan | None, reason: str | None) -> dict:
     """``result.info["sample_period"]``: which implementation ran the periods, and why."""
     if plan is None:
         return {"implementation": "python", "reason": reason}
-    return {
-        "implementation": "compiled",
-        "module": MODULE,
-        "pinocchio": plan.mod.PINOCCHIO_VERSION,
-        "torque_form": _FORM_NAMES[plan.spec.form],
-        "aba_convention": "world",
-    }
+    return _compiled(plan.mod, plan.spec)
+
+
+def _compiled(mod: ModuleType, spec, *, plant: bool = True) -> dict:
+    """The description of a compiled implementation running ``spec`` (with a plant: its ABA)."""
+    info = {"implementation": "compiled", "module": MODULE, "pinocchio": mod.PINOCCHIO_VERSION}
+    info["torque_form"] = _FORM_NAMES[spec.form]
+    if plant:
+        info["aba_convention"] = "world"
+    return info
 
 
 # ---------------------------------------------------------------------- running

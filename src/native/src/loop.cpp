@@ -420,8 +420,9 @@ void ContinuousRhs::eval(const double* y, const double* th_d, const double* v_d,
 }
 
 struct OnlineStep::Impl {
-  Impl(const Models& m, const LoopSpec& s, long n, const double* q, const double* v, const double* a)
-      : spec(s), period(m, spec), q_ref(q, n, m.plant.nq), v_ref(v, n, m.plant.nv), a_ref(a, n, m.plant.nv) {}
+  Impl(const Models& m, const LoopSpec& s, long n_, const double* q, const double* v, const double* a)
+      : spec(s), period(m, spec), q_ref(q, n_, m.plant.nq), v_ref(v, n_, m.plant.nv), a_ref(a, n_, m.plant.nv),
+        n(n_) {}
   LoopSpec spec;
   Period period;
   ConstRowMap q_ref, v_ref, a_ref;
@@ -432,7 +433,6 @@ OnlineStep::OnlineStep(const Models& models, const LoopSpec& spec, const double*
                        const double* L, const double* G, long n, const double* q_ref, const double* v_ref,
                        const double* a_ref)
     : impl_(std::make_unique<Impl>(models, spec, n, q_ref, v_ref, a_ref)), nq_(models.plant.nq) {
-  impl_->n = n;
   impl_->period.set_gains(Lambda1, K1, L, G);
 }
 
