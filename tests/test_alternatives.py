@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 
 from armtrack import Robot, simulate
-from armtrack.controllers import (
+from armtrack.errors import ConfigError, GainError
+from armtrack.parts.controllers import (
     BacksteppingController,
     ComputedTorqueController,
     PDGravityController,
     TorqueLimited,
 )
-from armtrack.errors import ConfigError, GainError
-from armtrack.observers import DirtyDerivativeObserver, ModelBasedObserver
+from armtrack.parts.observers import DirtyDerivativeObserver, ModelBasedObserver
 from armtrack.reference import Reference
 from armtrack.trajectories import ExponentialApproach, paper_case
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from armtrack import Robot, simulate_batch
-from armtrack.batch import GainSet
 from armtrack.errors import ConfigError
 from armtrack.models.closed_form import PAPER_PARAMS, mass_matrix
+from armtrack.simulation import GainSet
 from armtrack.trajectories import paper_case
 
 T = 0.3

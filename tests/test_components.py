@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from armtrack.cli._component_args import add_component_arguments, component_tables, typed
-from armtrack.components import Components
-from armtrack.controllers import ComputedTorqueController, PDGravityController
 from armtrack.errors import ConfigError, GainError, ShapeError, UnknownNameError
 from armtrack.experiment import experiment_from_dict
-from armtrack.observers import DirtyDerivativeObserver, LinearVelocityObserver, ModelBasedObserver
-from armtrack.registry import CONTROLLERS, OBSERVERS, PLANTS, Registry
+from armtrack.parts.build import Components
+from armtrack.parts.controllers import ComputedTorqueController, PDGravityController
+from armtrack.parts.observers import DirtyDerivativeObserver, LinearVelocityObserver, ModelBasedObserver
+from armtrack.parts.registry import CONTROLLERS, OBSERVERS, PLANTS, Registry
 
 BASE = {
     "robot": {"example": "paper_arm"},
@@ -47,7 +47,9 @@ def test_parameters_come_from_the_constructor() -> None:
 
 
 def test_a_new_component_is_one_line() -> None:
-    registry = Registry("observer", {"my_derivative": "armtrack.observers.dirty_derivative:DirtyDerivativeObserver"})
+    registry = Registry(
+        "observer", {"my_derivative": "armtrack.parts.observers.dirty_derivative:DirtyDerivativeObserver"}
+    )
     robot = _exp().robot
     obs = registry.build("my_derivative", robot, {"bandwidth": 80.0}, gain=lambda n, v, m: v)
     assert isinstance(obs, DirtyDerivativeObserver)
@@ -249,7 +251,7 @@ def test_a_part_gets_the_runs_rate_and_is_told_its_required_keys(tmp_path) -> No
     """A component whose constructor takes ``rate`` receives the loop's; keys without a default are required."""
     module = tmp_path / "my_parts.py"
     module.write_text(
-        "from armtrack.observers.dirty_derivative import DirtyDerivativeObserver\n"
+        "from armtrack.parts.observers.dirty_derivative import DirtyDerivativeObserver\n"
         "class RateObserver(DirtyDerivativeObserver):\n"
         "    def __init__(self, robot, variance: float, rate: float = 0.0) -> None:\n"
         "        super().__init__(robot)\n"

@@ -173,7 +173,7 @@ def test_gain_set_inputs_and_errors() -> None:
 def test_bad_inputs_are_refused(paper: Robot, paper_constants) -> None:
     with pytest.raises(ConfigError, match="V0 must be a finite number ≥ 0"):
         check_conditions(SMALL, 2.0, 30.0, 30.0, 1.0, -1.0)
-    with pytest.raises(ConfigError, match="V0 must be a finite number ≥ 0, got 'big'"):
+    with pytest.raises(ConfigError, match="V0 must be a finite number ≥ 0, got str 'big'"):
         check_conditions(SMALL, 2.0, 30.0, 30.0, 1.0, "big")
     with pytest.raises(ConfigError, match="v_M must be a finite number ≥ 0, got nan"):
         required_k_m(SMALL, 2.0, float("nan"), 1.0)
@@ -214,10 +214,10 @@ def test_reference_and_start_must_stay_in_the_searched_region(paper: Robot) -> N
 def test_one_gain_set_for_the_batch_and_the_analysis() -> None:
     import armtrack
     import armtrack.analysis
-    import armtrack.batch
+    import armtrack.simulation
     from armtrack.gains import GainSet
 
-    assert armtrack.GainSet is armtrack.batch.GainSet is armtrack.analysis.GainSet is GainSet
+    assert armtrack.GainSet is armtrack.simulation.batch.GainSet is armtrack.analysis.GainSet is GainSet
     raw = GainSet(K1=[30.0, 40.0])  # as given: the size is not known yet
     with pytest.raises(ConfigError, match=r"holds gains as given; call \.validated\(n\) first"):
         raw.to_dict()

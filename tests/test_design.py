@@ -135,7 +135,7 @@ def test_infeasible_requests_say_why(paper: Robot, constants, documented_V0: flo
         design_gains(paper, traj, 1.0, radius_kind="ball", constants=constants)
     with pytest.raises(ConfigError, match="safety must be a number > 1"):
         design_gains(paper, traj, 1.0, safety=1.0, constants=constants)
-    with pytest.raises(ConfigError, match=r"Lambda1 must be a number .*, got 'two'"):
+    with pytest.raises(ConfigError, match=r"Lambda1 must be λ of Λ1 = λ I \(1/s\) \(a number\), got str 'two'"):
         design_gains(paper, traj, 1.0, Lambda1="two", constants=constants)
     with pytest.raises(ConfigError, match="rate must be a positive frequency in Hz, got 0"):
         design_gains(paper, traj, 1.0, rate=0, constants=constants)

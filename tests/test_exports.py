@@ -13,12 +13,12 @@ from armtrack.errors import ConfigError, UnknownNameError
 @pytest.mark.parametrize(
     ("name", "module"),
     [
-        ("DirtyDerivativeObserver", "armtrack.observers.dirty_derivative"),
-        ("ModelBasedObserver", "armtrack.observers.model_based"),
-        ("ComputedTorqueController", "armtrack.controllers.computed_torque"),
-        ("PDGravityController", "armtrack.controllers.computed_torque"),
-        ("TorqueLimited", "armtrack.controllers.saturation"),
-        ("Encoder", "armtrack.sensing"),
+        ("DirtyDerivativeObserver", "armtrack.parts.observers.dirty_derivative"),
+        ("ModelBasedObserver", "armtrack.parts.observers.model_based"),
+        ("ComputedTorqueController", "armtrack.parts.controllers.computed_torque"),
+        ("PDGravityController", "armtrack.parts.controllers.computed_torque"),
+        ("TorqueLimited", "armtrack.parts.controllers.saturation"),
+        ("Encoder", "armtrack.parts.sensors.encoder"),
         ("SampledLoopWarning", "armtrack.simulation.stability"),
     ],
 )

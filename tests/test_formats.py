@@ -10,7 +10,7 @@ import numpy as np
 
 from armtrack import experiment, formats
 from armtrack.cli import paper
-from armtrack.formats import CSV_DT, dumps, jsonable
+from armtrack.io.formats import CSV_DT, dumps, jsonable
 
 
 def test_nan_is_null_and_infinities_are_named() -> None:

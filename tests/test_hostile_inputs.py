@@ -65,7 +65,7 @@ class Custom(Trajectory):
         ({"velocity_bound": "big"}, r"velocity_bound must be a positive speed in rad/s \(a number\), got str 'big'"),
         ({"velocity_bound": float("nan")}, r"velocity_bound must be .*a finite number; got nan"),
         ({"output_dt": None, "atol": "1e-9"}, r"atol must be the solver's absolute tolerance \(a number\), got str"),
-        ({"sensor": "encoder"}, r"sensor must be an armtrack.sensing.Encoder or None, got str 'encoder'"),
+        ({"sensor": "encoder"}, r"sensor must be an Encoder \(armtrack.Encoder\) or None, got str 'encoder'"),
     ],
 )
 def test_simulate_argument_types(paper: Robot, kwargs: dict, match: str) -> None:

@@ -24,7 +24,7 @@ from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simu
 from armtrack.analysis.sampled import SampledLoopWarning
 from armtrack.errors import ConfigError, DivergenceError, ShapeError
 from armtrack.models import planar_arm
-from armtrack.sensing import Encoder
+from armtrack.parts.sensors import Encoder
 from armtrack.simulation import native
 from armtrack.trajectories import Sinusoid, paper_case
 

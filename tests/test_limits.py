@@ -165,7 +165,7 @@ def test_the_stiffness_warning_sees_the_plants_friction(paper: Robot) -> None:
     """The check linearises the loop's own right-hand side, plant included: steep smooth
     Coulomb friction (f_c / v_s = 3e4 N·m·s/rad) makes the paper gains' loop stiff, with its
     fastest mode at (f_c / v_s + b) / λ_min(M(q0)) (closed-form M; the gains add < 1 %)."""
-    from armtrack.plants import PinocchioPlant
+    from armtrack.parts.plants import PinocchioPlant
 
     fc, vs, b = 3.0, 1e-4, 0.1
     plant = PinocchioPlant(paper, damping=b, friction=fc, friction_velocity=vs)

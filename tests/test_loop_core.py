@@ -13,14 +13,13 @@ import pytest
 
 from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate, simulate_batch
 from armtrack.analysis import check_loop
-from armtrack.batch import GainSet
-from armtrack.controllers import ComputedTorqueController
 from armtrack.errors import DivergenceError
-from armtrack.observers import DirtyDerivativeObserver, ModelBasedObserver, Observer
-from armtrack.plants import PinocchioPlant
+from armtrack.parts.controllers import ComputedTorqueController
+from armtrack.parts.observers import DirtyDerivativeObserver, ModelBasedObserver, Observer
+from armtrack.parts.plants import PinocchioPlant
 from armtrack.reference import Reference
+from armtrack.simulation import GainSet, native
 from armtrack.simulation import loop as core
-from armtrack.simulation import native
 from armtrack.trajectories import Sinusoid, paper_case
 
 
@@ -127,7 +126,7 @@ def test_sampled_check_accepts_any_observer(paper: Robot) -> None:
 
 
 def test_simulation_does_not_import_analysis() -> None:
-    code = "import sys, armtrack.simulation, armtrack.batch; print('armtrack.analysis' in sys.modules)"
+    code = "import sys, armtrack.simulation, armtrack.simulation; print('armtrack.analysis' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
 

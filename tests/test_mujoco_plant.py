@@ -10,16 +10,16 @@ import numpy as np
 import pytest
 
 from armtrack import simulate
-from armtrack.controllers import BacksteppingController
 from armtrack.errors import ConfigError, PlantMismatchError, ShapeError, UnknownNameError
 from armtrack.gains import Gain
-from armtrack.observers import LinearVelocityObserver
-from armtrack.plants import PinocchioPlant
+from armtrack.parts.controllers import BacksteppingController
+from armtrack.parts.observers import LinearVelocityObserver
+from armtrack.parts.plants import PinocchioPlant
 from armtrack.robot import Robot
 from armtrack.trajectories import Sinusoid
 
 mujoco = pytest.importorskip("mujoco")
-from armtrack.plants.mujoco import MujocoPlant  # noqa: E402
+from armtrack.parts.plants.mujoco import MujocoPlant  # noqa: E402
 
 
 @pytest.mark.parametrize(

@@ -16,14 +16,13 @@ import numpy as np
 import pytest
 
 from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate
-from armtrack.actuators import Actuator
-from armtrack.batch import GainSet, simulate_batch
 from armtrack.errors import DivergenceError
 from armtrack.models import planar_arm
-from armtrack.observers import DirtyDerivativeObserver
-from armtrack.plants import PinocchioPlant
-from armtrack.sensing import Encoder
-from armtrack.simulation import native
+from armtrack.parts.actuators import Actuator
+from armtrack.parts.observers import DirtyDerivativeObserver
+from armtrack.parts.plants import PinocchioPlant
+from armtrack.parts.sensors import Encoder
+from armtrack.simulation import GainSet, native, simulate_batch
 from armtrack.trajectories import Sinusoid, paper_case
 
 _MISSING = native.module() is None

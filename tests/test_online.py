@@ -11,7 +11,7 @@ import pytest
 from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate
 from armtrack.errors import ConfigError, NonFiniteError, ShapeError
 from armtrack.online import Tracker
-from armtrack.plants import PinocchioPlant
+from armtrack.parts.plants import PinocchioPlant
 from armtrack.simulation import native
 from armtrack.trajectories import Sinusoid
 

@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate, simulate_batch
 from armtrack.errors import ConfigError, NonFiniteError, ShapeError
 from armtrack.models import closed_form as cf
-from armtrack.plants import PinocchioPlant
+from armtrack.parts.plants import PinocchioPlant
 from armtrack.trajectories import paper_case
 
 LAMBDA1, K1, L_D = 2.0, 30.0, 30.0

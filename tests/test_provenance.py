@@ -11,8 +11,8 @@ import scipy
 
 import armtrack
 from armtrack.cli import main
+from armtrack.io.provenance import command_line, file_sha256, provenance
 from armtrack.models import paper_arm_urdf
-from armtrack.provenance import command_line, file_sha256, provenance
 
 
 def _expected_sha(path) -> str:

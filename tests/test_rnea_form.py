@@ -15,9 +15,9 @@ import pinocchio as pin
 import pytest
 
 from armtrack import BacksteppingController, Reference, Robot
-from armtrack.controllers.backstepping import check_property3, property3_defect
 from armtrack.errors import ConditionError, ConfigError
 from armtrack.models import closed_form as cf
+from armtrack.parts.controllers.backstepping import check_property3, property3_defect
 
 RTOL = 1e-12
 ROBOTS: dict[str, Callable[[], Robot]] = {

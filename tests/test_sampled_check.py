@@ -20,9 +20,9 @@ from armtrack.analysis import (
     sampled_loop_check,
     warn_if_unstable,
 )
-from armtrack.controllers import BacksteppingController, Controller
 from armtrack.errors import ConfigError, DivergenceError
-from armtrack.observers import LinearVelocityObserver
+from armtrack.parts.controllers import BacksteppingController, Controller
+from armtrack.parts.observers import LinearVelocityObserver
 from armtrack.robot import Robot
 from armtrack.simulation import simulate
 from armtrack.trajectories import ExponentialApproach, Sinusoid
@@ -129,7 +129,7 @@ def test_summary_and_errors(paper: Robot) -> None:
         sampled_loop_check(paper, traj, rate=0.0)
     with pytest.raises(ConfigError, match="t_lin must be one or more finite times"):
         sampled_loop_check(paper, traj, rate=1000.0, t_lin=[np.nan])
-    with pytest.raises(ConfigError, match="rate must be a positive frequency in Hz, got '1kHz'"):
+    with pytest.raises(ConfigError, match=r"rate must be a positive frequency in Hz \(a number\), got str '1kHz'"):
         sampled_loop_check(paper, traj, rate="1kHz")
     ctrl, obs = BacksteppingController(paper), LinearVelocityObserver(paper)
     with pytest.raises(ConfigError, match="substeps must be a positive integer, got 0"):

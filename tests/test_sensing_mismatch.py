@@ -10,7 +10,7 @@ import pytest
 from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate
 from armtrack.errors import ConfigError, DynamicsLintError, ShapeError
 from armtrack.models import closed_form as cf
-from armtrack.sensing import Encoder
+from armtrack.parts.sensors import Encoder
 from armtrack.trajectories import paper_case
 
 

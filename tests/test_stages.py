@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from armtrack import Robot, simulate, simulate_batch
-from armtrack.actuators import Actuator
 from armtrack.errors import ConfigError
 from armtrack.models import closed_form as cf
-from armtrack.sensing import Encoder
+from armtrack.parts.actuators import Actuator
+from armtrack.parts.sensors import Encoder
 from armtrack.trajectories import paper_case
 
 LAMBDA1, K1, L_D = 2.0, 30.0, 30.0

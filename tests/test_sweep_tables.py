@@ -7,9 +7,9 @@ import pandas as pd
 import pytest
 
 from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate
-from armtrack.batch import GainSet, simulate_batch
 from armtrack.errors import ConfigError, OverwriteError
-from armtrack.study.tables import TABLE_SERIES
+from armtrack.io.tables import TABLE_SERIES
+from armtrack.simulation import GainSet, simulate_batch
 from armtrack.trajectories import paper_case
 
 

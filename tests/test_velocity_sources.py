@@ -10,16 +10,16 @@ import pytest
 from scipy.linalg import expm
 
 from armtrack import Robot, simulate
-from armtrack.controllers import BacksteppingController, SlotineLiController
 from armtrack.errors import ConfigError
-from armtrack.observers import (
+from armtrack.parts.controllers import BacksteppingController, SlotineLiController
+from armtrack.parts.observers import (
     BackwardDifferenceObserver,
     HighGainObserver,
     KalmanVelocityObserver,
     LinearVelocityObserver,
     TrueVelocity,
 )
-from armtrack.observers.kalman import encoder_variance, steady_state_gain
+from armtrack.parts.observers.kalman import encoder_variance, steady_state_gain
 from armtrack.reference import Reference
 from armtrack.trajectories import ExponentialApproach, paper_case
 
@@ -193,7 +193,7 @@ def test_slotine_li_with_the_paper_observer_on_a_slider_is_the_linear_solution(t
 @pytest.mark.parametrize("name", ["backward_difference", "kalman", "high_gain"])
 def test_per_run_forms_give_the_plain_rules_numbers(arm: Robot, name: str) -> None:
     # the lean per-run form (nq == nv) against the plain velocity/step through the default wrapper
-    from armtrack.observers.base import ObserverRun
+    from armtrack.parts.observers.base import ObserverRun
 
     h = 1e-3
     obs = {

@@ -170,7 +170,7 @@ class TomlDirective(Directive):
 
     def _component(self, section: str) -> nodes.section:
         """``[controller]``, ``[observer]``, ``[plant]``: one table per ``type``, from the registry;
-        ``[sensor]``, ``[actuator]``, ``[model]``: their keys, from :mod:`armtrack.components`."""
+        ``[sensor]``, ``[actuator]``, ``[model]``: their keys, from :mod:`armtrack.parts.build`."""
         from armtrack import components, registry
 
         node = _section(f"[{section}]", f"toml-{section}", self.state.document)
@@ -190,7 +190,7 @@ class TomlDirective(Directive):
         else:
             keys = {"sensor": components.SENSOR_KEYS, "actuator": components.ACTUATOR_KEYS,
                     "model": components.MODEL_KEYS}[section]  # fmt: skip
-            node += nodes.paragraph(text=f"Keys: {', '.join(keys)} (see armtrack.components).")
+            node += nodes.paragraph(text=f"Keys: {', '.join(keys)} (see armtrack.parts.build).")
         return node
 
 
@@ -286,19 +286,25 @@ def _table(head: list[str], rows: list[list[str]]) -> nodes.table:
 
 #: the API pages: title of each subpackage's page (a new subpackage gets its name as title)
 API_TITLES = {
-    "core": "Robot, gains, errors and formats",
+    "core": "Robot, gains, errors and the version",
+    "io": "Files: formats, provenance, outputs, tables",
     "models": "Robot files and models",
     "trajectories": "Reference trajectories",
+    "parts": "The parts of the loop: registry and building",
+    "sensors": "Sensors",
     "observers": "Velocity observers",
     "controllers": "Controllers",
+    "actuators": "Actuators",
     "plants": "Plants",
-    "simulation": "Closed-loop simulation",
+    "simulation": "Closed-loop simulation and batches",
     "analysis": "Stability analysis",
-    "batch": "Batches",
-    "compare": "Comparing velocity sources",
-    "study": "Parameter studies (sweeps)",
     "experiment": "Experiments",
     "viz": "Viewer",
+    "online": "Online control",
+    "compare": "Comparing velocity sources",
+    "study": "Parameter studies (sweeps)",
+    "drive": "Driving a robot",
+    "bench": "Benchmarks",
     "cli": "The command's Python side",
 }
 
@@ -317,6 +323,8 @@ def generate_api_pages(app: Sphinx) -> None:
         if any(part.startswith("_") for part in parts):
             continue
         key = parts[1] if (len(parts) > 2 or info.ispkg) else "core"
+        if key == "parts" and (len(parts) > 3 or (len(parts) == 3 and info.ispkg)):
+            key = parts[2]  # one page per kind of part: sensors, observers, controllers, …
         groups.setdefault(key, []).append(info.name)
     folder = Path(app.srcdir) / "api"
     folder.mkdir(exist_ok=True)
@@ -334,7 +342,7 @@ def generate_api_pages(app: Sphinx) -> None:
     index = [
         "API reference", "=============", "",
         "Generated from the docstrings. Each subpackage re-exports its public names (e.g.",
-        "``from armtrack.observers import LinearVelocityObserver``); they are documented once, in the",
+        "``from armtrack.parts.observers import LinearVelocityObserver``); they are documented once, in the",
         "module that defines them.", "", ".. toctree::", "   :maxdepth: 2", "", *(f"   {k}" for k in order), "",
     ]  # fmt: skip
     _write_if_changed(folder / "index.rst", "\n".join(index))

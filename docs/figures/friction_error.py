@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from armtrack import Robot, simulate
-from armtrack.plants import PinocchioPlant
+from armtrack.parts.plants import PinocchioPlant
 from armtrack.trajectories import paper_case
 
 V_S = 0.02

@@ -1,30 +1,28 @@
 """armtrack: trajectory tracking control of robot manipulators from joint positions only.
 
 The data flow of one run: :class:`Robot` (Pinocchio model) → a reference
-:mod:`~armtrack.trajectories` → an :mod:`~armtrack.observers` velocity observer → a
-:mod:`~armtrack.controllers` torque law → :func:`simulate` → :class:`SimulationResult` →
+:mod:`~armtrack.trajectories` → an :mod:`~armtrack.parts.observers` velocity observer → a
+:mod:`~armtrack.parts.controllers` torque law → :func:`simulate` → :class:`SimulationResult` →
 :mod:`~armtrack.plotting` / :mod:`~armtrack.viz`.
 """
 
-from armtrack.batch import BatchResult, simulate_batch
-from armtrack.controllers import (
+from armtrack._version import __version__
+from armtrack.errors import ArmtrackError, DivergenceError
+from armtrack.gains import Gain, GainSet
+from armtrack.parts.controllers import (
     BacksteppingController,
     ComputedTorqueController,
     Controller,
     PDGravityController,
     TorqueLimited,
 )
-from armtrack.errors import ArmtrackError, DivergenceError
-from armtrack.gains import Gain, GainSet
-from armtrack.observers import DirtyDerivativeObserver, LinearVelocityObserver, ModelBasedObserver, Observer
+from armtrack.parts.observers import DirtyDerivativeObserver, LinearVelocityObserver, ModelBasedObserver, Observer
+from armtrack.parts.sensors.encoder import Encoder
 from armtrack.reference import Reference
 from armtrack.robot import Robot
-from armtrack.sensing import Encoder
-from armtrack.simulation import Metrics, SimulationResult, simulate
+from armtrack.simulation import BatchResult, Metrics, SimulationResult, simulate, simulate_batch
 from armtrack.simulation.stability import SampledLoopWarning
 from armtrack.trajectories import Trajectory, paper_case
-
-__version__ = "0.1.0"
 
 __all__ = [
     "ArmtrackError",

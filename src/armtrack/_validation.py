@@ -1,11 +1,24 @@
-"""Validation at the boundary: arrays are normalised and checked once, with ``raise``."""
+"""Validation at the boundary, one function per idea, each with ``raise``:
+
+* numbers given in Python: :func:`real` (a finite real number, optionally above a bound),
+  :func:`integer` (a whole number above a bound), :func:`seed`, :func:`scalar`;
+* numbers written in files or on the command line: :func:`decimal` (text read strictly),
+  :func:`number` (a number or such text);
+* arrays: :func:`vector` (shape and finiteness), :func:`finite`;
+* names and files: :func:`did_you_mean`, :func:`locked_joints`, :func:`regular_file`;
+* quoting what was received in a message: :func:`short`, :func:`describe`.
+
+Every refusal says what was received, what was expected and, where it helps, how to fix it.
+"""
 
 from __future__ import annotations
 
+import difflib
 import math
+import numbers
 import re
 import stat
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -113,25 +126,106 @@ def is_bool(value: object) -> bool:
     return isinstance(value, np.ndarray) and value.dtype == bool
 
 
-def real(x: object, name: str, expected: str, *, allow_inf: bool = False) -> float:
-    """An API argument ``x`` as a float: a real number (Python or numpy, or a 0-d array), not a
-    boolean, string or array, not NaN (nor inf unless ``allow_inf``).
+def describe(value: object) -> str:
+    """``value`` as a message quotes it: a real number as itself (``-1``, ``0.5``, ``nan``),
+    anything else with its type (``str '10'``, ``bool True``, ``ndarray array([1., 2.])``)."""
+    if isinstance(value, np.generic) and np.ndim(value) == 0:
+        value = value.item()
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        return short(value)
+    return f"{type(value).__name__} {short(value)}"
 
-    ``expected`` describes what the argument means, e.g. ``"a duration in s"``.
+
+def real(
+    x: object,
+    name: str,
+    expected: str | None = None,
+    *,
+    minimum: float | None = None,
+    strict: bool = True,
+    allow_inf: bool = False,
+) -> float:
+    """An argument ``x`` as a float: a real number (Python or numpy, or a 0-d array), not a
+    boolean, string or array, not NaN (nor inf unless ``allow_inf``), and ``> minimum``
+    (``strict``) or ``≥ minimum`` when a minimum is given.
+
+    ``expected`` describes what the argument means, e.g. ``"a duration in s"`` (default: ``"a
+    finite number"`` and the bound).
 
     Raises:
         ConfigError: naming ``name``, what was received and what was expected.
     """
-    got = f"{type(x).__name__} {short(x)}"
+    bound = "" if minimum is None else f" {'>' if strict else '≥'} {minimum:g}"
+    # a description of the meaning is followed by the kind of value it takes; the default says it
+    kind, finite = (" (a number)", ", a finite number;") if expected else ("", ",")
+    expected = expected or f"a finite number{bound}"
+    got = describe(x)
     if is_bool(x) or isinstance(x, (str, bytes)) or np.ndim(x) != 0:  # type: ignore[arg-type]
-        raise ConfigError(f"{name} must be {expected} (a number), got {got}")
+        raise ConfigError(f"{name} must be {expected}{kind}, got {got}")
     try:
         value = float(x)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise ConfigError(f"{name} must be {expected} (a real number), got {got}") from None
     if math.isnan(value) or (math.isinf(value) and not allow_inf):
-        raise ConfigError(f"{name} must be {expected}, a finite number; got {value}")
+        raise ConfigError(f"{name} must be {expected}{finite} got {got}")
+    if minimum is not None and not (value > minimum if strict else value >= minimum):
+        raise ConfigError(f"{name} must be {expected}, got {got}")
     return value
+
+
+def integer(x: object, name: str, *, minimum: int = 0, expected: str | None = None, whole_floats: bool = True) -> int:
+    """``x`` as an int ``≥ minimum``: a Python or numpy integer, or (``whole_floats``) a whole
+    float such as ``5.0``; never a boolean. A file's counts pass ``whole_floats=False`` (TOML
+    writes ``5`` for a count, ``5.0`` is a float).
+
+    ``expected`` describes it (default ``"a positive integer"`` or ``"an integer ≥ minimum"``).
+
+    Raises:
+        ConfigError: naming ``name``, what was received and what was expected.
+    """
+    if expected is None:
+        expected = "a positive integer" if minimum == 1 else f"an integer ≥ {minimum}"
+    kinds = (numbers.Real,) if whole_floats else (numbers.Integral,)
+    ok = not is_bool(x) and isinstance(x, kinds) and math.isfinite(x) and int(x) == x and x >= minimum  # type: ignore[arg-type]
+    if not ok:
+        raise ConfigError(f"{name} must be {expected}, got {describe(x)}")
+    return int(x)  # type: ignore[call-overload]
+
+
+def seed(x: object, name: str = "seed") -> int:
+    """A seed for :func:`numpy.random.default_rng`: an integer ≥ 0."""
+    return integer(x, name, minimum=0)
+
+
+def number(value: object, where: str) -> float:
+    """``value`` as a file or a command line gives it (a number, or text of one plain decimal
+    number) as a finite float.
+
+    Text is read strictly (:func:`decimal`): ``"0_1"`` or ``"５"`` are refused rather than read
+    as Python's ``float`` would (1.0 and 5.0).
+
+    Raises:
+        ConfigError: ``"{where}: ..."``, quoting the value.
+    """
+    if isinstance(value, str):
+        x = decimal(value, where)
+    elif isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
+        x = float(value)
+    else:
+        raise ConfigError(f"{where}: expected a number, got {type(value).__name__} {value!r}")
+    if not np.isfinite(x):
+        raise ConfigError(f"{where}: {value!r} is not a finite number")
+    return x
+
+
+def did_you_mean(name: object, valid: Iterable[str]) -> str:
+    """``" (did you mean 'X'?)"`` for the valid name closest to ``name`` (or one equal to it
+    but for case), else ``""``; for the error messages of unknown names."""
+    valid = list(valid)
+    close = difflib.get_close_matches(str(name), valid, n=1, cutoff=0.6)
+    if not close:
+        close = [v for v in valid if v.lower() == str(name).lower()]
+    return f" (did you mean '{close[0]}'?)" if close else ""
 
 
 def locked_joints(value: object) -> dict[str, object]:
@@ -173,9 +267,7 @@ def regular_file(path: Path, what: str, max_bytes: int) -> int:
     if stat.S_ISDIR(info.st_mode):
         raise ConfigError(f"{what} {str(path)!r} is a folder; give the file itself")
     if not stat.S_ISREG(info.st_mode):
-        raise ConfigError(
-            f"{what} {str(path)!r} is not a regular file (a device, pipe or socket); give a file on disk"
-        )
+        raise ConfigError(f"{what} {str(path)!r} is not a regular file (a device, pipe or socket); give a file on disk")
     if info.st_size > max_bytes:
         raise ConfigError(
             f"{what} {str(path)!r} is {info.st_size / 2**20:.1f} MiB; the limit is {max_bytes / 2**20:g} MiB "

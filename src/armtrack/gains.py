@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from armtrack import _checks
+import armtrack._validation as _validation
 from armtrack.errors import ConfigError, GainError
 
 GainLike = float | int | np.ndarray | list[float] | list[list[float]]
@@ -75,7 +75,7 @@ class Gain:
             if value.n != n:
                 raise GainError(f"gain {name} is {value.n}×{value.n}, the robot has n = {n} joints")
             return value
-        if _checks.is_bool(value):  # np.array(True, dtype=float) would be a gain of 1
+        if _validation.is_bool(value):  # np.array(True, dtype=float) would be a gain of 1
             raise GainError(f"gain {name} must be a number, a vector or a matrix of numbers; got {value!r} (a boolean)")
         try:
             arr = np.array(value, dtype=float)

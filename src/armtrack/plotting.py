@@ -24,8 +24,8 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from armtrack._outputs import replaceable
 from armtrack.errors import ConfigError, UnknownNameError
+from armtrack.io.outputs import replaceable
 from armtrack.simulation.result import SimulationResult
 
 JointSelection = Sequence[str | int] | None
@@ -225,7 +225,7 @@ def save_figure(fig: Figure, path: str | Path, *, overwrite: bool = False) -> Pa
         OverwriteError: ``path`` exists and ``overwrite`` is false.
         ConfigError: ``path`` does not end in ``.png``, ``.pdf`` or ``.svg``.
     """
-    from armtrack import __version__
+    from armtrack._version import __version__
 
     path = Path(path)
     fmt = path.suffix.lower().lstrip(".")

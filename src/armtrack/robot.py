@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from armtrack import _checks
+import armtrack._validation as _validation
 from armtrack.errors import (
     ArmtrackFileNotFoundError,
     ConfigError,
@@ -293,7 +293,7 @@ class Robot:
     # ------------------------------------------------------------------ validation
     def check_q(self, q: object, name: str = "q") -> np.ndarray:
         """``q`` as a fresh ``(nq,)`` array; continuous joints must hold a unit (cos, sin)."""
-        arr = _checks.vector(q, self.nq, name)
+        arr = _validation.vector(q, self.nq, name)
         for j in self.joints:
             if j.kind == "continuous":
                 c, s = arr[j.idx_q : j.idx_q + 2]
@@ -306,7 +306,7 @@ class Robot:
 
     def check_v(self, v: object, name: str = "v") -> np.ndarray:
         """``v`` as a fresh ``(nv,)`` array (velocities, accelerations, torques)."""
-        return _checks.vector(v, self.nv, name, labels=self.joint_names)
+        return _validation.vector(v, self.nv, name, labels=self.joint_names)
 
     def _check_mass_matrix(self) -> None:
         M = self.mass_matrix(self.neutral())
@@ -371,7 +371,7 @@ class Robot:
     def integrate(self, q: object, v: object, dt: float = 1.0) -> np.ndarray:
         """q ⊕ v·dt on the configuration manifold, ``(nq,)``; ``dt`` in s (any finite sign)."""
         q, v = self.check_q(q), self.check_v(v)
-        return np.array(pin.integrate(self._model, q, v * _checks.scalar(dt, "dt")))
+        return np.array(pin.integrate(self._model, q, v * _validation.scalar(dt, "dt")))
 
     def difference(self, q0: object, q1: object) -> np.ndarray:
         """The velocity that takes q0 to q1 in unit time (q1 ⊖ q0), ``(nv,)``.
@@ -407,7 +407,7 @@ class Robot:
 
     def to_configuration(self, theta: object) -> np.ndarray:
         """Joint coordinates θ ``(nv,)`` → configuration q = neutral ⊕ θ ``(nq,)``."""
-        theta = _checks.vector(theta, self.nv, "theta", labels=self.joint_names)
+        theta = _validation.vector(theta, self.nv, "theta", labels=self.joint_names)
         return np.array(pin.integrate(self._model, pin.neutral(self._model), theta))
 
     def to_coordinates(self, q: object) -> np.ndarray:
@@ -523,7 +523,7 @@ def _reduce(
     """Lock joints (hold them at a value) and return the reduced model."""
     if not locked_joints:
         return full, {}, None
-    values = _checks.locked_joints(locked_joints)  # one name, names, or name -> value
+    values = _validation.locked_joints(locked_joints)  # one name, names, or name -> value
     moving = [full.names[i] for i in range(1, full.njoints)]
     q_full = pin.neutral(full)
     ids = []

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq
 
+import armtrack._validation as _validation
 from armtrack.errors import ConfigError
 from armtrack.gains import (
     PAPER_K1,
@@ -45,7 +46,6 @@ from armtrack.simulation.simulate import initial_state
 from armtrack.trajectories import Trajectory, paper_case
 from armtrack.trajectories.spec import LIMIT_CHECK_DT
 
-from . import _args
 from .constants import DEFAULT_SAMPLES, RobotConstants, robot_constants
 
 FORMS = ("paper", "lemma")
@@ -141,8 +141,8 @@ def check_conditions(
         form: ``"paper"`` (as stated) or ``"lemma"`` (γ-weighted, ξ_1 = ½; module docstring).
     """
     gains = GainSet.of(constants.nv, Lambda1, K1, L_d)
-    v_M = _args.real(v_M, "v_M", minimum=0.0, strict=False)
-    V0 = _args.real(V0, "V0", minimum=0.0, strict=False)
+    v_M = _validation.real(v_M, "v_M", minimum=0.0, strict=False)
+    V0 = _validation.real(V0, "V0", minimum=0.0, strict=False)
     lm, lM = gains.Lambda1.eigmin, gains.Lambda1.eigmax
     km, kM = gains.K1.eigmin, gains.K1.eigmax
     l_m = gains.L_d.eigmin
@@ -189,8 +189,8 @@ def required_k_m(constants: RobotConstants, lambda_M: float, v_M: float, V0: flo
     and in the paper's form ξ_1 = k_m/2, so the left side is k_m − (2 V0 / k_m)^½: increasing
     in k_m, solved by a 1-D root find (Brent) on a bracket where it changes sign.
     """
-    v_M = _args.real(v_M, "v_M", minimum=0.0, strict=False)
-    V0 = _args.real(V0, "V0", minimum=0.0, strict=False)
+    v_M = _validation.real(v_M, "v_M", minimum=0.0, strict=False)
+    V0 = _validation.real(V0, "V0", minimum=0.0, strict=False)
     m_m, m_M, c_M = constants.m_m, constants.m_M, constants.c_M
     eta = m_M * lambda_M**2
     xi, gamma = _xi_gamma(form, 1.0, m_m, c_M, lambda_M)
@@ -211,8 +211,8 @@ def required_l_m(
     constants: RobotConstants, k_m: float, k_M: float, lambda_M: float, v_M: float, V0: float, *, form: str = "paper"
 ) -> float:
     """The l_m at which condition 3 becomes an equality: (k_M + ½ + c_M v_M + S(V0)) / m_m."""
-    v_M = _args.real(v_M, "v_M", minimum=0.0, strict=False)
-    V0 = _args.real(V0, "V0", minimum=0.0, strict=False)
+    v_M = _validation.real(v_M, "v_M", minimum=0.0, strict=False)
+    V0 = _validation.real(V0, "V0", minimum=0.0, strict=False)
     xi, gamma = _xi_gamma(form, k_m, constants.m_m, constants.c_M, lambda_M)
     S = float(np.sum(gamma * np.sqrt(V0 / xi)))
     return (k_M + 0.5 + constants.c_M * v_M + S) / constants.m_m
@@ -586,14 +586,14 @@ def certify(
             the constants were searched over (there they bound nothing).
     """
     trajectory.check_size(robot.nv, f"robot '{robot.name}'")
-    t_final = _args.real(t_final, "t_final", minimum=0.0, expected="a positive number of seconds")
+    t_final = _validation.real(t_final, "t_final", minimum=0.0, expected="a positive number of seconds")
     gains = GainSet.of(robot.nv, Lambda1, K1, L_d)
     if form not in FORMS:
         raise ConfigError(f"form must be one of {FORMS}, got {form!r}")
     if V0 is None:
         x0 = initial_state(robot, q0, v0, q_hat0)
     else:
-        V0 = _args.real(V0, "V0", minimum=0.0, strict=False)
+        V0 = _validation.real(V0, "V0", minimum=0.0, strict=False)
     if V0 is not None and (q0 is not None or v0 is not None or q_hat0 is not None):
         raise ConfigError("give either an initial state (q0, v0, q_hat0) or V0, not both")
     if constants is None:

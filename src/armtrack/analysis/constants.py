@@ -28,8 +28,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.optimize import minimize
 
-from armtrack import _checks
-from armtrack.analysis import _args
+import armtrack._validation as _validation
 from armtrack.errors import ConfigError
 from armtrack.robot import Robot
 
@@ -172,8 +171,8 @@ def resolve_region(robot: Robot, region: tuple[object, object] | Region | None =
         raise ConfigError(
             f"region must be (lower, upper), two arrays of {robot.nv} joint coordinates, got {region!r}"
         ) from exc
-    lo = _checks.vector(lower, robot.nv, "region lower", labels=robot.joint_names)
-    hi = _checks.vector(upper, robot.nv, "region upper", labels=robot.joint_names)
+    lo = _validation.vector(lower, robot.nv, "region lower", labels=robot.joint_names)
+    hi = _validation.vector(upper, robot.nv, "region upper", labels=robot.joint_names)
     bad = [robot.joint_names[i] for i in np.flatnonzero(lo > hi)]
     if bad:
         raise ConfigError(
@@ -339,9 +338,9 @@ def robot_constants(
     Returns:
         :class:`RobotConstants`, with where each extreme was found and how it was searched.
     """
-    samples = _args.integer(samples, "samples", minimum=1)
-    seed = _args.seed(seed)
-    n_starts = _args.integer(starts, "starts", minimum=0) if optimize else 0
+    samples = _validation.integer(samples, "samples", minimum=1)
+    seed = _validation.seed(seed)
+    n_starts = _validation.integer(starts, "starts", minimum=0) if optimize else 0
     box = resolve_region(robot, region)
     dyn = _Dynamics(robot)
     rng = np.random.default_rng(seed)

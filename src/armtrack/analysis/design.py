@@ -27,15 +27,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from armtrack.controllers import BacksteppingController
+import armtrack._validation as _validation
 from armtrack.errors import ConditionError, ConfigError
 from armtrack.gains import Gain
-from armtrack.observers import LinearVelocityObserver
+from armtrack.parts.controllers import BacksteppingController
+from armtrack.parts.observers import LinearVelocityObserver
 from armtrack.robot import Robot
 from armtrack.simulation import SimulationResult, simulate
 from armtrack.trajectories import Trajectory
 
-from . import _args
 from .conditions import Certificate, GainSet, _num, certify, check_conditions, required_k_m, required_l_m
 from .constants import DEFAULT_SAMPLES, RobotConstants, robot_constants
 from .sampled import SampledCheck, sampled_loop_check
@@ -147,7 +147,7 @@ class GainDesign:
 def _v0_bound(radius: float, kind: str, constants: RobotConstants) -> tuple[float, str]:
     if kind not in RADIUS_KINDS:
         raise ConfigError(f"radius_kind must be one of {RADIUS_KINDS}, got {kind!r}")
-    radius = _args.real(radius, "radius", minimum=0.0)
+    radius = _validation.real(radius, "radius", minimum=0.0)
     if kind == "V0":
         return radius, f"V0 ≤ {_num(radius)} (a bound on V, eq. 16)"
     V0 = 0.5 * max(1.0, constants.m_M) * radius**2
@@ -204,18 +204,18 @@ def design_gains(
             message says what limits the design and what would be needed.
     """
     trajectory.check_size(robot.nv, f"robot '{robot.name}'")
-    t_final = _args.real(t_final, "t_final", minimum=0.0, expected="a positive number of seconds")
-    lam = _args.real(Lambda1, "Lambda1", expected="a number (λ of Λ1 = λ I, 1/s)")
+    t_final = _validation.real(t_final, "t_final", minimum=0.0, expected="a positive number of seconds")
+    lam = _validation.real(Lambda1, "Lambda1", expected="λ of Λ1 = λ I (1/s)")
     if lam <= 1.0:
         raise ConditionError(
             f"condition 1 needs λ_m > 1 and Λ1 = {Lambda1!r} I does not satisfy it; choose Lambda1 > 1 "
             f"(default {DEFAULT_LAMBDA})"
         )
-    safety = _args.real(safety, "safety", minimum=1.0, expected="a number > 1 (k and l above their limits)")
+    safety = _validation.real(safety, "safety", minimum=1.0, expected="a number > 1 (k and l above their limits)")
     if max_gain is not None:
-        max_gain = _args.real(max_gain, "max_gain", minimum=0.0)
+        max_gain = _validation.real(max_gain, "max_gain", minimum=0.0)
     if rate is not None:
-        rate = _args.real(rate, "rate", minimum=0.0, expected="a positive frequency in Hz")
+        rate = _validation.real(rate, "rate", minimum=0.0, expected="a positive frequency in Hz")
     if constants is None:
         constants = robot_constants(robot, region, samples=samples, seed=seed)
     elif region is not None:

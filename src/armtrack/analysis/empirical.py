@@ -29,15 +29,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from armtrack import _progress
-from armtrack.controllers import BacksteppingController
+import armtrack._validation as _validation
 from armtrack.errors import ConfigError, DivergenceError
-from armtrack.observers import LinearVelocityObserver
+from armtrack.io import progress as _progress
+from armtrack.parts.controllers import BacksteppingController
+from armtrack.parts.observers import LinearVelocityObserver
 from armtrack.robot import Robot
 from armtrack.simulation import simulate
 from armtrack.trajectories import Trajectory
 
-from . import _args
 from .conditions import GainSet, lyapunov_V
 
 DEFAULT_DISTANCES = (0.1, 0.3, 1.0, 3.0, 10.0)
@@ -223,11 +223,11 @@ def empirical_region(
         dist = np.array([np.nan])
     if dist.size == 0 or not np.all(np.isfinite(dist)) or np.any(dist < 0):
         raise ConfigError(f"distances must be finite numbers ≥ 0, got {distances!r}")
-    n_s = _args.integer(samples_per_distance, "samples_per_distance", minimum=1)
-    seed = _args.seed(seed)
+    n_s = _validation.integer(samples_per_distance, "samples_per_distance", minimum=1)
+    seed = _validation.seed(seed)
     if t_final is not None:
-        t_final = _args.real(t_final, "t_final", minimum=0.0, expected="a positive number of seconds")
-    tol = _args.real(tol, "tol", minimum=0.0, expected="a positive distance (rad)")
+        t_final = _validation.real(t_final, "t_final", minimum=0.0, expected="a positive number of seconds")
+    tol = _validation.real(tol, "tol", minimum=0.0, expected="a positive distance (rad)")
     from armtrack.study.axes import Axis, draw_points
 
     n = robot.nv
@@ -330,7 +330,7 @@ def _run(job: _RegionJob, states: list, executor: str | None, workers: int | Non
             if report:
                 report((k + 1) / len(states))
         return out
-    from armtrack.study.executors import make_executor
+    from armtrack.simulation.executors import make_executor
 
     items = [(job, k, states[k : k + CHUNK]) for k in range(0, len(states), CHUNK)]
     done = 0

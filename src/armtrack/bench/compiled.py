@@ -21,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
-from armtrack.bench import _stats, _timed  # the bench's medians and timer, shared
+from armtrack.bench.measure import _stats, _timed  # the bench's medians and timer, shared
 from armtrack.simulation import native, simulate
 from armtrack.trajectories import Trajectory
 

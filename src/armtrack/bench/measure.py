@@ -9,12 +9,12 @@ Four sections, each a list of rows (plain dicts, JSON-ready):
   arithmetic, interleaved in the same process; key ``ratio_vs_bare``. One row per arm with the
   ideal plant and one with damping and Coulomb friction (:data:`FRICTION`; the bare loop then
   subtracts the same friction torque at each RK4 stage), and one per arm on the ideal
-  :class:`~armtrack.plants.mujoco.MujocoPlant` (MuJoCo's RK4; the bare loop is the ideal one,
+  :class:`~armtrack.parts.plants.mujoco.MujocoPlant` (MuJoCo's RK4; the bare loop is the ideal one,
   so ``max_difference`` is the MuJoCo–Pinocchio gap) when MuJoCo is installed. The loop is timed
   without simulate's one-off stability pre-check (which the bare loop does not do); the
   pre-check is timed on its own (``stability_check_s``) and ``ratio_vs_bare_with_check``
   includes it;
-* ``batch`` — throughput of :func:`armtrack.batch.simulate_batch` on the Panda for N runs,
+* ``batch`` — throughput of :func:`armtrack.simulation.simulate_batch` on the Panda for N runs,
   key ``robot_seconds_per_second`` (simulated seconds summed over runs per wall second);
 * ``scaling`` — controller cost on n-link planar chains, matrix form against RNEA form;
 * ``sweep`` — a study file of 1000 Panda runs of 5 s through ``armtrack sweep``'s executors
@@ -40,16 +40,16 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from armtrack.batch import GainSet, simulate_batch
-from armtrack.controllers import BacksteppingController
 from armtrack.errors import ConfigError
-from armtrack.gains import Gain
+from armtrack.gains import Gain, GainSet
 from armtrack.models import planar_arm
-from armtrack.observers import LinearVelocityObserver
-from armtrack.plants import PinocchioPlant
+from armtrack.parts.controllers import BacksteppingController
+from armtrack.parts.observers import LinearVelocityObserver
+from armtrack.parts.plants import PinocchioPlant
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 from armtrack.simulation import native, simulate
+from armtrack.simulation.batch import simulate_batch
 from armtrack.study.benchmark import format_rows as sweep_lines
 from armtrack.study.benchmark import sweep_section
 from armtrack.trajectories import Sinusoid, Trajectory, paper_case
@@ -276,7 +276,7 @@ def single_run(
         ctrl, obs = setup.controller(), setup.observer()
         plant = PinocchioPlant(robot, **FRICTION) if friction else None
         if mujoco:
-            from armtrack.plants.mujoco import MujocoPlant
+            from armtrack.parts.plants.mujoco import MujocoPlant
 
             plant = MujocoPlant(robot, damping=0.0, friction=0.0)
         return simulate(
@@ -403,7 +403,7 @@ def online_latency(setup: Setup, *, t_final: float, repeats: int, paced_s: float
       cool down, so this is the figure a driver sees (several times the back-to-back one on a
       shared machine)."""
     from armtrack.online import Tracker
-    from armtrack.plants import PinocchioPlant
+    from armtrack.parts.plants import PinocchioPlant
 
     robot, h = setup.robot, 1e-3
 
@@ -445,7 +445,7 @@ def machine() -> dict[str, Any]:
                 break
     except OSError:  # pragma: no cover - not on Linux
         pass
-    from armtrack import __version__
+    from armtrack._version import __version__
 
     return {
         "cpu": cpu,
@@ -508,8 +508,8 @@ def run_all(*, quick: bool = False, log: Log | None = None) -> dict[str, Any]:
 
 
 def compiled_sections(out: dict[str, Any], setups: list[Setup], *, t_single: float, reps: int, log: Log) -> None:
-    """Continuous mode, MuJoCo and the floor (:mod:`armtrack.bench_compiled`) into ``out``."""
-    from armtrack import bench_compiled as bc
+    """Continuous mode, MuJoCo and the floor (:mod:`armtrack.bench.compiled`) into ``out``."""
+    from armtrack.bench import compiled as bc
 
     log(f"[+] continuous {t_single:g} s (tolerance {bc.CONTINUOUS_TOL:g}, 1 ms output) vs a plain solve_ivp loop")
     out["continuous"] = [bc.continuous_run(s, t_final=t_single, repeats=reps) for s in setups]

@@ -40,7 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=exit_codes_text(),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    from armtrack import __version__
+    from armtrack._version import __version__
 
     parser.add_argument("--version", action="version", version=f"armtrack {__version__}")
     _verbosity_arguments(parser, default=0)
@@ -62,7 +62,7 @@ def _verbosity_arguments(parser: argparse.ArgumentParser, default: object) -> No
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``armtrack`` console script; returns one of the documented exit codes
     (:data:`armtrack.cli._console.EXIT_CODES`)."""
-    from armtrack import provenance
+    from armtrack.io import provenance
 
     args = build_parser().parse_args(argv)
     args.verbosity = args.verbose - args.quiet

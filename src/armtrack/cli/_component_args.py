@@ -1,6 +1,6 @@
 """The loop's parts as ``armtrack track`` options, turned into the sections of an experiment
 file (``[controller]``, ``[observer]``, ``[plant]``, ``[sensor]``, ``[actuator]``, ``[model]``;
-see :mod:`armtrack.components`). Each option is one key of a section, checked there."""
+see :mod:`armtrack.parts.build`). Each option is one key of a section, checked there."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import argparse
 from typing import Any
 
 from armtrack.errors import ConfigError
-from armtrack.registry import CONTROLLERS, OBSERVERS, PLANTS
+from armtrack.parts.registry import CONTROLLERS, OBSERVERS, PLANTS
 from armtrack.trajectories.spec import split_spec
 
 COMPONENT_HELP = f"""\

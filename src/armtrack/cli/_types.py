@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from armtrack._checks import decimal
+from armtrack._validation import decimal
 from armtrack.errors import ConfigError
 
 

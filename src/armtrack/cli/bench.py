@@ -14,9 +14,9 @@ import os
 import sys
 from pathlib import Path
 
-from armtrack import provenance
 from armtrack.cli._console import tidy_path
 from armtrack.errors import ConfigError, OverwriteError
+from armtrack.io import provenance
 
 _log = logging.getLogger(__name__)
 
@@ -41,7 +41,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``armtrack bench``."""
-    from armtrack import bench
+    import armtrack.bench as bench
 
     out: Path = args.out
     if out.exists() and out.is_dir():

@@ -24,14 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
-from armtrack import provenance
-from armtrack._outputs import check_folder, check_no_links
 from armtrack.cli._console import EXIT_NOT_CERTIFIED, tidy_path
 from armtrack.cli._robot_args import add_robot_arguments, robot_table
 from armtrack.cli._types import number, path
 from armtrack.errors import ConfigError, OverwriteError
 from armtrack.experiment import GAIN_NAMES, PAPER_GAINS, load_robot, parse_gains, resolve_gain
-from armtrack.formats import dumps
+from armtrack.io import provenance
+from armtrack.io.formats import dumps
+from armtrack.io.outputs import check_folder, check_no_links
 from armtrack.plotting import FORMATS, figure_name
 from armtrack.trajectories.spec import parse_trajectory, spec_help
 

@@ -15,8 +15,8 @@ import sys
 import time
 from pathlib import Path
 
-from armtrack import provenance
 from armtrack.errors import ConfigError, OverwriteError
+from armtrack.io import provenance
 from armtrack.plotting import FORMATS, figure_name
 
 DEFAULT_OUT = Path("armtrack-out/compare")
@@ -79,9 +79,9 @@ def _has_scenarios(path: Path) -> bool:
 
 def run(args: argparse.Namespace) -> int:
     """``armtrack compare``."""
-    from armtrack._progress import ProgressLine
     from armtrack.compare import report, run_study
     from armtrack.compare.figures import write_figures
+    from armtrack.io.progress import ProgressLine
 
     study, out = _study(args)
     out = Path(out)

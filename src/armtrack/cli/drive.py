@@ -135,7 +135,7 @@ def _drive(args, data, limits, friction, out: Path, host: str, realtime: bool, s
 
 
 def _write(args, exp, tables, outcome, model_info, limits, out: Path) -> dict[str, Any]:
-    from armtrack import plotting
+    import armtrack.plotting as plotting
     from armtrack.drive import report
     from armtrack.experiment import load_experiment, run_experiment
 

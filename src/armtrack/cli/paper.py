@@ -34,15 +34,18 @@ from typing import Any
 
 import numpy as np
 
-from armtrack import __version__, _checks, _outputs, plotting, provenance
-from armtrack._progress import ProgressLine
+import armtrack._validation as _validation
+import armtrack.plotting as plotting
+from armtrack._version import __version__
 from armtrack.cli._console import tidy_path
 from armtrack.cli._types import number, path
-from armtrack.controllers import BacksteppingController
 from armtrack.errors import ConfigError, OverwriteError
-from armtrack.formats import CSV_DT, dumps, jsonable
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, PAPER_LD
-from armtrack.observers import LinearVelocityObserver
+from armtrack.io import outputs, provenance
+from armtrack.io.formats import CSV_DT, dumps, jsonable
+from armtrack.io.progress import ProgressLine
+from armtrack.parts.controllers import BacksteppingController
+from armtrack.parts.observers import LinearVelocityObserver
 from armtrack.robot import Robot
 from armtrack.simulation import MODES, SimulationResult, simulate
 from armtrack.simulation._validate import check_size
@@ -108,8 +111,8 @@ def run_paper(
     plotting.figure_name("fig1", fmt)  # an unknown format is refused before anything runs
     robot = Robot.paper_arm()
     check_size(robot, mode, t_final, rate, None)
-    out = _outputs.check_folder(out_dir)  # writable (or creatable), checked before any case runs
-    _outputs.check_no_links([out / name for case in cases for name in case_files(case, fmt)] + [out / SUMMARY])
+    out = outputs.check_folder(out_dir)  # writable (or creatable), checked before any case runs
+    outputs.check_no_links([out / name for case in cases for name in case_files(case, fmt)] + [out / SUMMARY])
     if not overwrite:
         _check_foreign_files(out, cases, robot, fmt)
     controller = BacksteppingController(robot, Lambda1=PAPER_LAMBDA1, K1=PAPER_K1)
@@ -290,14 +293,14 @@ def _check_settings(cases, t_final, mode, rate) -> tuple[tuple[int, ...], float,
         raise ConfigError(f"cases must be a non-empty selection of {PAPER_CASES}, got {list(cases)}")
     if mode not in MODES:
         raise ConfigError(f"mode must be one of {MODES}, got {mode!r}")
-    t_final = _checks.real(t_final, "t_final", "a duration in s")
+    t_final = _validation.real(t_final, "t_final", "a duration in s")
     if not (math.isfinite(t_final) and t_final > SETTLE_TIME):
         raise ConfigError(
             f"t_final must be longer than the {SETTLE_TIME:g} s after which the metrics are taken, got {t_final:g} s"
         )
     if not _whole(t_final / CSV_DT):
         raise ConfigError(f"t_final must be a multiple of the CSV spacing {CSV_DT:g} s, got {t_final:g} s")
-    rate = _checks.real(rate, "rate", "a sampling rate in Hz")
+    rate = _validation.real(rate, "rate", "a sampling rate in Hz")
     if mode == "sampled" and not (math.isfinite(rate) and rate > 0 and _whole(rate * CSV_DT)):
         raise ConfigError(
             f"rate must be a positive frequency whose period divides the CSV spacing {CSV_DT:g} s "

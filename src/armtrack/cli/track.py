@@ -14,7 +14,6 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from armtrack import _outputs
 from armtrack.cli._component_args import COMPONENT_HELP, add_component_arguments, component_tables
 from armtrack.cli._console import tidy_path
 from armtrack.cli._robot_args import add_robot_arguments, robot_table
@@ -30,7 +29,8 @@ from armtrack.experiment import (
     parse_gains,
     run_experiment,
 )
-from armtrack.observers.linear import DISCRETIZATIONS
+from armtrack.io import outputs
+from armtrack.parts.observers.linear import DISCRETIZATIONS
 from armtrack.simulation import MODES
 from armtrack.trajectories.spec import spec_help, split_spec
 
@@ -166,14 +166,12 @@ def _execute(exp: Experiment, args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else exp.output_dir
     viz = None
     if args.view or args.html is not None:
-        from armtrack import viz  # meshcat is imported only when a replay is asked for
+        import armtrack.viz as viz  # meshcat is imported only when a replay is asked for
 
         if args.html is not None:  # a path that cannot be written is reported now, not after the run
-            _outputs.check_file(args.html, overwrite=args.force, what="HTML replay", hint="choose another --html FILE")
+            outputs.check_file(args.html, overwrite=args.force, what="HTML replay", hint="choose another --html FILE")
             viz.check_html_path(args.html, overwrite=args.force)
-    check_outputs(
-        out, overwrite=args.force, extra=[args.html] if args.html is not None else [], fmt=exp.figure_format
-    )
+    check_outputs(out, overwrite=args.force, extra=[args.html] if args.html is not None else [], fmt=exp.figure_format)
     if viz is not None:
         exp.robot.visual_model()  # so are missing meshes
     _log.info("%s", _headline(exp))

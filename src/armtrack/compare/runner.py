@@ -22,13 +22,13 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from armtrack.actuators import Actuator
 from armtrack.compare.robots import RobotCase, robot_case
 from armtrack.compare.scenarios import Scenario
 from armtrack.compare.schemes import SCHEMES
 from armtrack.errors import ConfigError, DivergenceError
-from armtrack.plants import PinocchioPlant
-from armtrack.sensing import Encoder
+from armtrack.parts.actuators.actuator import Actuator
+from armtrack.parts.plants import PinocchioPlant
+from armtrack.parts.sensors.encoder import Encoder
 from armtrack.simulation import simulate
 
 #: spacing (s) of the ‖q − q_d‖ trace kept for the figures

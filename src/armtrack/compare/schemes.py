@@ -34,7 +34,8 @@ import numpy as np
 
 from armtrack.compare.robots import RobotCase
 from armtrack.compare.scenarios import Scenario
-from armtrack.controllers import (
+from armtrack.errors import UnknownNameError
+from armtrack.parts.controllers import (
     BacksteppingController,
     ComputedTorqueController,
     Controller,
@@ -42,8 +43,7 @@ from armtrack.controllers import (
     SlotineLiController,
     TorqueLimited,
 )
-from armtrack.errors import UnknownNameError
-from armtrack.observers import (
+from armtrack.parts.observers import (
     BackwardDifferenceObserver,
     DirtyDerivativeObserver,
     HighGainObserver,
@@ -53,7 +53,7 @@ from armtrack.observers import (
     Observer,
     TrueVelocity,
 )
-from armtrack.observers.kalman import encoder_variance
+from armtrack.parts.observers.kalman import encoder_variance
 from armtrack.robot import Robot
 from armtrack.trajectories.spec import did_you_mean
 

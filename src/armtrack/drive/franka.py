@@ -240,8 +240,8 @@ def drive(
     if dry_run:
         return None
     gains = exp.controller_gains()
-    from armtrack.controllers import BacksteppingController
-    from armtrack.observers import LinearVelocityObserver
+    from armtrack.parts.controllers import BacksteppingController
+    from armtrack.parts.observers import LinearVelocityObserver
 
     ctrl = BacksteppingController(robot, gains["Lambda1"], gains["K1"])
     obs = LinearVelocityObserver(robot, gains["L_d"], discretization=exp.discretization)

@@ -28,7 +28,7 @@ Experiment files are TOML (paths inside are relative to the file)::
     [output]
     dir = "armtrack-out/panda"
 
-Optional sections name the parts of the loop (see :mod:`armtrack.components`): ``[controller]``,
+Optional sections name the parts of the loop (see :mod:`armtrack.parts.build`): ``[controller]``,
 ``[observer]``, ``[plant]``, ``[sensor]``, ``[actuator]`` and ``[model]`` (the controller's
 model of the arm). Without them the run is the paper's: backstepping controller, linear
 observer, ideal plant, exact measurements, no actuator limits.
@@ -72,7 +72,7 @@ from armtrack.experiment.writing import (
     output_paths,
     run_experiment,
 )
-from armtrack.formats import CSV_DT  # the CSV spacing, kept importable from here
+from armtrack.io.formats import CSV_DT  # the CSV spacing, kept importable from here
 
 __all__ = [
     "CSV_DT",

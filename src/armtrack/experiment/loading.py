@@ -12,8 +12,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from armtrack import _checks
-from armtrack.components import SECTION_NAMES, Components
+import armtrack._validation as _validation
 from armtrack.errors import (
     ArmtrackError,
     ArmtrackFileNotFoundError,
@@ -31,6 +30,7 @@ from armtrack.experiment.schema import (
     Experiment,
 )
 from armtrack.models.examples import EXAMPLES
+from armtrack.parts.build import SECTION_NAMES, Components
 from armtrack.robot import Robot
 from armtrack.simulation import MODES
 from armtrack.trajectories.spec import (
@@ -93,7 +93,7 @@ def load_experiment(path: str | Path) -> Experiment:
             f"experiment file not found: {path} (resolved to {path.resolve()}); check the path"
         )
     try:
-        _checks.regular_file(path, "experiment file", MAX_EXPERIMENT_BYTES)
+        _validation.regular_file(path, "experiment file", MAX_EXPERIMENT_BYTES)
         data = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a byte-order mark is accepted
     except UnicodeDecodeError as exc:
         raise ConfigError(

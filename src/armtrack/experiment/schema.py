@@ -12,14 +12,14 @@ from typing import Any
 
 import numpy as np
 
-from armtrack.components import SECTION_NAMES, Components
 from armtrack.errors import (
     ConfigError,
 )
-from armtrack.formats import CSV_DT, jsonable
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, PAPER_LD, Gain
+from armtrack.io.formats import CSV_DT, jsonable
 from armtrack.models.examples import EXAMPLES
-from armtrack.observers.linear import DISCRETIZATIONS
+from armtrack.parts.build import SECTION_NAMES, Components
+from armtrack.parts.observers.linear import DISCRETIZATIONS
 from armtrack.robot import Robot
 from armtrack.simulation import MODES, InitialState, SimulationResult, simulate
 from armtrack.simulation._validate import check_size
@@ -69,7 +69,7 @@ SECTIONS: Mapping[str, tuple[str, ...]] = {
     "initial_state": ("q0", "v0", "q_hat0"),
     "simulation": ("mode", "rate", "t_final", "settle_time", "discretization"),
     "output": ("dir", "format"),
-    **{name: () for name in SECTION_NAMES},  # their keys depend on the component: armtrack.components
+    **{name: () for name in SECTION_NAMES},  # their keys depend on the component: armtrack.parts.build
 }
 
 
@@ -111,7 +111,7 @@ class Experiment:
         source: where the description came from (experiment file, ``"command line"``, …).
         trajectory_spec: the trajectory's family and keys as written, for summary.json.
         components: the tables of ``[controller]``, ``[observer]``, ``[plant]``, ``[sensor]``,
-            ``[actuator]`` and ``[model]`` (:class:`~armtrack.components.Components`).
+            ``[actuator]`` and ``[model]`` (:class:`~armtrack.parts.build.Components`).
         model: the controller's and observer's robot (``[model]``); default ``robot``.
     """
 

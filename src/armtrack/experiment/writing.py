@@ -10,12 +10,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from armtrack import __version__, _outputs, provenance
+from armtrack._version import __version__
 from armtrack.errors import (
     OverwriteError,
 )
 from armtrack.experiment.schema import Experiment
-from armtrack.formats import CSV_DT, dumps, jsonable
+from armtrack.io import outputs, provenance
+from armtrack.io.formats import CSV_DT, dumps, jsonable
 from armtrack.simulation import SimulationResult
 
 #: the files run_experiment writes, in its output folder (figures as PNG; see output_files)
@@ -43,12 +44,12 @@ def check_outputs(
     ``extra`` are further files the caller will write (e.g. an HTML replay).
 
     Raises:
-        ConfigError: ``out_dir`` cannot be created or written (see :func:`armtrack._outputs.check_folder`).
+        ConfigError: ``out_dir`` cannot be created or written (see :func:`armtrack.io.outputs.check_folder`).
         OverwriteError: listing the existing files; or an output file that is a symbolic link
             (never written through, even with ``overwrite``).
     """
-    out = _outputs.check_folder(out_dir)
-    _outputs.check_no_links([*output_paths(out, fmt).values(), *map(Path, extra)])
+    out = outputs.check_folder(out_dir)
+    outputs.check_no_links([*output_paths(out, fmt).values(), *map(Path, extra)])
     if overwrite:
         return out
     existing = [p for p in (*output_paths(out, fmt).values(), *map(Path, extra)) if p.exists()]
@@ -87,7 +88,7 @@ def run_experiment(
         OverwriteError: an output file exists and ``overwrite`` is false.
         DivergenceError: the closed loop diverged (nothing is written).
     """
-    from armtrack import plotting  # matplotlib is imported only when figures are drawn
+    import armtrack.plotting as plotting  # matplotlib is imported only when figures are drawn
 
     fmt = exp.figure_format
     out = check_outputs(exp.output_dir if out_dir is None else out_dir, overwrite=overwrite, fmt=fmt)

@@ -51,7 +51,7 @@ def provenance(
     import pinocchio as pin
     import scipy
 
-    from armtrack import __version__
+    from armtrack._version import __version__
 
     path = None if robot_file is None else Path(robot_file)
     return {

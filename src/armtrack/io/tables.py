@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from armtrack._outputs import replaceable
 from armtrack.errors import ConfigError
+from armtrack.io.outputs import replaceable
 
 LAYOUTS = ("wide", "long")
 #: the per-joint series of a table, in column order
@@ -34,7 +34,7 @@ def result_frame(result: Any, layout: str = "wide"):
 
 
 def batch_frame(batch: Any, layout: str = "wide"):
-    """A :class:`pandas.DataFrame` of a :class:`~armtrack.batch.BatchResult`, ``run`` first."""
+    """A :class:`pandas.DataFrame` of a :class:`~armtrack.simulation.BatchResult`, ``run`` first."""
     import pandas as pd
 
     layout = _check_layout(layout)

@@ -39,10 +39,10 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from armtrack import _checks
-from armtrack.controllers import BacksteppingController, Controller
+import armtrack._validation as _validation
 from armtrack.errors import ConfigError, NonFiniteError, ShapeError
-from armtrack.observers import LinearVelocityObserver, Observer
+from armtrack.parts.controllers import BacksteppingController, Controller
+from armtrack.parts.observers import LinearVelocityObserver, Observer
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 from armtrack.simulation import native
@@ -80,8 +80,8 @@ class Tracker:
         *,
         duration: float = 10.0,
     ) -> None:
-        rate = _checks.scalar(rate, "rate")
-        duration = _checks.scalar(duration, "duration")
+        rate = _validation.scalar(rate, "rate")
+        duration = _validation.scalar(duration, "duration")
         if rate <= 0:
             raise ConfigError(f"Tracker: rate must be a positive frequency in Hz, got {rate:g}")
         if duration <= 0:
@@ -135,7 +135,7 @@ class Tracker:
         grid was built with the tracker, so this is cheap enough to call inside a driver's
         first control cycle."""
         robot = self.robot
-        self.t0 = _checks.scalar(t0, "t0")
+        self.t0 = _validation.scalar(t0, "t0")
         q0 = self._configuration(q0, "q0")
         q_hat0 = q0 if q_hat0 is None else self._configuration(q_hat0, "q_hat0")
         self._v.fill(np.nan)
@@ -153,7 +153,7 @@ class Tracker:
         robot = self.robot
         if np.shape(q) == (robot.nq,):
             return robot.check_q(q, what)
-        return robot.to_configuration(_checks.vector(q, robot.nv, what, labels=robot.joint_names))
+        return robot.to_configuration(_validation.vector(q, robot.nv, what, labels=robot.joint_names))
 
     # ------------------------------------------------------------------ one sample
     def step(self, t: float, q: np.ndarray, v: np.ndarray | None = None) -> np.ndarray:

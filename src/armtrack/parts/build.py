@@ -3,7 +3,7 @@
 Sections (all optional; without them a run is the paper's: backstepping + linear observer on
 the ideal Pinocchio plant, exact measurements, no actuator limits)::
 
-    [controller]    type = "backstepping" | "computed_torque" | "pd_gravity" | …  (armtrack.registry)
+    [controller]    type = "backstepping" | "computed_torque" | "pd_gravity" | …  (armtrack.parts.registry)
                     and that controller's parameters, e.g. Lambda1 = 2.0, K1 = "mdiag:30"
     [observer]      type = "linear" | "dirty_derivative" | "model_based" | …, and its parameters
     [plant]         type = "pinocchio" (default) | "mujoco"; damping (N·m·s/rad), friction (N·m),
@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from armtrack.errors import ArmtrackError, ConfigError
-from armtrack.registry import CONTROLLERS, OBSERVERS, PLANTS, Registry
+from armtrack.parts.registry import CONTROLLERS, OBSERVERS, PLANTS, Registry
 from armtrack.robot import Robot
 from armtrack.trajectories.spec import did_you_mean, number
 
@@ -123,12 +123,12 @@ class Components:
         return self._build("observer", OBSERVERS, model, gains, gain, extra)
 
     def build_plant(self, robot: Robot, gain: GainResolver) -> Any:
-        """The plant (default :class:`~armtrack.plants.PinocchioPlant` with the URDF's effects)."""
+        """The plant (default :class:`~armtrack.parts.plants.PinocchioPlant` with the URDF's effects)."""
         return PLANTS.build(self.type_of("plant"), robot, self.params("plant"), gain=gain)
 
     def build_sensor(self) -> Any:
-        """An :class:`~armtrack.sensing.Encoder`, or None without a [sensor] section."""
-        from armtrack.sensing import Encoder
+        """An :class:`~armtrack.parts.sensors.encoder.Encoder`, or None without a [sensor] section."""
+        from armtrack.parts.sensors.encoder import Encoder
 
         t = self.sensor
         if not t:
@@ -147,8 +147,8 @@ class Components:
         return Encoder(resolution=_per_joint_value(t.get("resolution", 0.0), "[sensor] resolution"), **common)
 
     def build_actuator(self) -> Any:
-        """An :class:`~armtrack.actuators.Actuator`, or None without an [actuator] section."""
-        from armtrack.actuators import URDF_LIMITS, Actuator
+        """An :class:`~armtrack.parts.actuators.actuator.Actuator`, or None without an [actuator] section."""
+        from armtrack.parts.actuators.actuator import URDF_LIMITS, Actuator
 
         t = self.actuator
         if not t:

@@ -24,8 +24,8 @@ only ``Callable``                      not settable from a file (Python only)
 Ranges (positive gains, ≥ 0 damping, known discretisations, …) are the constructor's own
 checks; their errors are re-raised with the file's section in front.
 
-Adding a component: write its module (a :class:`~armtrack.controllers.Controller`,
-:class:`~armtrack.observers.Observer` or :class:`~armtrack.plants.Plant` whose constructor takes
+Adding a component: write its module (a :class:`~armtrack.parts.controllers.Controller`,
+:class:`~armtrack.parts.observers.Observer` or :class:`~armtrack.parts.plants.Plant` whose constructor takes
 ``robot`` first and keyword parameters after it), then add one line to the table here.
 """
 
@@ -199,31 +199,31 @@ def _read(param: Parameter, value: Any, where: str, gain: Callable, mass_scaled:
 CONTROLLERS = Registry(
     "controller",
     {
-        "backstepping": "armtrack.controllers.backstepping:BacksteppingController",
-        "computed_torque": "armtrack.controllers.computed_torque:ComputedTorqueController",
-        "pd_gravity": "armtrack.controllers.computed_torque:PDGravityController",
-        "slotine_li": "armtrack.controllers.slotine_li:SlotineLiController",
+        "backstepping": "armtrack.parts.controllers.backstepping:BacksteppingController",
+        "computed_torque": "armtrack.parts.controllers.computed_torque:ComputedTorqueController",
+        "pd_gravity": "armtrack.parts.controllers.computed_torque:PDGravityController",
+        "slotine_li": "armtrack.parts.controllers.slotine_li:SlotineLiController",
     },
 )
 
 OBSERVERS = Registry(
     "observer",
     {
-        "linear": "armtrack.observers.linear:LinearVelocityObserver",
-        "dirty_derivative": "armtrack.observers.dirty_derivative:DirtyDerivativeObserver",
-        "model_based": "armtrack.observers.model_based:ModelBasedObserver",
-        "backward_difference": "armtrack.observers.backward_difference:BackwardDifferenceObserver",
-        "kalman": "armtrack.observers.kalman:KalmanVelocityObserver",
-        "high_gain": "armtrack.observers.high_gain:HighGainObserver",
-        "true_velocity": "armtrack.observers.true_velocity:TrueVelocity",
+        "linear": "armtrack.parts.observers.linear:LinearVelocityObserver",
+        "dirty_derivative": "armtrack.parts.observers.dirty_derivative:DirtyDerivativeObserver",
+        "model_based": "armtrack.parts.observers.model_based:ModelBasedObserver",
+        "backward_difference": "armtrack.parts.observers.backward_difference:BackwardDifferenceObserver",
+        "kalman": "armtrack.parts.observers.kalman:KalmanVelocityObserver",
+        "high_gain": "armtrack.parts.observers.high_gain:HighGainObserver",
+        "true_velocity": "armtrack.parts.observers.true_velocity:TrueVelocity",
     },
 )
 
 PLANTS = Registry(
     "plant",
     {
-        "pinocchio": "armtrack.plants.pinocchio:PinocchioPlant",
-        "mujoco": "armtrack.plants.mujoco:MujocoPlant",
+        "pinocchio": "armtrack.parts.plants.pinocchio:PinocchioPlant",
+        "mujoco": "armtrack.parts.plants.mujoco:MujocoPlant",
     },
 )
 

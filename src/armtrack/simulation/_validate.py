@@ -15,12 +15,12 @@ from typing import Any, NamedTuple, cast
 
 import numpy as np
 
-from armtrack import _checks
-from armtrack.controllers import Controller
+import armtrack._validation as _validation
 from armtrack.errors import ConfigError, TrajectoryError
-from armtrack.observers import Observer
+from armtrack.parts.controllers import Controller
+from armtrack.parts.observers import Observer
+from armtrack.parts.sensors.encoder import Encoder
 from armtrack.robot import Robot
-from armtrack.sensing import Encoder
 from armtrack.trajectories import Trajectory
 from armtrack.trajectories.spec import LIMIT_CHECK_DT, check_finite, check_limits_at, check_start_inside_limits
 from armtrack.trajectories.spec import check_limits as check_reference_limits
@@ -83,18 +83,20 @@ def check_arguments(
     if observer is not None:
         _instance(observer, Observer, "observer", "an Observer (e.g. LinearVelocityObserver) or None")
     if sensor is not None:
-        _instance(sensor, Encoder, "sensor", "an armtrack.sensing.Encoder or None")
+        _instance(sensor, Encoder, "sensor", "an Encoder (armtrack.Encoder) or None")
     if not isinstance(mode, str) or mode not in MODES:
-        raise ConfigError(f"mode must be one of {MODES}, got {_checks.short(mode)}")
+        raise ConfigError(f"mode must be one of {MODES}, got {_validation.short(mode)}")
     t_final_s = _positive(t_final, "t_final", "number of seconds")
     rate_hz = _positive(rate, "rate", "frequency in Hz") if mode == "sampled" else rate
     dt = None if output_dt is None else _positive(output_dt, "output_dt", "number of seconds ≤ t_final")
     rtol_f = _positive(rtol, "rtol", "relative tolerance of the solver")
-    atol_f = _checks.real(atol, "atol", "the solver's absolute tolerance")
+    atol_f = _validation.real(atol, "atol", "the solver's absolute tolerance")
     if atol_f < 0:
         raise ConfigError(f"atol must be ≥ 0, got {atol_f:g}")
-    if _checks.is_bool(substeps) or not isinstance(substeps, (int, np.integer, float)) or substeps != int(substeps):
-        raise ConfigError(f"substeps must be an integer ≥ 1, got {_checks.short(substeps)} ({type(substeps).__name__})")
+    if _validation.is_bool(substeps) or not isinstance(substeps, (int, np.integer, float)) or substeps != int(substeps):
+        raise ConfigError(
+            f"substeps must be an integer ≥ 1, got {_validation.short(substeps)} ({type(substeps).__name__})"
+        )
     if substeps < 1:
         raise ConfigError(f"substeps must be an integer ≥ 1, got {substeps}")
     _positive(velocity_bound, "velocity_bound", "speed in rad/s", allow_inf=True)
@@ -252,7 +254,7 @@ def _triple(call: Callable, what: str, names, shape: tuple[int, ...], t: float) 
     if not isinstance(got, (tuple, list)) or len(got) != 3:
         raise TrajectoryError(
             f"the reference trajectory's {what} must return three arrays (q_d, q̇_d, q̈_d), got "
-            f"{type(got).__name__} {_checks.short(got)}"
+            f"{type(got).__name__} {_validation.short(got)}"
         )
     out = []
     for name, x in zip(names, got, strict=True):
@@ -271,11 +273,11 @@ def _triple(call: Callable, what: str, names, shape: tuple[int, ...], t: float) 
 
 def _instance(x: object, kind: type, name: str, expected: str) -> None:
     if not isinstance(x, kind):
-        raise ConfigError(f"{name} must be {expected}, got {type(x).__name__} {_checks.short(x)}")
+        raise ConfigError(f"{name} must be {expected}, got {type(x).__name__} {_validation.short(x)}")
 
 
 def _positive(x: object, name: str, noun: str, *, allow_inf: bool = False) -> float:
-    value = _checks.real(x, name, f"a positive {noun}", allow_inf=allow_inf)
+    value = _validation.real(x, name, f"a positive {noun}", allow_inf=allow_inf)
     if value <= 0:
         raise ConfigError(f"{name} must be a positive {noun}, got {value:g}")
     return value

@@ -12,8 +12,8 @@ actuator → plant, τ held). By default the parts are the paper's pair, per run
 
 and their batch forms do the N runs together: the model part of (14) in the controller's RNEA
 form by ``pinocchio.rneaInParallel``
-(:meth:`~armtrack.controllers.BacksteppingController.start_batch`), the four ABA calls of RK4
-by ``pinocchio.abaInParallel`` (:meth:`~armtrack.plants.PinocchioPlant.start_batch`), the rest
+(:meth:`~armtrack.parts.controllers.BacksteppingController.start_batch`), the four ABA calls of RK4
+by ``pinocchio.abaInParallel`` (:meth:`~armtrack.parts.plants.PinocchioPlant.start_batch`), the rest
 numpy on ``(N, nv)`` arrays. Any other controller, observer or plant runs too: its batch form,
 or one run at a time if it has none.
 
@@ -34,22 +34,22 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
-from armtrack import _progress
-from armtrack.actuators import Actuator
-from armtrack.batch.lockstep import Lockstep, ThreadChooser
-from armtrack.batch.result import BatchResult
-from armtrack.controllers import BacksteppingController, Controller
-from armtrack.controllers.backstepping import check_property3
 from armtrack.errors import ConfigError, ShapeError
 from armtrack.gains import Gain, GainSet
-from armtrack.observers import LinearVelocityObserver, Observer
-from armtrack.observers.linear import DISCRETIZATIONS
-from armtrack.plants import PinocchioPlant, Plant
+from armtrack.io import progress as _progress
+from armtrack.parts.actuators.actuator import Actuator
+from armtrack.parts.controllers import BacksteppingController, Controller
+from armtrack.parts.controllers.backstepping import check_property3
+from armtrack.parts.observers import LinearVelocityObserver, Observer
+from armtrack.parts.observers.linear import DISCRETIZATIONS
+from armtrack.parts.plants import PinocchioPlant, Plant
+from armtrack.parts.sensors.encoder import Encoder
 from armtrack.robot import Robot
-from armtrack.sensing import Encoder
 from armtrack.simulation import loop as core
 from armtrack.simulation import native
+from armtrack.simulation.batch_result import BatchResult
 from armtrack.simulation.integrators import sample_grid
+from armtrack.simulation.lockstep import Lockstep, ThreadChooser
 from armtrack.simulation.simulate import initial_state
 from armtrack.trajectories import Trajectory
 

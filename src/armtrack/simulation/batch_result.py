@@ -118,13 +118,13 @@ class BatchResult:
 
     def to_pandas(self, layout: str = "wide"):
         """A pandas DataFrame of every run, column ``run`` first, in the ``"wide"`` or ``"long"``
-        layout of :meth:`SimulationResult.to_pandas`; see :mod:`armtrack.study.tables`."""
-        from armtrack.study.tables import batch_frame
+        layout of :meth:`SimulationResult.to_pandas`; see :mod:`armtrack.io.tables`."""
+        from armtrack.io.tables import batch_frame
 
         return batch_frame(self, layout)
 
     def to_parquet(self, path: str | Path, *, layout: str = "wide", overwrite: bool = False) -> Path:
         """Write :meth:`to_pandas` to a Parquet file (pyarrow)."""
-        from armtrack.study.tables import batch_frame, write_parquet
+        from armtrack.io.tables import batch_frame, write_parquet
 
         return write_parquet(batch_frame(self, layout), path, overwrite=overwrite)

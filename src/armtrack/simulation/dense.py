@@ -3,8 +3,8 @@
 The states at the output times are stored as the solver produces them (one evaluation of the
 dense output per solver step, vectorised over the output times inside it); q̂̇ and τ of all the
 recorded samples are then computed in one pass by the batch forms of the observer and the
-controller (:meth:`~armtrack.observers.Observer.start_batch`,
-:meth:`~armtrack.controllers.Controller.start_batch`), the recorded samples taking the place of
+controller (:meth:`~armtrack.parts.observers.Observer.start_batch`,
+:meth:`~armtrack.parts.controllers.Controller.start_batch`), the recorded samples taking the place of
 runs and their times passed as ``t`` ``(m,)``. The numbers are those of evaluating the parts one
 sample at a time, to round-off.
 """

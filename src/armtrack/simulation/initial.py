@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from armtrack import _checks
+import armtrack._validation as _validation
 from armtrack.robot import Robot
 from armtrack.trajectories import Trajectory
 
@@ -31,7 +31,7 @@ def initial_state(
     def config(x: object, name: str) -> np.ndarray:
         if np.shape(x) == (robot.nq,):
             return robot.check_q(x, name)
-        return robot.to_configuration(_checks.vector(x, robot.nv, name, labels=robot.joint_names))
+        return robot.to_configuration(_validation.vector(x, robot.nv, name, labels=robot.joint_names))
 
     q = robot.neutral() if q0 is None else config(q0, "q0" + tag)
     v = np.zeros(robot.nv) if v0 is None else robot.check_v(v0, "v0" + tag)

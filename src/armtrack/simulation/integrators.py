@@ -1,5 +1,5 @@
 """The sample grid shared by the simulator and the batch engine (the plant's RK4 step with τ
-held is :class:`armtrack.plants.PinocchioPlant`'s)."""
+held is :class:`armtrack.parts.plants.PinocchioPlant`'s)."""
 
 from __future__ import annotations
 

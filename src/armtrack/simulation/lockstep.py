@@ -1,4 +1,4 @@
-"""The lockstep runner of :func:`armtrack.batch.simulate_batch`: N runs through the loop core
+"""The lockstep runner of :func:`armtrack.simulation.simulate_batch`: N runs through the loop core
 (:func:`armtrack.simulation.loop.run`) on the parts' batch forms, with recording, divergence
 (a diverged run is frozen and dropped) and the choice of the thread count."""
 
@@ -8,12 +8,12 @@ import time
 
 import numpy as np
 
-from armtrack.batch.result import BatchResult
-from armtrack.chart import JointChart
+from armtrack.parts.chart import JointChart
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 from armtrack.simulation import loop as core
 from armtrack.simulation import native
+from armtrack.simulation.batch_result import BatchResult
 from armtrack.simulation.simulate import start_coordinates
 from armtrack.trajectories import Trajectory
 

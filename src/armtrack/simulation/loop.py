@@ -13,7 +13,7 @@ linearisation:
 :class:`Parts` holds the five per-run (or batch) forms; :func:`one_period` is the period,
 :func:`run` the loop that records every ``every``-th sample and checks for divergence after
 each period. Single runs (:func:`armtrack.simulate`) use the per-run forms on configurations
-``(nq,)``; batches (:func:`armtrack.batch.simulate_batch`) the batch forms on joint
+``(nq,)``; batches (:func:`armtrack.simulation.simulate_batch`) the batch forms on joint
 coordinates ``(N, nv)``, with a monitor that drops diverged runs (``keep``). The text of the
 period is the same for both: :func:`run` inlines :func:`one_period` (a test checks they agree).
 """
@@ -37,11 +37,11 @@ class Parts:
     """The five stages of one loop (per-run forms, or batch forms for a batch).
 
     Attributes:
-        observer: an :class:`~armtrack.observers.base.ObserverRun` (or ``ObserverBatch``).
+        observer: an :class:`~armtrack.parts.observers.base.ObserverRun` (or ``ObserverBatch``).
         controller: anything with ``torque(t, y, v_hat, ref)`` (``ControllerRun``/``ControllerBatch``).
-        plant: a :class:`~armtrack.plants.PlantRun` (or ``PlantBatch``).
-        sensor: a :class:`~armtrack.sensing.SensorRun` or None (exact measurement).
-        actuator: an :class:`~armtrack.actuators.ActuatorRun` or None (τ = u).
+        plant: a :class:`~armtrack.parts.plants.PlantRun` (or ``PlantBatch``).
+        sensor: a :class:`~armtrack.parts.sensors.encoder.SensorRun` or None (exact measurement).
+        actuator: an :class:`~armtrack.parts.actuators.actuator.ActuatorRun` or None (τ = u).
     """
 
     observer: Any

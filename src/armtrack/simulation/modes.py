@@ -11,7 +11,7 @@ import pinocchio as pin
 from scipy.integrate import DOP853
 
 from armtrack.errors import DivergenceError
-from armtrack.plants import Plant
+from armtrack.parts.plants import Plant
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 from armtrack.simulation import _validate, native

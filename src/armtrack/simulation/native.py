@@ -320,7 +320,7 @@ def _noise(sensor, robot, n_samples: int) -> np.ndarray:
 
 
 def sensor_report(plan: Plan, counters: dict, i: int) -> dict | None:
-    """``info["sensor"]`` of run i, as :meth:`armtrack.sensing.EncoderRun.report` gives it."""
+    """``info["sensor"]`` of run i, as :meth:`armtrack.parts.sensors.encoder.EncoderRun.report` gives it."""
     if plan.sensor is None:
         return None
     return {
@@ -331,7 +331,7 @@ def sensor_report(plan: Plan, counters: dict, i: int) -> dict | None:
 
 
 def actuator_report(plan: Plan, robot, counters: dict, i: int) -> dict | None:
-    """``info["actuator"]`` of run i, as :meth:`armtrack.actuators.ActuatorRun.report` gives it."""
+    """``info["actuator"]`` of run i, as :meth:`armtrack.parts.actuators.actuator.ActuatorRun.report` gives it."""
     if plan.actuator is None or plan.actuator.is_identity:
         return None
     n = max(counters["samples"][i], 1)

@@ -11,9 +11,9 @@ from typing import Any
 
 import numpy as np
 
-from armtrack import _checks
-from armtrack._outputs import replaceable
+import armtrack._validation as _validation
 from armtrack.errors import ConfigError
+from armtrack.io.outputs import replaceable
 
 #: the per-joint CSV columns, in order; each becomes ``name[joint]``
 CSV_FIELDS = ("q", "q_ref", "v", "v_hat", "tau")
@@ -160,7 +160,7 @@ class SimulationResult:
             raise ConfigError("metrics: the result holds no samples (an empty window?)")
         z = np.linalg.norm(self.tracking_error, axis=1)
         e = np.linalg.norm(self.velocity_error, axis=1)
-        settle_time = _checks.real(settle_time, "settle_time", "the start of the metrics window in s")
+        settle_time = _validation.real(settle_time, "settle_time", "the start of the metrics window in s")
         win = self.t >= settle_time - 1e-12
         diverged = self.info.get("diverged_at") is not None
         if not win.any() and not diverged:
@@ -213,14 +213,14 @@ class SimulationResult:
 
     def to_pandas(self, layout: str = "wide"):
         """A pandas DataFrame, ``"wide"`` (a row per sample, columns ``t``, ``q[joint]``, …) or
-        ``"long"`` (a row per sample and joint); see :mod:`armtrack.study.tables`."""
-        from armtrack.study.tables import result_frame
+        ``"long"`` (a row per sample and joint); see :mod:`armtrack.io.tables`."""
+        from armtrack.io.tables import result_frame
 
         return result_frame(self, layout)
 
     def to_parquet(self, path: str | Path, *, layout: str = "wide", overwrite: bool = False) -> Path:
         """Write :meth:`to_pandas` to a Parquet file (pyarrow)."""
-        from armtrack.study.tables import result_frame, write_parquet
+        from armtrack.io.tables import result_frame, write_parquet
 
         return write_parquet(result_frame(self, layout), path, overwrite=overwrite)
 

@@ -1,10 +1,10 @@
 """The closed loop: plant (eq. 1) + observer (eq. 15) + controller (eq. 14), with optional
 sensor and actuator stages; the entry point :func:`simulate`.
 
-The parts: a :class:`~armtrack.plants.Plant` (default the ideal
-:class:`~armtrack.plants.PinocchioPlant` of ``robot``), an observer and a controller that keep
-their own ``Robot`` (the model they believe), a sensor (:class:`~armtrack.sensing.Encoder`) and
-an actuator (:class:`~armtrack.actuators.Actuator`). The sample period is defined once, in
+The parts: a :class:`~armtrack.parts.plants.Plant` (default the ideal
+:class:`~armtrack.parts.plants.PinocchioPlant` of ``robot``), an observer and a controller that keep
+their own ``Robot`` (the model they believe), a sensor (:class:`~armtrack.parts.sensors.encoder.Encoder`) and
+an actuator (:class:`~armtrack.parts.actuators.actuator.Actuator`). The sample period is defined once, in
 :mod:`armtrack.simulation.loop`.
 
 Two modes:
@@ -15,7 +15,7 @@ Two modes:
 * ``"sampled"`` — a digital controller. At each sample tₖ = k h (h = 1/rate) the position
   is measured, the observer gives q̂̇ₖ and the controller τₖ; τ is held over [tₖ, tₖ₊₁)
   (zero-order hold); the observer advances by its discrete rule (forward Euler of eq. 15
-  by default, see :class:`~armtrack.observers.LinearVelocityObserver`); the plant is
+  by default, see :class:`~armtrack.parts.observers.LinearVelocityObserver`); the plant is
   integrated over the period by ``substeps`` classical RK4 steps on the configuration
   manifold (one by default: at 1 kHz its local error is far below 1e-10 rad for the
   robots shipped here).
@@ -30,14 +30,14 @@ from collections.abc import Callable
 
 import numpy as np
 
-from armtrack import _progress
-from armtrack.actuators import Actuator
-from armtrack.controllers import BacksteppingController, Controller
 from armtrack.errors import ConfigError, ShapeError
-from armtrack.observers import LinearVelocityObserver, Observer
-from armtrack.plants import PinocchioPlant, Plant
+from armtrack.io import progress as _progress
+from armtrack.parts.actuators.actuator import Actuator
+from armtrack.parts.controllers import BacksteppingController, Controller
+from armtrack.parts.observers import LinearVelocityObserver, Observer
+from armtrack.parts.plants import PinocchioPlant, Plant
+from armtrack.parts.sensors.encoder import Encoder
 from armtrack.robot import Robot
-from armtrack.sensing import Encoder
 from armtrack.simulation import _validate
 from armtrack.simulation.initial import InitialState, initial_state, start_coordinates
 from armtrack.simulation.integrators import sample_grid
@@ -92,7 +92,7 @@ def simulate(
         substeps: RK4 steps of the plant per sample in sampled mode.
         velocity_bound: a joint speed above this (rad/s), or a displacement from q0 above 1000
             times it (rad), counts as divergence.
-        sensor: sampled mode only: an :class:`~armtrack.sensing.Encoder` (quantisation, noise,
+        sensor: sampled mode only: an :class:`~armtrack.parts.sensors.encoder.Encoder` (quantisation, noise,
             delay) through which the controller and observer see q; the result records the
             true q and ``info["sensor"]`` what the encoder did.
         check_stability: sampled mode, paper controller + observer: linearise the sampled loop
@@ -105,10 +105,10 @@ def simulate(
         check_limits: refuse a q0 outside the joint position limits, or a reference leaving
             the position or velocity limits on [0, t_final] (as ``armtrack track``/``run`` do);
             ``False`` simulates outside them on purpose.
-        plant: the arm driven (:class:`~armtrack.plants.Plant`, same joints as ``robot``);
+        plant: the arm driven (:class:`~armtrack.parts.plants.Plant`, same joints as ``robot``);
             default ``PinocchioPlant.ideal(robot)``, the rigid body of eq. (1). Use
             ``PinocchioPlant(robot)`` for the URDF's damping and friction.
-        actuator: an :class:`~armtrack.actuators.Actuator` between controller and plant
+        actuator: an :class:`~armtrack.parts.actuators.actuator.Actuator` between controller and plant
             (saturation, rate limit, delay; continuous mode: saturation only);
             ``info["actuator"]`` records what it did.
 

@@ -41,12 +41,12 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from armtrack import _args
-from armtrack.controllers import BacksteppingController, Controller
+import armtrack._validation as _validation
 from armtrack.errors import ConfigError
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, PAPER_LD, Gain, GainLike
-from armtrack.observers import LinearVelocityObserver, Observer
-from armtrack.plants import PinocchioPlant, Plant
+from armtrack.parts.controllers import BacksteppingController, Controller
+from armtrack.parts.observers import LinearVelocityObserver, Observer
+from armtrack.parts.plants import PinocchioPlant, Plant
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 from armtrack.simulation import loop as core
@@ -219,7 +219,7 @@ class _Map:
 # ---------------------------------------------------------------------------- checks
 def _times(t_lin: float | Sequence[float] | None, t_final: float) -> tuple[float, ...]:
     if t_lin is None:
-        t_final = _args.real(t_final, "t_final", minimum=0.0, strict=False, expected="a finite time ≥ 0 (s)")
+        t_final = _validation.real(t_final, "t_final", minimum=0.0, strict=False, expected="a finite time ≥ 0 (s)")
         return tuple(float(t) for t in np.linspace(0.0, t_final, DEFAULT_INSTANTS))
     try:
         times = tuple(float(t) for t in np.atleast_1d(np.asarray(t_lin, dtype=float)).ravel())
@@ -236,8 +236,8 @@ def _check_inputs(
     """Validate what the one-period map needs; returns ``(rate, h, substeps)``."""
     if not isinstance(observer, Observer):
         raise ConfigError(f"the sampled-loop check needs an armtrack Observer, got {type(observer).__name__}")
-    rate = _args.real(rate, "rate", minimum=0.0, expected="a positive frequency in Hz")
-    steps = _args.integer(substeps, "substeps", minimum=1)
+    rate = _validation.real(rate, "rate", minimum=0.0, expected="a positive frequency in Hz")
+    steps = _validation.integer(substeps, "substeps", minimum=1)
     trajectory.check_size(robot.nv, f"robot '{robot.name}'")
     return rate, 1.0 / rate, steps
 
@@ -330,7 +330,7 @@ def one_period_jacobian(
     in the error coordinates E = (q ⊖ q_d, q̇ − q̇_d, s) about E = 0 (for eq. 15, m = n and
     s = q̂ ⊖ q_d, rad)."""
     _, h, substeps = _check_inputs(robot, observer, trajectory, rate, substeps)
-    t = _args.real(t, "t", expected="a finite time (s)")
+    t = _validation.real(t, "t", expected="a finite time (s)")
     return _Map(robot, controller, observer, trajectory, substeps).jacobian(t, h)
 
 

@@ -3,10 +3,10 @@
 Data flow, one module each: :mod:`~armtrack.study.axes` (axes and the points drawn from them)
 → :mod:`~armtrack.study.spec` (the study file, its runs and chunks, validation) →
 :mod:`~armtrack.study.runner` (one chunk simulated on a worker) →
-:mod:`~armtrack.study.executors` (local processes or Dask) →
+:mod:`~armtrack.simulation.executors` (local processes or Dask) →
 :mod:`~armtrack.study.storage` (Parquet parts, results.parquet, study.json, resume) →
 :mod:`~armtrack.study.plots` (heat map, line plot). :mod:`~armtrack.study.sweep` runs it
-all; :mod:`~armtrack.study.tables` holds the pandas layouts of single results.
+all; :mod:`~armtrack.io.tables` holds the pandas layouts of single results.
 
 pandas and pyarrow (tables) and dask.distributed (the ``dask`` executor) come with the
 ``armtrack[study]`` extra; they are imported only when used.

@@ -16,7 +16,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from armtrack.study.executors import available_cores
+from armtrack.simulation.executors import available_cores
 from armtrack.study.spec import load_study
 from armtrack.study.sweep import run_study
 

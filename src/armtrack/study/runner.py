@@ -2,7 +2,7 @@
 
 This is the function every executor ships to its workers (:func:`run_chunk`); it imports
 nothing of the executors. A batched chunk goes through one
-:func:`~armtrack.batch.simulate_batch` call (one thread: the workers are the parallelism);
+:func:`~armtrack.simulation.simulate_batch` call (one thread: the workers are the parallelism);
 any other chunk runs :meth:`Experiment.simulate` once per run.
 
 Each worker process keeps the last experiments it built (robot loaded, reference built) in
@@ -117,7 +117,7 @@ def _shared_key(tables: dict[str, Any], per_run: tuple[str, ...]) -> str:
 
 def _gains(exp: Experiment, tables: dict[str, Any]):
     """Λ1, K1, L_d of a batched run as :class:`GainSet` (``"mdiag:s"`` at the run's q0)."""
-    from armtrack.batch import GainSet
+    from armtrack.gains import GainSet
 
     given = tables.get("gains", {})
     q0 = exp.initial_state().q
@@ -127,7 +127,7 @@ def _gains(exp: Experiment, tables: dict[str, Any]):
 
 
 def _batched(built, chunk: Chunk, record_dt, save_series: bool, rows: dict, out: ChunkResult) -> None:
-    from armtrack.batch import simulate_batch
+    from armtrack.simulation.batch import simulate_batch
 
     exp0 = built[0][1]
     gains = [g for _, _, g in built]

@@ -22,7 +22,7 @@ workers, and a run that fails there gets status ``error`` with the message.
 
 Runs are cut into chunks by the study alone (never by the number of workers): runs that share
 robot, reference and sampled scheme (they differ only in ``[gains]`` and ``[initial_state]``)
-form batches of ``chunk`` runs for :func:`armtrack.batch.simulate_batch`; every other run is
+form batches of ``chunk`` runs for :func:`armtrack.simulation.simulate_batch`; every other run is
 simulated on its own, one to a task (``SERIAL_CHUNK``). The same study therefore always computes the
 same numbers.
 """

@@ -10,7 +10,7 @@ Layout of ``DIR``:
 * ``results.parquet`` — every finished row, sorted by ``run_id``, consolidated from the parts
   at most every :data:`CONSOLIDATE_EVERY` seconds and when the session ends (also on Ctrl-C);
 * ``series/run-000012.parquet`` — with ``--save-series``, each run's time series (wide layout
-  of :mod:`armtrack.study.tables`).
+  of :mod:`armtrack.io.tables`).
 
 ``--resume`` keeps the parts of the same study (same hash) and runs the other chunks;
 it refuses when the study changed. Files are only replaced with ``--force``.
@@ -211,7 +211,7 @@ def versions() -> dict[str, str]:
     """Versions of armtrack and the libraries that compute or store the results."""
     import importlib.metadata as md
 
-    from armtrack import __version__
+    from armtrack._version import __version__
 
     out = {"armtrack": __version__, "python": platform.python_version()}
     for dist in ("numpy", "scipy", "pin", "pandas", "pyarrow", "dask", "distributed"):

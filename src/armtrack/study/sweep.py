@@ -18,7 +18,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from armtrack.study.executors import make_executor
+from armtrack.simulation.executors import make_executor
 from armtrack.study.runner import run_chunk
 from armtrack.study.spec import Chunk, Study, validate_study
 from armtrack.study.storage import ResultStore

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from armtrack._checks import decimal
+from armtrack._validation import decimal
 from armtrack.errors import ConfigError, TrajectoryError, UnknownNameError
 from armtrack.robot import Robot
 from armtrack.trajectories.analytic import ExponentialApproach, Sinusoid, paper_case
@@ -434,7 +434,7 @@ def spec_help() -> str:
 def number(value: object, where: str) -> float:
     """``value`` (a number, or text of one plain decimal number) as a finite float.
 
-    Text is read strictly (:func:`armtrack._checks.decimal`): ``"0_1"`` or ``"５"`` are refused
+    Text is read strictly (:func:`armtrack._validation.decimal`): ``"0_1"`` or ``"５"`` are refused
     rather than read as Python's ``float`` would (1.0 and 5.0).
     """
     if isinstance(value, str):

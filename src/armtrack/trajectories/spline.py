@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from armtrack._checks import decimal, is_non_finite_word, regular_file, short
+from armtrack._validation import decimal, is_non_finite_word, regular_file, short
 from armtrack.errors import ConfigError, TrajectoryError
 from armtrack.trajectories.base import Triple, _array, _interval, _padded, _Vectorised
 

@@ -12,7 +12,7 @@ and τ_k is held over [t_k, t_{k+1}). The controller is unaware of all three (no
 as on a real drive. The stage counts what it did (fraction of samples and of joint-samples
 where the saturation or the rate limit was active), recorded in ``result.info["actuator"]``.
 
-Stage interface as in :mod:`armtrack.sensing`: :meth:`Actuator.start` gives a per-run
+Stage interface as in :mod:`armtrack.parts.sensors.encoder`: :meth:`Actuator.start` gives a per-run
 :class:`ActuatorRun` with ``apply(t, u) -> τ`` per sample and ``report()``.
 """
 
@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from armtrack import _checks
+import armtrack._validation as _validation
 from armtrack.errors import ConfigError
 from armtrack.robot import Robot
 
@@ -109,7 +109,7 @@ def _per_joint(x: object, robot: Robot, name: str) -> np.ndarray:
     arr = np.asarray(x, dtype=float)
     if arr.ndim == 0:
         return np.full(robot.nv, float(arr))
-    return _checks.vector(arr, robot.nv, f"Actuator {name}", labels=robot.joint_names)
+    return _validation.vector(arr, robot.nv, f"Actuator {name}", labels=robot.joint_names)
 
 
 class ActuatorRun:

@@ -4,14 +4,14 @@
 * :class:`ComputedTorqueController`, :class:`PDGravityController` — baselines to compare with;
 * :class:`SlotineLiController` — Slotine and Li's passivity-based law;
 * :class:`TorqueLimited` — any of them behind effort limits (deprecated: use the actuator stage
-  :class:`armtrack.actuators.Actuator`).
+  :class:`armtrack.parts.actuators.actuator.Actuator`).
 """
 
-from armtrack.controllers.backstepping import BacksteppingController
-from armtrack.controllers.base import Controller
-from armtrack.controllers.computed_torque import ComputedTorqueController, PDGravityController
-from armtrack.controllers.saturation import TorqueLimited
-from armtrack.controllers.slotine_li import SlotineLiController
+from armtrack.parts.controllers.backstepping import BacksteppingController
+from armtrack.parts.controllers.base import Controller
+from armtrack.parts.controllers.computed_torque import ComputedTorqueController, PDGravityController
+from armtrack.parts.controllers.saturation import TorqueLimited
+from armtrack.parts.controllers.slotine_li import SlotineLiController
 
 __all__ = [
     "BacksteppingController",

@@ -10,11 +10,11 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
-from armtrack.chart import JointChart
-from armtrack.controllers.base import Controller, ControllerBatch, ControllerRun
 from armtrack.errors import ConditionError, ConfigError
-from armtrack.gain_ops import GainBatch, gain_product
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, Gain, GainLike
+from armtrack.parts.chart import JointChart
+from armtrack.parts.controllers.base import Controller, ControllerBatch, ControllerRun
+from armtrack.parts.gain_ops import GainBatch, gain_product
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from armtrack.controllers.base import Controller
 from armtrack.gains import Gain, GainLike
+from armtrack.parts.controllers.base import Controller
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 

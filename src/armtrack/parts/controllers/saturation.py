@@ -1,14 +1,14 @@
 """Actuator limits as a controller wrapper (deprecated: use the actuator stage,
-``simulate(..., actuator=armtrack.actuators.Actuator(limits=...))``, which also counts how
+``simulate(..., actuator=armtrack.parts.actuators.actuator.Actuator(limits=...))``, which also counts how
 often the saturation is active and models rate limits and delay)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from armtrack import _checks
-from armtrack.controllers.base import Controller
+import armtrack._validation as _validation
 from armtrack.errors import ConfigError
+from armtrack.parts.controllers.base import Controller
 from armtrack.reference import Reference
 
 
@@ -19,7 +19,7 @@ class TorqueLimited(Controller):
     controller's robot. The wrapped controller is unaware of the clipping (no anti-windup),
     as on a real drive that saturates.
 
-    Deprecated: kept for existing code; prefer :class:`armtrack.actuators.Actuator`, a stage
+    Deprecated: kept for existing code; prefer :class:`armtrack.parts.actuators.actuator.Actuator`, a stage
     of the loop (the same clipping; ``result.info["actuator"]`` records the saturation).
     """
 
@@ -30,7 +30,7 @@ class TorqueLimited(Controller):
                 raise ConfigError("TorqueLimited needs limits= when the controller has no .robot")
             limits = robot.effort_limits
         n = robot.nv if robot is not None else int(np.size(limits))
-        lim = _checks.vector(limits, n, "torque limits")
+        lim = _validation.vector(limits, n, "torque limits")
         if np.any(lim <= 0):
             raise ConfigError(
                 f"torque limits must be positive, got {lim.tolist()}; a URDF effort limit of 0 means "

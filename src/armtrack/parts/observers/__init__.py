@@ -9,14 +9,14 @@
 * :class:`TrueVelocity` — the plant's own q̇ (a yardstick, not realisable).
 """
 
-from armtrack.observers.backward_difference import BackwardDifferenceObserver
-from armtrack.observers.base import Observer
-from armtrack.observers.dirty_derivative import DirtyDerivativeObserver
-from armtrack.observers.high_gain import HighGainObserver
-from armtrack.observers.kalman import KalmanVelocityObserver
-from armtrack.observers.linear import LinearVelocityObserver
-from armtrack.observers.model_based import ModelBasedObserver
-from armtrack.observers.true_velocity import TrueVelocity
+from armtrack.parts.observers.backward_difference import BackwardDifferenceObserver
+from armtrack.parts.observers.base import Observer
+from armtrack.parts.observers.dirty_derivative import DirtyDerivativeObserver
+from armtrack.parts.observers.high_gain import HighGainObserver
+from armtrack.parts.observers.kalman import KalmanVelocityObserver
+from armtrack.parts.observers.linear import LinearVelocityObserver
+from armtrack.parts.observers.model_based import ModelBasedObserver
+from armtrack.parts.observers.true_velocity import TrueVelocity
 
 __all__ = [
     "BackwardDifferenceObserver",

@@ -7,7 +7,7 @@ import pinocchio as pin
 from scipy.linalg import expm
 
 from armtrack.errors import ConfigError
-from armtrack.observers.base import Observer, ObserverRun
+from armtrack.parts.observers.base import Observer, ObserverRun
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 

@@ -8,17 +8,17 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg import solve_discrete_are
 
-from armtrack import _checks
+import armtrack._validation as _validation
 from armtrack.errors import ConfigError
-from armtrack.observers.backward_difference import check_period, sample_period
-from armtrack.observers.base import Observer, ObserverRun
+from armtrack.parts.observers.backward_difference import check_period, sample_period
+from armtrack.parts.observers.base import Observer, ObserverRun
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 
 
 def _per_joint(x: object, nv: int, name: str) -> np.ndarray:
     """One number or one per joint, as an ``(nv,)`` vector."""
-    return _checks.vector(np.full(nv, x) if np.ndim(x) == 0 else x, nv, name)
+    return _validation.vector(np.full(nv, x) if np.ndim(x) == 0 else x, nv, name)
 
 
 def encoder_variance(resolution: float, noise_std: float = 0.0) -> float:

@@ -7,9 +7,9 @@ import pinocchio as pin
 from scipy.linalg import expm
 
 from armtrack.errors import ConfigError
-from armtrack.gain_ops import gain_product
 from armtrack.gains import PAPER_LD, Gain, GainLike
-from armtrack.observers.base import Observer, ObserverBatch, ObserverRun
+from armtrack.parts.gain_ops import gain_product
+from armtrack.parts.observers.base import Observer, ObserverBatch, ObserverRun
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 
@@ -146,8 +146,8 @@ class _LinearBatch(ObserverBatch):
     needs_plant_velocity = False
 
     def __init__(self, members, robot: Robot, q_hat0s, h: float) -> None:
-        from armtrack.chart import JointChart
-        from armtrack.gain_ops import GainBatch
+        from armtrack.parts.chart import JointChart
+        from armtrack.parts.gain_ops import GainBatch
 
         self.chart = JointChart(robot)
         self.h = h

@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 
 from armtrack.gains import Gain, GainLike
-from armtrack.observers.base import Observer
+from armtrack.parts.observers.base import Observer
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 

@@ -4,7 +4,7 @@
 * :class:`PinocchioPlant` — rigid body (ABA) + damping, Coulomb friction, armature, disturbance.
 """
 
-from armtrack.plants.base import LoopedPlantBatch, Plant, PlantBatch, PlantRun
-from armtrack.plants.pinocchio import DEFAULT_FRICTION_VELOCITY, PinocchioPlant
+from armtrack.parts.plants.base import LoopedPlantBatch, Plant, PlantBatch, PlantRun
+from armtrack.parts.plants.pinocchio import DEFAULT_FRICTION_VELOCITY, PinocchioPlant
 
 __all__ = ["DEFAULT_FRICTION_VELOCITY", "LoopedPlantBatch", "PinocchioPlant", "Plant", "PlantBatch", "PlantRun"]

@@ -61,7 +61,7 @@ class Plant(ABC):
         """The state at t + h with τ ``(nv,)`` held over [t, t + h): ``(q⁺ (nq,), q̇⁺ (nv,), dx (nv,))``
         where dx = q⁺ ⊖ q is the tangent displacement (the loop sums it into unwrapped joint
         coordinates). ``substeps``: integrator steps inside the period (the plant's own
-        integrator; for :class:`~armtrack.plants.PinocchioPlant` classical RK4)."""
+        integrator; for :class:`~armtrack.parts.plants.PinocchioPlant` classical RK4)."""
 
     def start(self, h: float, substeps: int = 1) -> PlantRun:
         """A per-run form of this plant for a sampled loop of period h (s).

@@ -41,7 +41,7 @@ At load the plant checks MuJoCo against Pinocchio at ``check_states`` seeded ran
 Integration over one held torque: ``integrator="rk4"`` (default) uses MuJoCo's classical
 4-stage Runge–Kutta (``mjINT_RK4``, i.e. ``mj_RungeKutta``), ``substeps`` steps per period
 (an argument of :meth:`MujocoPlant.step`). With the same dynamics this is the scheme of
-:class:`~armtrack.plants.PinocchioPlant`'s RK4 hold, so the closed loop on this plant and on the
+:class:`~armtrack.parts.plants.PinocchioPlant`'s RK4 hold, so the closed loop on this plant and on the
 ideal Pinocchio plant agree to round-off (4e-15 to 2e-14 rad over 10 s at 1 kHz on the Panda,
 ``tests/test_mujoco_plant.py``). MuJoCo's first-order integrators (``"euler"``,
 ``"implicitfast"``, ``"implicit"``) are offered for comparison; they do not reach that
@@ -55,7 +55,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from armtrack import _checks
+import armtrack._validation as _validation
 from armtrack.errors import (
     ConfigError,
     MissingDependencyError,
@@ -63,8 +63,8 @@ from armtrack.errors import (
     UnknownNameError,
     URDFParseError,
 )
-from armtrack.plants.base import Plant, PlantRun
-from armtrack.plants.mujoco_model import COMPILER, compile_urdf, joint_addresses
+from armtrack.parts.plants.base import Plant, PlantRun
+from armtrack.parts.plants.mujoco_model import COMPILER, compile_urdf, joint_addresses
 from armtrack.robot import Robot
 
 try:  # the optional extra armtrack[mujoco]
@@ -151,7 +151,7 @@ class MujocoPlant(Plant):
             self._tau_ext, self._tau_ext_const = disturbance, None
         else:
             self._tau_ext = None
-            self._tau_ext_const = _checks.vector(disturbance, robot.nv, "disturbance", labels=robot.joint_names)
+            self._tau_ext_const = _validation.vector(disturbance, robot.nv, "disturbance", labels=robot.joint_names)
         self._model.opt.integrator = {
             "rk4": mujoco.mjtIntegrator.mjINT_RK4,
             "euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -231,7 +231,7 @@ class MujocoPlant(Plant):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The state one period h (s) after t with τ ``(nv,)`` held (zero-order hold):
         ``(q⁺ (nq,), q̇⁺ (nv,), dx (nv,))``, dx = q⁺ ⊖ q, by ``substeps`` MuJoCo steps of h / substeps."""
-        h = _checks.scalar(h, "h")
+        h = _validation.scalar(h, "h")
         if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
             raise ConfigError(f"substeps must be a whole number ≥ 1, got {substeps!r}")
         theta0 = self._load(q, v, tau)
@@ -290,7 +290,7 @@ class MujocoPlant(Plant):
         if value is None:
             return np.array(field[dofs], dtype=float)
         arr = np.broadcast_to(np.asarray(value, dtype=float), (self.nv,)) if np.ndim(value) == 0 else value
-        arr = _checks.vector(arr, self.nv, name, labels=self.robot.joint_names)
+        arr = _validation.vector(arr, self.nv, name, labels=self.robot.joint_names)
         if np.any(arr < 0):
             raise ConfigError(f"{name} must be ≥ 0 on every joint, got {arr.tolist()}")
         field[dofs] = arr

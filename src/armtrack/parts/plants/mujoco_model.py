@@ -1,4 +1,4 @@
-"""The robot's URDF compiled by MuJoCo for :class:`~armtrack.plants.mujoco.MujocoPlant`.
+"""The robot's URDF compiled by MuJoCo for :class:`~armtrack.parts.plants.mujoco.MujocoPlant`.
 
 The URDF is read as strictly as :meth:`Robot.from_urdf` read it
 (:func:`~armtrack.models.urdf_source.read_urdf_source`); ``<visual>`` (and, without contacts,

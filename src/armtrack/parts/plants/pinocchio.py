@@ -38,10 +38,10 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
-from armtrack import _checks
-from armtrack.chart import JointChart
+import armtrack._validation as _validation
 from armtrack.errors import ConfigError
-from armtrack.plants.base import Plant, PlantBatch, PlantRun
+from armtrack.parts.chart import JointChart
+from armtrack.parts.plants.base import Plant, PlantBatch, PlantRun
 from armtrack.robot import Robot
 
 #: default velocity scale v_s of the smooth Coulomb friction (rad/s)
@@ -94,7 +94,7 @@ class PinocchioPlant(Plant):
             self._tau_ext_const = None
         else:
             self._tau_ext = None
-            self._tau_ext_const = _checks.vector(disturbance, nv, "disturbance", labels=names)
+            self._tau_ext_const = _validation.vector(disturbance, nv, "disturbance", labels=names)
         self.disturbance = disturbance
         self.robot = robot
         model = robot.model.copy()
@@ -210,7 +210,7 @@ class PinocchioPlant(Plant):
 def _nonneg(x: object, n: int, name: str, names) -> np.ndarray:
     arr = np.broadcast_to(np.asarray(x, dtype=float), (n,)).copy() if np.ndim(x) == 0 else None
     if arr is None:
-        arr = _checks.vector(x, n, f"PinocchioPlant {name}", labels=names)
+        arr = _validation.vector(x, n, f"PinocchioPlant {name}", labels=names)
     if not np.all(np.isfinite(arr)) or np.any(arr < 0):
         raise ConfigError(f"PinocchioPlant: {name} must be finite and ≥ 0 per joint, got {arr.tolist()}")
     return arr

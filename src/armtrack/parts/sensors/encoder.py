@@ -4,7 +4,7 @@ A sensor is a stage of the sampled loop (``simulate(..., mode="sampled", sensor=
 every sample it maps the true configuration to the measured one. The continuous mode is the
 paper's idealisation and measures q exactly.
 
-Stage interface (also used by :mod:`armtrack.actuators`): a frozen description
+Stage interface (also used by :mod:`armtrack.parts.actuators.actuator`): a frozen description
 (:class:`Encoder`) whose :meth:`Encoder.start` gives a per-run, stateful
 :class:`SensorRun` (noise generator, delay line, counters) with ``measure(t, q)`` per sample
 and ``report()`` — what the stage did, stored in ``result.info["sensor"]``.

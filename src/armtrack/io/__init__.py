@@ -1,0 +1,4 @@
+"""What armtrack reads and writes: the file formats (:mod:`~armtrack.io.formats`), the
+provenance of every result file (:mod:`~armtrack.io.provenance`), the places written to, checked
+before any work (:mod:`~armtrack.io.outputs`), time series as tables (:mod:`~armtrack.io.tables`)
+and the progress line of long runs (:mod:`~armtrack.io.progress`)."""
