@@ -14,36 +14,19 @@
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
-from armtrack.bench.measure import _stats, _timed  # the bench's medians and timer, shared
+from armtrack.bench.timing import interleaved, stats
 from armtrack.simulation import native, simulate
 from armtrack.trajectories import Trajectory
 
 #: tolerance and output spacing of the continuous rows
 CONTINUOUS_TOL = 1e-8
 CONTINUOUS_DT = 1e-3
-
-
-def _interleaved(a: Callable[[], object], b: Callable[[], object], repeats: int):
-    """``(times of a, times of b, their ratios, a's last result, b's last result)`` over
-    ``repeats`` rounds, alternating which of the two goes first."""
-    t_a, t_b, ratios = [], [], []
-    res_a = res_b = None
-    for i in range(repeats):
-        if i % 2:
-            (da, res_a), (db, res_b) = _timed(a), _timed(b)
-        else:
-            (db, res_b), (da, res_a) = _timed(b), _timed(a)
-        t_a.append(da)
-        t_b.append(db)
-        ratios.append(da / db)
-    return t_a, t_b, ratios, res_a, res_b
 
 
 def _law(model, data, L1, K1, Ld, q, q_hat, th, vd, ad):
@@ -93,7 +76,7 @@ def continuous_run(setup, *, t_final: float, repeats: int) -> dict[str, Any]:
         return bare_continuous(robot.model, traj, L1, K1, Ld, q0, t)
 
     armtrack_run(0.1), bare_run(0.1)
-    t_a, t_b, ratios, res, ref = _interleaved(armtrack_run, bare_run, repeats)
+    t_a, t_b, ratios, res, ref = interleaved(armtrack_run, bare_run, repeats)
     return {
         "robot": setup.name,
         "tolerance": CONTINUOUS_TOL,
@@ -101,9 +84,9 @@ def continuous_run(setup, *, t_final: float, repeats: int) -> dict[str, Any]:
         "t_final": t_final,
         "solver": "DOP853 (armtrack) / RK45 (bare)",
         "rhs": res.info["rhs"]["implementation"],
-        **_stats(t_a, "armtrack_s"),
-        **_stats(t_b, "bare_s"),
-        **_stats(ratios, "ratio_vs_bare"),
+        **stats(t_a, "armtrack_s"),
+        **stats(t_b, "bare_s"),
+        **stats(ratios, "ratio_vs_bare"),
         "max_difference": float(np.max(np.abs(res.q - ref["q"]))),
     }
 
@@ -186,14 +169,14 @@ def mujoco_run(setup, *, t_final: float, repeats: int) -> dict[str, Any] | None:
         return mujoco_loop(robot, traj, L1, K1, Ld, q0, t, mj=mj)
 
     armtrack_run(0.1), mj_run(0.1)
-    t_a, t_m, ratios, res, ref = _interleaved(armtrack_run, mj_run, repeats)
+    t_a, t_m, ratios, res, ref = interleaved(armtrack_run, mj_run, repeats)
     return {
         "robot": setup.name,
         "t_final": t_final,
         "implementation": res.info["sample_period"]["implementation"],
-        **_stats(t_a, "armtrack_s"),
-        **_stats(t_m, "mujoco_s"),
-        **_stats(ratios, "ratio_vs_mujoco"),
+        **stats(t_a, "armtrack_s"),
+        **stats(t_m, "mujoco_s"),
+        **stats(ratios, "ratio_vs_mujoco"),
         "max_difference": float(np.max(np.abs(res.q - ref))),
     }
 

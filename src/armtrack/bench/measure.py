@@ -5,9 +5,9 @@ Four sections, each a list of rows (plain dicts, JSON-ready):
 * ``controller`` — per-sample cost of observer + controller through armtrack's interfaces
   against the bare Pinocchio calls the torque law needs (paper arm and Panda, both forms);
 * ``single_run`` — wall time of a 10 s sampled run (1 kHz, zero-order hold, RK4 plant) with
-  :func:`armtrack.simulate` against :func:`bare_loop`, a hand-written loop doing the same
+  :func:`armtrack.simulate` against :func:`~armtrack.bench.setups.bare_loop`, a hand-written loop doing the same
   arithmetic, interleaved in the same process; key ``ratio_vs_bare``. One row per arm with the
-  ideal plant and one with damping and Coulomb friction (:data:`FRICTION`; the bare loop then
+  ideal plant and one with damping and Coulomb friction (:data:`~armtrack.bench.setups.FRICTION`; the bare loop then
   subtracts the same friction torque at each RK4 stage), and one per arm on the ideal
   :class:`~armtrack.parts.plants.mujoco.MujocoPlant` (MuJoCo's RK4; the bare loop is the ideal one,
   so ``max_difference`` is the MuJoCo–Pinocchio gap) when MuJoCo is installed. The loop is timed
@@ -26,189 +26,33 @@ Every timing is repeated; a row gives the median with ``_min`` and ``_max`` besi
 
 from __future__ import annotations
 
-import os
-import platform
-import statistics
 import sys
 import tempfile
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
-from armtrack.errors import ConfigError
-from armtrack.gains import Gain, GainSet
+from armtrack.bench.setups import FRICTION, Log, Setup, bare_loop, panda_setup, paper_setup, random_states
+from armtrack.bench.timing import cores, machine, stats, timed
+from armtrack.gains import GainSet
 from armtrack.models import planar_arm
-from armtrack.parts.controllers import BacksteppingController
-from armtrack.parts.observers import LinearVelocityObserver
 from armtrack.parts.plants import PinocchioPlant
-from armtrack.reference import Reference
 from armtrack.robot import Robot
 from armtrack.simulation import native, simulate
 from armtrack.simulation.batch import simulate_batch
-from armtrack.study.benchmark import format_rows as sweep_lines
 from armtrack.study.benchmark import sweep_section
-from armtrack.trajectories import Sinusoid, Trajectory, paper_case
-
-Log = Callable[[str], None]
-
-PANDA_LOCKED = ("panda_finger_joint1", "panda_finger_joint2")
-#: the plant effects of the friction rows: damping b (N·m·s/rad), Coulomb f_c (N·m), v_s (rad/s)
-FRICTION = {"damping": 0.1, "friction": 0.3, "friction_velocity": 0.05}
+from armtrack.trajectories import paper_case
 
 
-@dataclass(frozen=True)
-class Setup:
-    """One benchmark scenario: robot, reference, gains (Λ1, K1, L_d) and initial joint coordinates."""
-
-    name: str
-    robot: Robot
-    trajectory: Trajectory
-    Lambda1: Any
-    K1: Any
-    L_d: Any
-    q0: np.ndarray
-
-    def controller(self, form: str = "auto") -> BacksteppingController:
-        return BacksteppingController(self.robot, self.Lambda1, self.K1, form=form)
-
-    def observer(self) -> LinearVelocityObserver:
-        return LinearVelocityObserver(self.robot, self.L_d)
-
-    def diagonal_gains(self) -> tuple[np.ndarray, ...]:
-        """Λ1, K1, L_d as per-joint diagonals ``(nv,)``, as a hand-written loop would hold them."""
-        out = []
-        for value, name in ((self.Lambda1, "Lambda1"), (self.K1, "K1"), (self.L_d, "L_d")):
-            g = Gain.of(value, self.robot.nv, name)
-            if not g.is_diagonal:
-                raise ConfigError(f"benchmark setup '{self.name}': {name} must be diagonal for the bare loop")
-            out.append(g.diagonal)
-        return tuple(out)
-
-
-def paper_setup() -> Setup:
-    """The paper's arm, Case 2 (q_d = sin t), the paper's gains, q(0) = 0."""
-    robot = Robot.paper_arm()
-    return Setup("paper arm", robot, paper_case(2), 2.0, 30.0, 30.0, np.zeros(robot.nv))
-
-
-def panda_setup() -> Setup:
-    """The Panda (fingers locked) on sinusoids of 0.2 rad about its SRDF posture, from 0.1 rad off.
-
-    The paper's K1 = 30 makes the 1 kHz sampled loop diverge on this arm (the smallest
-    eigenvalue of M at the posture is ≈ 0.0065 kg·m², so K1/m_m ≈ 4600 /s against a 1 ms
-    period); K1 = 30 · diag(M) at the posture (N·m·s/rad) with Λ1 = 2, L_d = 30 is stable.
-    """
-    robot = Robot.from_example("panda", locked_joints=PANDA_LOCKED)
-    q_ref = robot.reference_configuration()
-    theta = robot.to_coordinates(q_ref)
-    traj = Sinusoid(offset=theta, amplitude=0.2, frequency=np.linspace(0.2, 0.5, robot.nv))
-    K1 = 30.0 * np.diag(robot.mass_matrix(q_ref))
-    return Setup("panda", robot, traj, 2.0, K1, 30.0, theta + 0.1)
-
-
-# ---------------------------------------------------------------------- the reference loop
-def bare_loop(
-    model: pin.Model,
-    trajectory: Trajectory,
-    Lambda1: np.ndarray,
-    K1: np.ndarray,
-    L_d: np.ndarray,
-    q0: np.ndarray,
-    t_final: float = 10.0,
-    rate: float = 1000.0,
-    friction: dict[str, float] | None = None,
-) -> dict[str, np.ndarray]:
-    """The sampled closed loop written plainly against Pinocchio, as a user would (nq == nv).
-
-    Per sample: observer (15) q̂̇ = q̇_d + L_d (q − q̂); torque (14) with M by CRBA, C by
-    ``computeCoriolisMatrix`` and G; forward-Euler observer step q̂ += h q̂̇; one classical RK4
-    step of q̈ = ABA(q, q̇, τ) with τ held. Gains are diagonal, given as scalars or per-joint
-    vectors ``(nv,)`` (so the products are elementwise, as a user with diagonal gains would
-    write them); q(0) = ``q0``, q̇(0) = 0, q̂(0) = q0. (Pinocchio's Python ``crba`` returns the
-    symmetric M, so no symmetrisation is needed.) With ``friction`` (keys of :data:`FRICTION`)
-    each ABA call gets τ − b q̇ − f_c tanh(q̇/v_s). Returns the recorded
-    ``q, v, q_hat, v_hat, tau`` ``(T, nv)``.
-    """
-    data = model.createData()
-    h = 1.0 / rate
-    n = round(t_final * rate)
-    q_d, v_d, a_d = trajectory.evaluate_many(np.arange(n + 1) * h)
-    out = {k: np.empty((n + 1, model.nv)) for k in ("q", "v", "q_hat", "v_hat", "tau")}
-    q, v, q_hat = q0.copy(), np.zeros(model.nv), q0.copy()
-    for k in range(n + 1):
-        v_hat = v_d[k] + L_d * (q - q_hat)
-        z1 = q - q_d[k]
-        v_r = v_d[k] - Lambda1 * z1
-        M = pin.crba(model, data, q)
-        C = pin.computeCoriolisMatrix(model, data, q, v_hat)
-        G = pin.computeGeneralizedGravity(model, data, q)
-        tau = M @ a_d[k] + C @ v_r - z1 - K1 * (v_hat - v_r) + G
-        out["q"][k], out["v"][k], out["q_hat"][k], out["v_hat"][k], out["tau"][k] = q, v, q_hat, v_hat, tau
-        if k == n:
-            break
-        q_hat = q_hat + h * v_hat
-        if friction is None:
-            t1 = t2 = t3 = t4 = tau
-        else:
-            b, fc, vs = friction["damping"], friction["friction"], friction["friction_velocity"]
-            t1 = tau - b * v - fc * np.tanh(v / vs)
-        a1 = pin.aba(model, data, q, v, t1)
-        v2 = v + 0.5 * h * a1
-        if friction is not None:
-            t2 = tau - b * v2 - fc * np.tanh(v2 / vs)
-        a2 = pin.aba(model, data, q + 0.5 * h * v, v2, t2)
-        v3 = v + 0.5 * h * a2
-        if friction is not None:
-            t3 = tau - b * v3 - fc * np.tanh(v3 / vs)
-        a3 = pin.aba(model, data, q + 0.5 * h * v2, v3, t3)
-        v4 = v + h * a3
-        if friction is not None:
-            t4 = tau - b * v4 - fc * np.tanh(v4 / vs)
-        a4 = pin.aba(model, data, q + h * v3, v4, t4)
-        q = q + h / 6 * (v + 2 * v2 + 2 * v3 + v4)
-        v = v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
-    return out
-
-
-# ---------------------------------------------------------------------- helpers
-def _stats(values: list[float], key: str) -> dict[str, float]:
-    """``{key: median, key_min: min, key_max: max}``."""
-    return {key: float(statistics.median(values)), f"{key}_min": float(min(values)), f"{key}_max": float(max(values))}
-
-
-def _timed(fn: Callable[[], object]) -> tuple[float, object]:
-    t0 = time.perf_counter()
-    out = fn()
-    return time.perf_counter() - t0, out
-
-
-def _states(setup: Setup, n: int, seed: int = 0) -> list[tuple[np.ndarray, np.ndarray, Reference, np.ndarray]]:
-    """``n`` random (q, q̂̇, reference, q̂) near the setup's reference, fixed seed."""
-    robot, rng = setup.robot, np.random.default_rng(seed)
-    ts = rng.uniform(0.0, 10.0, n)
-    th_d, v_d, a_d = setup.trajectory.evaluate_many(ts)
-    out = []
-    for k in range(n):
-        theta = th_d[k] + rng.normal(scale=0.05, size=robot.nv)
-        q = robot.to_configuration(theta)
-        q_hat = robot.to_configuration(theta + rng.normal(scale=0.01, size=robot.nv))
-        ref = Reference(robot.to_configuration(th_d[k]), v_d[k], a_d[k])
-        out.append((q, v_d[k] + rng.normal(scale=0.1, size=robot.nv), ref, q_hat))
-    return out
-
-
-# ---------------------------------------------------------------------- sections
 def controller_cost(setup: Setup, *, samples: int, repeats: int) -> list[dict[str, Any]]:
     """Per-sample µs of observer + controller (velocity, torque, step) against the Pinocchio
     calls the torque needs: CRBA + Coriolis matrix + gravity (matrix form), two RNEA (RNEA form)."""
     model = setup.robot.model
     data = model.createData()
-    states = _states(setup, samples)
+    states = random_states(setup, samples)
     zero = np.zeros(model.nv)
     h = 1e-3
     rows = []
@@ -235,8 +79,8 @@ def controller_cost(setup: Setup, *, samples: int, repeats: int) -> list[dict[st
         interface(), raw()  # warm-up
         t_if, t_raw, ratios = [], [], []
         for _ in range(repeats):  # interleaved
-            a = _timed(interface)[0] / samples * 1e6
-            b = _timed(raw)[0] / samples * 1e6
+            a = timed(interface)[0] / samples * 1e6
+            b = timed(raw)[0] / samples * 1e6
             t_if.append(a)
             t_raw.append(b)
             ratios.append(a / b)
@@ -245,9 +89,9 @@ def controller_cost(setup: Setup, *, samples: int, repeats: int) -> list[dict[st
                 "robot": setup.name,
                 "nv": setup.robot.nv,
                 "form": form,
-                **_stats(t_if, "armtrack_us"),
-                **_stats(t_raw, "pinocchio_us"),
-                **_stats(ratios, "ratio"),
+                **stats(t_if, "armtrack_us"),
+                **stats(t_raw, "pinocchio_us"),
+                **stats(ratios, "ratio"),
             }
         )
     return rows
@@ -293,14 +137,14 @@ def single_run(
     t_a, t_b, t_c, t_p, ratios, ratios_c, ratios_p = [], [], [], [], [], [], []
     for i in range(repeats):  # interleaved, alternating which goes first
         if i % 2:
-            dt_a, res = _timed(armtrack_run)
-            dt_b, ref = _timed(bare_run)
+            dt_a, res = timed(armtrack_run)
+            dt_b, ref = timed(bare_run)
         else:
-            dt_b, ref = _timed(bare_run)
-            dt_a, res = _timed(armtrack_run)
-        dt_c = _timed(pre_check)[0]
+            dt_b, ref = timed(bare_run)
+            dt_a, res = timed(armtrack_run)
+        dt_c = timed(pre_check)[0]
         with native.disabled():  # the same run on the Python sample period, for comparison
-            dt_p = _timed(armtrack_run)[0]
+            dt_p = timed(armtrack_run)[0]
         t_a.append(dt_a)
         t_b.append(dt_b)
         t_c.append(dt_c)
@@ -315,14 +159,14 @@ def single_run(
         "nv": robot.nv,
         "t_final": t_final,
         "rate": 1000.0,
-        **_stats(t_a, "armtrack_s"),
-        **_stats(t_b, "bare_s"),
-        **_stats(ratios, "ratio_vs_bare"),
-        **_stats(t_c, "stability_check_s"),
-        **_stats(ratios_c, "ratio_vs_bare_with_check"),
+        **stats(t_a, "armtrack_s"),
+        **stats(t_b, "bare_s"),
+        **stats(ratios, "ratio_vs_bare"),
+        **stats(t_c, "stability_check_s"),
+        **stats(ratios_c, "ratio_vs_bare_with_check"),
         "implementation": res.info["sample_period"]["implementation"],
-        **_stats(t_p, "python_s"),
-        **_stats(ratios_p, "python_ratio_vs_bare"),
+        **stats(t_p, "python_s"),
+        **stats(ratios_p, "python_ratio_vs_bare"),
         "max_difference": diff,
     }
 
@@ -350,8 +194,8 @@ def batch_throughput(
                 "t_final": t_final,
                 "num_threads": res.info["num_threads"],
                 "implementation": res.info["sample_period"]["implementation"],
-                **_stats(rates, "robot_seconds_per_second"),
-                **_stats(walls, "wall_s"),
+                **stats(rates, "robot_seconds_per_second"),
+                **stats(walls, "wall_s"),
                 "diverged": diverged,
             }
         )
@@ -368,7 +212,7 @@ def scaling(ns: tuple[int, ...], *, samples: int, repeats: int, log: Log) -> lis
             planar_arm(n, path=path)
             robot = Robot.from_urdf(path)
             setup = Setup(f"planar {n}", robot, paper_case(2, n), 2.0, 30.0, 30.0, np.zeros(n))
-            states = _states(setup, samples)
+            states = random_states(setup, samples)
             forms = {form: setup.controller(form) for form in ("matrix", "rnea")}
             times: dict[str, list[float]] = {form: [] for form in forms}
             for ctrl in forms.values():  # warm-up
@@ -383,9 +227,9 @@ def scaling(ns: tuple[int, ...], *, samples: int, repeats: int, log: Log) -> lis
             rows.append(
                 {
                     "n": n,
-                    **_stats(times["matrix"], "matrix_us"),
-                    **_stats(times["rnea"], "rnea_us"),
-                    **_stats(speed, "speedup"),
+                    **stats(times["matrix"], "matrix_us"),
+                    **stats(times["rnea"], "rnea_us"),
+                    **stats(speed, "speedup"),
                 }
             )
             log(f"  n = {n:2d}: matrix {rows[-1]['matrix_us']:7.1f} µs, rnea {rows[-1]['rnea_us']:7.1f} µs")
@@ -428,36 +272,6 @@ def online_latency(setup: Setup, *, t_final: float, repeats: int, paced_s: float
             "paced_p99_us": float(q99), "paced_max_us": float(paced.max()), "goal_p99_us": 100.0}  # fmt: skip
 
 
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not on Linux
-        return os.cpu_count() or 1
-
-
-def machine() -> dict[str, Any]:
-    """Where the numbers were measured."""
-    cpu = platform.processor() or "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:  # pragma: no cover - not on Linux
-        pass
-    from armtrack._version import __version__
-
-    return {
-        "cpu": cpu,
-        "cores": _cores(),
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "pinocchio": pin.__version__,
-        "armtrack": __version__,
-    }
-
-
 def _has_mujoco() -> bool:
     import importlib.util
 
@@ -476,7 +290,7 @@ def run_all(*, quick: bool = False, log: Log | None = None) -> dict[str, Any]:
         reps, samples, t_single = 7, 2000, 10.0
         sizes = ((1, 10.0), (10, 10.0), (100, 2.0), (1000, 1.0))
         ns = (2, 4, 8, 16, 32, 64)
-    log("armtrack bench" + (" --quick" if quick else "") + f" on {machine()['cpu']} ({_cores()} cores)")
+    log("armtrack bench" + (" --quick" if quick else "") + f" on {machine()['cpu']} ({cores()} cores)")
     setups = [paper_setup(), panda_setup()]
     out: dict[str, Any] = {"machine": machine(), "quick": quick}
     log("[1/4] controller + observer per sample vs raw Pinocchio calls")
@@ -529,98 +343,3 @@ def compiled_sections(out: dict[str, Any], setups: list[Setup], *, t_single: flo
             best = r["num_threads"] / (floor[setups[1].name] * 1e-6 * 1000.0)  # robot-s/s at the floor
             r["floor_robot_seconds_per_second"] = best
             r["floor_fraction"] = r["robot_seconds_per_second"] / best
-
-
-def format_table(results: dict[str, Any]) -> str:
-    """The results as plain-text tables (medians; [min–max] where it helps)."""
-    m = results["machine"]
-    lines = [
-        f"machine: {m['cpu']}, {m['cores']} cores; Python {m['python']}, numpy {m['numpy']}, "
-        f"Pinocchio {m['pinocchio']}",
-        "",
-        "controller + observer per sample (µs)",
-        f"  {'robot':<10} {'form':<7} {'armtrack':>9} {'pinocchio':>10} {'ratio':>6}",
-    ]
-    for r in results["controller"]:
-        lines.append(
-            f"  {r['robot']:<10} {r['form']:<7} {r['armtrack_us']:9.1f} {r['pinocchio_us']:10.1f} {r['ratio']:6.2f}"
-        )
-    lines += [
-        "",
-        "single sampled run (s); the pre-check is simulate()'s stability check, once per call",
-        f"  {'robot':<10} {'plant':<16} {'T (s)':>6} {'armtrack':>9} {'bare':>7} {'ratio_vs_bare':>22} "
-        f"{'pre-check':>10} {'ratio with it':>14}",
-    ]
-    for r in results["single_run"]:
-        rng = f"[{r['ratio_vs_bare_min']:.2f}–{r['ratio_vs_bare_max']:.2f}]"
-        lines.append(
-            f"  {r['robot']:<10} {r.get('plant', 'ideal'):<16} {r['t_final']:6g} {r['armtrack_s']:9.3f} "
-            f"{r['bare_s']:7.3f} "
-            f"{r['ratio_vs_bare']:6.3f} {rng:>15} {r['stability_check_s']:10.4f} {r['ratio_vs_bare_with_check']:14.3f}"
-        )
-    lines += ["", "batch (panda, simulate_batch; robot-seconds simulated per wall-clock second)"]
-    lines.append(f"  {'N':>5} {'T (s)':>6} {'threads':>7} {'robot-s/s':>10} {'[min–max]':>12} {'× simulate()':>13}")
-    for r in results["batch"]:
-        rng = f"[{r['robot_seconds_per_second_min']:.0f}–{r['robot_seconds_per_second_max']:.0f}]"
-        lines.append(
-            f"  {r['n_runs']:5d} {r['t_final']:6g} {r['num_threads']:7d} {r['robot_seconds_per_second']:10.1f} "
-            f"{rng:>12} {r['vs_simulate']:13.1f}"
-        )
-    lines += [
-        "",
-        "controller torque on n-link planar chains (µs per call)",
-        f"  {'n':>3} {'matrix':>8} {'rnea':>8} {'speedup':>8}",
-    ]
-    for r in results["scaling"]:
-        lines.append(f"  {r['n']:3d} {r['matrix_us']:8.1f} {r['rnea_us']:8.1f} {r['speedup']:8.2f}")
-    lines += _compiled_table(results)
-    lines += sweep_lines(results.get("sweep", []))
-    if "online" in results:
-        lines += ["", "online Tracker.step latency (µs per sample; back to back, and paced at 1 kHz of wall clock)"]
-        lines.append(f"  {'robot':<10} {'':7} {'steps':>7} {'p50':>7} {'p99':>7} {'max':>8} {'goal p99':>9}")
-        for r in results["online"]:
-            for how, pre in (("b2b", ""), ("paced", "paced_")):
-                steps = r["steps"] if how == "b2b" else r["paced_steps"]
-                lines.append(
-                    f"  {r['robot']:<10} {how:7} {steps:7d} {r[pre + 'p50_us']:7.1f} {r[pre + 'p99_us']:7.1f} "
-                    f"{r[pre + 'max_us']:8.1f} {r['goal_p99_us']:9.0f}"
-                )
-    lines += ["", f"total {results['total_s']:.0f} s"]
-    return "\n".join(lines)
-
-
-def _compiled_table(results: dict[str, Any]) -> list[str]:
-    """The compiled-path lines: implementation, floor, continuous, MuJoCo."""
-    lines = ["", "sample period implementation and the floor (4 ABA + 2 RNEA per step, in C++, this run)"]
-    floor = {r["robot"]: r["floor_us"] for r in results.get("floor", [])}
-    if not floor:
-        lines.append("  (no compiled extension: floor not measured)")
-    for name, us in floor.items():
-        lines.append(f"  floor {name:<10} {us:7.2f} µs per step")
-    for r in results["single_run"]:
-        frac = f"{r['floor_fraction']:.2f}" if "floor_fraction" in r else "-"
-        lines.append(
-            f"  single {r['robot']:<10} {r.get('plant', 'ideal'):<16} {r.get('implementation', '?'):<9} "
-            f"ratio_vs_bare {r['ratio_vs_bare']:.3f} (python path {r.get('python_ratio_vs_bare', float('nan')):.3f}), "
-            f"floor fraction {frac}"
-        )
-    for r in results["batch"]:
-        if "floor_fraction" in r:
-            lines.append(
-                f"  batch N = {r['n_runs']:4d} on {r['num_threads']} threads: {r['robot_seconds_per_second']:.1f} "
-                f"robot-s/s, floor {r['floor_robot_seconds_per_second']:.1f}, fraction {r['floor_fraction']:.2f}"
-            )
-    for r in results.get("continuous", []):
-        lines.append(
-            f"  continuous {r['robot']} (tol {r['tolerance']:g}, {r['output_dt'] * 1e3:g} ms output): armtrack "
-            f"{r['armtrack_s']:.3f} s, bare solve_ivp {r['bare_s']:.3f} s, ratio_vs_bare {r['ratio_vs_bare']:.3f} "
-            f"[{r['ratio_vs_bare_min']:.2f}–{r['ratio_vs_bare_max']:.2f}]"
-        )
-    for r in results.get("mujoco", []):
-        frac = f"{r['floor_fraction']:.2f}" if "floor_fraction" in r else "-"
-        lines.append(
-            f"  mujoco {r['robot']}: armtrack ({r['implementation']}) {r['armtrack_s']:.3f} s, MuJoCo + Python "
-            f"controller {r['mujoco_s']:.3f} s, ratio {r['ratio_vs_mujoco']:.3f} "
-            f"[{r['ratio_vs_mujoco_min']:.2f}–{r['ratio_vs_mujoco_max']:.2f}]"
-        )
-    return lines
