@@ -24,6 +24,7 @@ outcomes can be read against the certified level set V < V0_max.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -228,11 +229,8 @@ def empirical_region(
     if t_final is not None:
         t_final = _validation.real(t_final, "t_final", minimum=0.0, expected="a positive number of seconds")
     tol = _validation.real(tol, "tol", minimum=0.0, expected="a positive distance (rad)")
-    from armtrack.study.axes import Axis, draw_points
-
     n = robot.nv
-    axes = (Axis("distance", "values", tuple(range(dist.size))), Axis("sample", "values", tuple(range(n_s))))
-    points = draw_points(axes, "grid")
+    points = [{"distance": i, "sample": s} for i, s in itertools.product(range(dist.size), range(n_s))]
     rng = np.random.default_rng(seed)
     states, V0 = [], np.empty(len(points))
     for k, p in enumerate(points):

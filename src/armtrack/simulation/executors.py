@@ -1,8 +1,10 @@
-"""Where the chunks of a study run: local processes, or a Dask cluster.
+"""Where many runs go: local processes, or a Dask cluster.
 
-Both executors apply one task (a picklable function, e.g.
-:func:`armtrack.study.runner.run_chunk`) to the same items (the chunks, fixed by the study) and
-yield each result as it finishes, in whatever order; the caller stores them. Every worker
+Both executors apply one task (a picklable function, e.g. a study's
+:func:`armtrack.study.runner.run_chunk` or the empirical region's chunk of initial states) to
+the same items (chunks fixed by the caller) and yield each result as it finishes, in whatever
+order; the caller stores them. They know nothing of what a task simulates, so the analysis and
+every application above it share them. Every worker
 simulates with one thread (one BLAS thread, one Pinocchio thread), so the numbers never depend
 on the executor or the number of workers.
 
