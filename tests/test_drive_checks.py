@@ -106,7 +106,7 @@ def test_safety_limits_table():
         SafetyLimits.from_table({"max_traking_error": 0.1})
     with pytest.raises(ConfigError, match=r"velocity_fraction must lie in \(0, 1\], got 2"):
         SafetyLimits(velocity_fraction=2.0)
-    with pytest.raises(ConfigError, match=r"max_delta_tau: expected a finite number, got 'a'"):
+    with pytest.raises(ConfigError, match=r"\[drive\] max_delta_tau must be a finite number, got str 'a'"):
         SafetyLimits(max_delta_tau="a")
 
 

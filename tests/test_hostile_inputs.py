@@ -50,9 +50,9 @@ class Custom(Trajectory):
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"t_final": "10"}, r"t_final must be a positive number of seconds \(a number\), got str '10'"),
-        ({"t_final": True}, r"t_final must be a positive number of seconds \(a number\), got bool True"),
-        ({"t_final": np.array([1.0, 2.0])}, r"t_final must be a positive number of seconds \(a number\), got ndarray"),
+        ({"t_final": "10"}, r"t_final must be a positive number of seconds, got str '10'"),
+        ({"t_final": True}, r"t_final must be a positive number of seconds, got bool True"),
+        ({"t_final": np.array([1.0, 2.0])}, r"t_final must be a positive number of seconds, got ndarray"),
         ({"t_final": 1 + 2j}, r"t_final must be a positive number of seconds \(a real number\), got complex"),
         ({"t_final": float("inf")}, r"t_final must be a positive number of seconds, a finite number; got inf"),
         ({"t_final": -1.0}, r"t_final must be a positive number of seconds, got -1"),
@@ -60,7 +60,7 @@ class Custom(Trajectory):
         ({"mode": ["sampled"]}, r"mode must be one of .*got \['sampled'\]"),
         ({"mode": "sampled", "output_dt": float("nan")}, r"output_dt must be .*a finite number; got nan"),
         ({"mode": "sampled", "rate": "1000"}, r"rate must be a positive frequency in Hz \(a number\), got str"),
-        ({"mode": "sampled", "substeps": True}, r"substeps must be an integer ≥ 1, got True \(bool\)"),
+        ({"mode": "sampled", "substeps": True}, r"substeps must be an integer ≥ 1, got bool True"),
         ({"mode": "sampled", "substeps": 0}, r"substeps must be an integer ≥ 1, got 0"),
         ({"velocity_bound": "big"}, r"velocity_bound must be a positive speed in rad/s \(a number\), got str 'big'"),
         ({"velocity_bound": float("nan")}, r"velocity_bound must be .*a finite number; got nan"),

@@ -156,9 +156,10 @@ def real(
         ConfigError: naming ``name``, what was received and what was expected.
     """
     bound = "" if minimum is None else f" {'>' if strict else '≥'} {minimum:g}"
-    # a description of the meaning is followed by the kind of value it takes; the default says it
-    kind, finite = (" (a number)", ", a finite number;") if expected else ("", ",")
     expected = expected or f"a finite number{bound}"
+    # a description of the meaning ("a duration in s") is followed by the kind of value it takes
+    kind = "" if "number" in expected else " (a number)"
+    finite = "," if "finite" in expected else ", a finite number;"
     got = describe(x)
     if is_bool(x) or isinstance(x, (str, bytes)) or np.ndim(x) != 0:  # type: ignore[arg-type]
         raise ConfigError(f"{name} must be {expected}{kind}, got {got}")

@@ -24,10 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
+from armtrack._validation import integer, real
 from armtrack.cli._console import EXIT_NOT_CERTIFIED, tidy_path
 from armtrack.cli._robot_args import add_robot_arguments, robot_table
 from armtrack.cli._types import number, path
-from armtrack.errors import ConfigError, OverwriteError
+from armtrack.errors import OverwriteError
 from armtrack.experiment import GAIN_NAMES, PAPER_GAINS, load_robot, parse_gains, resolve_gain
 from armtrack.io import provenance
 from armtrack.io.formats import dumps
@@ -108,19 +109,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def _check_numbers(args: argparse.Namespace) -> None:
     """Refuse bad numbers before the (slow) search, naming the option."""
-    if not (np.isfinite(args.t_final) and args.t_final > 0):
-        raise ConfigError(f"--t-final must be a positive number of seconds, got {args.t_final}")
-    if args.rate is not None and not (np.isfinite(args.rate) and args.rate > 0):
-        raise ConfigError(f"--rate must be a positive sampling rate in Hz, got {args.rate}")
-    if args.samples < 1:
-        raise ConfigError(f"--samples must be a positive number of configurations, got {args.samples}")
-    if args.empirical_samples < 1:
-        n = args.empirical_samples
-        raise ConfigError(f"--empirical-samples must be a positive number of initial states, got {n}")
-    if args.horizon is not None and not (np.isfinite(args.horizon) and args.horizon > 0):
-        raise ConfigError(f"--horizon must be a positive number of seconds, got {args.horizon}")
-    if args.seed < 0:
-        raise ConfigError(f"--seed must be an integer ≥ 0, got {args.seed}")
+    real(args.t_final, "--t-final", "a positive number of seconds", minimum=0.0)
+    if args.rate is not None:
+        real(args.rate, "--rate", "a positive sampling rate in Hz", minimum=0.0)
+    integer(args.samples, "--samples", minimum=1, expected="a positive number of configurations")
+    integer(args.empirical_samples, "--empirical-samples", minimum=1, expected="a positive number of initial states")
+    if args.horizon is not None:
+        real(args.horizon, "--horizon", "a positive number of seconds", minimum=0.0)
+    integer(args.seed, "--seed", minimum=0)
 
 
 def _outputs(out: Path, empirical: bool, force: bool, fmt: str = "png") -> list[Path]:

@@ -44,11 +44,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _study(args: argparse.Namespace):
+    from armtrack._validation import did_you_mean
     from armtrack.compare import Study, load_scenarios, resolve_scenarios, resolve_schemes
     from armtrack.compare.config import load_study
     from armtrack.compare.robots import CASES
     from armtrack.errors import UnknownNameError
-    from armtrack.trajectories.spec import did_you_mean
 
     study, out = (Study(), None) if args.file is None else load_study(args.file)
     changes: dict = {}

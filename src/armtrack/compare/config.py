@@ -24,12 +24,12 @@ from pathlib import Path
 
 import tomllib
 
+from armtrack._validation import did_you_mean, integer, real
 from armtrack.compare.robots import CASES
 from armtrack.compare.scenarios import resolve_scenarios, scenario_from_table
 from armtrack.compare.schemes import resolve_schemes
 from armtrack.compare.study import Study
 from armtrack.errors import ArmtrackFileNotFoundError, ConfigError, UnknownNameError
-from armtrack.trajectories.spec import did_you_mean
 
 TABLES = ("compare", "output", "scenarios")
 COMPARE_KEYS = ("robots", "schemes", "scenarios", "same_bandwidth", "grid", "workers")
@@ -42,9 +42,7 @@ def _names(value: object, key: str, where: str) -> tuple[str, ...]:
 
 
 def _positive(value: object, key: str, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0 or value == float("inf"):
-        raise ConfigError(f"{where}[compare] {key} must be a positive number, got {value!r}")
-    return float(value)
+    return real(value, f"{where}[compare] {key}", "a positive number", minimum=0.0)
 
 
 def load_study(path: str | Path) -> tuple[Study, Path | None]:
@@ -87,10 +85,9 @@ def load_study(path: str | Path) -> tuple[Study, Path | None]:
             raise ConfigError(f"{where}[compare] grid must be a non-empty list of bandwidths (rad/s), got {grid!r}")
         kw["grid"] = tuple(sorted(_positive(g, "grid", where) for g in grid))
     if "workers" in table:
-        w = table["workers"]
-        if isinstance(w, bool) or not isinstance(w, int) or w < 1:
-            raise ConfigError(f"{where}[compare] workers must be a whole number ≥ 1, got {w!r}")
-        kw["workers"] = w
+        kw["workers"] = integer(
+            table["workers"], f"{where}[compare] workers", minimum=1, expected="a whole number ≥ 1", whole_floats=False
+        )
     out = data.get("output", {})
     for key in out:
         if key != "dir":

@@ -22,11 +22,11 @@ from functools import cache
 
 import numpy as np
 
+from armtrack._validation import did_you_mean
 from armtrack.errors import UnknownNameError
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, Gain
 from armtrack.robot import Robot
 from armtrack.trajectories import Sinusoid, Trajectory, paper_case
-from armtrack.trajectories.spec import did_you_mean
 
 PANDA_FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
 

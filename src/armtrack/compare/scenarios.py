@@ -33,8 +33,8 @@ from pathlib import Path
 
 import tomllib
 
+from armtrack._validation import did_you_mean, integer, real
 from armtrack.errors import ArmtrackFileNotFoundError, ConfigError, UnknownNameError
-from armtrack.trajectories.spec import did_you_mean
 
 MODES = ("continuous", "sampled")
 
@@ -83,9 +83,7 @@ class Scenario:
             raise ConfigError(f"{where}: mode must be one of {MODES}, got {self.mode!r}")
         _number(where, "rate", self.rate, minimum=0.0, strict=True)
         for key in ("encoder_bits", "sensor_delay", "actuator_delay", "seed"):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ConfigError(f"{where}: {key} must be a whole number ≥ 0, got {value!r}")
+            integer(getattr(self, key), f"{where}: {key}", expected="a whole number ≥ 0", whole_floats=False)
         if self.encoder_bits > 32:
             raise ConfigError(f"{where}: encoder_bits must be ≤ 32, got {self.encoder_bits}")
         for key in ("noise_std", "friction", "damping"):
@@ -125,10 +123,7 @@ class Scenario:
 
 
 def _number(where: str, key: str, value: object, *, minimum: float, strict: bool = False) -> None:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and value == value and value != float("inf")
-    if not ok or value < minimum or (strict and value == minimum):
-        bound = f"> {minimum:g}" if strict else f"≥ {minimum:g}"
-        raise ConfigError(f"{where}: {key} must be a finite number {bound}, got {value!r}")
+    real(value, f"{where}: {key}", minimum=minimum, strict=strict)
 
 
 _SAMPLED = Scenario("sampled", "digital loop at 1 kHz, zero-order hold")

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from armtrack._validation import did_you_mean
 from armtrack.compare.robots import RobotCase
 from armtrack.compare.scenarios import Scenario
 from armtrack.errors import UnknownNameError
@@ -55,7 +56,6 @@ from armtrack.parts.observers import (
 )
 from armtrack.parts.observers.kalman import encoder_variance
 from armtrack.robot import Robot
-from armtrack.trajectories.spec import did_you_mean
 
 #: the same-bandwidth column's ω (rad/s): the paper's L_d
 SAME_BANDWIDTH = 30.0

@@ -14,12 +14,12 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+from armtrack._validation import did_you_mean
 from armtrack.compare.robots import CASES
 from armtrack.compare.runner import Task, run_all
 from armtrack.compare.scenarios import PRESETS, Scenario
 from armtrack.compare.schemes import BANDWIDTH_GRID, SAME_BANDWIDTH, SCHEMES, resolve_schemes
 from armtrack.errors import ConfigError, UnknownNameError
-from armtrack.trajectories.spec import did_you_mean
 
 DEFAULT_ROBOTS = ("paper_arm", "panda")
 

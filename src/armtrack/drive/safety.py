@@ -26,10 +26,10 @@ from typing import Any
 
 import numpy as np
 
+from armtrack._validation import did_you_mean, real
 from armtrack.errors import ArmtrackError, ConfigError
 from armtrack.robot import Robot
 from armtrack.trajectories import Trajectory
-from armtrack.trajectories.spec import did_you_mean
 
 #: spacing of the grid on which the reference is checked (s)
 CHECK_DT = 1e-3
@@ -67,9 +67,7 @@ class SafetyLimits:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ConfigError(f"[drive] {f.name}: expected a finite number, got {value!r}")
+            value = real(getattr(self, f.name), f"[drive] {f.name}")
             object.__setattr__(self, f.name, int(value) if f.type in (int, "int") else float(value))
         if self.position_margin < 0 or self.max_missed_deadlines < 0:
             raise ConfigError("[drive] position_margin and max_missed_deadlines must be ≥ 0")

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import armtrack._validation as _validation
+from armtrack._validation import did_you_mean, number
 from armtrack.errors import (
     ArmtrackError,
     ArmtrackFileNotFoundError,
@@ -36,8 +37,6 @@ from armtrack.simulation import MODES
 from armtrack.trajectories.spec import (
     FAMILIES,
     build_trajectory,
-    did_you_mean,
-    number,
 )
 
 _log = logging.getLogger(__name__)

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from armtrack._validation import did_you_mean, number
 from armtrack.errors import (
     ConfigError,
 )
@@ -28,8 +29,6 @@ from armtrack.trajectories.spec import (
     check_limits,
     check_start_inside_limits,
     describe_trajectory,
-    did_you_mean,
-    number,
     per_joint,
 )
 

@@ -28,12 +28,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from armtrack._validation import did_you_mean, integer, number
 from armtrack.errors import ArmtrackError, ConfigError
 from armtrack.parts.registry import CONTROLLERS, OBSERVERS, PLANTS, Registry
 from armtrack.robot import Robot
-from armtrack.trajectories.spec import did_you_mean, number
 
 #: the sections this module reads, and the keys of the fixed ones
 SECTION_NAMES = ("controller", "observer", "plant", "sensor", "actuator", "model")
@@ -202,9 +200,8 @@ def _check_keys(table: Mapping[str, Any], valid: tuple[str, ...], where: str) ->
 
 
 def _whole(value: object, where: str, unit: str, minimum: int = 0) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ConfigError(f"{where}: expected a whole number ≥ {minimum}{' ' + unit if unit else ''}, got {value!r}")
-    return int(value)
+    expected = f"a whole number ≥ {minimum}{' ' + unit if unit else ''}"
+    return integer(value, where, minimum=minimum, expected=expected, whole_floats=False)
 
 
 def _per_joint_value(value: object, where: str) -> float | tuple[float, ...]:

@@ -39,8 +39,8 @@ from typing import Any
 
 import numpy as np
 
+from armtrack._validation import did_you_mean, number
 from armtrack.errors import ArmtrackError, ConfigError, UnknownNameError
-from armtrack.trajectories.spec import did_you_mean, number
 
 #: value kinds of a constructor parameter, read from its annotation (see the module docstring)
 KINDS = ("gain", "bool", "int", "str", "number", "numeric", "python")

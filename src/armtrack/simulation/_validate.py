@@ -86,20 +86,20 @@ def check_arguments(
         _instance(sensor, Encoder, "sensor", "an Encoder (armtrack.Encoder) or None")
     if not isinstance(mode, str) or mode not in MODES:
         raise ConfigError(f"mode must be one of {MODES}, got {_validation.short(mode)}")
-    t_final_s = _positive(t_final, "t_final", "number of seconds")
-    rate_hz = _positive(rate, "rate", "frequency in Hz") if mode == "sampled" else rate
-    dt = None if output_dt is None else _positive(output_dt, "output_dt", "number of seconds ≤ t_final")
-    rtol_f = _positive(rtol, "rtol", "relative tolerance of the solver")
-    atol_f = _validation.real(atol, "atol", "the solver's absolute tolerance")
+    real = _validation.real
+    t_final_s = real(t_final, "t_final", "a positive number of seconds", minimum=0.0)
+    rate_hz = real(rate, "rate", "a positive frequency in Hz", minimum=0.0) if mode == "sampled" else rate
+    dt = (
+        None
+        if output_dt is None
+        else real(output_dt, "output_dt", "a positive number of seconds ≤ t_final", minimum=0.0)
+    )
+    rtol_f = real(rtol, "rtol", "a positive relative tolerance of the solver", minimum=0.0)
+    atol_f = real(atol, "atol", "the solver's absolute tolerance")
     if atol_f < 0:
         raise ConfigError(f"atol must be ≥ 0, got {atol_f:g}")
-    if _validation.is_bool(substeps) or not isinstance(substeps, (int, np.integer, float)) or substeps != int(substeps):
-        raise ConfigError(
-            f"substeps must be an integer ≥ 1, got {_validation.short(substeps)} ({type(substeps).__name__})"
-        )
-    if substeps < 1:
-        raise ConfigError(f"substeps must be an integer ≥ 1, got {substeps}")
-    _positive(velocity_bound, "velocity_bound", "speed in rad/s", allow_inf=True)
+    _validation.integer(substeps, "substeps", minimum=1, expected="an integer ≥ 1")
+    real(velocity_bound, "velocity_bound", "a positive speed in rad/s", minimum=0.0, allow_inf=True)
     check_size(cast(Robot, robot), mode, t_final_s, rate_hz, dt)
     return Settings(t_final_s, rate_hz, dt, rtol_f, atol_f)
 
@@ -274,13 +274,6 @@ def _triple(call: Callable, what: str, names, shape: tuple[int, ...], t: float) 
 def _instance(x: object, kind: type, name: str, expected: str) -> None:
     if not isinstance(x, kind):
         raise ConfigError(f"{name} must be {expected}, got {type(x).__name__} {_validation.short(x)}")
-
-
-def _positive(x: object, name: str, noun: str, *, allow_inf: bool = False) -> float:
-    value = _validation.real(x, name, f"a positive {noun}", allow_inf=allow_inf)
-    if value <= 0:
-        raise ConfigError(f"{name} must be a positive {noun}, got {value:g}")
-    return value
 
 
 def _size(n_bytes: float) -> str:

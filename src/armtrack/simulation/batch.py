@@ -34,6 +34,7 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
+import armtrack._validation as _validation
 from armtrack.errors import ConfigError, ShapeError
 from armtrack.gains import Gain, GainSet
 from armtrack.io import progress as _progress
@@ -140,16 +141,12 @@ def simulate_batch(
         ConfigError, ShapeError, GainError: bad settings, gains or initial states (the message
             names the run).
     """
-    if not (np.isfinite(t_final) and t_final > 0):
-        raise ConfigError(f"t_final must be a positive number of seconds, got {t_final!r}")
-    if not (np.isfinite(rate) and rate > 0):
-        raise ConfigError(f"rate must be a positive frequency in Hz, got {rate!r}")
+    _validation.real(t_final, "t_final", "a positive number of seconds", minimum=0.0)
+    _validation.real(rate, "rate", "a positive frequency in Hz", minimum=0.0)
     if discretization not in DISCRETIZATIONS:
         raise ConfigError(f"discretization must be one of {DISCRETIZATIONS}, got {discretization!r}")
-    if int(substeps) != substeps or substeps < 1:
-        raise ConfigError(f"substeps must be an integer ≥ 1, got {substeps!r}")
-    if not velocity_bound > 0:
-        raise ConfigError(f"velocity_bound must be a positive speed in rad/s, got {velocity_bound!r}")
+    _validation.integer(substeps, "substeps", minimum=1, expected="an integer ≥ 1")
+    _validation.real(velocity_bound, "velocity_bound", "a positive speed in rad/s", minimum=0.0, allow_inf=True)
     h, n_steps, every = sample_grid(t_final, rate, output_dt)
 
     trajs = _trajectories(robot, trajectory, trajectories)

@@ -26,6 +26,7 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
+from armtrack._validation import integer
 from armtrack.errors import ConfigError
 
 EXECUTORS = ("local", "dask")
@@ -128,9 +129,7 @@ def make_executor(name: str, *, workers: int | None = None, scheduler: str | Non
 
 
 def _workers(n: object) -> int:
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ConfigError(f"--workers must be a whole number ≥ 1, got {n!r}")
-    return n
+    return integer(n, "--workers", minimum=1, expected="a whole number ≥ 1", whole_floats=False)
 
 
 def _ignore_sigint() -> None:

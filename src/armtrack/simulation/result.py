@@ -132,8 +132,7 @@ class SimulationResult:
 
     def resample(self, dt: float) -> SimulationResult:
         """The samples on the grid 0, dt, 2 dt, … (each grid time must be a sample time)."""
-        if not (isinstance(dt, (int, float, np.integer, np.floating)) and np.isfinite(dt) and dt > 0):
-            raise ConfigError(f"resample: dt must be a positive number of seconds, got {dt!r}")
+        _validation.real(dt, "resample: dt", "a positive number of seconds", minimum=0.0)
         grid = np.arange(0.0, self.t[-1] + 0.5 * dt, dt) if len(self.t) else np.empty(0)
         idx = np.searchsorted(self.t, grid - 1e-9)
         idx = np.clip(idx, 0, len(self.t) - 1)

@@ -137,11 +137,7 @@ def simulate(
     _check_same_joints(robot, plant, "plant")
     x0 = initial_state(robot, q0, v0, q_hat0)
     grid = None
-    if mode == "sampled":
-        if not (np.isfinite(rate) and rate > 0):
-            raise ConfigError(f"rate must be a positive frequency in Hz, got {rate!r}")
-        if int(substeps) != substeps or substeps < 1:
-            raise ConfigError(f"substeps must be an integer ≥ 1, got {substeps!r}")
+    if mode == "sampled":  # rate and substeps were checked by check_arguments
         grid = sample_grid(t_final, rate, output_dt)  # checked before the (costlier) pre-check
     # the reference on the sampled run's own grid, evaluated once (checked there, used by the run)
     samples = _validate.check_start(

@@ -30,8 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from armtrack._validation import did_you_mean
 from armtrack.errors import ConfigError
-from armtrack.trajectories.spec import did_you_mean
 
 METHODS = ("grid", "random", "lhs")
 SPACINGS = ("values", "linspace", "logspace")

@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from armtrack._validation import did_you_mean
 from armtrack.errors import ConfigError, UnknownNameError
-from armtrack.trajectories.spec import did_you_mean
 
 
 def _check_column(frame: Any, name: str, what: str) -> None:

@@ -38,10 +38,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from armtrack._validation import did_you_mean, integer, real
 from armtrack.errors import ArmtrackError, ArmtrackFileNotFoundError, ConfigError, DivergenceError
 from armtrack.experiment import Experiment, experiment_from_dict
 from armtrack.study.axes import METHODS, Axis, draw_points, parse_axes, run_seed
-from armtrack.trajectories.spec import did_you_mean
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -275,19 +275,15 @@ def _merge(into: dict[str, Any], over: Mapping[str, Any]) -> None:
 def _count(table: Mapping[str, Any], key: str, default: int | None, *, minimum: int = 1) -> int | None:
     if key not in table:
         return default
-    value = table[key]
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ConfigError(f"[sweep] {key}: expected a whole number ≥ {minimum}, got {value!r}")
-    return value
+    return integer(
+        table[key], f"[sweep] {key}", minimum=minimum, expected=f"a whole number ≥ {minimum}", whole_floats=False
+    )
 
 
 def _positive(table: Mapping[str, Any], key: str) -> float | None:
     if key not in table:
         return None
-    value = table[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-        raise ConfigError(f"[sweep] {key}: expected a positive number of seconds, got {value!r}")
-    return float(value)
+    return real(table[key], f"[sweep] {key}", "a positive number of seconds", minimum=0.0, allow_inf=True)
 
 
 # ---------------------------------------------------------------------- validation

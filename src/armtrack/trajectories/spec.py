@@ -19,15 +19,14 @@ prismatic joint), times in s, frequencies in Hz. The "reference posture" is
 
 from __future__ import annotations
 
-import difflib
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from armtrack._validation import decimal
+from armtrack._validation import did_you_mean, number
 from armtrack.errors import ConfigError, TrajectoryError, UnknownNameError
 from armtrack.robot import Robot
 from armtrack.trajectories.analytic import ExponentialApproach, Sinusoid, paper_case
@@ -431,23 +430,6 @@ def spec_help() -> str:
 
 
 # ---------------------------------------------------------------------- value parsing
-def number(value: object, where: str) -> float:
-    """``value`` (a number, or text of one plain decimal number) as a finite float.
-
-    Text is read strictly (:func:`armtrack._validation.decimal`): ``"0_1"`` or ``"５"`` are refused
-    rather than read as Python's ``float`` would (1.0 and 5.0).
-    """
-    if isinstance(value, str):
-        x = decimal(value, where)
-    elif isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
-        x = float(value)
-    else:
-        raise ConfigError(f"{where}: expected a number, got {_describe(value)}")
-    if not np.isfinite(x):
-        raise ConfigError(f"{where}: {value!r} is not a finite number")
-    return x
-
-
 def per_joint(value: object, robot: Robot, where: str) -> np.ndarray:
     """A per-joint value as an ``(nv,)`` array.
 
@@ -480,16 +462,6 @@ def _describe(value: object) -> str:
     return f"{type(value).__name__} {value!r}"
 
 
-def did_you_mean(name: object, valid: Iterable[str]) -> str:
-    """``" (did you mean 'X'?)"`` for the valid name closest to ``name`` (or one equal to it
-    but for case), else ``""``; for the error messages of unknown names."""
-    valid = list(valid)
-    close = difflib.get_close_matches(str(name), valid, n=1, cutoff=0.6)
-    if not close:
-        close = [v for v in valid if v.lower() == str(name).lower()]
-    return f" (did you mean '{close[0]}'?)" if close else ""
-
-
 def unset_limits_hint(robot: Robot, j: int) -> str:
     """A hint for joint ``j`` whose URDF range is a single point (``lower == upper``, often
     ``0`` and ``0`` written as placeholders), else ``""``."""
@@ -515,7 +487,6 @@ __all__ = [
     "check_start_inside_limits",
     "check_velocity_limits",
     "describe_trajectory",
-    "did_you_mean",
     "parse_trajectory",
     "per_joint",
     "spec_help",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+import armtrack._validation as _validation
 from armtrack.errors import ConfigError
 from armtrack.parts.observers.base import Observer, ObserverRun
 from armtrack.reference import Reference
@@ -13,11 +14,7 @@ from armtrack.robot import Robot
 
 def sample_period(rate: object, who: str) -> float:
     """The period h = 1/rate (s) of a discrete-time observer designed for ``rate`` (Hz)."""
-    if isinstance(rate, bool) or not isinstance(rate, (int, float, np.integer, np.floating)):
-        raise ConfigError(f"{who}: rate must be a sampling frequency in Hz, got {rate!r}")
-    if not (np.isfinite(rate) and rate > 0):
-        raise ConfigError(f"{who}: rate must be a positive, finite frequency in Hz, got {rate!r}")
-    return 1.0 / float(rate)
+    return 1.0 / _validation.real(rate, f"{who}: rate", "a positive sampling frequency in Hz", minimum=0.0)
 
 
 def check_period(h: float, dt: float, who: str) -> None:

@@ -6,6 +6,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg import expm
 
+import armtrack._validation as _validation
 from armtrack.errors import ConfigError
 from armtrack.parts.observers.base import Observer, ObserverRun
 from armtrack.reference import Reference
@@ -33,8 +34,7 @@ class HighGainObserver(Observer):
     """
 
     def __init__(self, robot: Robot, epsilon: float = 1.0 / 30.0, alpha: tuple[float, float] = (2.0, 1.0)) -> None:
-        if not (isinstance(epsilon, (int, float)) and np.isfinite(epsilon) and epsilon > 0):
-            raise ConfigError(f"HighGainObserver: epsilon must be a positive time in s, got {epsilon!r}")
+        _validation.real(epsilon, "HighGainObserver: epsilon", "a positive time in s", minimum=0.0)
         try:
             a1, a2 = (float(a) for a in alpha)
         except (TypeError, ValueError) as exc:

@@ -86,8 +86,7 @@ class KalmanVelocityObserver(Observer):
     ) -> KalmanVelocityObserver:
         """The filter whose continuous-time limit has its error poles at |s| = ``bandwidth`` (rad/s):
         q_a = ω⁴ R h. The gain does not depend on R, only the reported q_a does."""
-        if not (np.isfinite(bandwidth) and bandwidth > 0):
-            raise ConfigError(f"KalmanVelocityObserver.with_bandwidth: bandwidth must be > 0 rad/s, got {bandwidth!r}")
+        _validation.real(bandwidth, "KalmanVelocityObserver.with_bandwidth: bandwidth", "> 0 rad/s", minimum=0.0)
         h = sample_period(rate, "KalmanVelocityObserver")
         r = _per_joint(measurement_variance, robot.nv, "measurement_variance")
         return cls(robot, rate, float(bandwidth) ** 4 * r * h, r)

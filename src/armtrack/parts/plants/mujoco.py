@@ -232,8 +232,7 @@ class MujocoPlant(Plant):
         """The state one period h (s) after t with τ ``(nv,)`` held (zero-order hold):
         ``(q⁺ (nq,), q̇⁺ (nv,), dx (nv,))``, dx = q⁺ ⊖ q, by ``substeps`` MuJoCo steps of h / substeps."""
         h = _validation.scalar(h, "h")
-        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
-            raise ConfigError(f"substeps must be a whole number ≥ 1, got {substeps!r}")
+        _validation.integer(substeps, "substeps", minimum=1, expected="a whole number ≥ 1", whole_floats=False)
         theta0 = self._load(q, v, tau)
         tau = self._data.qfrc_applied[self._dof_adr].copy()
         dt = h / int(substeps)

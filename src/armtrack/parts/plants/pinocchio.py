@@ -82,12 +82,9 @@ class PinocchioPlant(Plant):
         self.damping = _nonneg(urdf.damping if damping is None else damping, nv, "damping", names)
         self.friction = _nonneg(urdf.friction if friction is None else friction, nv, "friction", names)
         self.armature = _nonneg(np.zeros(nv) if armature is None else armature, nv, "armature", names)
-        if not (
-            isinstance(friction_velocity, (int, float)) and np.isfinite(friction_velocity) and friction_velocity > 0
-        ):
-            raise ConfigError(
-                f"PinocchioPlant: friction_velocity must be a positive speed in rad/s, got {friction_velocity!r}"
-            )
+        _validation.real(
+            friction_velocity, "PinocchioPlant: friction_velocity", "a positive speed in rad/s", minimum=0.0
+        )
         self.friction_velocity = float(friction_velocity)
         if disturbance is None or callable(disturbance):
             self._tau_ext: Disturbance | None = disturbance  # type: ignore[assignment]
