@@ -9,8 +9,9 @@ import argparse
 import numpy as np
 import pytest
 
+from armtrack._validation import with_context
 from armtrack.cli._component_args import add_component_arguments, component_tables, typed
-from armtrack.errors import ConfigError, GainError, ShapeError, UnknownNameError
+from armtrack.errors import ArmtrackError, ConfigError, DivergenceError, GainError, ShapeError, UnknownNameError
 from armtrack.experiment import experiment_from_dict
 from armtrack.parts.build import Components
 from armtrack.parts.controllers import ComputedTorqueController, PDGravityController
@@ -54,6 +55,43 @@ def test_a_new_component_is_one_line() -> None:
     obs = registry.build("my_derivative", robot, {"bandwidth": 80.0}, gain=lambda n, v, m: v)
     assert isinstance(obs, DirtyDerivativeObserver)
     np.testing.assert_array_equal(obs.bandwidth.matrix, 80.0 * np.eye(2))
+
+
+class _LimitError(ArmtrackError, ValueError):
+    """An error whose constructor needs more than the message (as DivergenceError's does)."""
+
+    def __init__(self, message: str, *, limit: float) -> None:
+        super().__init__(message)
+        self.limit = limit
+
+
+class _StrictDerivative(DirtyDerivativeObserver):
+    def __init__(self, robot, bandwidth: float = 50.0) -> None:
+        if bandwidth > 60.0:
+            raise _LimitError(f"bandwidth {bandwidth:g} rad/s is above 60 rad/s", limit=60.0)
+        super().__init__(robot, bandwidth)
+
+
+def test_an_error_with_required_arguments_is_raised_again_with_the_section_in_front() -> None:
+    """Re-raising ``type(exc)(message)`` would fail for such a class (its ``limit`` is required);
+    the error comes back whole: same class, same attributes, the section named first."""
+    registry = Registry("observer", {"strict": f"{__name__}:_StrictDerivative"})
+    robot = _exp().robot
+    with pytest.raises(_LimitError, match=r"^\[observer\] \(strict\): bandwidth 80 rad/s is above 60 rad/s$") as info:
+        registry.build("strict", robot, {"bandwidth": 80.0}, gain=lambda n, v, m: v)
+    assert info.value.limit == 60.0
+    assert isinstance(info.value.__cause__, _LimitError) and info.value.__cause__ is not info.value
+
+
+def test_with_context_keeps_a_divergence_whole() -> None:
+    partial = object()
+    exc = DivergenceError("the state left its bound at t = 1.5 s", time=1.5, joint="joint2", partial=partial)
+    with pytest.raises(TypeError):  # why the class itself cannot be called again with a message
+        type(exc)(f"exp.toml: {exc}")
+    again = with_context(exc, "exp.toml")
+    assert type(again) is DivergenceError and str(again) == "exp.toml: the state left its bound at t = 1.5 s"
+    assert (again.time, again.joint, again.partial) == (1.5, "joint2", partial)
+    assert str(exc) == "the state left its bound at t = 1.5 s"  # the original is left as it was
 
 
 def test_unknown_type_suggests_the_closest() -> None:

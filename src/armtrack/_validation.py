@@ -6,7 +6,8 @@
   :func:`number` (a number or such text);
 * arrays: :func:`vector` (shape and finiteness), :func:`finite`;
 * names and files: :func:`did_you_mean`, :func:`locked_joints`, :func:`regular_file`;
-* quoting what was received in a message: :func:`short`, :func:`describe`.
+* quoting what was received in a message: :func:`short`, :func:`describe`; saying where an
+  error happened: :func:`with_context`.
 
 Every refusal says what was received, what was expected and, where it helps, how to fix it.
 """
@@ -20,10 +21,13 @@ import re
 import stat
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
-from armtrack.errors import ArmtrackFileNotFoundError, ConfigError, NonFiniteError, ShapeError
+from armtrack.errors import ArmtrackError, ArmtrackFileNotFoundError, ConfigError, NonFiniteError, ShapeError
+
+E = TypeVar("E", bound=ArmtrackError)
 
 
 def vector(x: object, size: int, name: str, *, labels: Sequence[str] | None = None) -> np.ndarray:
@@ -275,3 +279,14 @@ def regular_file(path: Path, what: str, max_bytes: int) -> int:
             "(is it the right file?)"
         )
     return int(info.st_size)
+
+
+def with_context(exc: E, where: str) -> E:
+    """The same error as ``exc`` (same class, same attributes) with ``"{where}: "`` before its
+    message, to re-raise it saying where it happened: ``raise with_context(exc, "exp.toml") from
+    exc``. Built without calling the class's constructor, so it works for every error, also one
+    whose constructor takes more than the message (:class:`~armtrack.errors.DivergenceError`)."""
+    new = type(exc).__new__(type(exc))
+    new.__dict__.update(exc.__dict__)
+    new.args = (f"{where}: {exc}", *exc.args[1:])
+    return new

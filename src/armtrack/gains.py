@@ -22,6 +22,10 @@ GainLike = float | int | np.ndarray | list[float] | list[list[float]]
 PAPER_LAMBDA1 = 2.0
 PAPER_K1 = 30.0
 PAPER_LD = 30.0
+#: prefix of a gain scaled by the diagonal of the mass matrix at q0: ``"mdiag:s"`` means
+#: K1 = s·diag(M_11(q0), …, M_nn(q0)) (N·m·s/rad), in experiment files, ``armtrack track
+#: --gains`` and :func:`armtrack.simulate_batch`
+MDIAG = "mdiag:"
 
 
 @dataclass(frozen=True, eq=False)

@@ -107,7 +107,7 @@ def load_experiment(path: str | Path) -> Experiment:
     except DivergenceError:  # pragma: no cover - nothing is simulated while loading
         raise
     except ArmtrackError as exc:  # the same error, its message prefixed with the file name
-        raise type(exc)(f"{path.name}: {exc}") from exc
+        raise _validation.with_context(exc, path.name) from exc
 
 
 def experiment_from_dict(data: Mapping[str, Any], *, base_dir: str | Path = ".", source: str = "python") -> Experiment:

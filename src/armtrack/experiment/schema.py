@@ -16,7 +16,7 @@ from armtrack._validation import did_you_mean, number
 from armtrack.errors import (
     ConfigError,
 )
-from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, PAPER_LD, Gain
+from armtrack.gains import MDIAG, PAPER_K1, PAPER_LAMBDA1, PAPER_LD, Gain
 from armtrack.io.formats import CSV_DT, jsonable
 from armtrack.models.examples import EXAMPLES
 from armtrack.parts.build import SECTION_NAMES, Components
@@ -45,10 +45,6 @@ GAIN_NAMES = ("Lambda1", "K1", "L_d")
 
 
 PAPER_GAINS: Mapping[str, float] = {"Lambda1": PAPER_LAMBDA1, "K1": PAPER_K1, "L_d": PAPER_LD}
-
-
-#: prefix of a gain scaled by the diagonal of the mass matrix at q0
-MDIAG = "mdiag:"
 
 
 #: the metrics are taken over t ≥ min(DEFAULT_SETTLE_TIME, t_final / 2) unless settle_time is given

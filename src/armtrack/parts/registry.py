@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from armtrack._validation import did_you_mean, number
+from armtrack._validation import did_you_mean, number, with_context
 from armtrack.errors import ArmtrackError, ConfigError, UnknownNameError
 
 #: value kinds of a constructor parameter, read from its annotation (see the module docstring)
@@ -153,7 +153,7 @@ class Registry:
         try:
             return cls(robot, **kwargs)
         except ArmtrackError as exc:
-            raise type(exc)(f"{where}: {exc}") from exc
+            raise with_context(exc, where) from exc
         except (TypeError, ValueError) as exc:  # a constructor that validates with a built-in
             raise ConfigError(f"{where}: {exc}") from exc
 

@@ -36,7 +36,7 @@ import numpy as np
 
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError, ShapeError
-from armtrack.gains import Gain, GainSet
+from armtrack.gains import MDIAG, Gain, GainSet
 from armtrack.io import progress as _progress
 from armtrack.parts.actuators.actuator import Actuator
 from armtrack.parts.controllers import BacksteppingController, Controller
@@ -64,8 +64,6 @@ MAX_COMPILED_REF_BYTES = 2**29
 
 
 GainsArg = GainSet | Mapping[str, object] | tuple | Sequence[GainSet | tuple] | np.ndarray | None
-#: K1 = s·diag(M(q0)) of each run, as in experiment files and ``armtrack track --gains``
-MDIAG = "mdiag:"
 
 
 def simulate_batch(

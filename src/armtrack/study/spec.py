@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from armtrack._validation import did_you_mean, integer, real
+from armtrack._validation import did_you_mean, integer, real, with_context
 from armtrack.errors import ArmtrackError, ArmtrackFileNotFoundError, ConfigError, DivergenceError
 from armtrack.experiment import Experiment, experiment_from_dict
 from armtrack.study.axes import METHODS, Axis, draw_points, parse_axes, run_seed
@@ -297,7 +297,7 @@ def validate_study(study: Study, *, validate_all_max: int = VALIDATE_ALL_MAX) ->
     try:
         base = experiment_from_dict(study.experiment, base_dir=study.base_dir, source=study.source)
     except ArmtrackError as exc:
-        raise type(exc)(f"{_name(study)}: the base experiment: {exc}") from exc
+        raise with_context(exc, f"{_name(study)}: the base experiment") from exc
     for axis in study.axes:
         for value in axis.values:
             tables = copy.deepcopy(study.experiment)
@@ -313,8 +313,9 @@ def _build(study: Study, tables: dict[str, Any], what: str) -> None:
     try:
         experiment_from_dict(tables, base_dir=study.base_dir, source=study.source)
     except ArmtrackError as exc:
-        kind = ConfigError if isinstance(exc, DivergenceError) else type(exc)  # nothing runs here
-        raise kind(f"{_name(study)}: {what}: {exc}") from exc
+        if isinstance(exc, DivergenceError):  # nothing runs here: report it as a bad setting
+            raise ConfigError(f"{_name(study)}: {what}: {exc}") from exc
+        raise with_context(exc, f"{_name(study)}: {what}") from exc
 
 
 def _name(study: Study) -> str:
