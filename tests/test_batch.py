@@ -12,7 +12,8 @@ import pytest
 
 from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate
 from armtrack.errors import ConfigError, DivergenceError, GainError, NonFiniteError, ShapeError
-from armtrack.simulation import BatchResult, GainSet, simulate_batch
+from armtrack.gains import GainSet
+from armtrack.simulation import BatchResult, simulate_batch
 from armtrack.trajectories import Sinusoid, paper_case
 
 SERIES = ("q", "v", "q_hat", "v_hat", "q_ref", "v_ref", "a_ref", "tau")

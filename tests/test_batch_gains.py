@@ -7,8 +7,8 @@ import pytest
 
 from armtrack import Robot, simulate_batch
 from armtrack.errors import ConfigError
+from armtrack.gains import GainSet
 from armtrack.models.closed_form import PAPER_PARAMS, mass_matrix
-from armtrack.simulation import GainSet
 from armtrack.trajectories import paper_case
 
 T = 0.3

@@ -8,8 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from armtrack import experiment, formats
+from armtrack import experiment
 from armtrack.cli import paper
+from armtrack.io import formats
 from armtrack.io.formats import CSV_DT, dumps, jsonable
 
 

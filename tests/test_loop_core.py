@@ -14,12 +14,13 @@ import pytest
 from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate, simulate_batch
 from armtrack.analysis import check_loop
 from armtrack.errors import DivergenceError
+from armtrack.gains import GainSet
 from armtrack.parts.controllers import ComputedTorqueController
 from armtrack.parts.observers import DirtyDerivativeObserver, ModelBasedObserver, Observer
 from armtrack.parts.plants import PinocchioPlant
 from armtrack.reference import Reference
-from armtrack.simulation import GainSet, native
 from armtrack.simulation import loop as core
+from armtrack.simulation import native
 from armtrack.trajectories import Sinusoid, paper_case
 
 

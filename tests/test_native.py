@@ -17,12 +17,13 @@ import pytest
 
 from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate
 from armtrack.errors import DivergenceError
+from armtrack.gains import GainSet
 from armtrack.models import planar_arm
 from armtrack.parts.actuators import Actuator
 from armtrack.parts.observers import DirtyDerivativeObserver
 from armtrack.parts.plants import PinocchioPlant
 from armtrack.parts.sensors import Encoder
-from armtrack.simulation import GainSet, native, simulate_batch
+from armtrack.simulation import native, simulate_batch
 from armtrack.trajectories import Sinusoid, paper_case
 
 _MISSING = native.module() is None

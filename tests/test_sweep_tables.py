@@ -8,8 +8,9 @@ import pytest
 
 from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate
 from armtrack.errors import ConfigError, OverwriteError
+from armtrack.gains import GainSet
 from armtrack.io.tables import TABLE_SERIES
-from armtrack.simulation import GainSet, simulate_batch
+from armtrack.simulation import simulate_batch
 from armtrack.trajectories import paper_case
 
 
