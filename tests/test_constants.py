@@ -158,7 +158,7 @@ def test_bad_regions_are_refused(paper: Robot) -> None:
         ({"seed": -1}, "seed must be an integer ≥ 0, got -1"),
         ({"seed": 1.5}, "seed must be an integer ≥ 0, got 1.5"),
         ({"starts": -1}, "starts must be an integer ≥ 0, got -1"),
-        ({"samples": "many"}, "samples must be a positive integer, got 'many'"),
+        ({"samples": "many"}, "samples must be a positive integer, got str 'many'"),
     ],
 )
 def test_bad_search_settings_are_refused(paper: Robot, kwargs: dict, message: str) -> None:

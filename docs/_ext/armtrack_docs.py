@@ -171,12 +171,12 @@ class TomlDirective(Directive):
     def _component(self, section: str) -> nodes.section:
         """``[controller]``, ``[observer]``, ``[plant]``: one table per ``type``, from the registry;
         ``[sensor]``, ``[actuator]``, ``[model]``: their keys, from :mod:`armtrack.parts.build`."""
-        from armtrack import components, registry
+        from armtrack.parts import build, registry
 
         node = _section(f"[{section}]", f"toml-{section}", self.state.document)
         reg = {"controller": registry.CONTROLLERS, "observer": registry.OBSERVERS, "plant": registry.PLANTS}
         if section in reg:
-            default = components.DEFAULT_TYPES.get(section)
+            default = build.DEFAULT_TYPES.get(section)
             node += nodes.paragraph(text=f"type = one of {', '.join(reg[section].names)} (default {default}); "
                                     "the other keys are the chosen type's parameters:")  # fmt: skip
             for name in reg[section].names:
@@ -188,8 +188,8 @@ class TomlDirective(Directive):
                 sub += _table(["key", "kind", "default"], rows) if rows else nodes.paragraph(text="No keys.")
                 node += sub
         else:
-            keys = {"sensor": components.SENSOR_KEYS, "actuator": components.ACTUATOR_KEYS,
-                    "model": components.MODEL_KEYS}[section]  # fmt: skip
+            keys = {"sensor": build.SENSOR_KEYS, "actuator": build.ACTUATOR_KEYS,
+                    "model": build.MODEL_KEYS}[section]  # fmt: skip
             node += nodes.paragraph(text=f"Keys: {', '.join(keys)} (see armtrack.parts.build).")
         return node
 
@@ -286,7 +286,7 @@ def _table(head: list[str], rows: list[list[str]]) -> nodes.table:
 
 #: the API pages: title of each subpackage's page (a new subpackage gets its name as title)
 API_TITLES = {
-    "core": "Robot, gains, errors and the version",
+    "core": "Robot, reference, gains, errors and plotting",
     "io": "Files: formats, provenance, outputs, tables",
     "models": "Robot files and models",
     "trajectories": "Reference trajectories",
