@@ -288,6 +288,20 @@ def test_nobody_imports_the_package_root() -> None:
     assert not found, "import from the package root (use armtrack._version or the module itself):\n" + "\n".join(found)
 
 
+#: the module paths before the tree followed the data flow (see CHANGELOG.md): none is left behind
+OLD_PATHS = (
+    "observers", "controllers", "plants", "batch", "sensing.py", "actuators.py", "components.py",
+    "registry.py", "chart.py", "gain_ops.py", "formats.py", "provenance.py", "_checks.py", "_args.py",
+    "_outputs.py", "_progress.py", "bench.py", "bench_compiled.py", "study/tables.py",
+    "study/executors.py", "analysis/_args.py",
+)  # fmt: skip
+
+
+def test_no_module_is_left_at_an_old_path() -> None:
+    left = [old for old in OLD_PATHS if (PACKAGE / old).exists()]
+    assert not left, f"modules left at their old paths (move them, no aliases): {left}"
+
+
 def test_the_version_is_written_once() -> None:
     """``_version.py`` holds the one version; pyproject.toml reads it from there."""
     pattern = re.compile(r"""^__version__\s*=\s*["']([^"']+)["']""", re.MULTILINE)
