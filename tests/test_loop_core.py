@@ -19,8 +19,8 @@ from armtrack.parts.controllers import ComputedTorqueController
 from armtrack.parts.observers import DirtyDerivativeObserver, ModelBasedObserver, Observer
 from armtrack.parts.plants import PinocchioPlant
 from armtrack.reference import Reference
-from armtrack.simulation import loop as core
 from armtrack.simulation import native
+from armtrack.simulation.period import Period
 from armtrack.trajectories import Sinusoid, paper_case
 
 
@@ -58,13 +58,13 @@ def test_the_period_one_sample_at_a_time_reproduces_simulate(paper: Robot) -> No
     with native.disabled():  # the Python sample period, bit for bit (the compiled one agrees to round-off)
         res = simulate(paper, paper_case(2), mode="sampled", t_final=n * h, q0=q0, check_stability=False)
     ctrl, obs = BacksteppingController(paper), LinearVelocityObserver(paper)
-    parts = core.Parts(observer=obs.start(q0, h), controller=ctrl.start(h), plant=PinocchioPlant.ideal(paper).start(h))
+    period = Period(observer=obs.start(q0, h), controller=ctrl.start(h), plant=PinocchioPlant.ideal(paper).start(h))
     traj = paper_case(2)
     q, v = q0.copy(), np.zeros(2)
     for k in range(n):
         ref, ref_next = (Reference(*traj.evaluate(t)) for t in (k * h, (k + 1) * h))
         np.testing.assert_array_equal(q, res.q[k])
-        q, v, _dx, v_hat, tau = core.one_period(parts, k * h, q, v, ref, ref_next)
+        q, v, _dx, v_hat, tau = period(k * h, q, v, ref, ref_next)
         np.testing.assert_array_equal(tau, res.tau[k])
         np.testing.assert_array_equal(v_hat, res.v_hat[k])
 

@@ -75,6 +75,10 @@ class ConfigError(ArmtrackError, ValueError):
     """An experiment file or command-line specification is invalid."""
 
 
+class ArgumentError(ArmtrackError, TypeError):
+    """A function was called with a keyword argument it does not take."""
+
+
 class OverwriteError(ArmtrackError, FileExistsError):
     """A file that armtrack did not write would be overwritten."""
 
@@ -104,6 +108,7 @@ class DivergenceError(ArmtrackError, RuntimeError):
 
 
 __all__ = [
+    "ArgumentError",
     "ArmtrackError",
     "ArmtrackFileNotFoundError",
     "ConditionError",

@@ -7,8 +7,9 @@ it hands the tracker the measured configuration and gets back the torque to appl
     while running:
         tau = tracker.step(t, q)        # q measured at t, (nq,); tau (nv,) in N·m
 
-Each step is the measurement half of the loop core's period (:mod:`armtrack.simulation.loop`),
-on the same per-run forms of the observer and controller (``Observer.start``, ``Controller.start``)::
+Each step is the measurement half of the sample period (:class:`armtrack.simulation.period.Period`,
+the one the sampled loop runs), on the same per-run forms of the observer and controller
+(``Observer.start``, ``Controller.start``) and without a plant (the driver owns the arm)::
 
     q̂̇ₖ = observer.velocity(tₖ, qₖ, refₖ)            (eq. 15 for the linear observer)
     τₖ  = controller.torque(tₖ, qₖ, q̂̇ₖ, refₖ)        (eq. 14 for the backstepping law)
@@ -46,6 +47,7 @@ from armtrack.parts.observers import LinearVelocityObserver, Observer
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 from armtrack.simulation import native
+from armtrack.simulation.period import Period
 from armtrack.simulation.result import SimulationResult
 from armtrack.trajectories import Trajectory
 
@@ -142,7 +144,9 @@ class Tracker:
         if self._native is not None:
             self._native.start(q_hat0)
         else:
-            self._obs, self._ctrl = self.observer.start(q_hat0, self.h), self.controller.start(self.h)
+            self._period = Period(
+                observer=self.observer.start(q_hat0, self.h), controller=self.controller.start(self.h)
+            )
         self._q_prev, self._theta = q0.copy(), np.array(robot.to_coordinates(q0))
         self._k_prev, self._v_hat_prev, self._tau_prev = -1, np.zeros(robot.nv), np.zeros(robot.nv)
         self.n, self.skipped, self.error_norm = 0, 0, 0.0
@@ -184,31 +188,39 @@ class Tracker:
                 f"Tracker.step: the measured q at t = {t:.6g} s contains NaN or inf ({q!r}); no torque can be "
                 "computed from it: stop the robot (the samples before this one are kept in the record)"
             )
-        n, h, k0 = self.n, self.h, self._k_prev
+        n, k0 = self.n, self._k_prev
         if k0 >= 0:
             self.skipped += k - k0 - 1
-        tk = k * h
         if self._native is not None:  # the same periods in C++: advance, q̂̇_k, τ_k
             v_hat, tau, q_hat = self._v_hat[n], self._tau[n], self._q_hat_conf
             self._native.step(k, q, tau, v_hat, q_hat)
         else:
-            obs, refs = self._obs, self._refs
-            if k0 >= 0:  # the observer's discrete rule over each period since the last sample
-                y, tau0, v_hat0 = self._q_prev, self._tau_prev, self._v_hat_prev
-                for j in range(k0, k):
-                    if j > k0:  # a missed sample: the last measurement held
-                        v_hat0 = obs.velocity(j * h, y, refs[j])
-                    obs.advance(j * h, y, refs[j], tau0, refs[j + 1], v_hat0)
-            ref = refs[k]
-            v_hat = obs.velocity(tk, q, ref)
-            tau = self._ctrl.torque(tk, q, v_hat, ref)
-            q_hat = obs.position()
+            v_hat, tau, q_hat = self._python_step(k, k0, q)
+        self._record(n, k, q, v, v_hat, tau, q_hat)
+        self._lat[n] = time.perf_counter() - tick
+        return tau
+
+    def _python_step(self, k: int, k0: int, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The Python period's halves: the rest of sample k0's period and any missed ones (the
+        last measurement and torque held), then the measurement half at sample k:
+        ``(q̂̇ₖ, τₖ, q̂ₖ)``."""
+        period, refs, h = self._period, self._refs, self.h
+        if k0 >= 0:
+            y, tau0 = self._q_prev, self._tau_prev
+            period.advance(k0 * h, y, None, y, refs[k0], tau0, refs[k0 + 1], self._v_hat_prev)
+            for j in range(k0 + 1, k):  # a missed sample: the last measurement held
+                period.held(j * h, y, refs[j], tau0, refs[j + 1])
+        _y, v_hat, tau = period.measure(k * h, q, None, refs[k])
+        return v_hat, tau, period.observer.position()
+
+    def _record(self, n: int, k: int, q: np.ndarray, v, v_hat: np.ndarray, tau: np.ndarray, q_hat) -> None:
+        """Row n of the record (sample k) and the state the next step starts from."""
         theta = self._theta
         if self._same:
             theta[:] = q
         else:  # unwrapped joint coordinates, continuous joints included
             theta += pin.difference(self._model, self._q_prev, q)
-        self._t[n], self._k[n] = tk, k
+        self._t[n], self._k[n] = k * self.h, k
         self._q[n], self._v_hat[n], self._tau[n] = theta, v_hat, tau
         if self._same:  # θ − (q − q̂) = q̂
             self._q_hat[n] = q_hat
@@ -221,8 +233,6 @@ class Tracker:
         z = np.subtract(theta, self._th_d[k], out=self._z)
         self.error_norm = math.sqrt(z.dot(z))
         self.n = n + 1
-        self._lat[n] = time.perf_counter() - tick
-        return tau
 
     def _refuse_time(self, t: float, x: float, k: int) -> None:
         if k >= self.capacity:

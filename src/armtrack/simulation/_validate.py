@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 import warnings
 from collections.abc import Callable
-from typing import Any, NamedTuple, cast
+from typing import cast
 
 import numpy as np
 
@@ -21,6 +21,7 @@ from armtrack.parts.controllers import Controller
 from armtrack.parts.observers import Observer
 from armtrack.parts.sensors.encoder import Encoder
 from armtrack.robot import Robot
+from armtrack.simulation.settings import SimulationSettings
 from armtrack.trajectories import Trajectory
 from armtrack.trajectories.spec import LIMIT_CHECK_DT, check_finite, check_limits_at, check_start_inside_limits
 from armtrack.trajectories.spec import check_limits as check_reference_limits
@@ -35,22 +36,10 @@ DOP853_STABILITY = 6.39
 DOP853_EVALS = 12
 #: a continuous run whose stability alone needs more steps than this is warned about
 STIFF_STEPS = 1e5
-MODES = ("continuous", "sampled")
 
 
 class StiffLoopWarning(UserWarning):
     """The closed loop is so stiff that the continuous-mode solver needs tiny steps."""
-
-
-class Settings(NamedTuple):
-    """The numeric arguments of ``simulate()``, checked: floats, or ``None`` for ``output_dt``
-    (``rate`` is passed through unchecked in continuous mode, which does not use it)."""
-
-    t_final: float
-    rate: Any
-    output_dt: float | None
-    rtol: float
-    atol: float
 
 
 def check_arguments(
@@ -58,18 +47,11 @@ def check_arguments(
     trajectory: object,
     controller: object,
     observer: object,
-    *,
-    t_final: object,
-    mode: object,
-    rate: object,
-    output_dt: object,
-    rtol: object,
-    atol: object,
-    substeps: object,
-    velocity_bound: object,
     sensor: object,
-) -> Settings:
-    """Check every argument of ``simulate()`` for type and range, and the run's size.
+    settings: SimulationSettings,
+) -> None:
+    """Check the types of ``simulate()``'s parts (its settings were checked when they were
+    built) and the run's size.
 
     Raises:
         ConfigError: naming the argument, what was received and what was expected; or a run
@@ -84,24 +66,22 @@ def check_arguments(
         _instance(observer, Observer, "observer", "an Observer (e.g. LinearVelocityObserver) or None")
     if sensor is not None:
         _instance(sensor, Encoder, "sensor", "an Encoder (armtrack.Encoder) or None")
-    if not isinstance(mode, str) or mode not in MODES:
-        raise ConfigError(f"mode must be one of {MODES}, got {_validation.short(mode)}")
-    real = _validation.real
-    t_final_s = real(t_final, "t_final", "a positive number of seconds", minimum=0.0)
-    rate_hz = real(rate, "rate", "a positive frequency in Hz", minimum=0.0) if mode == "sampled" else rate
-    dt = (
-        None
-        if output_dt is None
-        else real(output_dt, "output_dt", "a positive number of seconds ≤ t_final", minimum=0.0)
-    )
-    rtol_f = real(rtol, "rtol", "a positive relative tolerance of the solver", minimum=0.0)
-    atol_f = real(atol, "atol", "the solver's absolute tolerance")
-    if atol_f < 0:
-        raise ConfigError(f"atol must be ≥ 0, got {atol_f:g}")
-    _validation.integer(substeps, "substeps", minimum=1, expected="an integer ≥ 1")
-    real(velocity_bound, "velocity_bound", "a positive speed in rad/s", minimum=0.0, allow_inf=True)
-    check_size(cast(Robot, robot), mode, t_final_s, rate_hz, dt)
-    return Settings(t_final_s, rate_hz, dt, rtol_f, atol_f)
+    s = settings
+    check_size(cast(Robot, robot), s.mode, s.t_final, s.rate, s.output_dt)
+
+
+def check_stages(mode: str, sensor: object, actuator: object) -> None:
+    """Refuse stages that act per sample in continuous mode (a sensor; an actuator's delay or
+    rate limit: continuous mode models the saturation only)."""
+    if mode != "continuous":
+        return
+    if sensor is not None:
+        raise ConfigError("a sensor models sampled encoders: use mode='sampled' with sensor=")
+    if actuator is not None and (actuator.delay or actuator.rate_limit is not None):  # type: ignore[attr-defined]
+        raise ConfigError(
+            "an actuator delay or rate limit acts per sample: use mode='sampled' (continuous mode "
+            "models the saturation only)"
+        )
 
 
 def check_size(robot: Robot, mode: str, t_final: float, rate: float, output_dt: float | None) -> None:
@@ -145,36 +125,26 @@ def check_size(robot: Robot, mode: str, t_final: float, rate: float, output_dt: 
 
 
 def check_start(
-    robot: Robot,
-    trajectory: Trajectory,
-    controller: Controller,
-    observer: Observer,
-    q0: np.ndarray,
-    q_hat0: np.ndarray,
-    v0: np.ndarray,
-    settings: Settings,
-    mode: str,
-    check_limits: bool,
-    grid: tuple[float, int, int] | None = None,
+    robot: Robot, trajectory: Trajectory, q0: np.ndarray, settings: SimulationSettings
 ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]] | None:
     """The checks that need the initial state: the reference's shape and values, the joint
-    limits (unless ``check_limits`` is false). (Continuous mode's stiffness warning,
+    limits (unless ``settings.check_limits`` is false). (Continuous mode's stiffness warning,
     :func:`warn_if_stiff`, is given the loop's own right-hand side by the mode itself.)
 
-    With ``grid`` (sampled mode's ``(h, n_steps, every)``) the reference is evaluated once on
-    the run's own times t_k = k h, checked there (finite everywhere; the limits when h is at
-    most the limit check's spacing) and returned as ``(ts, (θ_d, q̇_d, q̈_d))`` for the run.
+    In sampled mode the reference is evaluated once on the run's own times t_k = k h, checked
+    there (finite everywhere; the limits when h is at most the limit check's spacing) and
+    returned as ``(ts, (θ_d, q̇_d, q̈_d))`` for the run (None in continuous mode).
 
     Raises:
         TrajectoryError: the reference returns arrays of the wrong shape, or NaN/inf.
         ConfigError: q0 outside the joint position limits, or the reference leaving the
             position or velocity limits on [0, t_final] (``check_limits=True``).
     """
-    t_final = settings.t_final
+    t_final, check_limits = settings.t_final, settings.check_limits
     check_reference(trajectory, robot.nv, t_final)
-    samples = None
-    if grid is not None:
-        h, n_steps, _ = grid
+    samples, h = None, None
+    if settings.mode == "sampled":
+        h, n_steps, _ = settings.grid
         ts = np.arange(n_steps + 1) * h
         samples = ts, tuple(np.asarray(x, dtype=float) for x in trajectory.evaluate_many(ts))
         if not check_limits or h > LIMIT_CHECK_DT:
@@ -185,7 +155,7 @@ def check_start(
             "choose q0 inside the limits, or pass check_limits=False to simulate outside them on purpose",
         )  # fmt: skip
         try:
-            if samples is not None and grid[0] <= LIMIT_CHECK_DT:
+            if samples is not None and h <= LIMIT_CHECK_DT:
                 check_limits_at(robot, *samples)  # on the run's own samples: one evaluation
             else:
                 check_reference_limits(trajectory, robot, 0.0, t_final)

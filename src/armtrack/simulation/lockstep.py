@@ -14,6 +14,7 @@ from armtrack.robot import Robot
 from armtrack.simulation import loop as core
 from armtrack.simulation import native
 from armtrack.simulation.batch_result import BatchResult
+from armtrack.simulation.period import Period
 from armtrack.simulation.simulate import start_coordinates
 from armtrack.trajectories import Trajectory
 
@@ -126,7 +127,7 @@ class Lockstep:
         self.active = np.arange(n)
         self.shared = len(trajs) == 1
 
-    def run(self, parts: core.Parts, threads: ThreadChooser, report) -> None:
+    def run(self, period: Period, threads: ThreadChooser, report) -> None:
         rec_q, rec_v, rec_qh, rec_vh, rec_tau = (self.rec[k] for k in ("q", "v", "q_hat", "v_hat", "tau"))
         B = self.velocity_bound
         X = 1e3 * max(1.0, B)
@@ -134,8 +135,8 @@ class Lockstep:
         all_active = [True]
 
         def set_threads(n: int) -> None:
-            parts.controller.use_threads(n, max(threads.candidates))
-            parts.plant.use_threads(n, max(threads.candidates))
+            period.controller.use_threads(n, max(threads.candidates))
+            period.plant.use_threads(n, max(threads.candidates))
 
         set_threads(threads.current)
 
@@ -171,7 +172,7 @@ class Lockstep:
 
         refs = _References(self.trajs, self.h, self.n_steps, self.n, self.robot.nv)
         core.run(
-            parts, refs, self.theta0.copy(), self.v0.copy(), self.h, self.n_steps, self.every, record, monitor,
+            period, refs, self.theta0.copy(), self.v0.copy(), self.h, self.n_steps, self.every, record, monitor,
             tick=tick, report=report,
         )  # fmt: skip
 
@@ -182,19 +183,7 @@ class Lockstep:
         With several thread counts to choose from, a few runs are first timed with each and the
         rest run with the fastest (on a machine whose cores are busy with other work a second
         thread can cost more than it gains); the numbers do not depend on it."""
-        robot, n_steps, h = self.robot, self.n_steps, self.h
-        chart = JointChart(robot)
-        ts = np.arange(n_steps + 1) * h
-
-        def refs_of(tr: Trajectory):
-            th, v, a = tr.evaluate_many(ts)
-            return chart.configuration(np.asarray(th, dtype=float)), v, a
-
-        if self.shared:
-            refs = refs_of(self.trajs[0])
-        else:
-            per_run = [refs_of(tr) for tr in self.trajs]
-            refs = tuple(np.array([p[j] for p in per_run]) for j in range(3))
+        refs = self._compiled_references()
         q0, q_hat0 = np.array([s.q for s in states]), np.array([s.q_hat for s in states])
 
         def group(i0: int, i1: int, threads: int):
@@ -203,13 +192,14 @@ class Lockstep:
             out = {k: v[sel] for k, v in self.rec.items()}
             t0 = time.perf_counter()
             res = native.run(
-                plan, robot, r, q0[sel], self.v0[sel], q_hat0[sel], self.theta0[sel], n_steps, threads, out=out,
-                runs=sel,
+                plan, self.robot, r, q0[sel], self.v0[sel], q_hat0[sel], self.theta0[sel], self.n_steps, threads,
+                out=out, runs=sel,
             )  # fmt: skip
             return res, (time.perf_counter() - t0) / max(i1 - i0, 1)
 
         probe = 4 * max(candidates)
         parts, used, i0 = [], dict.fromkeys(candidates, 0), 0
+        best = max(candidates)
         if len(candidates) > 1 and self.n >= 4 * probe * len(candidates):
             cost = {}
             for threads in candidates:
@@ -218,27 +208,43 @@ class Lockstep:
                 used[threads] += probe
                 i0 += probe
             best = min(cost, key=cost.__getitem__)
-        else:
-            best = max(candidates)
-        res, _ = group(i0, self.n, best)
-        parts.append(res)
+        parts.append(group(i0, self.n, best)[0])
         used[best] += self.n - i0
         c = {k: [x for p in parts for x in p.counters[k]] for k in parts[0].counters}
+        self._compiled_divergence(c, parts)
+        return _compiled_reports(plan, self.robot, c), used
+
+    def _compiled_references(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q_d, q̇_d, q̈_d) on the whole grid as configurations: ``(T, nq)``… shared, or
+        ``(N, T, nq)``… one per run."""
+        chart = JointChart(self.robot)
+        ts = np.arange(self.n_steps + 1) * self.h
+
+        def refs_of(tr: Trajectory):
+            th, v, a = tr.evaluate_many(ts)
+            return chart.configuration(np.asarray(th, dtype=float)), v, a
+
+        if self.shared:
+            return refs_of(self.trajs[0])
+        per_run = [refs_of(tr) for tr in self.trajs]
+        return tuple(np.array([p[j] for p in per_run]) for j in range(3))  # type: ignore[return-value]
+
+    def _compiled_divergence(self, c: dict, parts: list) -> None:
+        """Samples per run, and the time and first joint of each compiled run that diverged."""
         v_end = np.concatenate([p.v_end for p in parts])
         x_end = np.concatenate([p.x_end for p in parts])
         self.n_samples[:] = c["rows"]
         B = self.velocity_bound
         X = 1e3 * max(1.0, B)
-        names = robot.joint_names
+        names = self.robot.joint_names
         for i, k in enumerate(c["diverged_step"]):
             if k < 0:
                 continue
-            self.diverged_at[i] = (k + 1) * h
+            self.diverged_at[i] = (k + 1) * self.h
             bad_v = ~(np.abs(v_end[i]) <= B)
             bad_x = ~(np.abs(x_end[i]) <= X)
             j = np.flatnonzero(bad_v if bad_v.any() else bad_x)
             self.diverged_joint[i] = names[int(j[0])] if j.size else None
-        return _compiled_reports(plan, robot, c), used
 
     def _freeze(self, bad, ok_v, ok_x, x, v, t: float) -> None:
         names = self.robot.joint_names

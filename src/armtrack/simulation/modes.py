@@ -1,6 +1,7 @@
 """The two modes of :func:`armtrack.simulate` over the same parts: the continuous ODE
-(DOP853) and the sampled loop (the loop core of :mod:`armtrack.simulation.loop` on the parts'
-per-run forms), with their recording and divergence checks."""
+(:class:`~armtrack.simulation.period.ContinuousRhs` integrated by DOP853) and the sampled loop
+(:func:`armtrack.simulation.loop.run` of the parts' per-run
+:class:`~armtrack.simulation.period.Period`), with their recording and divergence checks."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from armtrack.simulation import _validate, native
 from armtrack.simulation import loop as core
 from armtrack.simulation.dense import DenseRecorder
 from armtrack.simulation.initial import InitialState, start_coordinates
+from armtrack.simulation.period import ContinuousRhs, Period
 from armtrack.simulation.result import SERIES, SimulationResult
 
 
@@ -98,52 +100,64 @@ class Loop:
 
 
 def continuous(loop: Loop, t_final, output_dt, rtol, atol, info, report, actuator=None) -> SimulationResult:
-    robot, model = loop.robot, loop.model
-    nv = robot.nv
-    obs, ctrl, plant = loop.obs, loop.ctrl, loop.plant
-    q0 = loop.x0.q
+    """The continuous loop (:class:`~armtrack.simulation.period.ContinuousRhs`, or its compiled
+    form) integrated by DOP853 from t = 0 to ``t_final`` (s), recorded every ``output_dt`` (s)."""
+    robot, nv, obs = loop.robot, loop.robot.nv, loop.obs
     s0 = obs.initial_state(loop.x0.q_hat)
     tau_max = None if actuator is None else actuator.torque_limits(robot)
-    needs_v = obs.needs_plant_velocity
-
-    def unpack(y: np.ndarray):
-        x, v, s = y[:nv], y[nv : 2 * nv], y[2 * nv :]
-        return x, v, (q0 + x if loop.flat else pin.integrate(model, q0, x)), obs.retract(s0, s)
-
-    # the controller's per-run form: the same numbers as ctrl.torque, leaner for nq == nv
-    torque, velocity, derivative = ctrl.start(output_dt).torque, obs.velocity, obs.derivative
-    dynamics = plant.forward_dynamics
-
-    def python_rhs(t: float, y: np.ndarray) -> np.ndarray:
-        _x, v, q, state = unpack(y)
-        ref, _ = loop.reference(t)
-        v_hat = velocity(t, q, ref, state, plant_velocity=v) if needs_v else velocity(t, q, ref, state)
-        tau = torque(t, q, v_hat, ref)
-        if tau_max is not None:
-            tau = np.clip(tau, -tau_max, tau_max)
-        return np.concatenate([v, dynamics(t, q, v, tau), derivative(t, q, ref, state, tau, v_hat=v_hat)])
-
-    # the same right-hand side in C++ when the parts have compiled forms (the reference stays here)
-    compiled, info["rhs"] = native.continuous_rhs(ctrl, obs, plant, tau_max, q0, s0)
-    evaluate = loop.traj.evaluate
-
-    def compiled_rhs(t: float, y: np.ndarray) -> np.ndarray:
-        th, v_d, a_d = evaluate(t)
-        return compiled(y, th, v_d, a_d)
-
-    rhs = python_rhs if compiled is None else compiled_rhs
-
+    rhs = _continuous_rhs(loop, s0, tau_max, output_dt, info)
     y0 = np.concatenate([np.zeros(nv), loop.x0.v, np.zeros(obs.tangent_size)])
     # the loop's own right-hand side (plant, saturation and all) linearised at the start
     _validate.warn_if_stiff(lambda y: rhs(0.0, y), y0, t_final, stacklevel=3)
+    rec = DenseRecorder(loop, s0, tau_max, output_dt)
+    solver = DOP853(rhs, 0.0, y0, t_final, rtol=rtol, atol=atol)
+    rec.add(np.zeros(1), y0[:, None])
+    _integrate(loop, solver, rec, t_final, output_dt, info, report)
+    result = rec.result(robot, info)
+    if actuator is not None:
+        info["actuator"] = {
+            **actuator.describe(robot),
+            "saturated_fraction": rec.saturated / max(len(result.t), 1),
+            "counted_over": "recorded samples",
+        }
+    return result
+
+
+def _continuous_rhs(loop: Loop, s0: np.ndarray, tau_max, output_dt: float, info: dict):
+    """``rhs(t, y)`` of the state y = [x, q̇, s] (q = q0 ⊕ x, observer state s0 ⊕ s): the parts'
+    :class:`~armtrack.simulation.period.ContinuousRhs`, or the same right-hand side in C++ when
+    they have compiled forms (the reference is evaluated here either way); ``info["rhs"]`` says
+    which."""
+    model, obs, nv = loop.model, loop.obs, loop.robot.nv
+    q0, flat, reference, retract = loop.x0.q, loop.flat, loop.reference, obs.retract
+    compiled, info["rhs"] = native.continuous_rhs(loop.ctrl, obs, loop.plant, tau_max, q0, s0)
+    if compiled is not None:
+        evaluate = loop.traj.evaluate
+
+        def compiled_rhs(t: float, y: np.ndarray) -> np.ndarray:
+            th, v_d, a_d = evaluate(t)
+            return compiled(y, th, v_d, a_d)
+
+        return compiled_rhs
+    # the controller's per-run form: the same numbers as ctrl.torque, leaner for nq == nv
+    flow = ContinuousRhs(obs, loop.ctrl.start(output_dt), loop.plant, tau_max).rhs
+
+    def python_rhs(t: float, y: np.ndarray) -> np.ndarray:
+        x, v, s = y[:nv], y[nv : 2 * nv], y[2 * nv :]
+        q = q0 + x if flat else pin.integrate(model, q0, x)
+        return flow(t, q, v, retract(s0, s), reference(t)[0])
+
+    return python_rhs
+
+
+def _integrate(loop: Loop, solver, rec: DenseRecorder, t_final: float, output_dt: float, info: dict, report) -> None:
+    """Step the solver to the end, checking for divergence after every step and recording the
+    output times k·output_dt inside each step from one evaluation of its dense output."""
+    robot, nv = loop.robot, loop.robot.nv
     n_out = round(t_final / output_dt)
     t_out = np.arange(n_out + 1) * output_dt
     t_out[-1] = min(t_out[-1], t_final)
-    rec = DenseRecorder(loop, s0, tau_max, output_dt)
     hint = "Try smaller gains, a smoother reference, or check the initial state."
-
-    solver = DOP853(rhs, 0.0, y0, t_final, rtol=rtol, atol=atol)
-    rec.add(t_out[:1], y0[:, None])
     k = 1
     while solver.status == "running":
         try:
@@ -170,24 +184,16 @@ def continuous(loop: Loop, t_final, output_dt, rtol, atol, info, report, actuato
             k = end
         if report:
             report(solver.t / t_final)
-    result = rec.result(robot, info)
-    if actuator is not None:
-        info["actuator"] = {
-            **actuator.describe(robot),
-            "saturated_fraction": rec.saturated / max(len(result.t), 1),
-            "counted_over": "recorded samples",
-        }
-    return result
 
 
 def sampled(loop: Loop, grid, rate, substeps, info, report, sensor=None, actuator=None, refs=None) -> SimulationResult:
-    """The sampled loop of :mod:`armtrack.simulation.loop` with the per-run forms of the parts;
-    ``refs``: (θ_d, q̇_d, q̈_d) ``(n_steps + 1, nv)`` at t_k = k h if already evaluated."""
+    """The sampled loop (:func:`armtrack.simulation.loop.run` of the parts' per-run
+    :class:`~armtrack.simulation.period.Period`, or the compiled period); ``refs``: (θ_d, q̇_d,
+    q̈_d) ``(n_steps + 1, nv)`` at t_k = k h if already evaluated."""
     robot, model = loop.robot, loop.model
     h, n_steps, every = grid
     ts = np.arange(n_steps + 1) * h
     th_d, v_d, a_d = loop.traj.evaluate_many(ts) if refs is None else refs
-    flat = robot.nq == robot.nv and not np.any(loop.neutral)
     series = _Series(robot, n_steps // every + 1, th_d[::every], v_d[::every], a_d[::every])
     hint = (
         f"A sampled loop at {rate:g} Hz can be unstable when K1/m_m or L_d is large against the rate: "
@@ -199,65 +205,75 @@ def sampled(loop: Loop, grid, rate, substeps, info, report, sensor=None, actuato
     )
     info["sample_period"] = native.describe(plan, why)
     if plan is not None:
-        q_d = th_d if flat else np.array([pin.integrate(model, loop.neutral, th) for th in th_d])
+        q_d = th_d if loop.flat else np.array([pin.integrate(model, loop.neutral, th) for th in th_d])
         return sampled_compiled(loop, plan, (q_d, v_d, a_d), n_steps, h, series, info, hint)
-    q_d = th_d if flat else (pin.integrate(model, loop.neutral, th) for th in th_d)
+    q_d = th_d if loop.flat else (pin.integrate(model, loop.neutral, th) for th in th_d)
     # Reference(q_d, q̇_d, q̈_d) per sample, made lazily at C speed (a NamedTuple is a tuple)
     refs = map(tuple.__new__, repeat(Reference), zip(q_d, v_d, a_d, strict=True))
-    parts = core.Parts(
+    period = Period(
         observer=loop.obs.start(loop.x0.q_hat, h),
         controller=loop.ctrl.start(h),
         plant=loop.plant.start(h, substeps),
         sensor=None if sensor is None else sensor.start(robot),
         actuator=None if actuator is None or actuator.is_identity else actuator.start(robot, h),
     )
-    theta0, q0 = loop.theta0, loop.x0.q
+    make = _flat_watch if loop.flat else _chart_watch
+    record, monitor = make(loop, period, series, info, hint)
+    core.run(period, refs, loop.x0.q.copy(), loop.x0.v.copy(), h, n_steps, every, record, monitor, report=report)
+    info.update(period.reports())
+    return series.result(robot, info)
+
+
+def _flat_watch(loop: Loop, period: Period, series: _Series, info: dict, hint: str):
+    """``(record, monitor)`` of a single run where θ = q and x = q − q0 (nothing to accumulate)."""
     T, Q, V, QH, VH, TAU = series.t, series.q, series.v, series.q_hat, series.v_hat, series.tau
-    B2 = loop.bound**2
-    X = 1e3 * max(1.0, loop.bound)
+    position, q0 = period.observer.position, loop.x0.q
+    B2, X = loop.bound**2, 1e3 * max(1.0, loop.bound)
     X2, inf = X**2, np.inf
-    x = np.zeros(robot.nv)  # q ⊖ q0 summed over the periods (unwrapped), when not flat
+    Q2 = max(X - float(np.linalg.norm(q0)), 0.0) ** 2  # ‖q‖ ≤ X − ‖q0‖ implies ‖q − q0‖ ≤ X
 
-    position = parts.observer.position
-    if flat:  # θ = q and x = q − q0: nothing to accumulate
+    def record(row, t, q, v, obs, v_hat, tau) -> None:
+        T[row] = t
+        Q[row], V[row], QH[row], VH[row], TAU[row] = q, v, position(), v_hat, tau
+        series.n = row + 1
 
-        def record(row, t, q, v, obs, v_hat, tau) -> None:
-            T[row] = t
-            Q[row], V[row], QH[row], VH[row], TAU[row] = q, v, position(), v_hat, tau
-            series.n = row + 1
-
-        Q2 = max(X - float(np.linalg.norm(q0)), 0.0) ** 2  # ‖q‖ ≤ X − ‖q0‖ implies ‖q − q0‖ ≤ X
-
-        def monitor(t, q, v, dx, obs) -> None:
-            # ‖v‖² ≤ B² implies every |v_j| ≤ B (and finiteness); the exact per-joint test runs
-            # only when this cheap one fails
-            s = obs.state
-            if not (v.dot(v) <= B2 and q.dot(q) <= Q2 and s.dot(s) < inf):
-                x = q - q0
-                if not (v.dot(v) <= B2 and x.dot(x) <= X2 and s.dot(s) < inf):
-                    _finish(info, parts)
-                    loop.check(t, x, v, s, series, info, hint)
-
-    else:
-
-        def record(row, t, q, v, obs, v_hat, tau) -> None:
-            theta = theta0 + x
-            T[row] = t
-            Q[row], V[row], VH[row], TAU[row] = theta, v, v_hat, tau
-            # q̂ in unwrapped joint coordinates: θ − (q ⊖ q̂)
-            QH[row] = theta - pin.difference(model, obs.position(), q)
-            series.n = row + 1
-
-        def monitor(t, q, v, dx, obs) -> None:
-            x[:] += dx
-            s = obs.state
+    def monitor(t, q, v, dx, obs) -> None:
+        # ‖v‖² ≤ B² implies every |v_j| ≤ B (and finiteness); the exact per-joint test runs
+        # only when this cheap one fails
+        s = obs.state
+        if not (v.dot(v) <= B2 and q.dot(q) <= Q2 and s.dot(s) < inf):
+            x = q - q0
             if not (v.dot(v) <= B2 and x.dot(x) <= X2 and s.dot(s) < inf):
-                _finish(info, parts)
+                info.update(period.reports())
                 loop.check(t, x, v, s, series, info, hint)
 
-    core.run(parts, refs, loop.x0.q.copy(), loop.x0.v.copy(), h, n_steps, every, record, monitor, report=report)
-    _finish(info, parts)
-    return series.result(robot, info)
+    return record, monitor
+
+
+def _chart_watch(loop: Loop, period: Period, series: _Series, info: dict, hint: str):
+    """``(record, monitor)`` of a single run on a chart (nq > nv or a non-zero neutral): the
+    unwrapped joint coordinates θ = θ0 + x, x the sum of the periods' displacements."""
+    T, Q, V, QH, VH, TAU = series.t, series.q, series.v, series.q_hat, series.v_hat, series.tau
+    model, theta0 = loop.model, loop.theta0
+    B2, X2, inf = loop.bound**2, (1e3 * max(1.0, loop.bound)) ** 2, np.inf
+    x = np.zeros(loop.robot.nv)  # q ⊖ q0 summed over the periods (unwrapped)
+
+    def record(row, t, q, v, obs, v_hat, tau) -> None:
+        theta = theta0 + x
+        T[row] = t
+        Q[row], V[row], VH[row], TAU[row] = theta, v, v_hat, tau
+        # q̂ in unwrapped joint coordinates: θ − (q ⊖ q̂)
+        QH[row] = theta - pin.difference(model, obs.position(), q)
+        series.n = row + 1
+
+    def monitor(t, q, v, dx, obs) -> None:
+        x[:] += dx
+        s = obs.state
+        if not (v.dot(v) <= B2 and x.dot(x) <= X2 and s.dot(s) < inf):
+            info.update(period.reports())
+            loop.check(t, x, v, s, series, info, hint)
+
+    return record, monitor
 
 
 def sampled_compiled(loop: Loop, plan, refs, n_steps, h, series: _Series, info, hint) -> SimulationResult:
@@ -279,11 +295,6 @@ def sampled_compiled(loop: Loop, plan, refs, n_steps, h, series: _Series, info, 
     if k >= 0:
         loop.check((k + 1) * h, res.x_end[0], res.v_end[0], res.state_end[0], series, info, hint)
     return series.result(robot, info)
-
-
-def _finish(info: dict, parts: core.Parts) -> None:
-    """Store what the sensor and actuator stages did in ``info``."""
-    info.update(parts.reports())
 
 
 class _Series:

@@ -5,7 +5,9 @@ The parts: a :class:`~armtrack.parts.plants.Plant` (default the ideal
 :class:`~armtrack.parts.plants.PinocchioPlant` of ``robot``), an observer and a controller that keep
 their own ``Robot`` (the model they believe), a sensor (:class:`~armtrack.parts.sensors.encoder.Encoder`) and
 an actuator (:class:`~armtrack.parts.actuators.actuator.Actuator`). The sample period is defined once, in
-:mod:`armtrack.simulation.loop`.
+:mod:`armtrack.simulation.period`. How the loop runs (mode, duration, rate, recording, tolerances, checks)
+is a :class:`~armtrack.simulation.SimulationSettings`, given whole (``settings=``) or field by field as
+keywords.
 
 Two modes:
 
@@ -26,11 +28,9 @@ so the ODE state is ``[x, q̇, s]`` where s is the observer's tangent displaceme
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from typing import Any
 
-import numpy as np
-
-from armtrack.errors import ConfigError, ShapeError
+from armtrack.errors import ShapeError
 from armtrack.io import progress as _progress
 from armtrack.parts.actuators.actuator import Actuator
 from armtrack.parts.controllers import BacksteppingController, Controller
@@ -40,15 +40,13 @@ from armtrack.parts.sensors.encoder import Encoder
 from armtrack.robot import Robot
 from armtrack.simulation import _validate
 from armtrack.simulation.initial import InitialState, initial_state, start_coordinates
-from armtrack.simulation.integrators import sample_grid
 from armtrack.simulation.modes import Loop, continuous, sampled
 from armtrack.simulation.result import SimulationResult
+from armtrack.simulation.settings import MODES, SimulationSettings
 from armtrack.simulation.stability import warn_if_unstable
 from armtrack.trajectories import Trajectory
 
-MODES = ("continuous", "sampled")
-
-__all__ = ["MODES", "InitialState", "initial_state", "simulate", "start_coordinates"]
+__all__ = ["MODES", "InitialState", "SimulationSettings", "initial_state", "simulate", "start_coordinates"]
 
 
 def simulate(
@@ -57,127 +55,97 @@ def simulate(
     controller: Controller | None = None,
     observer: Observer | None = None,
     *,
-    t_final: float = 10.0,
-    mode: str = "continuous",
-    rate: float = 1000.0,
+    settings: SimulationSettings | None = None,
     q0: object = None,
     v0: object = None,
     q_hat0: object = None,
-    output_dt: float | None = None,
-    rtol: float = 1e-10,
-    atol: float = 1e-10,
-    substeps: int = 1,
-    velocity_bound: float = 1e3,
-    sensor: Encoder | None = None,
-    check_stability: bool = True,
-    progress: bool | Callable[[float], None] | None = None,
-    check_limits: bool = True,
     plant: Plant | None = None,
+    sensor: Encoder | None = None,
     actuator: Actuator | None = None,
+    **options: Any,
 ) -> SimulationResult:
     """Simulate the closed loop of ``robot`` tracking ``trajectory``.
 
     Args:
         robot: the plant (and, by default, the controller's model).
         trajectory: reference in joint coordinates; must have ``robot.nv`` coordinates.
-        controller: default :class:`BacksteppingController` with the paper's Λ1 = 2, K1 = 30.
-        observer: default :class:`LinearVelocityObserver` with the paper's L_d = 30.
-        t_final: duration (s).
-        mode: ``"continuous"`` or ``"sampled"`` (see the module docstring).
-        rate: sampling rate of the controller and observer in sampled mode (Hz).
+        controller: default :class:`BacksteppingController` (eq. 14) with Λ1 = 2, K1 = 30.
+        observer: default :class:`LinearVelocityObserver` (eq. 15) with L_d = 30.
+        settings: how the loop runs, a :class:`~armtrack.simulation.SimulationSettings`
+            (default: a 10 s continuous run; every field documented there).
         q0, v0, q_hat0: initial state, see :func:`initial_state` (default: all zero).
-        output_dt: spacing of the recorded samples (s); default 1 ms in continuous mode and
-            every sample in sampled mode (where it must be a multiple of 1/rate).
-        rtol, atol: tolerances of the continuous-mode solver.
-        substeps: RK4 steps of the plant per sample in sampled mode.
-        velocity_bound: a joint speed above this (rad/s), or a displacement from q0 above 1000
-            times it (rad), counts as divergence.
-        sensor: sampled mode only: an :class:`~armtrack.parts.sensors.encoder.Encoder` (quantisation, noise,
-            delay) through which the controller and observer see q; the result records the
-            true q and ``info["sensor"]`` what the encoder did.
-        check_stability: sampled mode, paper controller + observer: linearise the sampled loop
-            first (:func:`armtrack.analysis.warn_if_unstable`) and warn with
-            ``SampledLoopWarning`` when its spectral radius is ≥ 1. It runs once per call
-            (about 4 ms on the paper arm, 11 ms on the Panda when stable; more when it must
-            search the largest stable rate).
-        progress: ``True`` for a progress line on stderr, or a callable taking the
-            completed fraction.
-        check_limits: refuse a q0 outside the joint position limits, or a reference leaving
-            the position or velocity limits on [0, t_final] (as ``armtrack track``/``run`` do);
-            ``False`` simulates outside them on purpose.
-        plant: the arm driven (:class:`~armtrack.parts.plants.Plant`, same joints as ``robot``);
-            default ``PinocchioPlant.ideal(robot)``, the rigid body of eq. (1). Use
-            ``PinocchioPlant(robot)`` for the URDF's damping and friction.
-        actuator: an :class:`~armtrack.parts.actuators.actuator.Actuator` between controller and plant
-            (saturation, rate limit, delay; continuous mode: saturation only);
-            ``info["actuator"]`` records what it did.
+        plant: the arm driven (same joints as ``robot``); default ``PinocchioPlant.ideal(robot)``,
+            the rigid body of eq. (1); ``PinocchioPlant(robot)`` adds the URDF's damping and friction.
+        sensor: sampled mode only: an :class:`~armtrack.parts.sensors.encoder.Encoder` through
+            which controller and observer see q (``info["sensor"]`` records what it did).
+        actuator: an :class:`~armtrack.parts.actuators.actuator.Actuator` between controller and
+            plant (continuous mode: saturation only; ``info["actuator"]`` records what it did).
+        **options: fields of the settings, over ``settings``: ``t_final`` (s), ``mode``
+            (``"continuous"``/``"sampled"``), ``rate`` (Hz), ``output_dt`` (s), ``rtol``,
+            ``atol``, ``substeps``, ``velocity_bound`` (rad/s), ``check_stability``,
+            ``check_limits``, ``progress``.
 
     Returns:
         The :class:`SimulationResult`, sampled at ``output_dt``.
 
     Raises:
-        DivergenceError: NaN/inf or a speed above ``velocity_bound``; its ``.partial`` holds
-            the result up to then, its ``.joint`` names the first offending joint.
-        ConfigError, ShapeError: bad settings (every check of
-            :mod:`armtrack.simulation._validate`, before any work), or a controller/observer
-            built for another robot.
+        DivergenceError: NaN/inf or a speed above ``velocity_bound``; ``.partial`` holds the
+            result up to then, ``.joint`` names the first offending joint.
+        ConfigError, ShapeError, ArgumentError: bad settings or parts (checked before any work),
+            or a keyword that is neither an argument nor a settings field.
         TrajectoryError: a reference of the wrong size or shape, or returning NaN/inf.
     """
-    args = dict(t_final=t_final, mode=mode, rate=rate, output_dt=output_dt, rtol=rtol, atol=atol)
-    checked = _validate.check_arguments(
-        robot, trajectory, controller, observer, **args, substeps=substeps, velocity_bound=velocity_bound, sensor=sensor
-    )
-    t_final, rate, output_dt, rtol, atol = checked
+    s = SimulationSettings.of(settings, **options)
+    loop, info, samples = _start(robot, trajectory, controller, observer, plant, sensor, actuator, (q0, v0, q_hat0), s)
+    report = _progress.resolve(s.progress, f"simulate {robot.name} ({s.mode})")
+    if s.mode == "continuous":
+        info.update(solver="DOP853", rtol=s.rtol, atol=s.atol)
+        output_dt = s.output_dt or _validate.CONTINUOUS_OUTPUT_DT
+        result = continuous(loop, s.t_final, output_dt, s.rtol, s.atol, info, report, actuator)
+    else:
+        result = _sampled(loop, s, info, report, sensor, actuator, samples and samples[1])
+    if report:
+        report(1.0)
+    return result
+
+
+def _start(robot, trajectory, controller, observer, plant, sensor, actuator, state, s: SimulationSettings):
+    """Every check before any work; ``(loop, info, samples)``: the parts and initial state of
+    the run, its ``info`` so far, and the sampled run's reference on its grid (or None)."""
+    _validate.check_arguments(robot, trajectory, controller, observer, sensor, s)
     trajectory.check_size(robot.nv, f"robot '{robot.name}'")
     controller = controller or BacksteppingController(robot)
     observer = observer or LinearVelocityObserver(robot)
-    _check_same_joints(robot, controller, "controller")
-    _check_same_joints(robot, observer, "observer")
     plant = PinocchioPlant.ideal(robot) if plant is None else plant
-    _check_same_joints(robot, plant, "plant")
-    x0 = initial_state(robot, q0, v0, q_hat0)
-    grid = None
-    if mode == "sampled":  # rate and substeps were checked by check_arguments
-        grid = sample_grid(t_final, rate, output_dt)  # checked before the (costlier) pre-check
+    for part, what in ((controller, "controller"), (observer, "observer"), (plant, "plant")):
+        _check_same_joints(robot, part, what)
+    x0 = initial_state(robot, *state)
     # the reference on the sampled run's own grid, evaluated once (checked there, used by the run)
-    samples = _validate.check_start(
-        robot, trajectory, controller, observer, x0.q, x0.q_hat, x0.v, checked, mode, check_limits, grid
-    )
+    samples = _validate.check_start(robot, trajectory, x0.q, s)
+    _validate.check_stages(s.mode, sensor, actuator)
     info = {
         "robot": robot.name,
-        "mode": mode,
-        "t_final": float(t_final),
+        "mode": s.mode,
+        "t_final": float(s.t_final),
         **controller.describe(),
         **observer.describe(),
         "plant": plant.describe(),
         "initial_state": {"q0": x0.q.tolist(), "v0": x0.v.tolist(), "q_hat0": x0.q_hat.tolist()},
     }
-    report = _progress.resolve(progress, f"simulate {robot.name} ({mode})")
-    loop = Loop(robot, trajectory, controller, observer, x0, velocity_bound, plant)
-    if mode == "continuous":
-        if sensor is not None:
-            raise ConfigError("a sensor models sampled encoders: use mode='sampled' with sensor=")
-        if actuator is not None and (actuator.delay or actuator.rate_limit is not None):
-            raise ConfigError(
-                "an actuator delay or rate limit acts per sample: use mode='sampled' (continuous mode "
-                "models the saturation only)"
-            )
-        if output_dt is not None and not (np.isfinite(output_dt) and 0 < output_dt <= t_final):
-            raise ConfigError(f"output_dt must be a positive number of seconds ≤ t_final, got {output_dt!r}")
-        info.update(solver="DOP853", rtol=rtol, atol=atol)
-        result = continuous(loop, t_final, output_dt or 1e-3, rtol, atol, info, report, actuator)
-    else:
-        plant.check_step(grid[0], int(substeps), x0.q)
-        info.update(rate=float(rate), plant_integrator=f"RK4 x{int(substeps)} per sample", hold="zero-order")
-        if check_stability:
-            warn_if_unstable(
-                robot, controller, observer, trajectory, rate, t_final=t_final, substeps=substeps, stacklevel=3,
-                plant=plant,
-            )  # fmt: skip
-        result = sampled(loop, grid, float(rate), int(substeps), info, report, sensor, actuator, samples and samples[1])
-    if report:
-        report(1.0)
-    return result
+    return Loop(robot, trajectory, controller, observer, x0, s.velocity_bound, plant), info, samples
+
+
+def _sampled(loop: Loop, s: SimulationSettings, info: dict, report, sensor, actuator, refs) -> SimulationResult:
+    """Sampled mode: the plant's step checked, the stability pre-check, the loop."""
+    grid = s.grid
+    loop.plant.check_step(grid[0], s.substeps, loop.x0.q)
+    info.update(rate=float(s.rate), plant_integrator=f"RK4 x{s.substeps} per sample", hold="zero-order")
+    if s.check_stability:
+        warn_if_unstable(
+            loop.robot, loop.ctrl, loop.obs, loop.traj, s.rate, t_final=s.t_final, substeps=s.substeps,
+            stacklevel=4, plant=loop.plant,
+        )  # fmt: skip
+    return sampled(loop, grid, s.rate, s.substeps, info, report, sensor, actuator, refs)
 
 
 def _check_same_joints(robot: Robot, part: object, what: str) -> None:

@@ -5,7 +5,7 @@ Summary and reasoning: docs/derivations.md, section 3. Re-exported by
 a pre-check (imports flow analysis → simulation, never back).
 
 The sampled loop of :func:`armtrack.simulate` (``mode="sampled"``, period h = 1/rate) maps the
-state (q, q̇, s) at tₖ to the state at tₖ₊₁ by :func:`armtrack.simulation.loop.one_period`:
+state (q, q̇, s) at tₖ to the state at tₖ₊₁ by one call of :class:`armtrack.simulation.period.Period`:
 observer velocity, controller torque held over [tₖ, tₖ₊₁), the observer's discrete rule, and
 the plant's step (``substeps`` classical RK4 steps of eq. 2 for the default plant).
 
@@ -49,7 +49,7 @@ from armtrack.parts.observers import LinearVelocityObserver, Observer
 from armtrack.parts.plants import PinocchioPlant, Plant
 from armtrack.reference import Reference
 from armtrack.robot import Robot
-from armtrack.simulation import loop as core
+from armtrack.simulation.period import Period
 from armtrack.trajectories import Trajectory
 
 #: By default the loop is linearised at this many instants spread evenly over [0, t_final].
@@ -159,7 +159,7 @@ def _h_max_text(h_max: float) -> str:
 
 # ---------------------------------------------------------------------------- the one-period map
 class _Map:
-    """The sampled loop's one-period map in error coordinates: :func:`~armtrack.simulation.loop.one_period`
+    """The sampled loop's one-period map in error coordinates: one :class:`~armtrack.simulation.period.Period`
     of the per-run forms of the controller, the observer and the plant."""
 
     def __init__(
@@ -198,8 +198,7 @@ class _Map:
             v = ref.v + E[n : 2 * n]
             run = obs.start(ref.q, h, v_hat0=ref.v)
             run.state = obs.retract(s_ref, E[2 * n :])
-            parts = core.Parts(observer=run, controller=ctrl, plant=plant)
-            q1, v1, _dx, _vh, _tau = core.one_period(parts, t, q, v, ref, ref_next)
+            q1, v1, _dx, _vh, _tau = Period(observer=run, controller=ctrl, plant=plant)(t, q, v, ref, ref_next)
             s1 = run.state
             ds_pos = pin.difference(model, obs.position(s_next), obs.position(s1))
             ds_rest = (np.asarray(s1) - np.asarray(s_next))[nq_pos:]

@@ -1,0 +1,162 @@
+"""The sample period, written once: sensor → observer → controller → actuator → plant.
+
+One period of length h from tₖ = k h, on the five parts' per-run forms (configurations
+``(nq,)``, :class:`~armtrack.reference.Reference` of configurations) or their batch forms
+(joint coordinates θ ``(N, nv)``, references of θ_d):
+
+    yₖ   = sensor(tₖ, qₖ)                           measurement (exact q without a sensor)
+    q̂̇ₖ  = observer.velocity(tₖ, yₖ, refₖ)          velocity estimate (eq. 15 by default)
+    uₖ   = controller.torque(tₖ, yₖ, q̂̇ₖ, refₖ)      torque command (eq. 14 by default)
+    τₖ   = actuator(tₖ, uₖ)                         what the drives deliver (uₖ without one)
+    observer.advance(tₖ, yₖ, refₖ, τₖ, refₖ₊₁, q̂̇ₖ)   the observer's discrete rule
+    (q, q̇)ₖ₊₁ = plant.step(tₖ, qₖ, q̇ₖ, τₖ)           τₖ held over [tₖ, tₖ₊₁) (zero-order hold)
+
+:class:`Period` is that text, the only one in Python: the sampled loop of
+:func:`armtrack.simulate` and of :func:`armtrack.simulation.simulate_batch`
+(:func:`armtrack.simulation.loop.run`), the sampled-loop check (which linearises one call of
+it, :mod:`armtrack.simulation.stability`) and the online
+:class:`~armtrack.online.Tracker` (its measurement half, one sample at a time) all call it.
+The compiled sample period (:mod:`armtrack.simulation.native`) is the same text in C++.
+
+:class:`ContinuousRhs` is the same parts as an ODE, the continuous mode's right-hand side,
+built from their continuous methods (``observer.velocity``/``derivative``,
+``controller.torque``, ``plant.forward_dynamics``, the actuator's saturation).
+
+Units: t, h (s); q (rad, m for prismatic joints), q̇, q̂̇ (rad/s); τ (N·m).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from armtrack.reference import Reference
+
+#: ``measure(t, q, v, ref) -> (y, q̂̇, τ)``: the measurement half of a period
+Measure = Callable[[float, Any, Any, Reference], tuple[Any, Any, Any]]
+#: ``advance(t, q, v, y, ref, τ, ref_next, q̂̇) -> (q⁺, q̇⁺, dx)``: the rest of it
+Advance = Callable[..., tuple[Any, Any, Any]]
+
+
+class Period:
+    """One sample period over the parts of one run (per-run forms) or of N runs (batch forms).
+
+    Args:
+        observer: an :class:`~armtrack.parts.observers.base.ObserverRun` (``Observer.start``) or
+            an ``ObserverBatch`` (``Observer.start_batch``).
+        controller: a ``ControllerRun`` (``Controller.start``) or a ``ControllerBatch``.
+        plant: a :class:`~armtrack.parts.plants.PlantRun` (``Plant.start``) or a ``PlantBatch``;
+            None when the arm is outside (the online tracker's driver steps it).
+        sensor: a ``SensorRun`` (``Encoder.start``/``start_batch``), or None: y = q.
+        actuator: an ``ActuatorRun`` (``Actuator.start``/``start_batch``), or None: τ = u.
+
+    The two halves, :attr:`measure` and :attr:`advance`, are closures over the parts' bound
+    methods (made once here, nothing looked up per sample); a loop that records between them
+    calls the halves, the sampled-loop check calls the whole period (:meth:`__call__`).
+    """
+
+    def __init__(self, observer: Any, controller: Any, plant: Any = None, sensor: Any = None, actuator: Any = None):
+        self.observer, self.controller, self.plant = observer, controller, plant
+        self.sensor, self.actuator = sensor, actuator
+        self.measure: Measure = _measure(observer, controller, sensor, actuator)
+        self.advance: Advance = _advance(observer, plant)
+
+    def __call__(
+        self, t: float, q: np.ndarray, v: np.ndarray, ref: Reference, ref_next: Reference
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The whole period from tₖ: ``(qₖ₊₁, q̇ₖ₊₁, dx, q̂̇ₖ, τₖ)``; the observer (and any
+        sensor or actuator) state advances in place. dx = qₖ₊₁ ⊖ qₖ ``(nv,)``."""
+        y, v_hat, tau = self.measure(t, q, v, ref)
+        q1, v1, dx = self.advance(t, q, v, y, ref, tau, ref_next, v_hat)
+        return q1, v1, dx, v_hat, tau
+
+    def held(self, t: float, y: np.ndarray, ref: Reference, tau: np.ndarray, ref_next: Reference) -> None:
+        """A period whose sample was missed (online tracking): the observer re-estimates from
+        the last measurement ``y`` and advances with the last torque ``tau``, both held."""
+        v_hat = self.observer.velocity(t, y, ref)
+        self.observer.advance(t, y, ref, tau, ref_next, v_hat)
+
+    def keep(self, mask: np.ndarray) -> None:
+        """Batch forms: drop the runs where ``mask`` ``(N,)`` is False."""
+        for part in (self.observer, self.controller, self.plant, self.sensor, self.actuator):
+            if part is not None:
+                part.keep(mask)
+
+    def reports(self) -> dict[str, dict]:
+        """What the sensor and actuator stages did (their ``report()``), for ``result.info``."""
+        out = {}
+        if self.sensor is not None:
+            out["sensor"] = self.sensor.report()
+        if self.actuator is not None:
+            out["actuator"] = self.actuator.report()
+        return out
+
+
+def _measure(observer: Any, controller: Any, sensor: Any, actuator: Any) -> Measure:
+    """The measurement half: yₖ, q̂̇ₖ (the plant's q̇ only to an observer that asks), τₖ."""
+    velocity, torque = observer.velocity, controller.torque
+    sense = None if sensor is None else sensor.measure
+    act = None if actuator is None else actuator.apply
+    needs_v = observer.needs_plant_velocity
+
+    def measure(t, q, v, ref):
+        y = q if sense is None else sense(t, q)
+        v_hat = velocity(t, y, ref, v) if needs_v else velocity(t, y, ref)
+        tau = torque(t, y, v_hat, ref)
+        return y, v_hat, (tau if act is None else act(t, tau))
+
+    return measure
+
+
+def _advance(observer: Any, plant: Any) -> Advance:
+    """The rest of the period: the observer's discrete rule, then the plant's step with τ held
+    (without a plant, the state is returned as it is and dx is None)."""
+    rule = observer.advance
+    step = None if plant is None else plant.step
+
+    def advance(t, q, v, y, ref, tau, ref_next, v_hat):
+        rule(t, y, ref, tau, ref_next, v_hat)
+        return (q, v, None) if step is None else step(t, q, v, tau)
+
+    return advance
+
+
+class ContinuousRhs:
+    """The same parts as one ODE (continuous mode): from (t, q, q̇, s) and the reference,
+
+        q̂̇ = observer.velocity(t, q, ref, s)               (eq. 15 by default)
+        τ  = sat(controller.torque(t, q, q̂̇, ref))          (eq. 14; clipped to ±τ_max)
+        q̈  = plant.forward_dynamics(t, q, q̇, τ)             (eq. 1 with the plant's effects)
+        ṡ  = observer.derivative(t, q, ref, s, τ, v_hat=q̂̇)
+
+    and :meth:`__call__` returns the state derivative ``[q̇, q̈, ṡ]`` ``(2 nv + m,)`` in the
+    tangent layout of :func:`armtrack.simulate` (m = ``observer.tangent_size``).
+
+    Args:
+        observer: an :class:`~armtrack.parts.observers.Observer` (its plain methods; its state
+            is the ODE's).
+        controller: anything with ``torque(t, q, q̂̇, ref)`` (a ``ControllerRun``).
+        plant: a :class:`~armtrack.parts.plants.Plant`.
+        tau_max: the actuator's saturation ``(nv,)`` (N·m), or None.
+    """
+
+    def __init__(self, observer: Any, controller: Any, plant: Any, tau_max: np.ndarray | None = None) -> None:
+        self.observer, self.controller, self.plant, self.tau_max = observer, controller, plant, tau_max
+        velocity, derivative, torque = observer.velocity, observer.derivative, controller.torque
+        dynamics, needs_v, concat, clip = plant.forward_dynamics, observer.needs_plant_velocity, np.concatenate, np.clip
+
+        def rhs(t: float, q: np.ndarray, v: np.ndarray, state: np.ndarray, ref: Reference) -> np.ndarray:
+            v_hat = velocity(t, q, ref, state, plant_velocity=v) if needs_v else velocity(t, q, ref, state)
+            tau = torque(t, q, v_hat, ref)
+            if tau_max is not None:
+                tau = clip(tau, -tau_max, tau_max)
+            return concat([v, dynamics(t, q, v, tau), derivative(t, q, ref, state, tau, v_hat=v_hat)])
+
+        self.rhs = rhs
+
+    def __call__(self, t: float, q: np.ndarray, v: np.ndarray, state: np.ndarray, ref: Reference) -> np.ndarray:
+        """``[q̇, q̈, ṡ]`` ``(2 nv + m,)`` at time t (s) for configuration q ``(nq,)``, velocity q̇
+        ``(nv,)`` and observer state s."""
+        return self.rhs(t, q, v, state, ref)
