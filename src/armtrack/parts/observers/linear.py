@@ -91,7 +91,8 @@ class LinearVelocityObserver(Observer):
         return {"kind": "linear", "rule": self.discretization, "gain": self._L, "G_exact": exact, "model": self._model}
 
     def start(self, q_hat0, h, *, v_hat0=None) -> ObserverRun:
-        """Per-run form: for nq == nv, plain sums instead of Lie-group calls (same numbers)."""
+        """Per-run form: for nq == nv, the coordinate form of eq. (15) (plain sums instead of
+        Lie-group calls, the same numbers as :meth:`velocity` and :meth:`step`)."""
         if self.robot.nq == self.robot.nv:
             return _FlatLinearRun(self, q_hat0, h)
         return super().start(q_hat0, h, v_hat0=v_hat0)
@@ -103,45 +104,70 @@ class LinearVelocityObserver(Observer):
         return super().start_batch(members, robot, q_hat0s, h)
 
 
-class _FlatLinearRun(ObserverRun):
-    """Eq. (15) over one run for arms with nq == nv, where q ⊕ δ = q + δ and q1 ⊖ q0 = q1 − q0:
-    the same numbers as :meth:`LinearVelocityObserver.velocity`/``step`` without the
-    Lie-group calls (the observer's per-sample form, :meth:`LinearVelocityObserver.start`).
-    ``velocity`` and ``advance`` are closures over the gain and constants; the state q̂ is
-    ``self.state``."""
+def _coordinate_rule(owner, L_d, G, h: float, minus, shape: tuple[int, ...]) -> None:
+    """Eq. (15) and its discrete rule in coordinates, where q ⊕ δ = q + δ and q1 ⊖ q0 is a
+    subtraction (``minus``: continuous joints wrapped), for one run (``(nv,)``) or N runs
+    (``(N, nv)``), the one text of both forms::
+
+        q̂̇ₖ  = q̇_d,k + L_d (yₖ ⊖ q̂ₖ)                                       (15)
+        q̂ₖ₊₁ = q̂ₖ + h q̂̇ₖ                              (euler, G None)
+        q̂ₖ₊₁ = q̂ₖ + [(q_d,k+1 ⊖ q_d,k) + G (yₖ ⊖ q̂ₖ)]   (exact, G = I − e^{−L_d h})
+
+    Sets ``owner.velocity`` and ``owner.advance``, closures over the gains (x ↦ L_d x and
+    x ↦ G x, per run or batched), the period and ``owner.state`` (the estimate q̂ or θ̂)."""
+    c_h = np.full(shape, h)
+
+    def velocity(t, y, ref, plant_velocity=None):
+        return ref.v + L_d(minus(y, owner.state))
+
+    if G is None:
+
+        def advance(t, y, ref, tau, ref_next, v_hat):
+            owner.state = owner.state + c_h * v_hat
+
+    else:
+
+        def advance(t, y, ref, tau, ref_next, v_hat):
+            owner.state = owner.state + (minus(ref_next.q, ref.q) + G(minus(y, owner.state)))
+
+    owner.velocity, owner.advance = velocity, advance
+
+
+class _CoordinateForm:
+    """What the two coordinate forms share: ``velocity`` and ``advance`` are the closures of
+    :func:`_coordinate_rule`, set on each instance when it is built (the methods here only
+    name them for the interfaces and are never called)."""
+
+    def velocity(self, t, y, ref, plant_velocity=None):  # pragma: no cover - replaced per instance
+        raise NotImplementedError("set by _coordinate_rule")
+
+    def advance(self, t, y, ref, tau, ref_next, v_hat):  # pragma: no cover - replaced per instance
+        raise NotImplementedError("set by _coordinate_rule")
+
+
+class _FlatLinearRun(_CoordinateForm, ObserverRun):
+    """Eq. (15) over one run for arms with nq == nv, where q ⊕ δ = q + δ and q1 ⊖ q0 = q1 − q0
+    (:func:`_coordinate_rule`; the observer's per-sample form, :meth:`LinearVelocityObserver.start`).
+    The state q̂ is ``self.state``."""
 
     needs_plant_velocity = False
 
     def __init__(self, observer: LinearVelocityObserver, q_hat0: np.ndarray, h: float) -> None:
         self.observer, self.h = observer, h
         self.state = observer.initial_state(q_hat0).copy()
-        L_d = gain_product(observer.L_d)
         nv = observer.robot.nv
-        run = self
-
-        def velocity(t, y, ref, plant_velocity=None):
-            return ref.v + L_d(y - run.state)
-
+        G = None
         if observer.discretization == "exact":
             G = (np.eye(nv) - expm(-observer.L_d.matrix * h)).dot
-
-            def advance(t, y, ref, tau, ref_next, v_hat):
-                run.state = run.state + ((ref_next.q - ref.q) + G(y - run.state))
-
-        else:
-            c_h = np.full(nv, h)
-
-            def advance(t, y, ref, tau, ref_next, v_hat):
-                run.state = run.state + c_h * v_hat
-
-        self.velocity, self.advance = velocity, advance  # type: ignore[method-assign]
+        _coordinate_rule(self, gain_product(observer.L_d), G, h, np.subtract, (nv,))
 
     def position(self):
         return self.state
 
 
-class _LinearBatch(ObserverBatch):
-    """Eq. (15) for N runs on joint coordinates ``(N, nv)``, per-run gains L_d,i."""
+class _LinearBatch(_CoordinateForm, ObserverBatch):
+    """Eq. (15) for N runs on joint coordinates ``(N, nv)``, per-run gains L_d,i
+    (:func:`_coordinate_rule`, the text of the per-run form); the state θ̂ is ``self.state``."""
 
     needs_plant_velocity = False
 
@@ -149,37 +175,32 @@ class _LinearBatch(ObserverBatch):
         from armtrack.parts.chart import JointChart
         from armtrack.parts.gain_ops import GainBatch
 
-        self.chart = JointChart(robot)
+        self.chart = chart = JointChart(robot)
         self.h = h
-        self.theta_hat = self.chart.coordinates(np.array(q_hat0s, dtype=float))  # validated by the caller
+        self.state = chart.coordinates(np.array(q_hat0s, dtype=float))  # validated by the caller
         self.L_d = GainBatch([m.L_d for m in members])
         self.exact = members[0].discretization == "exact"
+        G = None
         if self.exact:
             cache: dict[int, np.ndarray] = {}
             for m in members:
                 cache.setdefault(id(m.L_d), np.eye(robot.nv) - expm(-m.L_d.matrix * h))
             self.G = np.array([cache[id(m.L_d)] for m in members])
-        self._e = None
 
-    def velocity(self, t, Y, ref, plant_velocity=None):
-        self._e = e = self.chart.wrap(Y - self.theta_hat)
-        return ref.v + self.L_d(e)
+            def G(e: np.ndarray) -> np.ndarray:
+                return np.einsum("nij,nj->ni", self.G, e)
 
-    def advance(self, t, Y, ref, tau, ref_next, v_hat):
-        if self.exact:  # θ̂ + [θ_d(tₖ₊₁) − θ_d(tₖ) + (I − e^{−L_d h}) (θ ⊖ θ̂)]
-            d_ref = self.chart.wrap(ref_next.q - ref.q)
-            self.theta_hat = self.theta_hat + (d_ref + np.einsum("nij,nj->ni", self.G, self._e))
-        else:
-            self.theta_hat = self.theta_hat + self.h * v_hat
+        minus = np.subtract if not chart.cont_v.size else (lambda a, b: chart.wrap(a - b))
+        _coordinate_rule(self, self.L_d, G, h, minus, (robot.nv,))
 
     def position_error(self, theta):
-        return self.chart.wrap(theta - self.theta_hat)
+        return self.chart.wrap(theta - self.state)
 
     def finite(self):
-        return np.isfinite(self.theta_hat).all(axis=1)
+        return np.isfinite(self.state).all(axis=1)
 
     def keep(self, mask):
-        self.theta_hat = self.theta_hat[mask]
+        self.state = self.state[mask]
         self.L_d.keep(mask)
         if self.exact:
             self.G = self.G[mask]
