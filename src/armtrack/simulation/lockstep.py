@@ -1,5 +1,6 @@
-"""The lockstep runner of :func:`armtrack.simulation.simulate_batch`: N runs through the loop core
-(:func:`armtrack.simulation.loop.run`) on the parts' batch forms, with recording, divergence
+"""The lockstep runner of :func:`armtrack.simulation.simulate_batch`: N runs through the sampled loop
+(:func:`armtrack.simulation.loop.run`) on one :class:`~armtrack.simulation.period.Period` of the
+parts' batch forms, with recording, divergence
 (a diverged run is frozen and dropped) and the choice of the thread count."""
 
 from __future__ import annotations
@@ -107,7 +108,7 @@ class _References:
 
 
 class Lockstep:
-    """State and buffers of the N runs; ``run`` advances all of them to the end with the loop core."""
+    """State and buffers of the N runs; ``run`` advances all of them to the end through the sampled loop."""
 
     def __init__(self, robot, trajs, states, h, n_steps, every, bound) -> None:
         self.robot, self.trajs = robot, trajs

@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 from itertools import repeat
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -20,24 +21,7 @@ from armtrack.simulation import loop as core
 from armtrack.simulation.dense import DenseRecorder
 from armtrack.simulation.initial import InitialState, start_coordinates
 from armtrack.simulation.period import ContinuousRhs, Period
-from armtrack.simulation.result import SERIES, SimulationResult
-
-
-class _Recorder:
-    """Collects samples; rows are appended in time order."""
-
-    def __init__(self) -> None:
-        self.rows: dict[str, list[np.ndarray]] = {k: [] for k in SERIES}
-
-    def add(self, **kw: np.ndarray | float) -> None:
-        for k, val in kw.items():
-            self.rows[k].append(np.array(val, dtype=float))
-
-    def result(self, robot: Robot, info: dict) -> SimulationResult:
-        nv = robot.nv
-        arrays = {k: (np.array(v) if v else np.empty((0,) if k == "t" else (0, nv))) for k, v in self.rows.items()}
-        cont = tuple(j.kind == "continuous" for j in robot.joints)
-        return SimulationResult(**arrays, joint_names=robot.joint_names, info=info, continuous_joints=cont)
+from armtrack.simulation.result import SimulationResult
 
 
 class Loop:
@@ -58,19 +42,9 @@ class Loop:
         th, v, a = self.traj.evaluate(t)
         return Reference(th if self.flat else pin.integrate(self.model, self.neutral, th), v, a), th
 
-    def record(self, rec: _Recorder, t, q, x, v, state, ref, theta_ref, v_hat=None, tau=None):
-        if v_hat is None:
-            v_hat = self.obs.velocity(t, q, ref, state)
-        if tau is None:
-            tau = self.ctrl.torque(t, q, v_hat, ref)
-        theta = self.theta0 + x
-        # q̂ in unwrapped joint coordinates: θ − (q ⊖ q̂)
-        q_hat = theta - pin.difference(self.model, self.obs.position(state), q)
-        rec.add(t=t, q=theta, v=v, q_hat=q_hat, v_hat=v_hat, q_ref=theta_ref, v_ref=ref.v, a_ref=ref.a, tau=tau)
-
-    def check(
-        self, t: float, x: np.ndarray, v: np.ndarray, state: np.ndarray, rec: _Recorder, info: dict, hint: str
-    ) -> None:
+    def check(self, t: float, x: np.ndarray, v: np.ndarray, state: np.ndarray, rec: Any, info: dict, hint: str) -> None:
+        """Raise :class:`DivergenceError` (its ``partial``: ``rec.result(robot, info)``, the samples
+        recorded so far) when x, q̇ or the observer state left their bounds or are not finite."""
         bad_x = ~np.isfinite(x) | (np.abs(x) > 1e3 * max(1.0, self.bound))
         bad_v = ~np.isfinite(v) | (np.abs(v) > self.bound)
         bad_s = ~np.isfinite(state)

@@ -1,6 +1,6 @@
 """The controller interface: a torque law τ(t, q, q̂̇, reference).
 
-Per-sample and batch forms (used by the loop core, :mod:`armtrack.simulation.loop`):
+Per-sample and batch forms (what the sample period, :class:`armtrack.simulation.period.Period`, calls):
 
 * :meth:`Controller.start` gives the object whose ``torque`` the sampled loop calls once per
   sample (default: the controller itself; a controller may return a leaner or compiled form

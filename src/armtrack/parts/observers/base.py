@@ -10,8 +10,8 @@ The simulator uses it in two ways:
   ``tangent_size``), composed with the state through ``retract``;
 * sampled mode: ``step`` applies the observer's discrete-time rule over one sample period.
 
-Per-sample and batch forms (used by the loop core, :mod:`armtrack.simulation.loop`, and by
-anything that runs the observer one sample at a time, e.g. an online tracker):
+Per-sample and batch forms (what the sample period, :class:`armtrack.simulation.period.Period`,
+calls, and anything that runs the observer one sample at a time, e.g. an online tracker):
 
 * :meth:`Observer.start` gives an :class:`ObserverRun`: the observer with its state for one
   run, advanced sample by sample (``velocity`` then ``advance``). The default wraps

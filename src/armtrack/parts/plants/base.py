@@ -1,12 +1,13 @@
 """The plant interface: the arm the controller drives, as the closed loop sees it.
 
 A plant owns its dynamics and nothing else: no observer, no controller, no sensor. Its state
-is the pair (q, q̇): configuration ``(nq,)`` and velocity ``(nv,)``. The loop core
-(:mod:`armtrack.simulation.loop`) uses it in two ways:
+is the pair (q, q̇): configuration ``(nq,)`` and velocity ``(nv,)``. The loop
+(:mod:`armtrack.simulation.period`) uses it in two ways:
 
 * sampled mode: :meth:`Plant.step` advances (q, q̇) over one sample period with the torque
-  held (zero-order hold);
-* continuous mode: :meth:`Plant.forward_dynamics` is q̈ in the ODE.
+  held (zero-order hold), the last stage of :class:`~armtrack.simulation.period.Period`;
+* continuous mode: :meth:`Plant.forward_dynamics` is q̈ in the ODE
+  (:class:`~armtrack.simulation.period.ContinuousRhs`).
 
 A plant may offer a vectorised form for many runs at once (:meth:`Plant.start_batch`); a plant
 without one still runs in a batch, one run at a time (:class:`LoopedPlantBatch`).
@@ -66,7 +67,7 @@ class Plant(ABC):
     def start(self, h: float, substeps: int = 1) -> PlantRun:
         """A per-run form of this plant for a sampled loop of period h (s).
 
-        The loop core calls ``start`` once per run and then only ``PlantRun.step`` per sample.
+        The sampled loop calls ``start`` once per run and then only ``PlantRun.step`` per sample.
         The default binds :meth:`step` to h; a plant may return a form with constants
         precomputed for h (same numbers). Stateful plants (e.g. one that keeps a simulator's
         own data between steps) return a fresh object per run."""
