@@ -121,6 +121,35 @@ def test_clock_errors(panda):
         Tracker(panda, traj, ctrl, obs, -1.0)
 
 
+@pytest.mark.parametrize(
+    ("t", "v", "error", "match"),
+    [
+        (float("nan"), None, NonFiniteError, r"t = nan is not a finite time in s"),
+        (float("inf"), None, NonFiniteError, r"t = inf is not a finite time in s"),
+        (-float("inf"), None, NonFiniteError, r"t = -inf is not a finite time in s"),
+        ("1.001", None, ShapeError, r"t must be a time in s \(one number\), got str '1.001'"),
+        (0.999, None, ConfigError, r"t = 0.999 s is 0.001 s before t0 = 1 s, where the reference starts"),
+        (0.5, None, ConfigError, r"t = 0.5 s is 0.5 s before t0 = 1 s"),
+        (1.001, np.zeros(3), ShapeError, r"v \(the driver's velocity, for the record\) must have shape \(7,\), got \(3,\)"),
+        (1.001, np.zeros((7, 1)), ShapeError, r"must have shape \(7,\), got \(7, 1\)"),
+    ],
+)  # fmt: skip
+def test_hostile_step_arguments_are_refused_and_the_record_kept(panda, t, v, error, match):
+    """A time that is NaN, infinite, not a number or before t0, and a velocity of the wrong shape:
+    refused with the value and the rule, before the observer moves; the samples before are kept."""
+    traj, ctrl, obs, q0 = _setup(panda)
+    tracker = Tracker(panda, traj, ctrl, obs, RATE, duration=0.01)
+    tracker.start(1.0, q0)
+    tracker.step(1.0, q0)
+    q_hat_before = tracker.result().q_hat.copy()
+    with pytest.raises(error, match=match):
+        tracker.step(t, q0, v)
+    assert tracker.n == 1
+    np.testing.assert_array_equal(tracker.result().q_hat, q_hat_before)
+    tracker.step(1.001, q0)  # the tracker still takes the next sample
+    assert tracker.n == 2
+
+
 def test_a_measurement_with_nan_is_refused_and_the_record_kept(panda):
     traj, ctrl, obs, q0 = _setup(panda)
     tracker = Tracker(panda, traj, ctrl, obs, RATE, duration=1.0)

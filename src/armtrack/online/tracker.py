@@ -166,19 +166,32 @@ class Tracker:
         tracker's record of the sample: read it, do not change it in place.
 
         Raises:
-            ConfigError: not started, ``t`` off the grid, not advancing, or past ``duration``.
-            ShapeError, NonFiniteError: ``q`` of the wrong shape, or with NaN or inf.
+            ConfigError: not started, ``t`` off the grid, before ``t0``, not advancing, or past ``duration``.
+            ShapeError, NonFiniteError: ``q`` (or ``v``) of the wrong shape, ``q`` or ``t`` with NaN or inf.
         """
         tick = time.perf_counter()
         if not self._started:
             raise ConfigError("Tracker.step before Tracker.start(t0, q0)")
-        x = (t - self.t0) * self.rate
+        try:
+            x = float((t - self.t0) * self.rate)
+        except (TypeError, ValueError):
+            raise ShapeError(f"Tracker.step: t must be a time in s (one number), got {type(t).__name__} {t!r}") from None
+        if not math.isfinite(x):  # NaN or inf in t
+            raise NonFiniteError(
+                f"Tracker.step: t = {t!r} is not a finite time in s; pass the driver's clock reading, "
+                f"t0 + k/{self.rate:g} for sample k"
+            )
         k = round(x)
         if abs(x - k) > GRID_TOLERANCE or k <= self._k_prev or k >= self.capacity:
             self._refuse_time(t, x, k)
         q = np.asarray(q, dtype=float)
         if q.shape != self._q_prev.shape:
             raise ShapeError(f"Tracker.step: q must have shape ({self.robot.nq},), got {q.shape}")
+        if v is not None and np.shape(v) != (self.robot.nv,):
+            raise ShapeError(
+                f"Tracker.step: v (the driver's velocity, for the record) must have shape ({self.robot.nv},), "
+                f"got {np.shape(v)}; pass one value per joint, or None"
+            )
         if not math.isfinite(q.dot(q)):  # NaN and inf propagate into the sum of squares
             raise NonFiniteError(
                 f"Tracker.step: the measured q at t = {t:.6g} s contains NaN or inf ({q!r}); no torque can be "
@@ -225,6 +238,11 @@ class Tracker:
         return tau
 
     def _refuse_time(self, t: float, x: float, k: int) -> None:
+        if x < -GRID_TOLERANCE:
+            raise ConfigError(
+                f"Tracker.step: t = {t:.6g} s is {self.t0 - t:.6g} s before t0 = {self.t0:.6g} s, where the "
+                "reference starts; step from t0 on (or call start again with an earlier t0)"
+            )
         if k >= self.capacity:
             raise ConfigError(
                 f"Tracker.step: t = {t:.6g} s is past the buffer's end t0 + {self.duration:g} s; "
