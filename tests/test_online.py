@@ -130,7 +130,7 @@ def test_clock_errors(panda):
         ("1.001", None, ShapeError, r"t must be a time in s \(one number\), got str '1.001'"),
         (0.999, None, ConfigError, r"t = 0.999 s is 0.001 s before t0 = 1 s, where the reference starts"),
         (0.5, None, ConfigError, r"t = 0.5 s is 0.5 s before t0 = 1 s"),
-        (1.001, np.zeros(3), ShapeError, r"v \(the driver's velocity, for the record\) must have shape \(7,\), got \(3,\)"),
+        (1.001, np.zeros(3), ShapeError, r"v \(the driver's velocity, for the record\) must have shape \(7,\), got \(3,\)"),  # noqa: E501
         (1.001, np.zeros((7, 1)), ShapeError, r"must have shape \(7,\), got \(7, 1\)"),
     ],
 )  # fmt: skip

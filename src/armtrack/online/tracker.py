@@ -175,7 +175,9 @@ class Tracker:
         try:
             x = float((t - self.t0) * self.rate)
         except (TypeError, ValueError):
-            raise ShapeError(f"Tracker.step: t must be a time in s (one number), got {type(t).__name__} {t!r}") from None
+            raise ShapeError(
+                f"Tracker.step: t must be a time in s (one number), got {type(t).__name__} {t!r}"
+            ) from None
         if not math.isfinite(x):  # NaN or inf in t
             raise NonFiniteError(
                 f"Tracker.step: t = {t!r} is not a finite time in s; pass the driver's clock reading, "
