@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 
 import armtrack
+from armtrack._toml import tomllib
 from armtrack.cli import main
 from armtrack.drive.report import write_experiment_toml
-from armtrack.experiment.loading import tomllib
 
 pytest.importorskip("franky")
 pytest.importorskip("franky_sim")

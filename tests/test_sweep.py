@@ -170,7 +170,7 @@ def test_a_combination_that_fails_is_named_by_its_run(tmp_path):
 def test_missing_base_file_is_reported(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text('base = "nope.toml"\n[sweep.axes]\n"gains.K1" = [1]\n')
-    with pytest.raises(FileNotFoundError, match=r"base experiment file .*nope.toml not found"):
+    with pytest.raises(FileNotFoundError, match=r"base experiment file not found: .*nope.toml"):
         load_study(path)
 
 

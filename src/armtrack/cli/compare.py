@@ -72,9 +72,9 @@ def _study(args: argparse.Namespace):
 
 
 def _has_scenarios(path: Path) -> bool:
-    import tomllib
+    from armtrack._toml import read_toml
 
-    return "scenarios" in tomllib.loads(path.read_text())
+    return "scenarios" in read_toml(path, "compare file")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -16,8 +16,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from armtrack.errors import ArmtrackFileNotFoundError, ConfigError, DivergenceError
-from armtrack.experiment.loading import tomllib
+from armtrack._toml import read_toml
+from armtrack.errors import ConfigError, DivergenceError
 
 EPILOG = """\
 experiment file: as for armtrack run (see armtrack run --help), without [robot], plus
@@ -59,12 +59,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def read_table(path: Path) -> dict[str, Any]:
     """The experiment file's tables; ``[robot]`` is refused (the robot brings its model)."""
-    if not path.is_file():
-        raise ArmtrackFileNotFoundError(f"experiment file not found: {path} (resolved to {path.resolve()})")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigError(f"{path}: not a valid TOML file: {exc}") from exc
+    data = read_toml(path, "experiment file")
     if "robot" in data:
         raise ConfigError(
             f"{path.name}: remove [robot]: armtrack drive builds its model from the URDF the robot reports"

@@ -22,13 +22,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import tomllib
-
+from armtrack._checks import short
+from armtrack._toml import read_toml
 from armtrack.compare.robots import CASES
 from armtrack.compare.scenarios import resolve_scenarios, scenario_from_table
 from armtrack.compare.schemes import resolve_schemes
 from armtrack.compare.study import Study
-from armtrack.errors import ArmtrackFileNotFoundError, ConfigError, UnknownNameError
+from armtrack.errors import ConfigError, UnknownNameError
 from armtrack.trajectories.spec import did_you_mean
 
 TABLES = ("compare", "output", "scenarios")
@@ -50,16 +50,16 @@ def _positive(value: object, key: str, where: str) -> float:
 def load_study(path: str | Path) -> tuple[Study, Path | None]:
     """The :class:`Study` of a compare file and its output folder (None if the file names none)."""
     path = Path(path)
-    if not path.is_file():
-        raise ArmtrackFileNotFoundError(f"compare file not found: {path}")
     where = f"{path}: "
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{where}not valid TOML: {exc}") from exc
-    for key in data:
+    data = read_toml(path, "compare file")
+    for key, value in data.items():
         if key not in TABLES:
             raise ConfigError(f"{where}unknown table [{key}]{did_you_mean(key, TABLES)}; valid: {', '.join(TABLES)}")
+        if not isinstance(value, dict):
+            raise ConfigError(
+                f"{where}[{key}] must be a table, got {type(value).__name__} {short(value)}; write it as a "
+                f"[{key}] section{' of [scenarios.NAME] tables' if key == 'scenarios' else ' with its keys'}"
+            )
     own = {n: scenario_from_table(n, t, where) for n, t in data.get("scenarios", {}).items()}
     table = data.get("compare", {})
     for key in table:

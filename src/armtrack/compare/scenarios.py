@@ -31,9 +31,8 @@ from __future__ import annotations
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
-import tomllib
-
-from armtrack.errors import ArmtrackFileNotFoundError, ConfigError, UnknownNameError
+from armtrack._toml import read_toml
+from armtrack.errors import ConfigError, UnknownNameError
 from armtrack.trajectories.spec import did_you_mean
 
 MODES = ("continuous", "sampled")
@@ -184,12 +183,7 @@ def scenario_from_table(name: str, table: object, where: str = "") -> Scenario:
 def load_scenarios(path: str | Path) -> dict[str, Scenario]:
     """The scenarios of a TOML file (``[scenarios.NAME]`` tables)."""
     path = Path(path)
-    if not path.is_file():
-        raise ArmtrackFileNotFoundError(f"scenario file not found: {path}")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+    data = read_toml(path, "scenario file")
     tables = data.get("scenarios")
     if not isinstance(tables, dict) or not tables:
         raise ConfigError(f"{path}: expected [scenarios.NAME] tables, found keys {sorted(data)}")

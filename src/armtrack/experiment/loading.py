@@ -7,12 +7,11 @@ from __future__ import annotations
 
 import logging
 import os
-import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from armtrack import _checks
+from armtrack._toml import MAX_TOML_BYTES, read_toml
 from armtrack.components import SECTION_NAMES, Components
 from armtrack.errors import (
     ArmtrackError,
@@ -42,14 +41,8 @@ from armtrack.trajectories.spec import (
 
 _log = logging.getLogger(__name__)
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
-
-
 #: the largest experiment file read (bytes)
-MAX_EXPERIMENT_BYTES = 2**20
+MAX_EXPERIMENT_BYTES = MAX_TOML_BYTES
 
 
 def parse_gains(text: str) -> dict[str, str]:
@@ -85,24 +78,8 @@ def load_experiment(path: str | Path) -> Experiment:
             suggested), a value of the wrong type, or any check of :class:`Experiment`.
         UnknownNameError: an unknown robot, joint or trajectory family.
     """
-    path = Path(path)
-    if path.is_dir():
-        raise ConfigError(f"{path} is a folder; give the experiment file itself, e.g. {path / 'experiment.toml'}")
-    if not path.exists():
-        raise ArmtrackFileNotFoundError(
-            f"experiment file not found: {path} (resolved to {path.resolve()}); check the path"
-        )
-    try:
-        _checks.regular_file(path, "experiment file", MAX_EXPERIMENT_BYTES)
-        data = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a byte-order mark is accepted
-    except UnicodeDecodeError as exc:
-        raise ConfigError(
-            f"{path}: not a text file in UTF-8 (byte {exc.start} cannot be decoded); an experiment file is TOML text"
-        ) from None
-    except tomllib.TOMLDecodeError as exc:
-        unquoted = str(exc).startswith("Invalid value")
-        hint = ' (text values need double quotes, e.g. family = "paper2")' if unquoted else ""
-        raise ConfigError(f"{path}: not a valid TOML file: {exc}{hint}") from exc
+    path = Path(path).expanduser()
+    data = read_toml(path, "experiment file", max_bytes=MAX_EXPERIMENT_BYTES)
     try:
         return experiment_from_dict(data, base_dir=path.parent, source=str(path))
     except DivergenceError:  # pragma: no cover - nothing is simulated while loading

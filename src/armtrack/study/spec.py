@@ -32,21 +32,16 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from armtrack.errors import ArmtrackError, ArmtrackFileNotFoundError, ConfigError, DivergenceError
+from armtrack._toml import read_toml
+from armtrack.errors import ArmtrackError, ConfigError, DivergenceError
 from armtrack.experiment import Experiment, experiment_from_dict
 from armtrack.study.axes import METHODS, Axis, draw_points, parse_axes, run_seed
 from armtrack.trajectories.spec import did_you_mean
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 SWEEP_KEYS = ("method", "n", "seed", "chunk", "record_dt", "axes")
 #: every run is validated up front when the study has at most this many (about 15 ms each)
@@ -256,12 +251,7 @@ def study_from_dict(data: Mapping[str, Any], *, base_dir: str | Path = ".", sour
 
 
 def _read_toml(path: Path, what: str) -> dict[str, Any]:
-    if not path.is_file():
-        raise ArmtrackFileNotFoundError(f"{what} {path} not found (resolved to {path.resolve()})")
-    try:
-        return tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not a valid TOML file: {exc}") from exc
+    return read_toml(path, what)
 
 
 def _merge(into: dict[str, Any], over: Mapping[str, Any]) -> None:
