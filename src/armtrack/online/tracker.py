@@ -170,6 +170,39 @@ class Tracker:
             ShapeError, NonFiniteError: ``q`` (or ``v``) of the wrong shape, ``q`` or ``t`` with NaN or inf.
         """
         tick = time.perf_counter()
+        k, q = self._checked(t, q, v)
+        n, h, k0 = self.n, self.h, self._k_prev
+        if k0 >= 0:
+            self.skipped += k - k0 - 1
+        tk = k * h
+        if self._native is not None:  # the same periods in C++: advance, q̂̇_k, τ_k
+            v_hat, tau, q_hat = self._v_hat[n], self._tau[n], self._q_hat_conf
+            self._native.step(k, q, tau, v_hat, q_hat)
+        else:
+            v_hat, tau, q_hat = self._python_period(k, k0, tk, q)
+        theta = self._theta
+        if self._same:
+            theta[:] = q
+        else:  # unwrapped joint coordinates, continuous joints included
+            theta += pin.difference(self._model, self._q_prev, q)
+        self._t[n], self._k[n] = tk, k
+        self._q[n], self._v_hat[n], self._tau[n] = theta, v_hat, tau
+        if self._same:  # θ − (q − q̂) = q̂
+            self._q_hat[n] = q_hat
+        else:
+            np.subtract(theta, pin.difference(self._model, q_hat, q), out=self._q_hat[n])
+        if v is not None:
+            self._v[n] = v
+        self._q_prev[:] = q
+        self._k_prev, self._v_hat_prev, self._tau_prev = k, v_hat, tau
+        z = np.subtract(theta, self._th_d[k], out=self._z)
+        self.error_norm = math.sqrt(z.dot(z))
+        self.n = n + 1
+        self._lat[n] = time.perf_counter() - tick
+        return tau
+
+    def _checked(self, t: object, q: object, v: object) -> tuple[int, np.ndarray]:
+        """The sample index k of ``t`` and ``q`` as a float array, or the refusal (see :meth:`step`)."""
         if not self._started:
             raise ConfigError("Tracker.step before Tracker.start(t0, q0)")
         try:
@@ -199,45 +232,21 @@ class Tracker:
                 f"Tracker.step: the measured q at t = {t:.6g} s contains NaN or inf ({q!r}); no torque can be "
                 "computed from it: stop the robot (the samples before this one are kept in the record)"
             )
-        n, h, k0 = self.n, self.h, self._k_prev
-        if k0 >= 0:
-            self.skipped += k - k0 - 1
-        tk = k * h
-        if self._native is not None:  # the same periods in C++: advance, q̂̇_k, τ_k
-            v_hat, tau, q_hat = self._v_hat[n], self._tau[n], self._q_hat_conf
-            self._native.step(k, q, tau, v_hat, q_hat)
-        else:
-            obs, refs = self._obs, self._refs
-            if k0 >= 0:  # the observer's discrete rule over each period since the last sample
-                y, tau0, v_hat0 = self._q_prev, self._tau_prev, self._v_hat_prev
-                for j in range(k0, k):
-                    if j > k0:  # a missed sample: the last measurement held
-                        v_hat0 = obs.velocity(j * h, y, refs[j])
-                    obs.advance(j * h, y, refs[j], tau0, refs[j + 1], v_hat0)
-            ref = refs[k]
-            v_hat = obs.velocity(tk, q, ref)
-            tau = self._ctrl.torque(tk, q, v_hat, ref)
-            q_hat = obs.position()
-        theta = self._theta
-        if self._same:
-            theta[:] = q
-        else:  # unwrapped joint coordinates, continuous joints included
-            theta += pin.difference(self._model, self._q_prev, q)
-        self._t[n], self._k[n] = tk, k
-        self._q[n], self._v_hat[n], self._tau[n] = theta, v_hat, tau
-        if self._same:  # θ − (q − q̂) = q̂
-            self._q_hat[n] = q_hat
-        else:
-            np.subtract(theta, pin.difference(self._model, q_hat, q), out=self._q_hat[n])
-        if v is not None:
-            self._v[n] = v
-        self._q_prev[:] = q
-        self._k_prev, self._v_hat_prev, self._tau_prev = k, v_hat, tau
-        z = np.subtract(theta, self._th_d[k], out=self._z)
-        self.error_norm = math.sqrt(z.dot(z))
-        self.n = n + 1
-        self._lat[n] = time.perf_counter() - tick
-        return tau
+        return k, q
+
+    def _python_period(self, k: int, k0: int, tk: float, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q̂̇ₖ, τₖ and q̂ in Python: the observer advanced over each period since sample ``k0``."""
+        obs, refs, h = self._obs, self._refs, self.h
+        if k0 >= 0:  # the observer's discrete rule over each period since the last sample
+            y, tau0, v_hat0 = self._q_prev, self._tau_prev, self._v_hat_prev
+            for j in range(k0, k):
+                if j > k0:  # a missed sample: the last measurement held
+                    v_hat0 = obs.velocity(j * h, y, refs[j])
+                obs.advance(j * h, y, refs[j], tau0, refs[j + 1], v_hat0)
+        ref = refs[k]
+        v_hat = obs.velocity(tk, q, ref)
+        tau = self._ctrl.torque(tk, q, v_hat, ref)
+        return v_hat, tau, obs.position()
 
     def _refuse_time(self, t: float, x: float, k: int) -> None:
         if x < -GRID_TOLERANCE:
