@@ -45,9 +45,13 @@ def available_bytes() -> float:
         return float("inf")
 
 
-def check_model_fits(nv: int, what: str, available: float | None = None) -> None:
+#: what to do about a model too large, unless the caller says otherwise
+LOCK_REMEDY = "Lock joints (locked_joints / --lock) to reduce nv, or use a machine with more memory"
+
+
+def check_model_fits(nv: int, what: str, available: float | None = None, remedy: str = LOCK_REMEDY) -> None:
     """Refuse a model whose single ``pin.Data`` would not fit in memory; warn when a run's
-    :data:`DATA_PER_RUN` copies would not.
+    :data:`DATA_PER_RUN` copies would not. ``remedy`` ends the refusal's message.
 
     Raises:
         UnsupportedRobotError: one ``pin.Data`` is estimated above the available memory.
@@ -58,8 +62,7 @@ def check_model_fits(nv: int, what: str, available: float | None = None) -> None
     if one > available:
         raise UnsupportedRobotError(
             f"{what}: a model with nv = {nv} joints needs about {one / gb:.1f} GB per Pinocchio workspace "
-            f"(it grows as nv³), and this machine has {available / gb:.1f} GB available; nothing was built. "
-            "Lock joints (locked_joints / --lock) to reduce nv, or use a machine with more memory"
+            f"(it grows as nv³), and this machine has {available / gb:.1f} GB available; nothing was built. {remedy}"
         )
     if DATA_PER_RUN * one > 0.8 * available:
         warnings.warn(
@@ -71,4 +74,4 @@ def check_model_fits(nv: int, what: str, available: float | None = None) -> None
         )
 
 
-__all__ = ["DATA_PER_RUN", "ModelSizeWarning", "available_bytes", "check_model_fits", "data_bytes"]
+__all__ = ["DATA_PER_RUN", "LOCK_REMEDY", "ModelSizeWarning", "available_bytes", "check_model_fits", "data_bytes"]

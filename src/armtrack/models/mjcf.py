@@ -1,20 +1,30 @@
 """MuJoCo MJCF robots: checks, Pinocchio's parser, and a cross-check against MuJoCo.
 
-:func:`build_mjcf_model` is what :meth:`armtrack.Robot.from_mjcf` calls. It applies the
-URDF lint's checks to an MJCF file in two passes:
+:func:`build_mjcf_model` is what :meth:`armtrack.Robot.from_mjcf` calls. It holds an MJCF file
+to the URDF's standard, in three passes:
 
-1. on the XML (standard library, before Pinocchio): the file exists and is XML with a
-   ``<mujoco>`` root and a ``<worldbody>``; bodies and joints have unique names; every joint is
-   a ``hinge`` (revolute) or ``slide`` (prismatic) — ``free``/``ball`` joints and
-   ``<freejoint>`` are refused (armtrack controls fixed-base arms), as is a body with several
-   joints; a joint ``range`` has lower ≤ upper; ``<equality>`` constraints that close a loop
-   (``connect``, ``weld``) are refused, since armtrack needs a kinematic tree, and joints
-   coupled by ``<equality><joint>`` (a gripper's fingers) must be locked; at least one joint
-   moves;
-2. on the model Pinocchio builds (MJCF defaults, classes and ``inertiafromgeom`` make the XML
-   alone an unreliable source of masses): every moving body has a positive mass, every
-   inertia tensor is finite, positive semidefinite and satisfies the triangle inequality
-   (as MuJoCo requires), position limits have lower ≤ upper.
+1. on the text, before any parser (:mod:`~armtrack.models.mjcf_source`): size, encoding, no
+   DTD, nesting depth (Pinocchio's parser crashes on deep files), and the joints counted so that
+   a model whose Pinocchio workspace would not fit in memory is refused before the parser builds
+   one (:func:`~armtrack.models.capacity.check_model_fits`);
+2. on the XML (:mod:`~armtrack.models.mjcf_policy`, :mod:`~armtrack.models.mjcf_values`): every
+   element and attribute known to MuJoCo and either modelled by armtrack or refused with the
+   reason (springs, gravity compensation, fluid forces, tendons …); every number armtrack reads
+   well-formed and physical (finite, the right count, no zero quaternion or axis, no negative
+   mass); bodies and joints named uniquely; every joint a ``hinge`` (revolute) or ``slide``
+   (prismatic), one per body — ``free``/``ball`` joints and ``<freejoint>`` are refused
+   (armtrack controls fixed-base arms); ``<equality>`` constraints that close a loop
+   (``connect``, ``weld``, ``flex``) are refused, since armtrack needs a kinematic tree, and
+   joints coupled by ``<equality><joint>`` (a gripper's fingers) must be locked; at least one
+   joint moves;
+3. on the model Pinocchio builds from that same text: where Pinocchio's reading differs from
+   MuJoCo's meaning of the file, armtrack's reading is applied (:func:`honour`: gravity from
+   ``<option gravity>`` or ``<flag gravity="disable">``, which Pinocchio ignores; position limits
+   with MuJoCo's ``limited`` rules, which Pinocchio ignores, and a slide's range in metres, which
+   Pinocchio converts as an angle under ``angle="degree"``; effort limits); then the joints,
+   their kinds, axes, damping, armature and friction loss and the bodies' masses are compared
+   with the text (:func:`verify`) and every moving body must have a positive mass and a finite,
+   positive semidefinite inertia satisfying the triangle inequality (:func:`check_model`).
 
 MJCF states no joint velocity limits, so :attr:`Robot.velocity_limits` is infinite for an
 MJCF robot; effort limits come from ``actuatorfrcrange``.
@@ -26,7 +36,9 @@ from Pinocchio's; it needs the ``mujoco`` package.
 
 from __future__ import annotations
 
+import tempfile
 import xml.etree.ElementTree as ET
+from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,13 +46,22 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from armtrack.errors import ArmtrackFileNotFoundError, DynamicsLintError, UnsupportedRobotError, URDFParseError
+from armtrack.errors import (
+    ArmtrackFileNotFoundError,
+    UnsupportedRobotError,
+    URDFParseError,
+)
+from armtrack.models._capture import captured_stderr
+from armtrack.models.mjcf_policy import check_geom_inertia, check_one_arm, check_policy
+from armtrack.models.mjcf_source import MjcfSource, read_mjcf_source
+from armtrack.models.mjcf_values import bodies, default_classes, expected_gravity, expected_joints
+from armtrack.models.mjcf_verify import check_model, expected_masses, honour, verify
 
 #: MJCF joint types armtrack controls, and the URDF kind each one is
 SUPPORTED_JOINTS = {"hinge": "revolute", "slide": "prismatic"}
 _UNSUPPORTED_JOINTS = ("free", "ball")
-#: <equality> constraints that close a kinematic loop (refused); joint couplings are not loops
-_LOOP_CONSTRAINTS = ("connect", "weld", "flex")
+#: <equality> constraints that close a kinematic loop or couple through a tendon (refused)
+_LOOP_CONSTRAINTS = ("connect", "weld", "flex", "flexstrain", "tendon", "distance")
 
 
 #: the file name of the paper's arm in MJCF, beside two_link_arm.urdf
@@ -57,136 +78,99 @@ def paper_arm_mjcf() -> Path:
 
 
 def read_mjcf(path: str | Path) -> ET.Element:
-    """Parse an MJCF file; raise clear errors for a missing file, malformed XML or another format."""
-    path = Path(path)
-    if not path.is_file():
-        raise ArmtrackFileNotFoundError(
-            f"MJCF file not found: {path} (resolved to {path.resolve()}); check the path"
-            " (CLI: --mjcf PATH; experiment file: [robot] mjcf = \"PATH\", relative to the file)"
-        )
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        line, col = exc.position
-        raise URDFParseError(
-            f"{path} is not well-formed XML (line {line}, column {col}): {exc}; fix the file"
-        ) from exc
-    if root.tag != "mujoco":
-        hint = " (this looks like a URDF: use --urdf / Robot.from_urdf)" if root.tag == "robot" else ""
-        raise URDFParseError(f"{path}: the root element is <{root.tag}>, an MJCF file needs <mujoco>{hint}")
-    if root.find("worldbody") is None:
-        raise URDFParseError(f"{path}: no <worldbody>; an MJCF robot is a tree of <body> elements in <worldbody>")
-    return root
+    """Parse an MJCF file (:func:`~armtrack.models.mjcf_source.read_mjcf_source`); the ``<mujoco>`` element."""
+    return read_mjcf_source(path).root
 
 
-def lint_mjcf(path: str | Path) -> list[str]:
-    """The XML checks of an MJCF file (see the module docstring). Returns the moving joints' names."""
-    path = Path(path)
-    root = read_mjcf(path)
-    if root.find("include") is not None or root.find(".//include") is not None:
-        raise UnsupportedRobotError(
-            f"{path}: <include> is not supported; merge the included files into one MJCF file"
-        )
-    if root.find("freejoint") is not None or root.find(".//freejoint") is not None:
-        raise UnsupportedRobotError(
-            f"{path}: the model has a <freejoint>; armtrack controls fixed-base arms: remove it so that "
-            "the base is welded to the world"
-        )
+def lint_mjcf(path: str | Path | MjcfSource) -> list[str]:
+    """The XML checks of an MJCF file (pass 2 of the module docstring). Returns the moving joints' names."""
+    source = path if isinstance(path, MjcfSource) else read_mjcf_source(path)
+    path, root = source.path, source.root
+    check_policy(root, path)
     loops = sorted({c.tag for c in root.iterfind("equality/*") if c.tag in _LOOP_CONSTRAINTS})
     if loops:
         raise UnsupportedRobotError(
             f"{path}: <equality> constraints ({', '.join(loops)}) close kinematic loops; armtrack needs a "
             "kinematic tree: remove them"
         )
-    default_type = _default_joint_type(root)
+    classes = default_classes(root, path)
+    check_one_arm(root, path)
     names: dict[str, list[str]] = {"body": [], "joint": []}
     moving: list[str] = []
-    for body in root.find("worldbody").iter("body"):
+    for info in bodies(root, classes, path):
+        body = info.element
         names["body"].append(body.get("name", ""))
-        joints = body.findall("joint")
-        if len(joints) > 1:
+        if len(info.joints) > 1:
             raise UnsupportedRobotError(
-                f"{path}: body '{body.get('name', '?')}' has {len(joints)} joints "
-                f"{[j.get('name') for j in joints]}; armtrack needs one single-axis joint per body: "
+                f"{path}: body '{body.get('name', '?')}' has {len(info.joints)} joints "
+                f"{[j.get('name') for j in info.joints]}; armtrack needs one single-axis joint per body: "
                 "split it into a chain of bodies, one joint each"
             )
-        for joint in joints:
-            moving.append(_check_joint(path, joint, default_type))
+        for joint in info.joints:
+            moving.append(_check_joint(path, joint))
             names["joint"].append(moving[-1])
     for kind, found in names.items():
-        dup = sorted({n for n in found if n and found.count(n) > 1})
+        dup = sorted(n for n, count in Counter(found).items() if n and count > 1)
         if dup:
             raise URDFParseError(f"{path}: {kind} names must be unique; {dup} appear more than once")
     if not moving:
         raise UnsupportedRobotError(f"{path}: the model has no hinge or slide joint to control")
+    check_geom_inertia(root, classes, path)
     return moving
 
 
-def coupled_joints(path: str | Path) -> list[tuple[str, ...]]:
+def coupled_joints(path: str | Path | MjcfSource) -> list[tuple[str, ...]]:
     """The joints that ``<equality><joint joint1=… joint2=…>`` couple (e.g. a gripper's fingers)."""
+    root = path.root if isinstance(path, MjcfSource) else read_mjcf(path)
     pairs = []
-    for c in read_mjcf(path).iterfind("equality/joint"):
+    for c in root.iterfind("equality/joint"):
         pairs.append(tuple(n for n in (c.get("joint1"), c.get("joint2")) if n))
     return pairs
 
 
 def build_mjcf_model(path: str | Path, locked_joints: Iterable[str] = ()) -> pin.Model:
-    """Lint ``path``, build its Pinocchio model and check masses, inertias and limits.
+    """Check ``path``, build its Pinocchio model, honour and verify it (see the module docstring).
 
     Joints coupled by an ``<equality><joint>`` constraint must be among ``locked_joints``: the
     simulator moves every joint independently.
     """
-    path = Path(path)
-    lint_mjcf(path)
+    source = read_mjcf_source(path)  # refuses, among others, a file whose model would not fit in memory
+    path = source.path
+    lint_mjcf(source)
     locked = set(locked_joints)
-    for pair in coupled_joints(path):
+    for pair in coupled_joints(source):
         if not set(pair) <= locked:
             flags = " ".join(f"--lock {n}" for n in pair)
             raise UnsupportedRobotError(
                 f"{path}: joints {list(pair)} are coupled by an <equality><joint> constraint, which armtrack "
                 f"does not simulate; lock them (locked_joints={list(pair)}, CLI: {flags})"
             )
-    try:
-        model = pin.buildModelFromMJCF(str(path))
-    except (RuntimeError, ValueError) as exc:
-        raise URDFParseError(f"Pinocchio could not build a model from the MJCF file {path}: {exc}") from exc
-    if isinstance(model, tuple):  # some overloads also return the constraint list
-        model = model[0]
+    model = _parse(source)
+    classes = default_classes(source.root, path)
+    joints = expected_joints(source.root, classes, path)
+    honour(model, joints, expected_gravity(source.root))
+    verify(model, joints, expected_masses(source, classes), path)
     check_model(model, path)
     return model
 
 
-def check_model(model: pin.Model, path: Path) -> None:
-    """Masses, inertias and limits of the model Pinocchio built from ``path``."""
-    for jid in range(1, model.njoints):
-        name = model.names[jid]
-        inertia = model.inertias[jid]
-        body = np.asarray(inertia.inertia, dtype=float)
-        if not (np.isfinite(inertia.mass) and np.all(np.isfinite(body))):
-            raise DynamicsLintError(f"{path}: the body moved by joint '{name}' has a non-finite mass or inertia")
-        if inertia.mass <= 0:
-            raise DynamicsLintError(
-                f"{path}: the body moved by joint '{name}' has mass {inertia.mass} kg, so the mass matrix would "
-                "be singular; give it an <inertial> with its mass and inertia (or geoms with a density), or "
-                "lock the joint"
-            )
-        eig = np.linalg.eigvalsh(0.5 * (body + body.T))
-        if eig.min() < -1e-12 * max(1.0, float(np.abs(eig).max())):
-            raise DynamicsLintError(
-                f"{path}: the body moved by joint '{name}' has an inertia tensor that is not positive "
-                f"semidefinite (eigenvalues {np.round(eig, 9).tolist()} kg·m²); check its <inertial>"
-            )
-        principal = np.sort(eig)
-        if principal[0] + principal[1] < principal[2] * (1 - 1e-9) - 1e-12:
-            raise DynamicsLintError(
-                f"{path}: the body moved by joint '{name}' has principal moments {np.round(principal, 9).tolist()} "
-                "kg·m², which violate the triangle inequality (A + B ≥ C) that every rigid body satisfies; "
-                "check its <inertial>"
-            )
-        joint = model.joints[jid]
-        lo, hi = model.lowerPositionLimit[joint.idx_q], model.upperPositionLimit[joint.idx_q]
-        if lo > hi:
-            raise URDFParseError(f"{path}: joint '{name}' has range [{lo}, {hi}] with lower > upper; swap them")
+def _parse(source: MjcfSource) -> pin.Model:
+    """Pinocchio's model of exactly the text that was checked (written to a private file: the
+    parser takes a file name only), its C++ messages captured."""
+    with tempfile.TemporaryDirectory(prefix="armtrack-mjcf-") as folder:
+        copy = Path(folder) / source.path.name
+        copy.write_text(source.text, encoding="utf-8")
+        with captured_stderr() as messages:
+            try:
+                model = pin.buildModelFromMJCF(str(copy))
+            except (RuntimeError, ValueError) as exc:
+                error: Exception | None = exc
+            else:
+                error = None
+    if error is not None:
+        said = " | ".join(messages[:4]) or str(error)
+        raise URDFParseError(f"Pinocchio could not build a model from the MJCF file {source.path}: {said}") from None
+    return model[0] if isinstance(model, tuple) else model  # some overloads also return constraints
 
 
 @dataclass(frozen=True)
@@ -258,34 +242,19 @@ def _full_mass_matrix(mujoco, mj, data, out: np.ndarray) -> None:
         mujoco.mj_fullM(mj, out, data.qM)
 
 
-def _default_joint_type(root: ET.Element) -> str:
-    """The joint type of the top-level ``<default><joint type=...>`` (MuJoCo's default: hinge)."""
-    joint = root.find("default/joint")
-    return joint.get("type", "hinge") if joint is not None else "hinge"
-
-
-def _check_joint(path: Path, joint: ET.Element, default_type: str) -> str:
+def _check_joint(path: Path, joint: dict[str, str]) -> str:
+    """A joint's name and type (its attributes with the defaults applied)."""
     name = joint.get("name")
     if not name:
         raise URDFParseError(f"{path}: a <joint> has no name attribute; name every joint (armtrack reports by name)")
-    kind = joint.get("type", default_type)
+    kind = joint.get("type", "hinge")
     if kind in _UNSUPPORTED_JOINTS:
         raise UnsupportedRobotError(
             f"{path}: joint '{name}' is of type '{kind}'; armtrack controls fixed-base arms of single-axis "
             f"joints ({', '.join(SUPPORTED_JOINTS)}): remove it or replace it by hinge joints"
         )
     if kind not in SUPPORTED_JOINTS:
-        raise URDFParseError(f"{path}: joint '{name}' has unknown type '{kind}'")
-    text = joint.get("range")
-    if text is not None:
-        try:
-            lower, upper = (float(x) for x in text.split())
-        except ValueError:
-            raise URDFParseError(f"{path}: joint '{name}' has range={text!r}; give two numbers 'lower upper'") from None
-        if not (np.isfinite(lower) and np.isfinite(upper)):
-            raise URDFParseError(f"{path}: joint '{name}' has a non-finite range {text!r}")
-        if lower > upper:
-            raise URDFParseError(f"{path}: joint '{name}' has range lower {lower} > upper {upper}; swap them")
+        raise URDFParseError(f"{path}: joint '{name}' has unknown type '{kind}'; MJCF's are hinge, slide, ball, free")
     return name
 
 
@@ -296,7 +265,9 @@ __all__ = [
     "check_model",
     "compare_with_mujoco",
     "coupled_joints",
+    "honour",
     "lint_mjcf",
     "paper_arm_mjcf",
     "read_mjcf",
+    "verify",
 ]

@@ -76,7 +76,7 @@ def read_urdf_source(path: str | Path) -> UrdfSource:
             f"{path} is not UTF-8 text (byte {exc.start} is {data[exc.start : exc.start + 1]!r}); "
             "Pinocchio's parser reads UTF-8 only: save the file as UTF-8"
         ) from None
-    _refuse_dtd(path, text)
+    refuse_dtd(path, text)
     _refuse_raw_whitespace(path, text)
     try:
         root = ET.fromstring(text)
@@ -91,7 +91,7 @@ def read_urdf_source(path: str | Path) -> UrdfSource:
     return UrdfSource(path=path, text=text, root=root)
 
 
-def _refuse_dtd(path: Path, text: str) -> None:
+def refuse_dtd(path: Path, text: str) -> None:
     """Refuse document type declarations and entity declarations (expat would expand them)."""
 
     def refuse(*_: object) -> None:
