@@ -101,8 +101,10 @@ def test_drive_tracks_the_example_on_the_simulated_fr3(tmp_path, capsys):
 def test_bad_gain_aborts_and_keeps_the_log(tmp_path, capsys):
     exp = _experiment(tmp_path, "bad", gains={"K1": "mdiag:300"}, simulation={"t_final": 3.0, "settle_time": 1.5},
                       drive={"max_saturation_time": 2.0, "max_missed_deadlines": 100})  # fmt: skip
-    assert main(["drive", str(exp), "--franka-sim"]) == 1
-    assert "UNSTABLE" in capsys.readouterr().err  # the model run of the same gains is warned about
+    assert main(["drive", str(exp), "--franka-sim", "--allow-unstable"]) == 1
+    err = capsys.readouterr().err
+    assert "sampled loop ρ = 1.187 (UNSTABLE, driven as --allow-unstable asks)" in err
+    assert "UNSTABLE" in err  # the model run of the same gains is warned about
     out = tmp_path / "out_bad"
     drive = json.loads((out / "summary.json").read_text())["drive"]
     assert "tracking error" in drive["aborted"] and "above max_tracking_error = 0.05" in drive["aborted"]

@@ -157,9 +157,10 @@ def test_a_long_chain_within_the_limits_loads_and_matches_mujoco(tmp_path):
          True),
     ],
 )  # fmt: skip
-def test_numbers_pinocchio_would_misread_are_refused(tmp_path, parts, error, match, mujoco_refuses):
+def test_numbers_pinocchio_would_misread_are_refused(tmp_path, monkeypatch, parts, error, match, mujoco_refuses):
     """Refused with the element, the attribute and the fix; where MuJoCo refuses the file too,
     that is checked against MuJoCo itself."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warnings (a NaN in the file) to MUJOCO_LOG.TXT here
     path = _arm(tmp_path, **parts)
     with pytest.raises(error, match=match):
         Robot.from_mjcf(path)

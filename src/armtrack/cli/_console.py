@@ -44,6 +44,7 @@ CLI_REMEDIES: tuple[tuple[str, str], ...] = (
     ("(e.g. K1 scaled by the diagonal of M(q0))", "(e.g. --gains K1=mdiag:30)"),
     ("check with the sampled-loop analysis in armtrack.analysis", "check the rate with armtrack certify --rate HZ"),
     ("--force (overwrite=True)", "--force"),
+    ("--allow-unstable (allow_unstable=True)", "--allow-unstable"),
     ("pass overwrite=True to replace it", "pass --force to replace it"),
 )
 

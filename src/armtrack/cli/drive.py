@@ -2,8 +2,13 @@
 
 The experiment file is an ``armtrack run`` file without ``[robot]`` (the model comes from the
 robot) and with an optional ``[drive]`` table of safety settings
-(:class:`armtrack.drive.safety.SafetyLimits`). Everything is checked before the arm moves;
-the outputs are listed in :mod:`armtrack.drive.report`.
+(:mod:`armtrack.drive.settings`). Everything is checked before the arm moves: the file and the
+output folder before connecting, the model, the reference, the start and the sampled loop
+before the first motion, and the space of the log is taken in the output folder then
+(:class:`armtrack.drive.report.LogReservation`). Once the robot moved, whatever ends the drive
+(t_final, an abort, Ctrl-C, SIGTERM, a full disk) is followed by the stop motion, then the log
+(``drive.csv`` first, into its reserved space, ``summary.json`` last), then an exit code that
+says the robot moved (:data:`EXIT_CODES`). The outputs are listed in :mod:`armtrack.drive.report`.
 """
 
 from __future__ import annotations
@@ -11,29 +16,51 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import shutil
+import signal
 import sys
 import tempfile
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from armtrack._toml import read_toml
-from armtrack.errors import ConfigError, DivergenceError
+from armtrack.errors import ArmtrackError, DivergenceError
 
-EPILOG = """\
+#: exit codes of ``armtrack drive``; every code but 2 means that the robot moved
+EXIT_CODES = {
+    0: "done: the reference was tracked to t_final; the log is written",
+    1: "aborted by a safety condition or by the robot after moving; the robot stopped, the log is written",
+    2: "refused or interrupted before the robot moved: nothing moved, nothing was written",
+    5: "the robot moved and stopped, but an output could not be written (the message says which, and where the log is)",
+    130: "interrupted by Ctrl-C after moving: stopped with the stop motion, the log is written",
+    143: "terminated by SIGTERM after moving: stopped with the stop motion, the log is written",
+}
+EXIT_WRITE_FAILED = 5
+_EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
+
+EPILOG = (
+    """\
 experiment file: as for armtrack run (see armtrack run --help), without [robot], plus
   [drive]   position_margin (rad, 0.05), velocity_fraction (0.5), torque_fraction (0.5),
             max_start_distance (rad, 0.3), max_tracking_error (rad, 0.05),
             max_saturation_time (s, 0.05), max_missed_deadlines (5), max_delta_tau (N·m, 1.0),
             move_speed (franky relative dynamics factor, 0.1);
-            friction_feedforward (N·m per joint, off) and friction_velocity_scale (rad/s, 0.01):
-            Coulomb friction fed forward from the reference, f_c tanh(q̇_d / ε)
+            friction_feedforward (7 values, N·m per joint, off) and friction_velocity_scale
+            (rad/s, 0.01): Coulomb friction fed forward from the reference, f_c tanh(q̇_d / ε)
   [initial_state] q0: where the joint motion takes the arm before torque control (default q_d(0))
 
-exit status: 0 done, 1 aborted by a safety condition (the log is written), 2 refused, 130 Ctrl-C
+A loop that armtrack's sampled-loop check predicts unstable (spectral radius ρ ≥ 1 on the
+robot's model) is refused before moving unless --allow-unstable.
+
+exit status:
+"""
+    + "\n".join(f"  {code:>3}  {text}" for code, text in EXIT_CODES.items())
+    + """
 
 examples:
   armtrack drive examples/drive_fr3.toml --franka-sim
   armtrack drive examples/drive_fr3.toml --franka 172.16.0.2 --dry-run"""
+)
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -54,95 +81,153 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="DIR", type=Path, help="output folder (default armtrack-out/drive)")
     p.add_argument("--force", action="store_true", help="replace existing output files")
     p.add_argument("--no-realtime", action="store_true", help="do not require a real-time kernel (--franka)")
+    p.add_argument(
+        "--allow-unstable",
+        action="store_true",
+        help="drive even if the sampled-loop check predicts the loop unstable (ρ ≥ 1), e.g. to test the aborts",
+    )
     p.set_defaults(run=run)
 
 
-def read_table(path: Path) -> dict[str, Any]:
-    """The experiment file's tables; ``[robot]`` is refused (the robot brings its model)."""
-    data = read_toml(path, "experiment file")
-    if "robot" in data:
-        raise ConfigError(
-            f"{path.name}: remove [robot]: armtrack drive builds its model from the URDF the robot reports"
-        )
-    mode = data.get("simulation", {}).get("mode", "sampled")
-    if mode != "sampled":
-        raise ConfigError(f"{path.name}: [simulation] mode = {mode!r}; a drive is a sampled loop, use 'sampled'")
-    return data
+class _Stopped(BaseException):
+    """SIGTERM before the robot moved (raised in the main thread, like KeyboardInterrupt for Ctrl-C)."""
+
+
+@contextlib.contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    def on_sigterm(signum, frame) -> None:
+        raise _Stopped
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def run(args: argparse.Namespace) -> int:
     """``armtrack drive``."""
     from armtrack.drive import report
-    from armtrack.drive.safety import SafetyLimits
+    from armtrack.drive.settings import DEFAULT_OUT, read_drive_file
 
-    data = read_table(args.experiment)
-    from armtrack.drive.franka import FrictionFeedforward
-
-    table = dict(data.pop("drive", {}))
-    friction = FrictionFeedforward(
-        tuple(table.pop("friction_feedforward", ())), float(table.pop("friction_velocity_scale", 0.01))
-    )
-    limits = SafetyLimits.from_table(table)
-    out_table = data.pop("output", {})
-    out = args.out or (args.experiment.parent / out_table["dir"] if "dir" in out_table else Path("armtrack-out/drive"))
+    settings = read_drive_file(args.experiment)
+    out = args.out or settings.out_dir or DEFAULT_OUT
     if not args.dry_run:
-        report.check_drive_outputs(out, overwrite=args.force)
-    with contextlib.ExitStack() as stack:
-        if args.franka_sim:
-            from armtrack.drive.sim import EmbeddedSim
+        out = report.check_drive_outputs(out, overwrite=args.force, fmt=settings.figure_format)
+    try:
+        with _sigterm_raises(), contextlib.ExitStack() as stack:
+            if args.franka_sim:
+                from armtrack.drive.sim import EmbeddedSim
 
-            sim = stack.enter_context(EmbeddedSim())
-            host, realtime = sim.host, False
-            print(f"franky-sim (MuJoCo) serving a simulated FR3 on {host}", file=sys.stderr)
-        else:
-            host, realtime = args.franka, not args.no_realtime
-        return _drive(args, data, limits, friction, out, host, realtime, stack)
+                sim = stack.enter_context(EmbeddedSim())
+                host, realtime = sim.host, False
+                print(f"franky-sim (MuJoCo) serving a simulated FR3 on {host}", file=sys.stderr)
+            else:
+                host, realtime = args.franka, not args.no_realtime
+            return _drive(args, settings, out, host, realtime, stack)
+    except (KeyboardInterrupt, _Stopped) as exc:
+        what = "Ctrl-C" if isinstance(exc, KeyboardInterrupt) else "SIGTERM"
+        print(f"armtrack drive: {what} before the robot moved: nothing moved, nothing was written", file=sys.stderr)
+        return 2
 
 
-def _drive(args, data, limits, friction, out: Path, host: str, realtime: bool, stack: contextlib.ExitStack) -> int:
-    from armtrack.drive import franka
+def _drive(args, settings, out: Path, host: str, realtime: bool, stack: contextlib.ExitStack) -> int:
+    from armtrack.drive import franka, report
     from armtrack.experiment import experiment_from_dict
 
     handle = franka.connect(host, realtime=realtime)
-    model_dir = Path(stack.enter_context(tempfile.TemporaryDirectory())) if args.dry_run else out
-    robot, model_info = franka.model_from_robot(handle, model_dir, overwrite=args.force)
+    model_dir = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="armtrack-drive-")))
+    robot, model_info = franka.model_from_robot(handle, model_dir)
     mc = model_info["model_check"]
     print(
         f"model: {robot.name} from the robot's URDF + {model_info['load']['mass']:.3f} kg flange load; "
         f"M(q) agrees to {mc['mass_rel_diff']:.1e}, G(q) to {mc['gravity_rel_diff']:.1e} at {mc['postures']} postures",
         file=sys.stderr,
     )
-    urdf = (model_dir / "robot.urdf").resolve()
-    tables = {**data, "robot": {"urdf": str(urdf)}}
+    data = {k: v for k, v in settings.tables.items() if k != "output"}
+    tables = {**data, "robot": {"urdf": str((model_dir / "robot.urdf").resolve())}}
     tables.setdefault("simulation", {}).setdefault("mode", "sampled")
     exp = experiment_from_dict(tables, base_dir=args.experiment.parent, source=str(args.experiment))
-    outcome = franka.drive(
-        handle, exp, robot, limits, friction=friction, dry_run=args.dry_run, log=lambda s: print(s, file=sys.stderr)
-    )
-    if outcome is None:
+    friction = franka.FrictionFeedforward(settings.coulomb, settings.velocity_scale)
+
+    def log(text: str) -> None:
+        print(text, file=sys.stderr)
+
+    plan = franka.prepare(handle, exp, robot, settings.limits, friction=friction,
+                          allow_unstable=args.allow_unstable, log=log)  # fmt: skip
+    if args.dry_run:
         print("dry run: all checks passed, nothing moved")
         return 0
-    summary = _write(args, exp, tables, outcome, model_info, limits, out)
-    _print(summary, out)
-    if outcome.aborted and "Ctrl-C" in outcome.aborted:
-        return 130
+    rows = plan.tracker.capacity
+    reservation = report.LogReservation(
+        out, {"drive.csv": report.drive_csv_bytes(robot.nv, rows), "summary.json": report.SUMMARY_BYTES}
+    )
+    try:
+        outcome = franka.execute(handle, plan, log=log)  # from here on the robot moves; nothing is raised
+    except BaseException:
+        reservation.discard()  # raised before the first motion command
+        raise
+    return _finish(args, exp, tables, outcome, model_info, settings.limits, reservation, model_dir)
+
+
+@contextlib.contextmanager
+def _signals_noted(noted: list[str]) -> Iterator[None]:
+    """While the log is written after the motion, Ctrl-C and SIGTERM are noted, not obeyed."""
+
+    def note(signum, frame) -> None:
+        noted.append(signal.Signals(signum).name)
+
+    previous = {s: signal.signal(s, note) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def _finish(args, exp, tables, outcome, model_info, limits, reservation, model_dir: Path) -> int:
+    """Write the log and the outputs after the motion, each on its own, and choose the exit code."""
+    from armtrack.drive import report
+
+    out, noted = reservation.out, []
+    written: list[str] = []
+    failed: dict[str, str] = {}
+
+    def attempt(name: str, write: Callable[[], object]) -> bool:
+        try:
+            write()
+        except (OSError, ArmtrackError, ValueError, RuntimeError) as exc:
+            failed[name] = f"{type(exc).__name__}: {exc}"
+            return False
+        written.append(name)
+        return True
+
+    with _signals_noted(noted):
+        csv_text = report.drive_csv_text(outcome).encode()
+        if not attempt("drive.csv", lambda: reservation.write("drive.csv", csv_text)):
+            attempt("drive.rescue.csv", lambda: (out / "drive.rescue.csv").write_bytes(csv_text))
+        attempt("robot.urdf", lambda: shutil.copyfile(model_dir / "robot.urdf", out / "robot.urdf"))
+        extra = _outputs_after(args, exp, tables, outcome, out, attempt) if outcome.result is not None else {}
+        summary = _summary(args, exp, outcome, model_info, limits, extra, written, failed, noted)
+        if not attempt("summary.json", lambda: reservation.write("summary.json", _json_bytes(summary))):
+            summary["files"] = written
+        reservation.discard()
+    _print(summary, out, failed)
+    if failed:
+        return EXIT_WRITE_FAILED
+    if outcome.info.get("signal") in _EXIT_SIGNAL:
+        return _EXIT_SIGNAL[outcome.info["signal"]]
     return 1 if outcome.aborted else 0
 
 
-def _write(args, exp, tables, outcome, model_info, limits, out: Path) -> dict[str, Any]:
+def _outputs_after(args, exp, tables, outcome, out: Path, attempt) -> dict[str, Any]:
+    """trajectory.csv, experiment.toml, the model run (model/) and overlay.png; their metrics."""
     from armtrack import plotting
     from armtrack.drive import report
     from armtrack.experiment import load_experiment, run_experiment
 
-    force = args.force
-    res = outcome.result
-    if res is None or len(res.t) == 0:  # stopped before the first sample: only the summary
-        summary = {"experiment": str(args.experiment), **model_info, "drive": {**outcome.info, "samples": 0},
-                   "files": ["robot.urdf", "summary.json"]}  # fmt: skip
-        (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
-        return summary
-    report.decimate(res).to_csv(out / "trajectory.csv", overwrite=force)
-    report.write_drive_csv(out / "drive.csv", outcome, overwrite=force)
+    res, force = outcome.result, args.force
+    attempt("trajectory.csv", lambda: report.decimate(res).to_csv(out / "trajectory.csv", overwrite=force))
     model_tables = {k: v for k, v in tables.items() if k != "robot"}
     model_tables = {"description": tables.get("description", ""), "robot": {"urdf": "robot.urdf"}, **model_tables}
     # the gains as the drive resolved them (K1 = "mdiag:..." would otherwise use the new q0)
@@ -153,31 +238,51 @@ def _write(args, exp, tables, outcome, model_info, limits, out: Path) -> dict[st
         f"written by armtrack drive from {args.experiment.name}: the same experiment on the robot's model,\n"
         "from the posture the robot had when torque control began"
     )
-    report.write_experiment_toml(out / "experiment.toml", model_tables, header, overwrite=force)
-    model_exp = load_experiment(out / "experiment.toml")
-    try:
-        model_res, model_summary = run_experiment(model_exp, out / "model", overwrite=force, progress=False)
-        model_metrics: dict[str, Any] | None = model_summary["metrics"]
-        model_note = None
-    except DivergenceError as exc:  # the model run of a deliberately bad experiment may diverge too
-        model_res, model_metrics, model_note = exc.partial, None, str(exc)
-    title = f"{exp.robot.name}: the drive (robot, solid) against armtrack run on its model (dashed)"
-    fig = report.overlay_figure(res, model_res, title=title, aborted=outcome.aborted)
-    plotting.save_figure(fig, out / "overlay.png", overwrite=force)
+    attempt("experiment.toml", lambda: report.write_experiment_toml(out / "experiment.toml", model_tables, header,
+                                                                     overwrite=force))  # fmt: skip
+    model: dict[str, Any] = {"metrics": None, "folder": "model", "diverged": None, "result": None}
+
+    def model_run() -> None:
+        try:
+            model["result"], model_summary = run_experiment(load_experiment(out / "experiment.toml"), out / "model",
+                                                            overwrite=force, progress=False)  # fmt: skip
+            model["metrics"] = model_summary["metrics"]
+        except DivergenceError as exc:  # the model run of a deliberately bad experiment may diverge too
+            model["result"], model["diverged"] = exc.partial, str(exc)
+
+    def overlay() -> None:
+        if model["result"] is None:
+            raise RuntimeError("not drawn: the model run failed (see model/)")
+        title = f"{exp.robot.name}: the drive (robot, solid) against armtrack run on its model (dashed)"
+        fig = report.overlay_figure(res, model.pop("result"), title=title, aborted=outcome.aborted)
+        plotting.save_figure(fig, out / "overlay.png", overwrite=force)
+
+    attempt("model/", model_run)
+    attempt("overlay.png", overlay)
+    model.pop("result", None)
     settle = exp.metrics_from
     # an aborted or interrupted drive may end before the metrics window opens: no metrics then
     metrics = res.metrics(settle).to_dict() if len(res.t) and res.t[-1] >= settle else None
-    summary = {
+    return {"model_run": model, "metrics": metrics}
+
+
+def _summary(args, exp, outcome, model_info, limits, extra, written, failed, noted) -> dict[str, Any]:
+    samples = 0 if outcome.result is None else len(outcome.result.t)
+    return {
         "experiment": str(args.experiment),
         "settings": exp.settings(),
         "safety": limits.to_dict(),
         **model_info,
-        "drive": {**outcome.info, "samples": len(res.t), "metrics": metrics},
-        "model_run": {"metrics": model_metrics, "folder": "model", "diverged": model_note},
-        "files": [*report.DRIVE_FILES, "model/"],
+        "drive": {**outcome.info, "samples": samples, "metrics": extra.get("metrics")},
+        "model_run": extra.get("model_run"),
+        "files": [*written, "summary.json"],
+        "write_errors": failed,
+        "signals_while_writing": noted,
     }
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
-    return summary
+
+
+def _json_bytes(summary: dict[str, Any]) -> bytes:
+    return (json.dumps(_jsonable(summary), indent=2) + "\n").encode()
 
 
 def _jsonable(x: Any) -> Any:
@@ -198,8 +303,8 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
-def _print(summary: dict[str, Any], out: Path) -> None:
-    d, m = summary["drive"], summary.get("model_run", {}).get("metrics")
+def _print(summary: dict[str, Any], out: Path, failed: dict[str, str]) -> None:
+    d, m = summary["drive"], (summary.get("model_run") or {}).get("metrics")
     lat, loop = d["step_latency_us"], d["loop_latency_us"]
     if d.get("metrics") is not None:
         settle = d["metrics"]["settle_time"]
@@ -213,3 +318,11 @@ def _print(summary: dict[str, Any], out: Path) -> None:
     if d["aborted"]:
         print(d["aborted"])
     print(f"wrote {', '.join(summary['files'])} to {out}")
+    if failed:
+        kept_in = next((f for f in ("drive.csv", "drive.rescue.csv") if f in summary["files"]), None)
+        kept = f"{kept_in} holds all {d['samples']} samples recorded" if kept_in else "the samples could not be saved"
+        print(
+            f"armtrack drive: error: the robot moved and stopped, but {len(failed)} output(s) could not be written "
+            f"({'; '.join(f'{k}: {v}' for k, v in failed.items())}); {kept}, in {out}",
+            file=sys.stderr,
+        )

@@ -5,15 +5,18 @@ Sequence of :func:`drive` (every check before the first motion):
 1. read the robot's URDF (``robot.model_urdf``) and its flange load, save both as one URDF and
    load it as armtrack's model (:mod:`armtrack.drive.model`); compare M(q), and G(q) where the
    robot reports one, with the robot's own model at four postures;
-2. check the reference and the start against the safety limits (:mod:`armtrack.drive.safety`);
-   a dry run stops here;
+2. check the reference and the start against the safety limits, and the gains with armtrack's
+   sampled-loop check (refused when ρ ≥ 1 unless ``allow_unstable``) (:func:`prepare`,
+   :mod:`armtrack.drive.safety`); a dry run stops here;
 3. move to q(0) with franky's own joint motion (``JointMotion``, slowed by ``move_speed``);
+   from here on nothing is raised (:func:`execute`): whatever ends the drive is in the log;
 4. run a ``SimpleTorqueMotion`` whose callback feeds the measured q (only q) to the
    :class:`~armtrack.online.Tracker` and publishes u = τ (+ an optional friction feedforward
    from the reference, :class:`FrictionFeedforward`) − G(q), clipped and rate-limited
    (:func:`~armtrack.drive.safety.shape_command`); the robot adds gravity itself;
-5. at t_final, on an abort condition, an error or Ctrl-C: hand over to franky's
-   ``TorqueStopMotion`` (torque ramped into joint damping until the arm rests) and keep the log.
+5. at t_final, on an abort condition, an error, Ctrl-C or SIGTERM: hand over to franky's
+   ``TorqueStopMotion`` (torque ramped into joint damping until the arm rests; during the move
+   to the start, ``JointStopMotion``) and keep the log. A second signal stops the robot at once.
 
 franky's ``SimpleTorqueMotion`` applies a published torque from the next control cycle on, so
 the loop runs with one sample of transport delay that ``simulate`` does not have.
@@ -24,18 +27,22 @@ from __future__ import annotations
 import signal
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 
+from armtrack.drive.loop import DriveLog, FrictionFeedforward, TorqueLoop
 from armtrack.drive.model import Load, check_against_driver, check_postures, save_model
-from armtrack.drive.safety import Monitor, SafetyLimits, check_reference, check_start, shape_command
+from armtrack.drive.safety import (
+    SafetyLimits,
+    check_reference,
+    check_sampled_loop,
+    check_start,
+)
 from armtrack.errors import ArmtrackError, ConfigError
 from armtrack.online import Tracker
 from armtrack.robot import Robot
-from armtrack.simulation.result import SimulationResult
 
 #: franky's control period (s): libfranka's loop runs at 1 kHz
 FRANKA_RATE = 1000.0
@@ -66,122 +73,6 @@ def connect(host: str, *, realtime: bool = True):
         raise DriveError(f"could not connect to the robot at {host}: {type(exc).__name__}: {exc}") from exc
 
 
-@dataclass
-class DriveLog:
-    """What a drive recorded: the tracker's result and, per sample, the robot's side of it.
-
-    Attributes:
-        result: the samples in :class:`SimulationResult` layout (``v`` = the robot's measured q̇,
-            diagnostic only); times from the start of the torque motion (s).
-        period: time since the previous sample in the robot's clock (s), ``(T,)``.
-        step_latency: wall time of each tracker step (s), ``(T,)``.
-        loop_latency: wall time of the whole callback (tracker step + command shaping) (s), ``(T,)``.
-        command: the torque published, u = τ − G(q) after clipping and rate limiting (N·m), ``(T, nv)``.
-        at_limit: whether some |τ_j| reached its effort limit, ``(T,)``.
-        aborted: the reason the drive stopped early, or ``None``.
-        info: checks, settings and counts, JSON-ready.
-    """
-
-    result: SimulationResult
-    period: np.ndarray
-    step_latency: np.ndarray
-    loop_latency: np.ndarray
-    command: np.ndarray
-    at_limit: np.ndarray
-    aborted: str | None
-    info: dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class FrictionFeedforward:
-    """Coulomb friction compensation from the reference (never from a measured velocity):
-
-        τ_f,j = f_c,j · tanh(q̇_d,j / ε)          f_c ``(nv,)`` in N·m, ε in rad/s
-
-    added to the controller's torque. Zero (off) by default; the ``[drive]`` keys
-    ``friction_feedforward`` (one value per joint) and ``friction_velocity_scale``."""
-
-    coulomb: tuple[float, ...] = ()
-    velocity_scale: float = 0.01
-
-    def __post_init__(self) -> None:
-        c = np.asarray(self.coulomb, dtype=float)
-        if c.ndim != 1 or not np.all(np.isfinite(c)) or np.any(c < 0):
-            raise ConfigError(
-                f"[drive] friction_feedforward: expected non-negative numbers (N·m), got {self.coulomb!r}"
-            )
-        if not (np.isfinite(self.velocity_scale) and self.velocity_scale > 0):
-            raise ConfigError(f"[drive] friction_velocity_scale must be positive (rad/s), got {self.velocity_scale!r}")
-
-    def vector(self, nv: int) -> np.ndarray:
-        """f_c ``(nv,)`` (zeros when off)."""
-        if not self.coulomb:
-            return np.zeros(nv)
-        if len(self.coulomb) != nv:
-            raise ConfigError(
-                f"[drive] friction_feedforward needs {nv} values (one per joint), got {len(self.coulomb)}"
-            )
-        return np.array(self.coulomb, dtype=float)
-
-
-class _TorqueLoop:
-    """The callback of the torque motion; runs in franky's control thread."""
-
-    def __init__(
-        self,
-        tracker: Tracker,
-        robot: Robot,
-        limits: SafetyLimits,
-        t_final: float,
-        motion,
-        friction: FrictionFeedforward,
-    ) -> None:
-        self.tracker, self.limits, self.t_final, self.motion = tracker, limits, t_final, motion
-        self.f_c, self.inv_eps = friction.vector(robot.nv), 1.0 / friction.velocity_scale
-        self.use_friction = bool(np.any(self.f_c))
-        self.model, self.data = robot.model, robot.model.createData()
-        self.effort = robot.effort_limits
-        self.monitor = Monitor(limits, tracker.rate)
-        n, nv = tracker.capacity, robot.nv
-        self.period, self.latency = np.full(n, np.nan), np.full(n, np.nan)
-        self.command, self.at_limit = np.full((n, nv), np.nan), np.zeros(n, dtype=bool)
-        self.u = np.zeros(nv)
-        self.zero = np.zeros(nv)
-        self.started = self.finished = False
-        self.abort: str | None = None
-
-    def __call__(self, state, dt, rel_time, abs_time, signal) -> None:
-        tick = time.perf_counter()
-        try:
-            if self.abort is not None or self.finished:
-                self.motion.set_torque(self.zero if self.abort else self.u)
-                return
-            t, q = rel_time.to_sec(), state.q
-            if not self.started:
-                self.tracker.start(t, q)
-                self.started = True
-            tau = self.tracker.step(t, q, state.dq)
-            if self.use_friction:
-                tau = tau + self.f_c * np.tanh(self.tracker.reference.v * self.inv_eps)
-            g = pin.computeGeneralizedGravity(self.model, self.data, q)
-            u, at_limit = shape_command(tau, g, self.u, self.effort, self.limits.max_delta_tau)
-            k = self.tracker.n - 1
-            lat = time.perf_counter() - tick
-            self.period[k], self.latency[k], self.command[k], self.at_limit[k] = dt.to_sec(), lat, u, at_limit
-            reason = self.monitor.check(q, tau, self.tracker.error_norm, dt.to_sec() if k else 0.0, lat, at_limit)
-            if reason is not None:
-                self.abort = f"aborted at t = {t - self.tracker.t0:.3f} s: {reason}"
-                self.motion.set_torque(self.zero)
-                return
-            self.u = u
-            self.motion.set_torque(u)
-            if t - self.tracker.t0 >= self.t_final:
-                self.finished = True
-        except BaseException as exc:  # anything raised here would be lost in franky's thread
-            self.abort = f"aborted: {type(exc).__name__}: {exc}"
-            self.motion.set_torque(self.zero)
-
-
 def model_from_robot(handle, out_dir, *, overwrite: bool = False) -> tuple[Robot, dict[str, Any]]:
     """armtrack's :class:`Robot` from the connected robot's URDF and load (saved as
     ``robot.urdf`` in ``out_dir``), checked against the robot's own M(q) and G(q)."""
@@ -204,95 +95,185 @@ def model_from_robot(handle, out_dir, *, overwrite: bool = False) -> tuple[Robot
     return robot, {"load": {"mass": m_tot, "com": c_tot.tolist(), "inertia": I_tot.tolist()}, "model_check": check}
 
 
-def drive(
+@dataclass
+class DrivePlan:
+    """What :func:`prepare` checked and built; :func:`execute` moves the robot with it.
+
+    Attributes:
+        exp, robot, limits: the experiment, armtrack's model of the arm, the safety limits.
+        tracker: the observer and controller to step (its buffers cover t_final + :data:`TAIL`).
+        friction: f_c ``(nv,)`` (N·m) and 1/ε of the friction feedforward.
+        target: q_d(0) in joint coordinates ``(nv,)`` (rad): where the joint motion goes first.
+        checks: the reference's use of the limits; ``distance``: the start's distance (rad).
+        stability: armtrack's sampled-loop check of the gains at the drive's rate.
+    """
+
+    exp: Any
+    robot: Robot
+    limits: SafetyLimits
+    tracker: Tracker
+    friction: FrictionFeedforward
+    target: np.ndarray
+    checks: dict[str, float]
+    distance: float
+    stability: dict[str, Any]
+
+
+def prepare(
     handle,
     exp,
     robot: Robot,
     limits: SafetyLimits,
     *,
-    friction: FrictionFeedforward = FrictionFeedforward(),
-    dry_run: bool = False,
+    friction: FrictionFeedforward | None = None,
+    allow_unstable: bool = False,
     log=print,
-) -> DriveLog | None:
-    """Check, move to the start and track ``exp.trajectory`` on the connected robot ``handle``.
-
-    ``exp`` is an :class:`~armtrack.experiment.Experiment` on ``robot`` (sampled at 1 kHz);
-    ``friction`` an optional feedforward from the reference (off by default).
-    Returns ``None`` after a dry run, else the :class:`DriveLog` (also when aborted).
+) -> DrivePlan:
+    """Every check of a drive, on the connected robot ``handle``, before anything moves.
 
     Raises:
-        SafetyError: the reference or the start is outside the safe set (nothing moved).
-        DriveError: the robot refused the joint motion or the connection failed.
+        ConfigError: rate not 1 kHz, v0 not zero, a friction feedforward without one value per joint.
+        SafetyError: the reference, the start or the sampled loop (ρ ≥ 1, unless ``allow_unstable``)
+            is outside the safe set.
     """
-    franky = import_franky()
     if exp.rate != FRANKA_RATE:
         raise ConfigError(f"[simulation] rate = {exp.rate:g} Hz: a Franka torque loop runs at {FRANKA_RATE:g} Hz")
     if np.any(exp.initial_state().v):
         raise ConfigError("[initial_state] v0 must be zero on a robot: the drive starts from rest")
+    friction = friction or FrictionFeedforward()
+    friction.vector(robot.nv)  # one value per joint, or off
     checks = check_reference(robot, exp.trajectory, exp.t_final + TAIL, limits)
     target = robot.to_coordinates(exp.initial_state().q)
-    here = np.array(handle.state.q, dtype=float)
-    distance = check_start(robot, here, target, limits)
-    log(
-        f"checks passed: reference uses ≤ {checks['max_velocity_fraction']:.0%} of the velocity and "
-        f"≤ {checks['max_torque_fraction']:.0%} of the torque limits; start {distance:.3f} rad away"
-    )
-    if dry_run:
-        return None
+    distance = check_start(robot, np.array(handle.state.q, dtype=float), target, limits)
     gains = exp.controller_gains()
     from armtrack.controllers import BacksteppingController
     from armtrack.observers import LinearVelocityObserver
 
     ctrl = BacksteppingController(robot, gains["Lambda1"], gains["K1"])
     obs = LinearVelocityObserver(robot, gains["L_d"], discretization=exp.discretization)
+    stability = check_sampled_loop(robot, ctrl, obs, exp.trajectory, FRANKA_RATE, exp.t_final, allow_unstable)
     tracker = Tracker(robot, exp.trajectory, ctrl, obs, FRANKA_RATE, duration=exp.t_final + TAIL)
+    log(
+        f"checks passed: reference uses ≤ {checks['max_velocity_fraction']:.0%} of the velocity and "
+        f"≤ {checks['max_torque_fraction']:.0%} of the torque limits; start {distance:.3f} rad away; "
+        f"sampled loop ρ = {stability['rho']:.4g}" + (" (UNSTABLE, driven as --allow-unstable asks)"
+                                                      if not stability["stable"] else "")
+    )  # fmt: skip
+    return DrivePlan(exp, robot, limits, tracker, friction, target, checks, distance, stability)
+
+
+def drive(
+    handle,
+    exp,
+    robot: Robot,
+    limits: SafetyLimits,
+    *,
+    friction: FrictionFeedforward | None = None,
+    dry_run: bool = False,
+    allow_unstable: bool = False,
+    log=print,
+) -> DriveLog | None:
+    """Check (:func:`prepare`), move to the start and track ``exp.trajectory`` (:func:`execute`).
+
+    ``exp`` is an :class:`~armtrack.experiment.Experiment` on ``robot`` (sampled at 1 kHz);
+    ``friction`` an optional feedforward from the reference (off by default).
+    Returns ``None`` after a dry run, else the :class:`DriveLog` (also when aborted).
+
+    Raises:
+        SafetyError, ConfigError: a check of :func:`prepare` failed (nothing moved).
+    """
+    plan = prepare(handle, exp, robot, limits, friction=friction, allow_unstable=allow_unstable, log=log)
+    return None if dry_run else execute(handle, plan, log=log)
+
+
+#: the signals a drive stops on, and how its log names them
+STOP_SIGNALS = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM"}
+
+
+def execute(handle, plan: DrivePlan, *, log=print) -> DriveLog:
+    """Move to q_d(0), then run the torque loop until t_final, an abort condition, an error,
+    Ctrl-C or SIGTERM; hand over to the robot's stop motion; return the log.
+
+    From the first motion command on nothing is raised: whatever ends the drive is in
+    :attr:`DriveLog.aborted` (and ``info["signal"]``), so that the caller always writes the log.
+    """
+    franky = import_franky()
+    received: list[int] = []
+    previous = _catch_signals(handle, received)
+    loop = TorqueLoop(plan.tracker, plan.robot, plan.limits, plan.exp.t_final, None, plan.friction)
+    try:
+        loop.abort = _move_to_start(handle, franky, plan, received, log)
+        if loop.abort is None:
+            log(f"at the start (|Δq| ≤ {np.abs(np.array(handle.state.q) - plan.target).max():.1e} rad); "
+                "torque control on")  # fmt: skip
+            _track(handle, franky, loop, plan.limits, received)
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+    log_ = _log(plan.tracker, loop, plan.exp, plan.checks, plan.distance)
+    log_.info["signal"] = signal.Signals(received[0]).name if received else None
+    log_.info["sampled_loop"] = plan.stability
+    return log_
+
+
+def _move_to_start(handle, franky, plan: DrivePlan, received: list[int], log) -> str | None:
+    """Franky's joint motion to the start, watched for signals; the reason it did not arrive, or None."""
     try:
         handle.recover_from_errors()
-        handle.move(franky.JointMotion(target.tolist(), relative_dynamics_factor=limits.move_speed))
-    except Exception as exc:
-        raise DriveError(f"the move to the start was refused: {type(exc).__name__}: {exc}") from exc
-    log(f"at the start (|Δq| ≤ {np.abs(np.array(handle.state.q) - target).max():.1e} rad); torque control on")
+        handle.move(franky.JointMotion(plan.target.tolist(), relative_dynamics_factor=plan.limits.move_speed),
+                    asynchronous=True)  # fmt: skip
+        while not received:
+            time.sleep(0.01)  # franky's join_motion may hold the interpreter lock while it waits
+            if handle.join_motion(timeout=0.0):
+                return None
+    except Exception as exc:  # franky's own exceptions: a reflex, the network, a refused command
+        return f"aborted: the move to the start failed: {type(exc).__name__}: {exc} (the robot may have moved)"
+    try:  # a signal: the joint motion's own graceful stop
+        handle.move(franky.JointStopMotion(), asynchronous=True)
+        handle.join_motion(timeout=5.0)
+    except Exception:
+        handle.stop()
+    return f"aborted: interrupted ({STOP_SIGNALS[received[0]]}) during the move to the start"
+
+
+def _track(handle, franky, loop: TorqueLoop, limits: SafetyLimits, received: list[int]) -> None:
+    """The torque motion with ``loop`` as its callback until it finishes or must stop; then the stop motion."""
     motion = franky.SimpleTorqueMotion(max_delta_tau=limits.max_delta_tau)
-    loop = _TorqueLoop(tracker, robot, limits, exp.t_final, motion, friction)
+    loop.motion = motion
     motion.register_callback(loop)
     interrupted = None
-    sigints: list[int] = []
-    previous = _catch_sigint(handle, sigints)
     try:
         handle.move(motion, asynchronous=True)
-        while not (loop.finished or loop.abort or sigints):
+        while not (loop.finished or loop.abort or received):
             time.sleep(0.01)  # franky's join_motion may hold the interpreter lock while it waits
             if handle.join_motion(timeout=0.0):
                 interrupted = "aborted: the robot ended the torque motion before t_final"
                 break
     except KeyboardInterrupt:  # pragma: no cover - only when the handler could not be installed
-        sigints.append(signal.SIGINT)
+        received.append(signal.SIGINT)
     except Exception as exc:
         interrupted = f"aborted: the robot stopped the motion: {type(exc).__name__}: {exc}"
     finally:
-        if sigints:
-            interrupted = "aborted: interrupted (Ctrl-C)"
+        if received:
+            interrupted = f"aborted: interrupted ({STOP_SIGNALS[received[0]]})"
         loop.abort = loop.abort or interrupted
         stop_error = _stop(handle, franky, limits)
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
     if stop_error and not loop.finished:
         loop.abort = f"{loop.abort} ({stop_error})"
-    return _log(tracker, loop, exp, checks, distance)
 
 
-def _catch_sigint(handle, sigints: list[int]):
-    """Turn Ctrl-C into a stop request for the main loop (the first) and an immediate
-    ``robot.stop()`` (a second one); returns the previous handler, or ``None`` off the main thread."""
+def _catch_signals(handle, received: list[int]) -> dict[int, Any]:
+    """Turn Ctrl-C and SIGTERM into a stop request for the main loop (the first) and an
+    immediate ``robot.stop()`` (a second one); returns the previous handlers (none off the main thread)."""
     if threading.current_thread() is not threading.main_thread():
-        return None
+        return {}
 
-    def on_sigint(signum, frame) -> None:
-        sigints.append(signum)
-        if len(sigints) > 1:
+    def on_signal(signum, frame) -> None:
+        received.append(signum)
+        if len(received) > 1:
             handle.stop()
 
-    return signal.signal(signal.SIGINT, on_sigint)
+    return {signum: signal.signal(signum, on_signal) for signum in STOP_SIGNALS}
 
 
 def _stop(handle, franky, limits: SafetyLimits) -> str | None:
@@ -308,7 +289,7 @@ def _stop(handle, franky, limits: SafetyLimits) -> str | None:
     return None
 
 
-def _log(tracker: Tracker, loop: _TorqueLoop, exp, checks, distance) -> DriveLog:
+def _log(tracker: Tracker, loop: TorqueLoop, exp, checks, distance) -> DriveLog:
     res = tracker.result({"driver": "franky"}).window(0.0, exp.t_final) if tracker.n else None
     keep = 0 if res is None else len(res.t)
     info = {
@@ -324,7 +305,7 @@ def _log(tracker: Tracker, loop: _TorqueLoop, exp, checks, distance) -> DriveLog
     }
     step = tracker.latency[:keep] if tracker.n else np.empty(0)
     return DriveLog(res, loop.period[:keep], step, loop.latency[:keep], loop.command[:keep], loop.at_limit[:keep],
-                    loop.abort, info)  # fmt: skip
+                    loop.abort, info, tracker.robot.joint_names)  # fmt: skip
 
 
 def _stats(x: np.ndarray) -> dict[str, float]:

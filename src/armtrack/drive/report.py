@@ -14,15 +14,20 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import errno
+import io
 import json
+import os
+import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from armtrack.errors import OverwriteError
+from armtrack.errors import ConfigError, OverwriteError
 from armtrack.simulation.result import SimulationResult
 
 #: the files a drive writes in its output folder (``model/`` holds armtrack run's own)
@@ -47,35 +52,154 @@ def decimate(res: SimulationResult, dt: float = CSV_DT) -> SimulationResult:
     )
 
 
-def check_drive_outputs(out: Path, *, overwrite: bool) -> None:
-    """Refuse before connecting when a file the drive writes exists and ``overwrite`` is false."""
+def check_drive_outputs(out: Path, *, overwrite: bool, fmt: str = "png") -> Path:
+    """Refuse, before connecting, an output folder the drive could not write its log to.
+
+    ``out`` (created later, by :class:`LogReservation`) must be creatable and writable; no file
+    the drive writes may be a symbolic link, dangling or not (never written through, even with
+    ``overwrite``); none may exist unless ``overwrite``; the model run's folder ``out/model``
+    is checked as ``armtrack run`` checks its own.
+
+    Raises:
+        ConfigError: the folder cannot be created or written, or is a file.
+        OverwriteError: an output exists (without ``overwrite``) or is a symbolic link.
+    """
+    from armtrack import _outputs
     from armtrack.experiment import check_outputs
 
-    if out.exists() and not out.is_dir():
-        raise OverwriteError(f"output folder {out} exists and is not a folder; choose another with --out DIR")
-    existing = [out / f for f in DRIVE_FILES if (out / f).exists()]
+    out = _outputs.check_folder(out)
+    files = [out / f for f in DRIVE_FILES]
+    _outputs.check_no_links([*files, out / "model"])
+    existing = [f for f in files if f.exists()]
     if existing and not overwrite:
         raise OverwriteError(
             f"{', '.join(map(str, existing))} already exist; pass --force to replace, or choose another --out DIR"
         )
-    check_outputs(out / "model", overwrite=overwrite)
+    check_outputs(out / "model", overwrite=overwrite, fmt=fmt)
+    return out
+
+
+#: bytes kept for summary.json (it is a few kB)
+SUMMARY_BYTES = 2**20
+#: the longest number of drive.csv: sign, 10 significant digits, point, exponent ("-1.234567891e-300")
+_NUMBER_BYTES = 17
+
+
+def drive_csv_bytes(nv: int, rows: int) -> int:
+    """An upper bound of the size of ``drive.csv`` (bytes) for ``rows`` samples of ``nv`` joints."""
+    columns = 5 + nv
+    header = 64 + 40 * nv  # column names, with the joints' names (at most ~30 characters each)
+    return header + rows * (columns * (_NUMBER_BYTES + 1) + 2)
+
+
+class LogReservation:
+    """The space of the drive's log (``drive.csv``, ``summary.json``), taken in the output folder
+    before the robot moves, so that a disk that fills during the drive cannot cost the log.
+
+    Each file is a private temporary file in ``out`` (created exclusively, never through a
+    link) whose blocks are allocated now (``posix_fallocate``, else written as zeros);
+    :meth:`write` fills it from the start, cuts it to its length, syncs it and renames it to
+    its name. :meth:`discard` removes what is left, and the folders this reservation created.
+
+    Raises:
+        ConfigError: the space cannot be taken (a full disk, a file size limit, a read-only
+            folder); nothing is left behind.
+    """
+
+    def __init__(self, out: Path, sizes: Mapping[str, int]) -> None:
+        self.out = out
+        self._created: list[Path] = []
+        self._files: dict[str, tuple[int, Path]] = {}
+        try:
+            missing = [p for p in (out, *out.parents) if not p.exists()]
+            for folder in reversed(missing):
+                folder.mkdir()
+                self._created.append(folder)
+            umask = os.umask(0o022)
+            os.umask(umask)
+            for name, size in sizes.items():
+                fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".armtrack-tmp", dir=out)
+                self._files[name] = (fd, Path(tmp))
+                os.fchmod(fd, 0o666 & ~umask)  # as an ordinary file, not mkstemp's 0600
+                _allocate(fd, size)
+        except OSError as exc:
+            self.discard()
+            total = sum(sizes.values())
+            raise ConfigError(
+                f"refused before moving: cannot keep {total / 2**20:.1f} MiB in {out} for the drive's log "
+                f"({exc.strerror or exc}); free space there or choose another --out DIR"
+            ) from None
+
+    def write(self, name: str, data: bytes) -> Path:
+        """Write ``data`` as ``out/name`` through its reserved file; returns the path written."""
+        fd, tmp = self._files.pop(name)
+        try:
+            try:
+                view = memoryview(data)
+                while view:
+                    view = view[os.pwrite(fd, view, len(data) - len(view)) :]
+                os.ftruncate(fd, len(data))
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+            final = self.out / name
+            os.replace(tmp, final)
+        except OSError:
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+            raise
+        return final
+
+    def discard(self) -> None:
+        """Remove the reserved files not written and the folders created (when empty)."""
+        for fd, tmp in self._files.values():
+            with contextlib.suppress(OSError):
+                os.close(fd)
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+        self._files.clear()
+        for folder in reversed(self._created):
+            with contextlib.suppress(OSError):
+                folder.rmdir()
+        self._created.clear()
+
+
+def _allocate(fd: int, size: int) -> None:
+    """Allocate ``size`` bytes of ``fd`` on disk (zeros where the file system has no fallocate)."""
+    try:
+        os.posix_fallocate(fd, 0, size)
+        return
+    except OSError as exc:
+        if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
+            raise
+    block = bytes(1 << 16)
+    for start in range(0, size, len(block)):
+        os.pwrite(fd, block[: min(len(block), size - start)], start)
+    os.fsync(fd)
+
+
+def drive_csv_text(log) -> str:
+    """``drive.csv``: one row per sample of the torque loop (see the module docstring)."""
+    res: SimulationResult | None = log.result
+    names = log.joint_names if res is None else res.joint_names
+    header = ["t", "period_ms", "step_latency_us", "loop_latency_us", "at_torque_limit"]
+    header += [f"u[{j}]" for j in names]
+    buffer = io.StringIO()
+    w = csv.writer(buffer)
+    w.writerow(header)
+    for k in range(0 if res is None else len(res.t)):
+        row = [res.t[k], log.period[k] * 1e3, log.step_latency[k] * 1e6, log.loop_latency[k] * 1e6,
+               int(log.at_limit[k])]  # fmt: skip
+        w.writerow([f"{x:.10g}" for x in row] + [f"{x:.10g}" for x in log.command[k]])
+    return buffer.getvalue()
 
 
 def write_drive_csv(path: Path, log, *, overwrite: bool = False) -> None:
-    """``drive.csv``: one row per sample of the torque loop (see the module docstring)."""
-    if path.exists() and not overwrite:
-        raise OverwriteError(f"{path} exists; pass --force to replace it")
-    res: SimulationResult = log.result
-    n = len(res.t)
-    step_lat = log.step_latency
-    header = ["t", "period_ms", "step_latency_us", "loop_latency_us", "at_torque_limit"]
-    header += [f"u[{j}]" for j in res.joint_names]
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        for k in range(n):
-            row = [res.t[k], log.period[k] * 1e3, step_lat[k] * 1e6, log.loop_latency[k] * 1e6, int(log.at_limit[k])]
-            w.writerow([f"{x:.10g}" for x in row] + [f"{x:.10g}" for x in log.command[k]])
+    """``drive.csv`` written directly to ``path`` (not through a reservation)."""
+    from armtrack import _outputs
+
+    _outputs.replaceable(path, overwrite=overwrite)
+    path.write_text(drive_csv_text(log), newline="")
 
 
 def _toml_value(x: Any) -> str:

@@ -69,8 +69,11 @@ class SafetyLimits:
         for f in fields(self):
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ConfigError(f"[drive] {f.name}: expected a finite number, got {value!r}")
-            object.__setattr__(self, f.name, int(value) if f.type in (int, "int") else float(value))
+                raise ConfigError(f"[drive] {f.name}: expected a finite number, got {value!r} ({type(value).__name__})")
+            whole = f.type in (int, "int")
+            if whole and value != int(value):
+                raise ConfigError(f"[drive] {f.name}: expected a whole number, got {value!r}")
+            object.__setattr__(self, f.name, int(value) if whole else float(value))
         if self.position_margin < 0 or self.max_missed_deadlines < 0:
             raise ConfigError("[drive] position_margin and max_missed_deadlines must be ≥ 0")
         for name in ("velocity_fraction", "torque_fraction", "move_speed"):
@@ -152,6 +155,31 @@ def check_start(robot: Robot, theta_robot: np.ndarray, theta_ref0: np.ndarray, l
             f"max_start_distance = {limits.max_start_distance:g} rad; jog the robot nearer or change the offset"
         )
     return float(d[j])
+
+
+def check_sampled_loop(
+    robot: Robot, controller, observer, trajectory: Trajectory, rate: float, t_final: float, allow_unstable: bool
+) -> dict[str, Any]:
+    """Raise :class:`SafetyError` if armtrack's sampled-loop check
+    (:func:`~armtrack.simulation.stability.check_loop`: the one-period map of the loop on the
+    model, linearised about the reference at 5 instants of [0, t_final]) predicts the loop
+    unstable at ``rate`` (spectral radius ρ ≥ 1), unless ``allow_unstable``. The drive adds one
+    sample of transport delay that the model's loop does not have, so ρ < 1 is necessary, not
+    sufficient. Returns ρ, ρ at each instant, and the verdict."""
+    from armtrack.simulation.stability import check_loop
+
+    check = check_loop(robot, controller, observer, trajectory, rate, t_final=t_final, find_h_max=False)
+    info = {"rho": check.rho, "times": list(check.times), "rho_per_time": list(check.rho_per_time),
+            "stable": check.stable, "driven_unstable": bool(allow_unstable and not check.stable)}  # fmt: skip
+    if not check.stable and not allow_unstable:
+        bad = [f"{t:g}" for t, r in zip(check.times, check.rho_per_time, strict=True) if r >= 1.0]
+        raise SafetyError(
+            f"refused before moving: armtrack's sampled-loop check predicts the loop UNSTABLE at {rate:g} Hz "
+            f"(the one-period map linearised about the reference has spectral radius ρ = {check.rho:.4g} ≥ 1 at "
+            f"t = {', '.join(bad)} s); lower K1 or L_d (check with armtrack certify --rate {rate:g}), or pass "
+            "--allow-unstable (allow_unstable=True) to drive it anyway, e.g. to test the abort conditions"
+        )
+    return info
 
 
 def shape_command(
