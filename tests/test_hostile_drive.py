@@ -99,6 +99,24 @@ def test_a_link_at_an_output_path_is_refused_before_connecting(tmp_path, capsys,
     assert not target.parent.exists() and sorted(p.name for p in out.iterdir()) == [name]
 
 
+def test_the_reserved_space_bounds_the_log_whatever_its_numbers():
+    """drive.csv written into the space reserved before the motion never outgrows it: the widest
+    numbers (-1.234567891e-300, NaN, inf) on every column of 7 joints with long names."""
+    from armtrack.drive.loop import DriveLog
+    from armtrack.drive.report import drive_csv_bytes, drive_csv_text
+    from armtrack.simulation.result import SimulationResult
+
+    names = tuple(f"a_rather_long_joint_name_{i}" for i in range(7))
+    rng = np.random.default_rng(22)
+    for rows in (0, 1, 500):
+        pool = np.array([-1.234567891e-300, -9.87654321e300, np.nan, -np.inf, -0.0001234567891])
+        z = rng.choice(pool, size=(rows, 7))
+        col = rng.choice(pool, size=rows)
+        res = SimulationResult(t=col, q=z, v=z, q_hat=z, v_hat=z, q_ref=z, v_ref=z, a_ref=z, tau=z, joint_names=names)
+        log = DriveLog(res, col, col, col, z, np.ones(rows, bool), None, {}, names)
+        assert len(drive_csv_text(log).encode()) <= drive_csv_bytes(names, rows)
+
+
 # ---------------------------------------------------------------------- with franky-sim
 # slow; and on one worker, one after the other: two real-time simulators at once on a 2-core
 # machine miss samples (`make test` distributes with --dist loadgroup)

@@ -160,7 +160,7 @@ def _drive(args, settings, out: Path, host: str, realtime: bool, stack: contextl
         return 0
     rows = plan.tracker.capacity
     reservation = report.LogReservation(
-        out, {"drive.csv": report.drive_csv_bytes(robot.nv, rows), "summary.json": report.SUMMARY_BYTES}
+        out, {"drive.csv": report.drive_csv_bytes(robot.joint_names, rows), "summary.json": report.SUMMARY_BYTES}
     )
     try:
         outcome = franka.execute(handle, plan, log=log)  # from here on the robot moves; nothing is raised
@@ -187,6 +187,7 @@ def _signals_noted(noted: list[str]) -> Iterator[None]:
 
 def _finish(args, exp, tables, outcome, model_info, limits, reservation, model_dir: Path) -> int:
     """Write the log and the outputs after the motion, each on its own, and choose the exit code."""
+    from armtrack import _outputs
     from armtrack.drive import report
 
     out, noted = reservation.out, []
@@ -205,8 +206,10 @@ def _finish(args, exp, tables, outcome, model_info, limits, reservation, model_d
     with _signals_noted(noted):
         csv_text = report.drive_csv_text(outcome).encode()
         if not attempt("drive.csv", lambda: reservation.write("drive.csv", csv_text)):
-            attempt("drive.rescue.csv", lambda: (out / "drive.rescue.csv").write_bytes(csv_text))
-        attempt("robot.urdf", lambda: shutil.copyfile(model_dir / "robot.urdf", out / "robot.urdf"))
+            rescue = out / "drive.rescue.csv"
+            attempt(rescue.name, lambda: _outputs.replaceable(rescue, overwrite=True).write_bytes(csv_text))
+        urdf = out / "robot.urdf"
+        attempt(urdf.name, lambda: shutil.copyfile(model_dir / urdf.name, _outputs.replaceable(urdf, overwrite=True)))
         extra = _outputs_after(args, exp, tables, outcome, out, attempt) if outcome.result is not None else {}
         summary = _summary(args, exp, outcome, model_info, limits, extra, written, failed, noted)
         if not attempt("summary.json", lambda: reservation.write("summary.json", _json_bytes(summary))):

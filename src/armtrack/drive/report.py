@@ -21,7 +21,7 @@ import io
 import json
 import os
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -79,17 +79,20 @@ def check_drive_outputs(out: Path, *, overwrite: bool, fmt: str = "png") -> Path
     return out
 
 
+#: the columns of drive.csv before the command u per joint
+_CSV_COLUMNS = ("t", "period_ms", "step_latency_us", "loop_latency_us", "at_torque_limit")
 #: bytes kept for summary.json (it is a few kB)
 SUMMARY_BYTES = 2**20
 #: the longest number of drive.csv: sign, 10 significant digits, point, exponent ("-1.234567891e-300")
 _NUMBER_BYTES = 17
 
 
-def drive_csv_bytes(nv: int, rows: int) -> int:
-    """An upper bound of the size of ``drive.csv`` (bytes) for ``rows`` samples of ``nv`` joints."""
-    columns = 5 + nv
-    header = 64 + 40 * nv  # column names, with the joints' names (at most ~30 characters each)
-    return header + rows * (columns * (_NUMBER_BYTES + 1) + 2)
+def drive_csv_bytes(joint_names: Sequence[str], rows: int) -> int:
+    """An upper bound of the size of ``drive.csv`` (bytes) for ``rows`` samples of these joints:
+    the header, then per row 5 + nv numbers of at most :data:`_NUMBER_BYTES` characters, their
+    commas and the line end."""
+    header = len(",".join([*_CSV_COLUMNS, *(f"u[{j}]" for j in joint_names)]).encode()) + 2
+    return header + rows * ((len(_CSV_COLUMNS) + len(joint_names)) * (_NUMBER_BYTES + 1) + 2)
 
 
 class LogReservation:
@@ -182,8 +185,7 @@ def drive_csv_text(log) -> str:
     """``drive.csv``: one row per sample of the torque loop (see the module docstring)."""
     res: SimulationResult | None = log.result
     names = log.joint_names if res is None else res.joint_names
-    header = ["t", "period_ms", "step_latency_us", "loop_latency_us", "at_torque_limit"]
-    header += [f"u[{j}]" for j in names]
+    header = [*_CSV_COLUMNS, *(f"u[{j}]" for j in names)]
     buffer = io.StringIO()
     w = csv.writer(buffer)
     w.writerow(header)
