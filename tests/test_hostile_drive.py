@@ -26,9 +26,9 @@ import numpy as np
 import pytest
 
 import armtrack
-from armtrack._toml import tomllib
 from armtrack.cli import main
 from armtrack.drive.report import DRIVE_FILES, write_experiment_toml
+from armtrack.io.toml import tomllib
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "drive_fr3.toml"
 ENV = {**os.environ, "PYTHONPATH": str(Path(armtrack.__file__).parents[1])}
@@ -64,8 +64,8 @@ FRICTION = "friction_feedforward = [1.137, 1.137, 1.137, 1.137, 0.763, 0.44, 0.2
         (BASE.replace("friction_velocity_scale = 0.005", 'friction_velocity_scale = "fast"'),
          r"friction_velocity_scale must be a speed in rad/s \(a number\), got str 'fast'"),
         (BASE.replace("max_missed_deadlines = 5", "max_missed_deadlines = 5.5"),
-         r"max_missed_deadlines: expected a whole number, got 5.5"),
-        (BASE.replace("move_speed = 0.1", 'move_speed = "slow"'), r"move_speed: expected a finite number, got 'slow'"),
+         r"max_missed_deadlines must be an integer ≥ 0, got 5.5"),
+        (BASE.replace("move_speed = 0.1", 'move_speed = "slow"'), r"move_speed must be a finite number, got str"),
         ("simulation = 5\n" + BASE.replace("[simulation]", "[sim]"),
          r"\[simulation\] must be a table of keys, got int 5"),
         (BASE.replace('dir = "../armtrack-out/drive_fr3"', "dir = 5"), r"\[output\] dir must be a string .*got int 5"),

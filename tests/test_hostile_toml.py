@@ -1,4 +1,4 @@
-"""Every TOML file armtrack reads goes through one reader (armtrack._toml.read_toml): hostile
+"""Every TOML file armtrack reads goes through one reader (armtrack.io.toml.read_toml): hostile
 files give armtrack's own error, naming the file and the fix, before anything runs, for each
 command that reads one (run, sweep, compare, drive) and for the library loaders."""
 
@@ -9,11 +9,11 @@ from pathlib import Path
 
 import pytest
 
-from armtrack._toml import MAX_TOML_DEPTH, nesting_depth, read_toml, tomllib
 from armtrack.cli import main
 from armtrack.compare.config import load_study as load_compare
 from armtrack.errors import ConfigError
 from armtrack.experiment import load_experiment
+from armtrack.io.toml import MAX_TOML_DEPTH, nesting_depth, read_toml, tomllib
 from armtrack.study import load_study
 
 DEEP = 100_000

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from armtrack import _checks
+import armtrack._validation as _validation
 from armtrack.errors import ConfigError, GainError
 
 GainLike = float | int | np.ndarray | list[float] | list[list[float]]
@@ -22,6 +22,10 @@ GainLike = float | int | np.ndarray | list[float] | list[list[float]]
 PAPER_LAMBDA1 = 2.0
 PAPER_K1 = 30.0
 PAPER_LD = 30.0
+#: prefix of a gain scaled by the diagonal of the mass matrix at q0: ``"mdiag:s"`` means
+#: K1 = s·diag(M_11(q0), …, M_nn(q0)) (N·m·s/rad), in experiment files, ``armtrack track
+#: --gains`` and :func:`armtrack.simulate_batch`
+MDIAG = "mdiag:"
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,7 +79,7 @@ class Gain:
             if value.n != n:
                 raise GainError(f"gain {name} is {value.n}×{value.n}, the robot has n = {n} joints")
             return value
-        if _checks.is_bool(value):  # np.array(True, dtype=float) would be a gain of 1
+        if _validation.is_bool(value):  # np.array(True, dtype=float) would be a gain of 1
             raise GainError(f"gain {name} must be a number, a vector or a matrix of numbers; got {value!r} (a boolean)")
         try:
             arr = np.array(value, dtype=float)

@@ -15,8 +15,8 @@ import sys
 import time
 from pathlib import Path
 
-from armtrack import provenance
 from armtrack.errors import ConfigError, OverwriteError
+from armtrack.io import provenance
 from armtrack.plotting import FORMATS, figure_name
 
 DEFAULT_OUT = Path("armtrack-out/compare")
@@ -44,11 +44,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _study(args: argparse.Namespace):
+    from armtrack._validation import did_you_mean
     from armtrack.compare import Study, load_scenarios, resolve_scenarios, resolve_schemes
     from armtrack.compare.config import load_study
     from armtrack.compare.robots import CASES
     from armtrack.errors import UnknownNameError
-    from armtrack.trajectories.spec import did_you_mean
 
     study, out = (Study(), None) if args.file is None else load_study(args.file)
     changes: dict = {}
@@ -72,16 +72,16 @@ def _study(args: argparse.Namespace):
 
 
 def _has_scenarios(path: Path) -> bool:
-    from armtrack._toml import read_toml
+    from armtrack.io.toml import read_toml
 
     return "scenarios" in read_toml(path, "compare file")
 
 
 def run(args: argparse.Namespace) -> int:
     """``armtrack compare``."""
-    from armtrack._progress import ProgressLine
     from armtrack.compare import report, run_study
     from armtrack.compare.figures import write_figures
+    from armtrack.io.progress import ProgressLine
 
     study, out = _study(args)
     out = Path(out)

@@ -187,7 +187,7 @@ def _signals_noted(noted: list[str]) -> Iterator[None]:
 
 def _finish(args, exp, tables, outcome, model_info, limits, reservation, model_dir: Path) -> int:
     """Write the log and the outputs after the motion, each on its own, and choose the exit code."""
-    from armtrack import _outputs
+    import armtrack.io.outputs as _outputs
     from armtrack.drive import report
 
     out, noted = reservation.out, []
@@ -225,7 +225,7 @@ def _finish(args, exp, tables, outcome, model_info, limits, reservation, model_d
 
 def _outputs_after(args, exp, tables, outcome, out: Path, attempt) -> dict[str, Any]:
     """trajectory.csv, experiment.toml, the model run (model/) and overlay.png; their metrics."""
-    from armtrack import plotting
+    import armtrack.plotting as plotting
     from armtrack.drive import report
     from armtrack.experiment import load_experiment, run_experiment
 

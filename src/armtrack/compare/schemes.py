@@ -32,9 +32,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from armtrack._validation import did_you_mean
 from armtrack.compare.robots import RobotCase
 from armtrack.compare.scenarios import Scenario
-from armtrack.controllers import (
+from armtrack.errors import UnknownNameError
+from armtrack.parts.controllers import (
     BacksteppingController,
     ComputedTorqueController,
     Controller,
@@ -42,8 +44,7 @@ from armtrack.controllers import (
     SlotineLiController,
     TorqueLimited,
 )
-from armtrack.errors import UnknownNameError
-from armtrack.observers import (
+from armtrack.parts.observers import (
     BackwardDifferenceObserver,
     DirtyDerivativeObserver,
     HighGainObserver,
@@ -53,9 +54,8 @@ from armtrack.observers import (
     Observer,
     TrueVelocity,
 )
-from armtrack.observers.kalman import encoder_variance
+from armtrack.parts.observers.kalman import encoder_variance
 from armtrack.robot import Robot
-from armtrack.trajectories.spec import did_you_mean
 
 #: the same-bandwidth column's ω (rad/s): the paper's L_d
 SAME_BANDWIDTH = 30.0

@@ -146,8 +146,8 @@ def prepare(
     target = robot.to_coordinates(exp.initial_state().q)
     distance = check_start(robot, np.array(handle.state.q, dtype=float), target, limits)
     gains = exp.controller_gains()
-    from armtrack.controllers import BacksteppingController
-    from armtrack.observers import LinearVelocityObserver
+    from armtrack.parts.controllers import BacksteppingController
+    from armtrack.parts.observers import LinearVelocityObserver
 
     ctrl = BacksteppingController(robot, gains["Lambda1"], gains["K1"])
     obs = LinearVelocityObserver(robot, gains["L_d"], discretization=exp.discretization)

@@ -64,7 +64,7 @@ def check_drive_outputs(out: Path, *, overwrite: bool, fmt: str = "png") -> Path
         ConfigError: the folder cannot be created or written, or is a file.
         OverwriteError: an output exists (without ``overwrite``) or is a symbolic link.
     """
-    from armtrack import _outputs
+    import armtrack.io.outputs as _outputs
     from armtrack.experiment import check_outputs
 
     out = _outputs.check_folder(out)
@@ -198,7 +198,7 @@ def drive_csv_text(log) -> str:
 
 def write_drive_csv(path: Path, log, *, overwrite: bool = False) -> None:
     """``drive.csv`` written directly to ``path`` (not through a reservation)."""
-    from armtrack import _outputs
+    import armtrack.io.outputs as _outputs
 
     _outputs.replaceable(path, overwrite=overwrite)
     path.write_text(drive_csv_text(log), newline="")

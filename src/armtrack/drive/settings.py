@@ -19,12 +19,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from armtrack import _checks
-from armtrack._toml import read_toml
+import armtrack._validation as _validation
+from armtrack._validation import did_you_mean
 from armtrack.drive.safety import SafetyLimits
 from armtrack.errors import ConfigError
 from armtrack.experiment.schema import SECTIONS, TOP_LEVEL_KEYS
-from armtrack.trajectories.spec import did_you_mean
+from armtrack.io.toml import read_toml
 
 #: moving joints of a Franka arm (FR3, Panda); the model the robot reports is checked to have them
 FRANKA_JOINTS = 7
@@ -70,7 +70,7 @@ def read_drive_file(path: str | Path) -> DriveFile:
             )
         if not isinstance(value, Mapping):
             raise ConfigError(
-                f"{where}: [{key}] must be a table of keys, got {type(value).__name__} {_checks.short(value)}; "
+                f"{where}: [{key}] must be a table of keys, got {type(value).__name__} {_validation.short(value)}; "
                 f"write it as a [{key}] section"
             )
     mode = data.get("simulation", {}).get("mode", "sampled")
@@ -88,7 +88,7 @@ def read_drive_file(path: str | Path) -> DriveFile:
     if out_dir is not None and not isinstance(out_dir, str):
         raise ConfigError(
             f"{where}: [output] dir must be a string (a folder, relative to the file), got "
-            f"{type(out_dir).__name__} {_checks.short(out_dir)}"
+            f"{type(out_dir).__name__} {_validation.short(out_dir)}"
         )
     fmt = output.get("format", "png")
     return DriveFile(
@@ -106,22 +106,21 @@ def _friction(table: Mapping[str, Any]) -> tuple[tuple[float, ...], float]:
     """``friction_feedforward`` (a list of 7 numbers ≥ 0, N·m) and ``friction_velocity_scale``
     (a number > 0, rad/s) of the [drive] table."""
     values = table.get("friction_feedforward", [])
-    if not isinstance(values, list) or _checks.is_bool(values):
+    if not isinstance(values, list) or _validation.is_bool(values):
         raise ConfigError(
             f"[drive] friction_feedforward must be a list of {FRANKA_JOINTS} numbers (N·m, one per joint), got "
-            f"{type(values).__name__} {_checks.short(values)}; remove it to drive without friction feedforward"
+            f"{type(values).__name__} {_validation.short(values)}; remove it to drive without friction feedforward"
         )
     if values and len(values) != FRANKA_JOINTS:
         raise ConfigError(
             f"[drive] friction_feedforward has {len(values)} values; a Franka arm has {FRANKA_JOINTS} joints: "
             "give one value per joint (N·m)"
         )
-    coulomb = tuple(
-        _checks.real(v, f"[drive] friction_feedforward[{k}]", "a friction torque in N·m") for k, v in enumerate(values)
-    )
+    what = "a friction torque in N·m"
+    coulomb = tuple(_validation.real(v, f"[drive] friction_feedforward[{k}]", what) for k, v in enumerate(values))
     if any(c < 0 for c in coulomb):
         raise ConfigError(f"[drive] friction_feedforward must be ≥ 0 (N·m), got {list(coulomb)}")
-    scale = _checks.real(
+    scale = _validation.real(
         table.get("friction_velocity_scale", 0.01), "[drive] friction_velocity_scale", "a speed in rad/s"
     )
     if not scale > 0:

@@ -11,8 +11,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from armtrack._toml import MAX_TOML_BYTES, read_toml
-from armtrack.components import SECTION_NAMES, Components
+import armtrack._validation as _validation
+from armtrack._validation import did_you_mean, number
 from armtrack.errors import (
     ArmtrackError,
     ArmtrackFileNotFoundError,
@@ -29,14 +29,14 @@ from armtrack.experiment.schema import (
     TOP_LEVEL_KEYS,
     Experiment,
 )
+from armtrack.io.toml import MAX_TOML_BYTES, read_toml
 from armtrack.models.examples import EXAMPLES
+from armtrack.parts.build import SECTION_NAMES, Components
 from armtrack.robot import Robot
 from armtrack.simulation import MODES
 from armtrack.trajectories.spec import (
     FAMILIES,
     build_trajectory,
-    did_you_mean,
-    number,
 )
 
 _log = logging.getLogger(__name__)
@@ -85,7 +85,7 @@ def load_experiment(path: str | Path) -> Experiment:
     except DivergenceError:  # pragma: no cover - nothing is simulated while loading
         raise
     except ArmtrackError as exc:  # the same error, its message prefixed with the file name
-        raise type(exc)(f"{path.name}: {exc}") from exc
+        raise _validation.with_context(exc, path.name) from exc
 
 
 def experiment_from_dict(data: Mapping[str, Any], *, base_dir: str | Path = ".", source: str = "python") -> Experiment:

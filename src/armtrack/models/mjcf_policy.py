@@ -29,9 +29,9 @@ import xml.etree.ElementTree as ET
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+from armtrack._validation import did_you_mean
 from armtrack.errors import UnsupportedRobotError, URDFParseError
 from armtrack.models.mjcf_values import Classes, bodies, check_numbers, resolve
-from armtrack.trajectories.spec import did_you_mean
 
 _POSE = "pos quat axisangle euler xyaxes zaxis"
 #: the attributes MuJoCo 4.2 knows for the elements armtrack reads (``mujoco.mj_printSchema``)

@@ -22,7 +22,7 @@ workers, and a run that fails there gets status ``error`` with the message.
 
 Runs are cut into chunks by the study alone (never by the number of workers): runs that share
 robot, reference and sampled scheme (they differ only in ``[gains]`` and ``[initial_state]``)
-form batches of ``chunk`` runs for :func:`armtrack.batch.simulate_batch`; every other run is
+form batches of ``chunk`` runs for :func:`armtrack.simulation.simulate_batch`; every other run is
 simulated on its own, one to a task (``SERIAL_CHUNK``). The same study therefore always computes the
 same numbers.
 """
@@ -37,11 +37,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from armtrack._toml import read_toml
+from armtrack._validation import did_you_mean, integer, real, with_context
 from armtrack.errors import ArmtrackError, ConfigError, DivergenceError
 from armtrack.experiment import Experiment, experiment_from_dict
+from armtrack.io.toml import read_toml
 from armtrack.study.axes import METHODS, Axis, draw_points, parse_axes, run_seed
-from armtrack.trajectories.spec import did_you_mean
 
 SWEEP_KEYS = ("method", "n", "seed", "chunk", "record_dt", "axes")
 #: every run is validated up front when the study has at most this many (about 15 ms each)
@@ -265,19 +265,15 @@ def _merge(into: dict[str, Any], over: Mapping[str, Any]) -> None:
 def _count(table: Mapping[str, Any], key: str, default: int | None, *, minimum: int = 1) -> int | None:
     if key not in table:
         return default
-    value = table[key]
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ConfigError(f"[sweep] {key}: expected a whole number ≥ {minimum}, got {value!r}")
-    return value
+    return integer(
+        table[key], f"[sweep] {key}", minimum=minimum, expected=f"a whole number ≥ {minimum}", whole_floats=False
+    )
 
 
 def _positive(table: Mapping[str, Any], key: str) -> float | None:
     if key not in table:
         return None
-    value = table[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-        raise ConfigError(f"[sweep] {key}: expected a positive number of seconds, got {value!r}")
-    return float(value)
+    return real(table[key], f"[sweep] {key}", "a positive number of seconds", minimum=0.0, allow_inf=True)
 
 
 # ---------------------------------------------------------------------- validation
@@ -291,7 +287,7 @@ def validate_study(study: Study, *, validate_all_max: int = VALIDATE_ALL_MAX) ->
     try:
         base = experiment_from_dict(study.experiment, base_dir=study.base_dir, source=study.source)
     except ArmtrackError as exc:
-        raise type(exc)(f"{_name(study)}: the base experiment: {exc}") from exc
+        raise with_context(exc, f"{_name(study)}: the base experiment") from exc
     for axis in study.axes:
         for value in axis.values:
             tables = copy.deepcopy(study.experiment)
@@ -307,8 +303,9 @@ def _build(study: Study, tables: dict[str, Any], what: str) -> None:
     try:
         experiment_from_dict(tables, base_dir=study.base_dir, source=study.source)
     except ArmtrackError as exc:
-        kind = ConfigError if isinstance(exc, DivergenceError) else type(exc)  # nothing runs here
-        raise kind(f"{_name(study)}: {what}: {exc}") from exc
+        if isinstance(exc, DivergenceError):  # nothing runs here: report it as a bad setting
+            raise ConfigError(f"{_name(study)}: {what}: {exc}") from exc
+        raise with_context(exc, f"{_name(study)}: {what}") from exc
 
 
 def _name(study: Study) -> str:
