@@ -170,57 +170,26 @@ class Tracker:
         tracker's record of the sample: read it, do not change it in place.
 
         Raises:
-            ConfigError: not started, ``t`` off the grid, not advancing, or past ``duration``.
-            ShapeError, NonFiniteError: ``q`` of the wrong shape, or with NaN or inf.
+            ConfigError: not started, ``t`` off the grid, before ``t0``, not advancing, or past ``duration``.
+            ShapeError, NonFiniteError: ``q`` (or ``v``) of the wrong shape, ``q`` or ``t`` with NaN or inf.
         """
         tick = time.perf_counter()
-        if not self._started:
-            raise ConfigError("Tracker.step before Tracker.start(t0, q0)")
-        x = (t - self.t0) * self.rate
-        k = round(x)
-        if abs(x - k) > GRID_TOLERANCE or k <= self._k_prev or k >= self.capacity:
-            self._refuse_time(t, x, k)
-        q = np.asarray(q, dtype=float)
-        if q.shape != self._q_prev.shape:
-            raise ShapeError(f"Tracker.step: q must have shape ({self.robot.nq},), got {q.shape}")
-        if not math.isfinite(q.dot(q)):  # NaN and inf propagate into the sum of squares
-            raise NonFiniteError(
-                f"Tracker.step: the measured q at t = {t:.6g} s contains NaN or inf ({q!r}); no torque can be "
-                "computed from it: stop the robot (the samples before this one are kept in the record)"
-            )
-        n, k0 = self.n, self._k_prev
+        k, q = self._checked(t, q, v)
+        n, h, k0 = self.n, self.h, self._k_prev
         if k0 >= 0:
             self.skipped += k - k0 - 1
+        tk = k * h
         if self._native is not None:  # the same periods in C++: advance, q̂̇_k, τ_k
             v_hat, tau, q_hat = self._v_hat[n], self._tau[n], self._q_hat_conf
             self._native.step(k, q, tau, v_hat, q_hat)
         else:
-            v_hat, tau, q_hat = self._python_step(k, k0, q)
-        self._record(n, k, q, v, v_hat, tau, q_hat)
-        self._lat[n] = time.perf_counter() - tick
-        return tau
-
-    def _python_step(self, k: int, k0: int, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The Python period's halves: the rest of sample k0's period and any missed ones (the
-        last measurement and torque held), then the measurement half at sample k:
-        ``(q̂̇ₖ, τₖ, q̂ₖ)``."""
-        period, refs, h = self._period, self._refs, self.h
-        if k0 >= 0:
-            y, tau0 = self._q_prev, self._tau_prev
-            period.advance(k0 * h, y, None, y, refs[k0], tau0, refs[k0 + 1], self._v_hat_prev)
-            for j in range(k0 + 1, k):  # a missed sample: the last measurement held
-                period.held(j * h, y, refs[j], tau0, refs[j + 1])
-        _y, v_hat, tau = period.measure(k * h, q, None, refs[k])
-        return v_hat, tau, period.observer.position()
-
-    def _record(self, n: int, k: int, q: np.ndarray, v, v_hat: np.ndarray, tau: np.ndarray, q_hat) -> None:
-        """Row n of the record (sample k) and the state the next step starts from."""
+            v_hat, tau, q_hat = self._python_period(k, k0, tk, q)
         theta = self._theta
         if self._same:
             theta[:] = q
         else:  # unwrapped joint coordinates, continuous joints included
             theta += pin.difference(self._model, self._q_prev, q)
-        self._t[n], self._k[n] = k * self.h, k
+        self._t[n], self._k[n] = tk, k
         self._q[n], self._v_hat[n], self._tau[n] = theta, v_hat, tau
         if self._same:  # θ − (q − q̂) = q̂
             self._q_hat[n] = q_hat
@@ -233,8 +202,61 @@ class Tracker:
         z = np.subtract(theta, self._th_d[k], out=self._z)
         self.error_norm = math.sqrt(z.dot(z))
         self.n = n + 1
+        self._lat[n] = time.perf_counter() - tick
+        return tau
+
+    def _checked(self, t: object, q: object, v: object) -> tuple[int, np.ndarray]:
+        """The sample index k of ``t`` and ``q`` as a float array, or the refusal (see :meth:`step`)."""
+        if not self._started:
+            raise ConfigError("Tracker.step before Tracker.start(t0, q0)")
+        try:
+            x = float((t - self.t0) * self.rate)
+        except (TypeError, ValueError):
+            raise ShapeError(
+                f"Tracker.step: t must be a time in s (one number), got {type(t).__name__} {t!r}"
+            ) from None
+        if not math.isfinite(x):  # NaN or inf in t
+            raise NonFiniteError(
+                f"Tracker.step: t = {t!r} is not a finite time in s; pass the driver's clock reading, "
+                f"t0 + k/{self.rate:g} for sample k"
+            )
+        k = round(x)
+        if abs(x - k) > GRID_TOLERANCE or k <= self._k_prev or k >= self.capacity:
+            self._refuse_time(t, x, k)
+        q = np.asarray(q, dtype=float)
+        if q.shape != self._q_prev.shape:
+            raise ShapeError(f"Tracker.step: q must have shape ({self.robot.nq},), got {q.shape}")
+        if v is not None and np.shape(v) != (self.robot.nv,):
+            raise ShapeError(
+                f"Tracker.step: v (the driver's velocity, for the record) must have shape ({self.robot.nv},), "
+                f"got {np.shape(v)}; pass one value per joint, or None"
+            )
+        if not math.isfinite(q.dot(q)):  # NaN and inf propagate into the sum of squares
+            raise NonFiniteError(
+                f"Tracker.step: the measured q at t = {t:.6g} s contains NaN or inf ({q!r}); no torque can be "
+                "computed from it: stop the robot (the samples before this one are kept in the record)"
+            )
+        return k, q
+
+    def _python_period(self, k: int, k0: int, tk: float, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q̂̇ₖ, τₖ and q̂ in Python, by the sample period's halves: the rest of sample k0's period
+        and any missed ones (the last measurement and torque held), then the measurement half at
+        sample k."""
+        period, refs, h = self._period, self._refs, self.h
+        if k0 >= 0:
+            y, tau0 = self._q_prev, self._tau_prev
+            period.advance(k0 * h, y, None, y, refs[k0], tau0, refs[k0 + 1], self._v_hat_prev)
+            for j in range(k0 + 1, k):  # a missed sample: the last measurement held
+                period.held(j * h, y, refs[j], tau0, refs[j + 1])
+        _y, v_hat, tau = period.measure(tk, q, None, refs[k])
+        return v_hat, tau, period.observer.position()
 
     def _refuse_time(self, t: float, x: float, k: int) -> None:
+        if x < -GRID_TOLERANCE:
+            raise ConfigError(
+                f"Tracker.step: t = {t:.6g} s is {self.t0 - t:.6g} s before t0 = {self.t0:.6g} s, where the "
+                "reference starts; step from t0 on (or call start again with an earlier t0)"
+            )
         if k >= self.capacity:
             raise ConfigError(
                 f"Tracker.step: t = {t:.6g} s is past the buffer's end t0 + {self.duration:g} s; "
