@@ -6,6 +6,7 @@ that spread many runs over processes (:mod:`~armtrack.simulation.executors`)."""
 from armtrack.simulation._validate import StiffLoopWarning
 from armtrack.simulation.batch import simulate_batch
 from armtrack.simulation.batch_result import BatchResult
+from armtrack.simulation.period import ContinuousRhs, Period
 from armtrack.simulation.result import CSV_FIELDS, Metrics, SimulationResult
 from armtrack.simulation.settings import BatchSettings, SimulationSettings
 from armtrack.simulation.simulate import MODES, InitialState, initial_state, simulate
@@ -15,8 +16,10 @@ __all__ = [
     "MODES",
     "BatchResult",
     "BatchSettings",
+    "ContinuousRhs",
     "InitialState",
     "Metrics",
+    "Period",
     "SimulationResult",
     "SimulationSettings",
     "StiffLoopWarning",

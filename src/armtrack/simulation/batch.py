@@ -1,9 +1,9 @@
-"""N sampled closed loops in lockstep: the loop of :mod:`armtrack.simulation.loop` on the parts'
-batch forms.
+"""N sampled closed loops in lockstep: the loop of :mod:`armtrack.simulation.loop` on one
+:class:`~armtrack.simulation.period.Period` of the parts' batch forms.
 
 Every run is the loop of :func:`armtrack.simulate` in ``mode="sampled"``: at each sample
-tₖ = k h the period of :mod:`armtrack.simulation.loop` (sensor → observer → controller →
-actuator → plant, τ held). By default the parts are the paper's pair, per run
+tₖ = k h the sample period (sensor → observer → controller → actuator → plant, τ held). By
+default the parts are the paper's pair, per run
 
     q̂̇ₖ = q̇_d,k + L_d (qₖ ⊖ q̂ₖ)                                          (15)
     τₖ  = M q̈_d,k + C(qₖ, q̂̇ₖ) q̇_r,k + G − z1,k − K1 (q̂̇ₖ − q̇_r,k)          (14)
