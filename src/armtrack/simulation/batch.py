@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from armtrack.errors import ConfigError
+from armtrack.gains import GainSet
 from armtrack.io import progress as _progress
 from armtrack.parts.actuators.actuator import Actuator
 from armtrack.parts.controllers import Controller
@@ -245,3 +246,6 @@ def _available_cores() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not on Linux
         return os.cpu_count() or 1
+
+
+__all__ = ["MAX_COMPILED_REF_BYTES", "MAX_RECORD_BYTES", "RUNS_PER_THREAD", "GainSet", "GainsArg", "simulate_batch"]

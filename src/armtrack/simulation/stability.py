@@ -49,13 +49,17 @@ from armtrack.parts.plants import PinocchioPlant, Plant
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 from armtrack.simulation.period import Period
-from armtrack.simulation.stability_result import H_CAP, H_MIN, SampledCheck, SampledLoopWarning
+from armtrack.simulation.stability_result import H_CAP, H_MIN, SampledCheck
 from armtrack.trajectories import Trajectory
 
 #: By default the loop is linearised at this many instants spread evenly over [0, t_final].
 DEFAULT_INSTANTS = 5
 _EPS = 1e-6  # finite-difference step in the error coordinates (rad, rad/s)
 _BISECT_RTOL = 1e-3
+
+
+class SampledLoopWarning(UserWarning):
+    """The linearised sampled loop is predicted unstable at the requested rate (ρ ≥ 1)."""
 
 
 # ---------------------------------------------------------------------------- the one-period map

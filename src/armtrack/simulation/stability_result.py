@@ -1,6 +1,5 @@
 """The result of the sampled-loop check (:mod:`armtrack.simulation.stability`): the spectral
-radius ρ of the one-period map at each instant checked, the verdict, the largest stable period,
-and the warning :func:`~armtrack.simulation.stability.warn_if_unstable` gives."""
+radius ρ of the one-period map at each instant checked, the verdict and the largest stable period."""
 
 from __future__ import annotations
 
@@ -12,10 +11,6 @@ import numpy as np
 H_MIN = 1e-7
 #: s: above this period the search for an unstable one stops
 H_CAP = 1.0
-
-
-class SampledLoopWarning(UserWarning):
-    """The linearised sampled loop is predicted unstable at the requested rate (ρ ≥ 1)."""
 
 
 @dataclass(frozen=True)
