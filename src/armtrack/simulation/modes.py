@@ -200,7 +200,7 @@ def sampled(loop: Loop, grid, rate, substeps, info, report, sensor=None, actuato
 
 def _flat_watch(loop: Loop, period: Period, series: _Series, info: dict, hint: str):
     """``(record, monitor)`` of a single run where θ = q and x = q − q0 (nothing to accumulate)."""
-    T, rows = series.t, series.rows
+    T, Q, V, QH, VH, TAU = series.t, series.q, series.v, series.q_hat, series.v_hat, series.tau
     position, q0 = period.observer.position, loop.x0.q
     B2, X = loop.bound**2, 1e3 * max(1.0, loop.bound)
     X2, inf = X**2, np.inf
@@ -208,7 +208,7 @@ def _flat_watch(loop: Loop, period: Period, series: _Series, info: dict, hint: s
 
     def record(row, t, q, v, obs, v_hat, tau) -> None:
         T[row] = t
-        rows[:, row] = q, v, position(), v_hat, tau
+        Q[row], V[row], QH[row], VH[row], TAU[row] = q, v, position(), v_hat, tau
         series.n = row + 1
 
     def monitor(t, q, v, dx, obs) -> None:
@@ -227,7 +227,7 @@ def _flat_watch(loop: Loop, period: Period, series: _Series, info: dict, hint: s
 def _chart_watch(loop: Loop, period: Period, series: _Series, info: dict, hint: str):
     """``(record, monitor)`` of a single run on a chart (nq > nv or a non-zero neutral): the
     unwrapped joint coordinates θ = θ0 + x, x the sum of the periods' displacements."""
-    T, rows = series.t, series.rows
+    T, Q, V, QH, VH, TAU = series.t, series.q, series.v, series.q_hat, series.v_hat, series.tau
     model, theta0 = loop.model, loop.theta0
     B2, X2, inf = loop.bound**2, (1e3 * max(1.0, loop.bound)) ** 2, np.inf
     x = np.zeros(loop.robot.nv)  # q ⊖ q0 summed over the periods (unwrapped)
@@ -235,8 +235,9 @@ def _chart_watch(loop: Loop, period: Period, series: _Series, info: dict, hint: 
     def record(row, t, q, v, obs, v_hat, tau) -> None:
         theta = theta0 + x
         T[row] = t
+        Q[row], V[row], VH[row], TAU[row] = theta, v, v_hat, tau
         # q̂ in unwrapped joint coordinates: θ − (q ⊖ q̂)
-        rows[:, row] = theta, v, theta - pin.difference(model, obs.position(), q), v_hat, tau
+        QH[row] = theta - pin.difference(model, obs.position(), q)
         series.n = row + 1
 
     def monitor(t, q, v, dx, obs) -> None:
@@ -280,9 +281,7 @@ class _Series:
     def __init__(self, robot: Robot, rows: int, q_ref: np.ndarray, v_ref: np.ndarray, a_ref: np.ndarray) -> None:
         self.n = 0
         self.t = np.empty(rows)
-        #: q, q̇, q̂, q̂̇, τ, one buffer ``(5, rows, nv)`` (a recorded row is one assignment)
-        self.rows = np.empty((5, rows, robot.nv))
-        self.q, self.v, self.q_hat, self.v_hat, self.tau = self.rows
+        self.q, self.v, self.q_hat, self.v_hat, self.tau = np.empty((5, rows, robot.nv))
         self.refs = q_ref, v_ref, a_ref
 
     def result(self, robot: Robot, info: dict) -> SimulationResult:
