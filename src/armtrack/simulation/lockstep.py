@@ -151,6 +151,9 @@ class Lockstep:
             self.n_samples[self.active] = row + 1
 
         def monitor(t, theta, v, dx, obs):
+            before = threads.current  # the thread count for the next period
+            if threads.tick() != before:
+                set_threads(threads.current)
             x = theta - theta0[0]
             # one test for the whole batch (NaN fails every comparison); per run only if it fails
             if np.abs(v).max() <= B and np.abs(x).max() <= X and obs.finite().all():
@@ -166,15 +169,10 @@ class Lockstep:
             all_active[0] = False
             return ok
 
-        def tick() -> None:
-            before = threads.current
-            if threads.tick() != before:
-                set_threads(threads.current)
-
         refs = _References(self.trajs, self.h, self.n_steps, self.n, self.robot.nv)
         core.run(
             period, refs, self.theta0.copy(), self.v0.copy(), self.h, self.n_steps, self.every, record, monitor,
-            tick=tick, report=report,
+            report=report,
         )  # fmt: skip
 
     def run_compiled(self, plan, states, candidates: tuple[int, ...]) -> tuple[dict, dict[int, int]]:

@@ -36,7 +36,6 @@ def run(
     record: Recorder,
     monitor: Monitor,
     *,
-    tick: Callable[[], None] | None = None,
     report: Callable[[float], None] | None = None,
 ) -> None:
     """Run periods 0 … n_steps − 1 from (q, q̇), recording samples 0, every, 2 every, … n_steps.
@@ -51,35 +50,34 @@ def run(
         monitor: ``monitor(t, q, v, dx, observer)`` after each period (dx: the plant's tangent
             displacement over it, which a monitor sums into unwrapped coordinates when it needs
             them): raises, returns None (all runs fine) or a mask of the runs to keep (a batch
-            drops the others).
-        tick: called after each period (a batch chooses its thread count there).
+            drops the others; a batch also chooses its thread count there).
         report: progress callback taking the fraction done.
     """
     measure, advance, obs = period.measure, period.advance, period.observer
     row, next_row = 0, 0
     upcoming = iter(refs)
-    ref_next = next(upcoming)
-    for k in range(n_steps + 1):
+    ref = next(upcoming)
+    for k in range(n_steps):
         t = k * h
-        ref = ref_next
         y, v_hat, tau = measure(t, q, v, ref)
         if k == next_row:
             record(row, t, q, v, obs, v_hat, tau)
             row += 1
             next_row += every
-        if k == n_steps:
-            break
         ref_next = next(upcoming)
         q, v, dx = advance(t, q, v, y, ref, tau, ref_next, v_hat)
+        ref = ref_next
         keep = monitor(t + h, q, v, dx, obs)
         if keep is not None:
             if not keep.any():
-                break
-            q, v, ref_next = _drop(period, refs, keep, q, v, ref_next)
-        if tick is not None:
-            tick()
+                return
+            q, v, ref = _drop(period, refs, keep, q, v, ref)
         if report and k % 100 == 0:
             report(k / n_steps)
+    t = n_steps * h  # the last sample: measured and recorded, no period after it
+    _y, v_hat, tau = measure(t, q, v, ref)
+    if n_steps == next_row:
+        record(row, t, q, v, obs, v_hat, tau)
 
 
 def _drop(

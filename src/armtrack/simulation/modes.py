@@ -168,7 +168,7 @@ def sampled(loop: Loop, grid, rate, substeps, info, report, sensor=None, actuato
     h, n_steps, every = grid
     ts = np.arange(n_steps + 1) * h
     th_d, v_d, a_d = loop.traj.evaluate_many(ts) if refs is None else refs
-    series = _Series(robot, n_steps // every + 1, th_d[::every], v_d[::every], a_d[::every])
+    series = _Series(robot, n_steps // every + 1, th_d[::every], v_d[::every], a_d[::every], every, h)
     hint = (
         f"A sampled loop at {rate:g} Hz can be unstable when K1/m_m or L_d is large against the rate: "
         "raise the rate, lower the gains (e.g. K1 scaled by the diagonal of M(q0)), or check with "
@@ -195,21 +195,20 @@ def sampled(loop: Loop, grid, rate, substeps, info, report, sensor=None, actuato
     record, monitor = make(loop, period, series, info, hint)
     core.run(period, refs, loop.x0.q.copy(), loop.x0.v.copy(), h, n_steps, every, record, monitor, report=report)
     info.update(period.reports())
+    series.stamp(n_steps * h)
     return series.result(robot, info)
 
 
 def _flat_watch(loop: Loop, period: Period, series: _Series, info: dict, hint: str):
     """``(record, monitor)`` of a single run where θ = q and x = q − q0 (nothing to accumulate)."""
-    T, Q, V, QH, VH, TAU = series.t, series.q, series.v, series.q_hat, series.v_hat, series.tau
+    Q, V, QH, VH, TAU = series.q, series.v, series.q_hat, series.v_hat, series.tau
     position, q0 = period.observer.position, loop.x0.q
     B2, X = loop.bound**2, 1e3 * max(1.0, loop.bound)
     X2, inf = X**2, np.inf
     Q2 = max(X - float(np.linalg.norm(q0)), 0.0) ** 2  # ‖q‖ ≤ X − ‖q0‖ implies ‖q − q0‖ ≤ X
 
-    def record(row, t, q, v, obs, v_hat, tau) -> None:
-        T[row] = t
+    def record(row, t, q, v, obs, v_hat, tau) -> None:  # (row count and times: series.stamp)
         Q[row], V[row], QH[row], VH[row], TAU[row] = q, v, position(), v_hat, tau
-        series.n = row + 1
 
     def monitor(t, q, v, dx, obs) -> None:
         # ‖v‖² ≤ B² implies every |v_j| ≤ B (and finiteness); the exact per-joint test runs
@@ -219,6 +218,7 @@ def _flat_watch(loop: Loop, period: Period, series: _Series, info: dict, hint: s
             x = q - q0
             if not (v.dot(v) <= B2 and x.dot(x) <= X2 and s.dot(s) < inf):
                 info.update(period.reports())
+                series.stamp(t - series.h)  # the last sample taken: one period before t
                 loop.check(t, x, v, s, series, info, hint)
 
     return record, monitor
@@ -227,24 +227,23 @@ def _flat_watch(loop: Loop, period: Period, series: _Series, info: dict, hint: s
 def _chart_watch(loop: Loop, period: Period, series: _Series, info: dict, hint: str):
     """``(record, monitor)`` of a single run on a chart (nq > nv or a non-zero neutral): the
     unwrapped joint coordinates θ = θ0 + x, x the sum of the periods' displacements."""
-    T, Q, V, QH, VH, TAU = series.t, series.q, series.v, series.q_hat, series.v_hat, series.tau
+    Q, V, QH, VH, TAU = series.q, series.v, series.q_hat, series.v_hat, series.tau
     model, theta0 = loop.model, loop.theta0
     B2, X2, inf = loop.bound**2, (1e3 * max(1.0, loop.bound)) ** 2, np.inf
     x = np.zeros(loop.robot.nv)  # q ⊖ q0 summed over the periods (unwrapped)
 
-    def record(row, t, q, v, obs, v_hat, tau) -> None:
+    def record(row, t, q, v, obs, v_hat, tau) -> None:  # (row count and times: series.stamp)
         theta = theta0 + x
-        T[row] = t
         Q[row], V[row], VH[row], TAU[row] = theta, v, v_hat, tau
         # q̂ in unwrapped joint coordinates: θ − (q ⊖ q̂)
         QH[row] = theta - pin.difference(model, obs.position(), q)
-        series.n = row + 1
 
     def monitor(t, q, v, dx, obs) -> None:
         x[:] += dx
         s = obs.state
         if not (v.dot(v) <= B2 and x.dot(x) <= X2 and s.dot(s) < inf):
             info.update(period.reports())
+            series.stamp(t - series.h)  # the last sample taken: one period before t
             loop.check(t, x, v, s, series, info, hint)
 
     return record, monitor
@@ -278,11 +277,20 @@ class _Series:
     reference at the recorded samples, known before the loop.
     """
 
-    def __init__(self, robot: Robot, rows: int, q_ref: np.ndarray, v_ref: np.ndarray, a_ref: np.ndarray) -> None:
-        self.n = 0
+    def __init__(
+        self, robot: Robot, rows: int, q_ref: np.ndarray, v_ref: np.ndarray, a_ref: np.ndarray, every: int, h: float
+    ) -> None:
+        self.n, self.every, self.h = 0, every, h
         self.t = np.empty(rows)
         self.q, self.v, self.q_hat, self.v_hat, self.tau = np.empty((5, rows, robot.nv))
         self.refs = q_ref, v_ref, a_ref
+
+    def stamp(self, t: float) -> None:
+        """The row count and times of what the Python loop recorded when its last sample was
+        taken at t (s): the rows of samples k = 0, every, 2 every, … ≤ t/h, row j at
+        (j every) h (the numbers the loop's k h are: the product of the same integer and h)."""
+        self.n = round(t / self.h) // self.every + 1
+        self.t[: self.n] = np.arange(self.n) * self.every * self.h
 
     def result(self, robot: Robot, info: dict) -> SimulationResult:
         """The rows recorded so far (also the ``partial`` of a divergence, via :meth:`Loop.check`)."""

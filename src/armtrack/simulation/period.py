@@ -95,7 +95,9 @@ class Period:
 
 
 def _measure(observer: Any, controller: Any, sensor: Any, actuator: Any) -> Measure:
-    """The measurement half: yₖ, q̂̇ₖ (the plant's q̇ only to an observer that asks), τₖ."""
+    """The measurement half: yₖ, q̂̇ₖ (the plant's q̇ only to an observer that asks), τₖ. Without a
+    sensor, an actuator or an observer that reads q̇ (the default loop) the same text with those
+    stages left out: no test per sample for stages that are not there."""
     velocity, torque = observer.velocity, controller.torque
     sense = None if sensor is None else sensor.measure
     act = None if actuator is None else actuator.apply
@@ -107,7 +109,11 @@ def _measure(observer: Any, controller: Any, sensor: Any, actuator: Any) -> Meas
         tau = torque(t, y, v_hat, ref)
         return y, v_hat, (tau if act is None else act(t, tau))
 
-    return measure
+    def measure_exact(t, q, v, ref):  # y = q, τ = u
+        v_hat = velocity(t, q, ref)
+        return q, v_hat, torque(t, q, v_hat, ref)
+
+    return measure_exact if sense is None and act is None and not needs_v else measure
 
 
 def _advance(observer: Any, plant: Any) -> Advance:

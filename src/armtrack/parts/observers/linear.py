@@ -104,10 +104,10 @@ class LinearVelocityObserver(Observer):
         return super().start_batch(members, robot, q_hat0s, h)
 
 
-def _coordinate_rule(owner, L_d, G, h: float, minus, shape: tuple[int, ...]) -> None:
-    """Eq. (15) and its discrete rule in coordinates, where q ⊕ δ = q + δ and q1 ⊖ q0 is a
-    subtraction (``minus``: continuous joints wrapped), for one run (``(nv,)``) or N runs
-    (``(N, nv)``), the one text of both forms::
+def _coordinate_rule(owner, L_d, G, h: float, wrap, shape: tuple[int, ...]) -> None:
+    """Eq. (15) and its discrete rule in coordinates, where q ⊕ δ = q + δ and q1 ⊖ q0 = q1 − q0
+    (continuous joints wrapped by ``wrap``, None where there are none), for one run
+    (``(nv,)``) or N runs (``(N, nv)``), the one text of both forms::
 
         q̂̇ₖ  = q̇_d,k + L_d (yₖ ⊖ q̂ₖ)                                       (15)
         q̂ₖ₊₁ = q̂ₖ + h q̂̇ₖ                              (euler, G None)
@@ -118,7 +118,8 @@ def _coordinate_rule(owner, L_d, G, h: float, minus, shape: tuple[int, ...]) -> 
     c_h = np.full(shape, h)
 
     def velocity(t, y, ref, plant_velocity=None):
-        return ref.v + L_d(minus(y, owner.state))
+        e = y - owner.state
+        return ref.v + L_d(e if wrap is None else wrap(e))
 
     if G is None:
 
@@ -128,7 +129,10 @@ def _coordinate_rule(owner, L_d, G, h: float, minus, shape: tuple[int, ...]) -> 
     else:
 
         def advance(t, y, ref, tau, ref_next, v_hat):
-            owner.state = owner.state + (minus(ref_next.q, ref.q) + G(minus(y, owner.state)))
+            d_ref, e = ref_next.q - ref.q, y - owner.state
+            if wrap is not None:
+                d_ref, e = wrap(d_ref), wrap(e)
+            owner.state = owner.state + (d_ref + G(e))
 
     owner.velocity, owner.advance = velocity, advance
 
@@ -159,7 +163,7 @@ class _FlatLinearRun(_CoordinateForm, ObserverRun):
         G = None
         if observer.discretization == "exact":
             G = (np.eye(nv) - expm(-observer.L_d.matrix * h)).dot
-        _coordinate_rule(self, gain_product(observer.L_d), G, h, np.subtract, (nv,))
+        _coordinate_rule(self, gain_product(observer.L_d), G, h, None, (nv,))
 
     def position(self):
         return self.state
@@ -190,8 +194,7 @@ class _LinearBatch(_CoordinateForm, ObserverBatch):
             def G(e: np.ndarray) -> np.ndarray:
                 return np.einsum("nij,nj->ni", self.G, e)
 
-        minus = np.subtract if not chart.cont_v.size else (lambda a, b: chart.wrap(a - b))
-        _coordinate_rule(self, self.L_d, G, h, minus, (robot.nv,))
+        _coordinate_rule(self, self.L_d, G, h, chart.wrap if chart.cont_v.size else None, (robot.nv,))
 
     def position_error(self, theta):
         return self.chart.wrap(theta - self.state)
