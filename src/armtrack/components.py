@@ -13,8 +13,10 @@ the ideal Pinocchio plant, exact measurements, no actuator limits)::
                     delay (samples); seed
     [actuator]      limits = "urdf" | "none" | N·m (one or per joint); rate_limit (N·m/s); delay (samples)
     [model]         the controller's and observer's model of the arm: inertia_scale (one number
-                    or per joint, e.g. 1.2 for a 20 % heavier model), or a second robot
-                    (example = … | urdf = …, with lock, package_dirs, srdf as in [robot])
+                    or per joint, e.g. 1.2 for a 20 % heavier model), a second robot
+                    (example = … | urdf = …, with lock, package_dirs, srdf as in [robot]), or
+                    identified = "DIR": the folder of ``armtrack identify`` (its URDF, rotor
+                    inertias, and its damping and friction fed forward on q̇_d)
 
 The ``[gains]`` section of the paper's gains keeps its meaning: Λ1 and K1 go to the
 backstepping controller, L_d to the linear observer (giving the same gain in both places is
@@ -39,7 +41,7 @@ from armtrack.trajectories.spec import did_you_mean, number
 SECTION_NAMES = ("controller", "observer", "plant", "sensor", "actuator", "model")
 SENSOR_KEYS = ("type", "bits", "counts_per_rev", "resolution", "noise", "delay", "seed")
 ACTUATOR_KEYS = ("type", "limits", "rate_limit", "delay")
-MODEL_KEYS = ("inertia_scale", "example", "urdf", "srdf", "package_dirs", "lock", "name")
+MODEL_KEYS = ("inertia_scale", "identified", "example", "urdf", "srdf", "package_dirs", "lock", "name")
 #: the [gains] entries each default component takes
 LEGACY_GAINS = {"controller": ("backstepping", ("Lambda1", "K1")), "observer": ("linear", ("L_d",))}
 DEFAULT_TYPES = {"controller": "backstepping", "observer": "linear", "plant": "pinocchio"}
@@ -87,10 +89,12 @@ class Components:
 
     # ------------------------------------------------------------------ building
     def build_model(self, robot: Robot, load_robot: Callable[[Mapping, Path], Robot], base: Path) -> Robot:
-        """The controller's model: ``robot`` itself, scaled, or a second robot with the same joints."""
+        """The controller's model: ``robot`` itself, scaled, identified or a second robot with the same joints."""
         table = self.model
         if not table:
             return robot
+        if "identified" in table:
+            return self.identified(robot, base).robot
         if "inertia_scale" in table:
             others = [k for k in table if k != "inertia_scale"]
             if others:
@@ -111,6 +115,29 @@ class Components:
                 "they must have the same joints in the same order (lock the same joints in both)"
             )
         return model
+
+    def identified(self, robot: Robot, base: Path) -> Any:
+        """``[model] identified = "DIR"`` read (:func:`~armtrack.models.identified.load_identified`),
+        its joints checked against the plant's ``robot``; None without that key."""
+        from armtrack.models.identified import load_identified
+
+        folder = self.model.get("identified")
+        if folder is None:
+            return None
+        others = [k for k in self.model if k != "identified"]
+        if others or not isinstance(folder, str):
+            raise ConfigError(
+                f'[model] identified = "DIR" (a folder written by armtrack identify) stands alone; got '
+                f"{folder!r}{f' with {others}' if others else ''}"
+            )
+        path = Path(folder).expanduser()
+        ident = load_identified(path if path.is_absolute() else base / path)
+        if ident.robot.joint_names != robot.joint_names:
+            raise ConfigError(
+                f"[model] identified: {folder} moves {list(ident.robot.joint_names)}, the plant "
+                f"{list(robot.joint_names)}; identify the arm with the same locked joints"
+            )
+        return ident
 
     def build_controller(self, model: Robot, gains: Mapping[str, Any], gain: GainResolver, extra: Mapping) -> Any:
         """The controller, built on the controller's model ``model``; ``extra`` as for the observer."""

@@ -231,6 +231,21 @@ class Robot:
         clone.name = f"{self.name} (inertia x{np.round(factors, 3).tolist()})"
         return clone
 
+    def with_armature(self, armature: Sequence[float] | np.ndarray) -> Robot:
+        """A copy whose model carries rotor inertia I_a ``(nv,)`` (kg·m², ≥ 0), Pinocchio's
+        ``model.armature``: CRBA gives M(q) + diag(I_a), RNEA adds I_a ⊙ q̈ and ABA solves with
+        M + diag(I_a); C(q, q̇) and G(q) are unchanged (I_a is constant)."""
+        arr = _checks.vector(armature, self.nv, "armature", labels=self.joint_names)
+        if np.any(arr < 0):
+            raise DynamicsLintError(f"with_armature: rotor inertias must be ≥ 0 kg·m², got {arr.tolist()}")
+        model = self._model.copy()
+        model.armature = arr
+        clone = Robot.__new__(Robot)
+        clone.__dict__.update(self.__dict__)
+        clone._model, clone._data = model, model.createData()
+        clone.locked = dict(self.locked)
+        return clone
+
     # ------------------------------------------------------------------ description
     @property
     def model(self) -> pin.Model:

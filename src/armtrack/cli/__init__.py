@@ -29,6 +29,8 @@ COMMANDS = {
     "compare": "compare",
     "sweep": "sweep",
     "drive": "drive",
+    "excite": "excite",
+    "identify": "identify",
 }
 
 

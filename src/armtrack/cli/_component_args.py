@@ -36,6 +36,7 @@ FLAGS: dict[str, tuple[str, str, str, str]] = {
     "rate_limit": ("actuator", "rate_limit", "RHO", "torque-rate limit, N·m/s"),
     "actuator_delay": ("actuator", "delay", "K", "command delay, samples"),
     "inertia_scale": ("model", "inertia_scale", "S", "controller's model = plant with masses × S (e.g. 1.2)"),
+    "model": ("model", "identified", "DIR", "controller's model = an identification folder (armtrack identify)"),
 }
 
 
@@ -64,7 +65,7 @@ def component_tables(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
         table = tables.setdefault(section, {})
         if key in table:
             raise ConfigError(f"--{dest.replace('_', '-')}: [{section}] {key} is also given in --{section}; keep one")
-        table[key] = typed(value)
+        table[key] = value if key == "identified" else typed(value)
     return tables
 
 

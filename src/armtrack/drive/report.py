@@ -87,6 +87,8 @@ def _toml_value(x: Any) -> str:
         return json.dumps(x, ensure_ascii=False)
     if isinstance(x, (list, tuple)):
         return "[" + ", ".join(_toml_value(v) for v in x) + "]"
+    if isinstance(x, Mapping):  # an inline table, e.g. [robot] lock = {joint = 0.1}
+        return "{" + ", ".join(f"{json.dumps(str(k))} = {_toml_value(v)}" for k, v in x.items()) + "}"
     raise TypeError(f"cannot write {x!r} to TOML")
 
 

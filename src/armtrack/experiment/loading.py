@@ -122,6 +122,7 @@ def experiment_from_dict(data: Mapping[str, Any], *, base_dir: str | Path = ".",
     robot = load_robot(data["robot"], base)
     family, params, trajectory = _trajectory(data["trajectory"], robot, base)
     components = Components(**{name: data.get(name, {}) for name in SECTION_NAMES})
+    identified = components.identified(robot, base)
     output = dict(data.get("output", {}))
     _check_keys(output, SECTIONS["output"], "[output]")
     out_dir = _get(output, "dir", str, "a string (a folder)", "[output]")
@@ -138,8 +139,16 @@ def experiment_from_dict(data: Mapping[str, Any], *, base_dir: str | Path = ".",
         source=source,
         trajectory_spec={"family": family, **params},
         components=components,
-        model=components.build_model(robot, load_robot, base) if components.model else None,
+        model=_model(components, identified, robot, base),
+        model_friction=None if identified is None else identified.friction,
     )
+
+
+def _model(components: Components, identified: Any, robot: Robot, base: Path) -> Robot | None:
+    """The controller's robot of ``[model]``: the identified one, another robot, or None (the plant's)."""
+    if identified is not None:
+        return identified.robot
+    return components.build_model(robot, load_robot, base) if components.model else None
 
 
 def _check_sections(data: Mapping[str, Any]) -> None:

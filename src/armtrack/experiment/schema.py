@@ -113,6 +113,8 @@ class Experiment:
         components: the tables of ``[controller]``, ``[observer]``, ``[plant]``, ``[sensor]``,
             ``[actuator]`` and ``[model]`` (:class:`~armtrack.components.Components`).
         model: the controller's and observer's robot (``[model]``); default ``robot``.
+        model_friction: a friction model the controller feeds forward on q̇_d
+            (:class:`~armtrack.controllers.FrictionFeedforward`; ``[model] identified``); default none.
     """
 
     robot: Robot
@@ -133,6 +135,7 @@ class Experiment:
     trajectory_spec: Mapping[str, Any] = field(default_factory=dict)
     components: Components = field(default_factory=Components)
     model: Robot | None = None
+    model_friction: Any = None
 
     def __post_init__(self) -> None:
         """Check everything a run needs, in the order a user would fix it.
@@ -252,8 +255,13 @@ class Experiment:
                 '[actuator] a delay or rate limit acts per sample: set [simulation] mode = "sampled" '
                 "(continuous mode models the saturation only)"
             )
+        controller = comps.build_controller(model, self.gains, gain, run)
+        if self.model_friction is not None:
+            from armtrack.controllers.feedforward import FrictionFeedforward
+
+            controller = FrictionFeedforward(controller, self.model_friction)
         return {
-            "controller": comps.build_controller(model, self.gains, gain, run),
+            "controller": controller,
             "observer": comps.build_observer(model, self.gains, gain, run),
             "plant": comps.build_plant(self.robot, gain) if comps.plant else None,
             "sensor": sensor,
@@ -339,6 +347,7 @@ class Experiment:
                 "simulation": simulation,
                 "components": self.components.describe(),
                 "model": None if self.model is None else self.model.name,
+                "model_friction": None if self.model_friction is None else self.model_friction.to_dict(),
             }
         )
 

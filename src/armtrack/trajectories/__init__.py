@@ -2,6 +2,7 @@
 
 from armtrack.trajectories.analytic import PAPER_CASES, ExponentialApproach, Sinusoid, paper_case
 from armtrack.trajectories.base import Trajectory
+from armtrack.trajectories.fourier import FourierSeries
 from armtrack.trajectories.quintic import Quintic
 from armtrack.trajectories.spec import parse_trajectory
 from armtrack.trajectories.spline import END_VELOCITIES, Spline, load_waypoints_csv
@@ -10,6 +11,7 @@ __all__ = [
     "END_VELOCITIES",
     "PAPER_CASES",
     "ExponentialApproach",
+    "FourierSeries",
     "Quintic",
     "Sinusoid",
     "Spline",

@@ -10,6 +10,7 @@ the ``[trajectory]`` table of an experiment file (``family = "..."`` plus the ke
     quintic:goal=0.1;0.2;0.3,duration=2      one goal per joint, separated by ';'
     spline:csv=waypoints.csv                 through timed waypoints, columns named by joint
     exponential:delta=0.2,rate=1.5           exponential approach to reference + 0.2 rad
+    fourier:file=excitation.json             the Fourier series of armtrack excite
 
 A per-joint value is one number (the same on every joint) or exactly one number per moving
 joint, separated by ``;`` (in an experiment file also a list). Angles are in rad (m for a
@@ -32,6 +33,7 @@ from armtrack.errors import ConfigError, TrajectoryError, UnknownNameError
 from armtrack.robot import Robot
 from armtrack.trajectories.analytic import ExponentialApproach, Sinusoid, paper_case
 from armtrack.trajectories.base import Trajectory
+from armtrack.trajectories.fourier import FourierSeries
 from armtrack.trajectories.quintic import Quintic
 from armtrack.trajectories.spline import END_VELOCITIES, Spline
 
@@ -138,6 +140,10 @@ def _spline(p: _Params) -> Trajectory:
     return Spline.from_csv(p.path("csv"), joint_names=p.robot.joint_names, end_velocities=ends)
 
 
+def _fourier(p: _Params) -> Trajectory:
+    return FourierSeries.from_file(p.path("file"), joint_names=p.robot.joint_names)
+
+
 _START = "start posture (default: the robot's reference posture)"
 
 FAMILIES: dict[str, Family] = {
@@ -193,6 +199,12 @@ FAMILIES: dict[str, Family] = {
                 "rate": "1/s (default 1)",
             },
             _exponential,
+        ),
+        Family(
+            "fourier",
+            "periodic Fourier series from rest to rest, written by armtrack excite",
+            {"file": "the excitation file (excitation.json of armtrack excite)"},
+            _fourier,
         ),
     )
 }

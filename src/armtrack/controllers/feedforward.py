@@ -1,0 +1,63 @@
+"""Friction fed forward on the reference velocity, added to any controller's torque.
+
+    τ = τ_law(t, q, q̂̇, ref) + τ_f(q̇_d),   τ_f(q̇_d) = b ⊙ q̇_d + f_c ⊙ tanh(q̇_d / v_s)
+
+τ_f is the :class:`~armtrack.models.friction.FrictionModel` law evaluated on the reference
+velocity q̇_d ``(nv,)``, never on a measured or estimated velocity, so it adds no feedback and
+does not change the closed loop's structure (with q = q_d it cancels the friction torque the
+arm loses, which eq. (14) does not model). This goes beyond the paper's eq. (14); it is how
+an identified friction (``armtrack identify``) reaches the loop.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from armtrack.controllers.base import Controller, ControllerRun
+from armtrack.errors import ConfigError
+from armtrack.models.friction import FrictionModel
+from armtrack.reference import Reference
+
+
+class FrictionFeedforward(Controller):
+    """``controller`` plus the friction model's torque at q̇_d (see the module).
+
+    Args:
+        controller: the torque law (e.g. :class:`~armtrack.controllers.BacksteppingController`).
+        friction: b, f_c (one per joint) and v_s; its joint count must be the controller's.
+
+    It has no compiled form yet: a run with it takes the Python sample period, and
+    ``result.info["sample_period"]`` says so.
+    """
+
+    def __init__(self, controller: Controller, friction: FrictionModel) -> None:
+        if not isinstance(controller, Controller):
+            raise ConfigError(f"FrictionFeedforward wraps a Controller, got {type(controller).__name__}")
+        if not isinstance(friction, FrictionModel):
+            raise ConfigError(f"FrictionFeedforward needs a FrictionModel, got {type(friction).__name__}")
+        robot = getattr(controller, "robot", None)
+        if robot is not None:
+            friction.check_size(robot.nv, f"the controller's robot '{robot.name}'")
+        self.controller, self.friction, self.robot = controller, friction, robot
+
+    def torque(self, t: float, q: np.ndarray, v_hat: np.ndarray, ref: Reference) -> np.ndarray:
+        return self.controller.torque(t, q, v_hat, ref) + self.friction.torque(ref.v)
+
+    def start(self, h: float) -> ControllerRun:
+        return _Run(self.controller.start(h), self.friction)
+
+    def describe(self) -> dict:
+        return {**self.controller.describe(), "friction_feedforward": self.friction.to_dict()}
+
+
+class _Run:
+    """Per-run form: the wrapped controller's per-run form plus τ_f(q̇_d)."""
+
+    def __init__(self, run: ControllerRun, friction: FrictionModel) -> None:
+        self.run, self.friction = run, friction
+
+    def torque(self, t: float, q: np.ndarray, v_hat: np.ndarray, ref: Reference) -> np.ndarray:
+        return self.run.torque(t, q, v_hat, ref) + self.friction.torque(ref.v)
+
+
+__all__ = ["FrictionFeedforward"]

@@ -1,0 +1,175 @@
+"""``identify``: from logs of q and τ to the arm's parameters, in the order a user would check them.
+
+1. every log is checked (:mod:`~armtrack.identify.log`) and prepared — filtered, differentiated,
+   trimmed, decimated (:mod:`~armtrack.identify.filtering`);
+2. the regressor (:mod:`~armtrack.identify.regressor`) of the robot's locked model is evaluated
+   on the samples of all logs, stacked; its base parameters (:mod:`~armtrack.identify.base`)
+   give Y_B, and a motion that does not excite them all is refused
+   (:func:`~armtrack.identify.estimate.check_excitation`);
+3. OLS, then WLS with each joint weighted by its OLS residual, then (the default) the
+   physically consistent fit on WLS's reduced problem (:mod:`~armtrack.identify.consistent`);
+4. standard errors of β from the (weighted) residual covariance.
+
+The result is an :class:`~armtrack.identify.result.Identification`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from armtrack.errors import ConfigError, UnsupportedRobotError
+from armtrack.identify.base import base_parameters
+from armtrack.identify.consistent import MARGIN, Consistency, check_consistency, consistent_fit, parameter_scale
+from armtrack.identify.estimate import check_excitation, joint_weights, least_squares
+from armtrack.identify.filtering import Prepared, prepare
+from armtrack.identify.log import MotionLog
+from armtrack.identify.regressor import ModelTerms, Regressor
+from armtrack.identify.result import Identification
+from armtrack.identify.urdf import moving_links
+from armtrack.robot import Robot
+
+#: the estimators, the default last
+METHODS = ("ols", "wls", "consistent")
+#: how q̇ and q̈ are obtained
+DERIVATIVES = ("filter", "given")
+
+
+@dataclass(frozen=True)
+class IdentifySettings:
+    """How to identify.
+
+    Attributes:
+        method: ``"ols"``, ``"wls"`` or ``"consistent"`` (default; see :data:`METHODS`).
+        terms: the per-joint terms of the model (friction, armature, offset) and v_s.
+        cutoff: the low-pass cut-off (Hz); default chosen from the excitation band.
+        band: the excitation band (Hz) when known (H f₀ of an excitation); default estimated.
+        derivatives: ``"filter"`` (default: from q alone) or ``"given"`` (the logs' own v and a).
+        margin: ε of the consistency constraints.
+        torque_shift: s (s): the logged torque acts at t + s (h/2 for a zero-order hold of period h).
+    """
+
+    method: str = "consistent"
+    terms: ModelTerms = field(default_factory=ModelTerms)
+    cutoff: float | None = None
+    band: float | None = None
+    derivatives: str = "filter"
+    margin: float = MARGIN
+    torque_shift: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ConfigError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.derivatives not in DERIVATIVES:
+            raise ConfigError(f"derivatives must be one of {', '.join(DERIVATIVES)}, got {self.derivatives!r}")
+        for name in ("cutoff", "band"):
+            x = getattr(self, name)
+            if x is not None and not (isinstance(x, (int, float)) and np.isfinite(x) and x > 0):
+                raise ConfigError(f"{name} must be a positive frequency in Hz, got {x!r}")
+        if not (isinstance(self.torque_shift, (int, float)) and np.isfinite(self.torque_shift)):
+            raise ConfigError(f"torque_shift must be a finite time in s, got {self.torque_shift!r}")
+        if not (isinstance(self.margin, (int, float)) and 0 <= self.margin < 1):
+            raise ConfigError(f"margin must lie in [0, 1), got {self.margin!r}")
+
+
+def model_of(robot: Robot, terms: ModelTerms) -> tuple[Regressor, np.ndarray]:
+    """The regressor of ``robot`` (bodies named by their URDF links) and the welded links'
+    parameters F ``(nb, 10)`` (the body's nominal parameters minus its own link's).
+
+    Raises:
+        UnsupportedRobotError: the robot was not loaded from a URDF (the result is written into one).
+    """
+    if robot.urdf_path is None:
+        raise UnsupportedRobotError(
+            f"robot '{robot.name}' was not loaded from a URDF; armtrack identify writes the identified model back "
+            "into the robot's URDF: give --urdf or --robot"
+        )
+    links = moving_links(robot.urdf_path, robot.joint_names)
+    regressor = Regressor(robot, terms, body_links=tuple(link.link or link.joint for link in links))
+    nominal = regressor.nominal[: regressor.n_inertial].reshape(regressor.nb, 10)
+    fixed = nominal - np.stack([link.own for link in links])
+    return regressor, fixed
+
+
+def identify(
+    logs: Sequence[MotionLog],
+    robot: Robot,
+    settings: IdentifySettings = IdentifySettings(),
+    *,
+    band: float | None = None,
+) -> Identification:
+    """Identify ``robot``'s parameters from ``logs`` (see the module).
+
+    ``band`` (Hz) is the excitation band when the caller knows it (overrides ``settings.band``).
+
+    Raises:
+        ConfigError: a log whose joints are not the robot's, or that the filter cannot use.
+        ConditionError: the motion does not excite every base parameter.
+        MissingDependencyError: cvxpy/Clarabel missing for the consistent fit.
+    """
+    clock = time.perf_counter()
+    if not logs:
+        raise ConfigError("identify needs at least one log")
+    for log in logs:
+        if tuple(log.joint_names) != robot.joint_names:
+            raise ConfigError(
+                f"{log.source}: the log's joints {list(log.joint_names)} are not robot '{robot.name}''s "
+                f"{list(robot.joint_names)}"
+            )
+    regressor, fixed = model_of(robot, settings.terms)
+    continuous = np.array([j.kind == "continuous" for j in robot.joints])
+    prepared = [prepare(log, cutoff=settings.cutoff, band=band or settings.band, continuous=continuous,
+                        derivatives=settings.derivatives, friction_velocity=settings.terms.friction_velocity,
+                        torque_shift=settings.torque_shift) for log in logs]  # fmt: skip
+    t_prep = time.perf_counter()
+    base = base_parameters(regressor)
+    Y, tau, t = _stack(regressor, robot, prepared)
+    Yb = Y[:, base.independent]
+    kappa = check_excitation(Yb, base, ", ".join(log.source for log in logs))
+    t_reg = time.perf_counter()
+    fit = least_squares(Yb, tau, robot.nv)
+    if settings.method != "ols":
+        fit = least_squares(Yb, tau, robot.nv, joint_weights(fit.residual, base.rank))
+    pi, consistency = _standard(regressor, base, fit, Yb, Y, tau, fixed, settings)
+    beta = base.values(pi)
+    timings = {"prepare_s": t_prep - clock, "regressor_s": t_reg - t_prep, "fit_s": time.perf_counter() - t_reg}
+    return Identification(
+        robot=robot, regressor=regressor, base=base, settings=settings, pi=pi, beta=beta, cov=fit.cov,
+        weights=fit.weights, residual=(tau - Yb @ beta).reshape(-1, robot.nv), torque=tau.reshape(-1, robot.nv),
+        condition=kappa, filters=[p.info for p in prepared], fixed=fixed, consistency=consistency,
+        sources=[log.source for log in logs], t=t, nominal_torque=(Y @ regressor.nominal).reshape(-1, robot.nv),
+        timings=timings,
+    )  # fmt: skip
+
+
+def _stack(regressor: Regressor, robot: Robot, prepared: Sequence[Prepared]):
+    """Y ``(N nv, p)``, τ ``(N nv,)`` and the times ``(N,)`` of all logs, one after the other."""
+    blocks, taus, times, end = [], [], [], 0.0
+    for p in prepared:
+        q = np.stack([robot.to_configuration(th) for th in p.q]) if robot.has_continuous_joints else p.q
+        blocks.append(regressor.matrix(q, p.v, p.a, p.coulomb))
+        taus.append(p.tau.reshape(-1))
+        times.append(p.t - p.t[0] + end)
+        end = times[-1][-1] + (p.t[1] - p.t[0] if len(p.t) > 1 else 0.0)
+    return np.vstack(blocks), np.concatenate(taus), np.concatenate(times)
+
+
+def _standard(regressor, base, fit, Yb, Y, tau, fixed, settings) -> tuple[np.ndarray, Consistency]:
+    """π of the chosen method: the least-squares β completed with the URDF's values in the
+    unidentifiable directions, or the consistent fit."""
+    scale = parameter_scale(regressor, fixed, Y, tau)
+    row_w = np.tile(fit.weights, len(tau) // regressor.nv)
+    Q, R = np.linalg.qr(Yb * row_w[:, None])
+    z = Q.T @ (tau * row_w)
+    if settings.method == "consistent":
+        return consistent_fit(regressor, base, R, z, fixed, scale, settings.margin)
+    pi0 = regressor.nominal
+    delta = np.linalg.lstsq(R @ base.K * scale, z - R @ base.K @ pi0, rcond=None)[0]
+    pi = pi0 + scale * delta
+    return pi, check_consistency(regressor, pi, fixed, settings.margin)
+
+
+__all__ = ["DERIVATIVES", "METHODS", "IdentifySettings", "identify", "model_of"]

@@ -1,0 +1,148 @@
+"""The arm's torque as a linear function of its parameters: τ = Y(q, q̇, q̈) π.
+
+Columns of Y ``(nv, p)`` per sample, p = 10 n_b + (terms) · nv:
+
+* 10 per body b (Pinocchio's ``computeJointTorqueRegressor`` of the locked model, in its
+  order ``m, mx, my, mz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz``: the mass (kg), the first moment m·c
+  of the centre of mass c (kg·m) and the inertia about the body-frame origin (kg·m²), in the
+  frame of the joint that moves the body — the frame of its child link in the URDF);
+* per joint j, when asked for: ``damping`` (column q̇_j; b_j in N·m·s/rad), ``friction``
+  (tanh(q̇_j / v_s); the Coulomb level f_c,j in N·m, the smooth law of
+  :class:`~armtrack.plants.PinocchioPlant` and :class:`~armtrack.models.friction.FrictionModel`),
+  ``armature`` (q̈_j; the rotor inertia I_a,j in kg·m², Pinocchio's ``model.armature``) and
+  ``offset`` (1; a constant torque o_j in N·m, e.g. a sensor's bias).
+
+So τ_j = [RNEA(q, q̇, q̈)]_j + b_j q̇_j + f_c,j tanh(q̇_j / v_s) + I_a,j q̈_j + o_j. Stacked over N
+samples, Y has N nv rows, sample-major (row k nv + j is joint j at sample k).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from armtrack.errors import ConfigError
+from armtrack.models.friction import DEFAULT_VELOCITY_SCALE
+from armtrack.robot import Robot
+
+#: the 10 standard parameters of a body, in Pinocchio's order
+INERTIAL = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+#: the per-joint terms a model may have, in column order
+JOINT_TERMS = ("damping", "friction", "armature", "offset")
+#: units of each parameter, for reports
+UNITS = {"m": "kg", "mx": "kg·m", "my": "kg·m", "mz": "kg·m", "damping": "N·m·s/rad", "friction": "N·m",
+         "armature": "kg·m²", "offset": "N·m"}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ModelTerms:
+    """Which per-joint terms the model has, and the Coulomb law's velocity scale.
+
+    Attributes:
+        friction: viscous damping b and Coulomb friction f_c per joint.
+        armature: rotor inertia I_a per joint.
+        offset: a constant torque per joint.
+        friction_velocity: v_s (rad/s) of f_c tanh(q̇ / v_s), > 0 (default: PinocchioPlant's).
+    """
+
+    friction: bool = True
+    armature: bool = True
+    offset: bool = False
+    friction_velocity: float = DEFAULT_VELOCITY_SCALE
+
+    def __post_init__(self) -> None:
+        v_s = self.friction_velocity
+        if isinstance(v_s, bool) or not isinstance(v_s, (int, float)) or not np.isfinite(v_s) or v_s <= 0:
+            raise ConfigError(f"friction_velocity must be a positive speed in rad/s, got {v_s!r}")
+
+    @property
+    def joint_terms(self) -> tuple[str, ...]:
+        on = {"damping": self.friction, "friction": self.friction, "armature": self.armature, "offset": self.offset}
+        return tuple(k for k in JOINT_TERMS if on[k])
+
+
+class Regressor:
+    """Y(q, q̇, q̈) of ``robot`` (its locked model) with the per-joint ``terms`` (see the module).
+
+    Attributes:
+        names: the p parameter names, ``"<link>.<m|mx|…>"`` and ``"<joint>.<term>"``.
+        body_links: the name used for each body (its URDF child link, else the joint).
+        nominal: π of the robot as loaded ``(p,)``: URDF inertias, URDF damping and friction,
+            the model's armature, zero offsets.
+    """
+
+    def __init__(self, robot: Robot, terms: ModelTerms = ModelTerms(), body_links: tuple[str, ...] | None = None):
+        self.robot, self.terms = robot, terms
+        model = robot.model
+        self.model, self.data = model, model.createData()
+        self.nb, self.nv = model.njoints - 1, robot.nv
+        self.body_links = tuple(body_links) if body_links is not None else tuple(model.names[1:])
+        if len(self.body_links) != self.nb:
+            raise ConfigError(f"{self.nb} bodies but {len(self.body_links)} link names")
+        self.names = tuple(f"{link}.{k}" for link in self.body_links for k in INERTIAL) + tuple(
+            f"{j}.{term}" for term in terms.joint_terms for j in robot.joint_names
+        )
+        inertial = np.concatenate([model.inertias[i].toDynamicParameters() for i in range(1, model.njoints)])
+        values = {"damping": model.damping, "friction": model.friction, "armature": model.armature,
+                  "offset": np.zeros(self.nv)}  # fmt: skip
+        joint = [np.asarray(values[t], dtype=float) for t in terms.joint_terms]
+        self.nominal = np.concatenate([inertial, *joint])
+
+    @property
+    def p(self) -> int:
+        """Number of parameters."""
+        return len(self.names)
+
+    @property
+    def n_inertial(self) -> int:
+        return 10 * self.nb
+
+    def term_index(self, term: str, joint: int) -> int | None:
+        """Column of ``term`` of joint ``joint`` (velocity index), or None when the model lacks it."""
+        terms = self.terms.joint_terms
+        if term not in terms:
+            return None
+        return self.n_inertial + terms.index(term) * self.nv + joint
+
+    def unit(self, name: str) -> str:
+        key = name.rsplit(".", 1)[1]
+        return UNITS.get(key, "kg·m²")
+
+    def matrix(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, coulomb: np.ndarray | None = None) -> np.ndarray:
+        """Y stacked over N samples ``(N nv, p)``: q ``(N, nq)`` configurations, v, a ``(N, nv)``;
+        ``coulomb`` ``(N, nv)`` replaces the friction columns tanh(q̇ / v_s) (e.g. filtered like τ)."""
+        n, nv = len(q), self.nv
+        Y = np.zeros((n, nv, self.p))
+        model, data = self.model, self.data
+        for k in range(n):
+            Y[k, :, : self.n_inertial] = pin.computeJointTorqueRegressor(model, data, q[k], v[k], a[k])
+        diag = np.arange(nv)
+        friction = np.tanh(v / self.terms.friction_velocity) if coulomb is None else coulomb
+        columns = {"damping": v, "friction": friction, "armature": a, "offset": np.ones_like(v)}
+        for i, term in enumerate(self.terms.joint_terms):
+            Y[:, diag, self.n_inertial + i * nv + diag] = columns[term]
+        return Y.reshape(n * nv, self.p)
+
+    def torque(self, pi: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray, coulomb=None) -> np.ndarray:
+        """τ = Y π ``(N, nv)`` (N·m) at N samples (``coulomb`` as in :meth:`matrix`)."""
+        return (self.matrix(q, v, a, coulomb) @ pi).reshape(len(q), self.nv)
+
+    def random_samples(self, count: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``count`` seeded states (q inside the limits, q̇ and q̈ standard normal), for the structure of Y."""
+        rng = np.random.default_rng(seed)
+        q = np.stack([self.robot.random_configuration(rng) for _ in range(count)])
+        return q, rng.standard_normal((count, self.nv)), rng.standard_normal((count, self.nv))
+
+    def split(self, pi: np.ndarray) -> dict[str, np.ndarray]:
+        """π's per-joint terms by name (``(nv,)`` each; zeros for the terms the model lacks) and
+        ``"inertial"`` ``(nb, 10)``."""
+        out = {"inertial": pi[: self.n_inertial].reshape(self.nb, 10)}
+        for term in JOINT_TERMS:
+            idx = [self.term_index(term, j) for j in range(self.nv)]
+            out[term] = np.zeros(self.nv) if idx[0] is None else pi[idx]
+        return out
+
+
+__all__ = ["INERTIAL", "JOINT_TERMS", "ModelTerms", "Regressor"]

@@ -1,0 +1,170 @@
+"""The files of an identification folder and the lines ``armtrack identify`` prints.
+
+``DIR/identified.urdf``
+    the input URDF with every moving link's ``<inertial>`` and every moving joint's
+    ``<dynamics damping friction>`` replaced (:mod:`armtrack.identify.urdf`); it loads in
+    armtrack (``Robot.from_urdf``, with all its checks) and in plain Pinocchio.
+``DIR/identification.json``
+    the robot (file, SHA-256, locked joints, joints), per joint ``damping``, ``friction``,
+    ``armature`` (URDF has no element for it) and ``offset``, the friction law and its v_s, every
+    base parameter (its combination of standard parameters, value, σ, nominal value), rank,
+    condition number, method, consistency (per link: own mass, smallest pseudo-inertia
+    eigenvalue; the solver), the filter of each log, the residual RMS per joint, the
+    validation errors, timings and provenance;
+``DIR/torque_validation.png`` (with ``--validate``; else ``torque_fit.png`` on the fit's own samples)
+    measured against predicted torque per joint, the nominal model dashed;
+``DIR/parameters.png``
+    the base parameters with ±2σ bars beside their nominal values.
+
+Nothing is replaced without ``overwrite``; the folder is checked before any work.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from armtrack import _outputs, provenance
+from armtrack.errors import OverwriteError
+from armtrack.formats import dumps
+from armtrack.identify.result import Identification, Validation
+from armtrack.identify.urdf import write_identified_urdf
+from armtrack.models.identified import FORMAT, IDENTIFICATION_JSON, IDENTIFIED_URDF
+
+#: the figures of an identification folder, by stem
+FIGURES = ("torque_validation", "torque_fit", "parameters")
+
+
+def output_files(fmt: str = "png", validated: bool = True) -> tuple[str, ...]:
+    """The names ``armtrack identify`` writes into its folder."""
+    torque = "torque_validation" if validated else "torque_fit"
+    return (IDENTIFIED_URDF, IDENTIFICATION_JSON, f"{torque}.{fmt}", f"parameters.{fmt}")
+
+
+def check_outputs(out: str | Path, *, overwrite: bool, fmt: str = "png") -> Path:
+    """Refuse before any work: a folder that cannot be written, links, or existing files without ``overwrite``."""
+    folder = _outputs.check_folder(out)
+    paths = [folder / name for name in {*output_files(fmt, True), *output_files(fmt, False)}]
+    _outputs.check_no_links(paths)
+    existing = sorted(str(p) for p in paths if p.exists())
+    if existing and not overwrite:
+        raise OverwriteError(
+            f"{', '.join(existing)} already exist; pass --force (overwrite=True) to replace, or choose another "
+            "--out DIR"
+        )
+    return folder
+
+
+def to_dict(ident: Identification, validation: Validation | None = None) -> dict[str, Any]:
+    """identification.json's content (see the module)."""
+    robot, reg, base = ident.robot, ident.regressor, ident.base
+    terms = ident.joint_terms()
+    sigma, nominal = ident.sigma, ident.beta_nominal
+    params = [
+        {
+            "name": base.label(i),
+            "combination": base.combination(i),
+            "unit": reg.unit(base.label(i)),
+            "value": float(ident.beta[i]),
+            "sigma": float(sigma[i]),
+            "nominal": float(nominal[i]),
+        }
+        for i in range(base.rank)
+    ]
+    own = ident.own_links()
+    c = ident.consistency
+    return {
+        "format": FORMAT,
+        "robot": {
+            "name": robot.name,
+            "urdf": str(robot.urdf_path),
+            "urdf_sha256": provenance.file_sha256(robot.urdf_path),
+            "locked": dict(robot.locked),
+            "joint_names": list(robot.joint_names),
+            "links": list(reg.body_links),
+        },
+        "identified_urdf": IDENTIFIED_URDF,
+        "method": ident.settings.method,
+        "model_terms": list(reg.terms.joint_terms),
+        "joints": {j: {k: float(terms[k][i]) for k in terms} for i, j in enumerate(robot.joint_names)},
+        "friction_model": {"law": "b q̇ + f_c tanh(q̇ / v_s)", "velocity_scale": reg.terms.friction_velocity},
+        "links": {
+            link: {
+                "mass": float(own[b, 0]),
+                "com": (own[b, 1:4] / own[b, 0]).tolist() if own[b, 0] > 0 else None,
+                "min_pseudo_inertia_eigenvalue": c.min_eigenvalue[b],
+            }
+            for b, link in enumerate(reg.body_links)
+        },
+        "consistency": {"ok": c.ok, "solver": c.solver, "margin": ident.settings.margin},
+        "standard_parameters": {n: float(x) for n, x in zip(reg.names, ident.pi, strict=True)},
+        "rank": base.rank,
+        "parameters": reg.p,
+        "base_parameters": params,
+        "condition_number": ident.condition,
+        "logs": ident.sources,
+        "filter": ident.filters,
+        "residual_rms": dict(zip(robot.joint_names, ident.residual_rms().tolist(), strict=True)),
+        "weights": dict(zip(robot.joint_names, ident.weights.tolist(), strict=True)),
+        "validation": None if validation is None else validation.to_dict(),
+        "timings_s": ident.timings,
+        provenance.KEY: provenance.provenance(robot.urdf_path),
+    }
+
+
+def write(ident: Identification, out: str | Path, *, validation: Validation | None = None,
+          overwrite: bool = False, fmt: str = "png") -> list[str]:  # fmt: skip
+    """Write the folder's files (see the module); returns their names."""
+    from armtrack.identify import figures
+    from armtrack.plotting import save_figure
+
+    folder = check_outputs(out, overwrite=overwrite, fmt=fmt)
+    text = Path(ident.robot.urdf_path).read_text(encoding="utf-8-sig")
+    terms = ident.joint_terms()
+    links = {link: own for link, own in zip(ident.regressor.body_links, ident.own_links(), strict=True)}
+    dynamics = {
+        j: (float(terms["damping"][i]), float(terms["friction"][i])) for i, j in enumerate(ident.robot.joint_names)
+    }
+    folder.mkdir(parents=True, exist_ok=True)
+    names = list(output_files(fmt, validation is not None))
+    (folder / IDENTIFIED_URDF).write_text(write_identified_urdf(text, links, dynamics), encoding="utf-8")
+    (folder / IDENTIFICATION_JSON).write_text(dumps(to_dict(ident, validation), indent=2) + "\n", encoding="utf-8")
+    torque = figures.torque_figure(ident, validation)
+    save_figure(torque, folder / names[2], overwrite=True)
+    save_figure(figures.parameter_figure(ident), folder / names[3], overwrite=True)
+    return names
+
+
+def summary_lines(ident: Identification, validation: Validation | None = None) -> list[str]:
+    """What ``armtrack identify`` prints."""
+    f = ident.filters[0]
+    lines = [
+        f"{ident.robot.name}: {ident.regressor.p} standard parameters, {ident.base.rank} base parameters (rank), "
+        f"condition number {ident.condition:.3g}, method {ident.settings.method}",
+    ]
+    if "cutoff_hz" in f:
+        lines.append(
+            f"filter: band {f['band_hz']:.3g} Hz → Butterworth order {f['order']} zero-phase, cut-off "
+            f"{f['cutoff_hz']:.3g} Hz; {f['rate_hz']:g} Hz decimated ×{f['decimation']} to {f['samples']} samples"
+        )
+    c = ident.consistency
+    lines.append(f"physically consistent: {'yes' if c.ok else 'NO'} (solver: {c.solver})")
+    terms = ident.joint_terms()
+    for i, j in enumerate(ident.robot.joint_names):
+        lines.append(
+            f"  {j}: damping {terms['damping'][i]:.4g} N·m·s/rad, friction {terms['friction'][i]:.4g} N·m, "
+            f"armature {terms['armature'][i]:.4g} kg·m², residual RMS {ident.residual_rms()[i]:.3g} N·m"
+        )
+    if validation is not None:
+        d = validation.to_dict()
+        ident_e, nom_e = d["identified"], d["nominal"]
+        lines.append(
+            f"validation on {Path(validation.source).name}: torque RMS error "
+            f"{100 * ident_e['overall_relative_rms_error']:.2f} % overall, "
+            f"{100 * max(ident_e['relative_rms_error']):.2f} % worst joint (nominal URDF: "
+            f"{100 * nom_e['overall_relative_rms_error']:.1f} %, {100 * max(nom_e['relative_rms_error']):.1f} %)"
+        )
+    return lines
+
+
+__all__ = ["check_outputs", "output_files", "summary_lines", "to_dict", "write"]
