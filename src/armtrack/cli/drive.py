@@ -28,12 +28,16 @@ experiment file: as for armtrack run (see armtrack run --help), without [robot],
             friction_feedforward (N·m per joint, off) and friction_velocity_scale (rad/s, 0.01):
             Coulomb friction fed forward from the reference, f_c tanh(q̇_d / ε)
   [initial_state] q0: where the joint motion takes the arm before torque control (default q_d(0))
+  [model]   identified = "DIR" (or --model DIR): the controller and observer use an identification
+            of armtrack identify (its inertias and rotor inertias), and its damping and friction are
+            fed forward on q̇_d; the robot's own URDF is still checked against the robot
 
 exit status: 0 done, 1 aborted by a safety condition (the log is written), 2 refused, 130 Ctrl-C
 
 examples:
   armtrack drive examples/drive_fr3.toml --franka-sim
-  armtrack drive examples/drive_fr3.toml --franka 172.16.0.2 --dry-run"""
+  armtrack drive examples/drive_fr3.toml --franka 172.16.0.2 --dry-run
+  armtrack drive examples/identify_fr3/track.toml --franka-sim --model armtrack-out/identify_fr3/identified"""
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -54,6 +58,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="DIR", type=Path, help="output folder (default armtrack-out/drive)")
     p.add_argument("--force", action="store_true", help="replace existing output files")
     p.add_argument("--no-realtime", action="store_true", help="do not require a real-time kernel (--franka)")
+    p.add_argument("--model", metavar="DIR", type=Path, help="the controller's model: an armtrack identify folder")
     p.set_defaults(run=run)
 
 
@@ -87,6 +92,15 @@ def run(args: argparse.Namespace) -> int:
     friction = FrictionFeedforward(
         tuple(table.pop("friction_feedforward", ())), float(table.pop("friction_velocity_scale", 0.01))
     )
+    if args.model is not None:
+        if "model" in data:
+            raise ConfigError(f"{args.experiment.name}: [model] is given in the file and as --model; keep one")
+        data["model"] = {"identified": str(args.model.expanduser().resolve())}
+    if friction.coulomb and "identified" in data.get("model", {}):
+        raise ConfigError(
+            f"{args.experiment.name}: [drive] friction_feedforward and an identified model both give the friction "
+            "to feed forward; remove friction_feedforward (the identification's damping and friction are used)"
+        )
     limits = SafetyLimits.from_table(table)
     out_table = data.pop("output", {})
     out = args.out or (args.experiment.parent / out_table["dir"] if "dir" in out_table else Path("armtrack-out/drive"))
@@ -121,8 +135,12 @@ def _drive(args, data, limits, friction, out: Path, host: str, realtime: bool, s
     tables = {**data, "robot": {"urdf": str(urdf)}}
     tables.setdefault("simulation", {}).setdefault("mode", "sampled")
     exp = experiment_from_dict(tables, base_dir=args.experiment.parent, source=str(args.experiment))
+    if exp.model is not None:
+        print(f"controller model: {exp.model.name} ({'identified' if exp.model_friction is not None else '[model]'})",
+              file=sys.stderr)  # fmt: skip
+    ff = friction.model(robot.nv) if friction.coulomb else None
     outcome = franka.drive(
-        handle, exp, robot, limits, friction=friction, dry_run=args.dry_run, log=lambda s: print(s, file=sys.stderr)
+        handle, exp, robot, limits, friction=ff, dry_run=args.dry_run, log=lambda s: print(s, file=sys.stderr)
     )
     if outcome is None:
         print("dry run: all checks passed, nothing moved")
@@ -152,6 +170,7 @@ def _write(args, exp, tables, outcome, model_info, limits, out: Path) -> dict[st
     model_tables = {"description": tables.get("description", ""), "robot": {"urdf": "robot.urdf"}, **model_tables}
     # the gains as the drive resolved them (K1 = "mdiag:..." would otherwise use the new q0)
     model_tables["gains"] = {name: gain.to_list() for name, gain in exp.controller_gains().items()}
+    model_tables["trajectory"] = _absolute_paths(tables["trajectory"], args.experiment.parent)
     if len(res.t):  # the model starts where the robot did after the move to the start
         model_tables["initial_state"] = {"q0": [float(x) for x in res.q[0]]}
     header = (
@@ -183,6 +202,16 @@ def _write(args, exp, tables, outcome, model_info, limits, out: Path) -> dict[st
     }
     (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
     return summary
+
+
+def _absolute_paths(table: dict[str, Any], base: Path) -> dict[str, Any]:
+    """The [trajectory] table with its files (``csv``, ``file``) made absolute, as the experiment
+    file meant them, so that the copy written into the output folder still finds them."""
+    out = dict(table)
+    for key in ("csv", "file"):
+        if isinstance(out.get(key), str):
+            out[key] = str((base / Path(out[key]).expanduser()).resolve())
+    return out
 
 
 def _jsonable(x: Any) -> Any:

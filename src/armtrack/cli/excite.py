@@ -55,6 +55,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--base-frequency", metavar="HZ", type=number, default=0.1, help="f0, Hz (0.1: 10 s period)")
     p.add_argument("--start", metavar="Q", help="start posture 'a;b;...' rad (default the robot's reference posture)")
     p.add_argument("--position-margin", metavar="RAD", type=number, default=0.1, help="kept from limits (0.1)")
+    p.add_argument("--amplitude", metavar="RAD", help="largest |q − start| per joint, one or 'a;b;...' (none)")
     p.add_argument("--velocity-fraction", metavar="F", type=number, default=0.45, help="of the URDF limits (0.45)")
     p.add_argument("--max-acceleration", metavar="A", default="3", help="rad/s², one or 'a;b;...' (3)")
     p.add_argument("--torque-fraction", metavar="F", type=number, default=0.45, help="of the effort limits (0.45)")
@@ -74,9 +75,10 @@ def _settings(args: argparse.Namespace, robot) -> Any:
 
     start = None if args.start is None else tuple(per_joint(args.start, robot, "--start"))
     acc = per_joint(args.max_acceleration, robot, "--max-acceleration")
+    amp = None if args.amplitude is None else tuple(per_joint(args.amplitude, robot, "--amplitude").tolist())
     return ExcitationSettings(
         duration=args.duration, harmonics=args.harmonics, base_frequency=args.base_frequency, start=start,
-        position_margin=args.position_margin, velocity_fraction=args.velocity_fraction,
+        position_margin=args.position_margin, amplitude=amp, velocity_fraction=args.velocity_fraction,
         max_acceleration=tuple(acc.tolist()), torque_fraction=args.torque_fraction,
         terms=ModelTerms(friction=not args.no_friction, armature=not args.no_armature),
         iterations=args.iterations, seed=args.seed,

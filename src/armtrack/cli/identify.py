@@ -54,11 +54,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-friction", action="store_true", help="no damping or Coulomb friction terms")
     p.add_argument("--no-armature", action="store_true", help="no rotor-inertia terms")
     p.add_argument("--offset", action="store_true", help="a constant torque offset per joint")
-    p.add_argument("--friction-velocity", metavar="VS", type=number, default=0.01,
-                   help="v_s of the Coulomb law f_c tanh(q̇/v_s), rad/s (0.01, as the Pinocchio plant)")  # fmt: skip
+    p.add_argument("--friction-velocity", metavar="VS", type=_velocity, default="auto",
+                   help="v_s of the Coulomb law f_c tanh(q̇/v_s), rad/s, or auto (default: least residual)")  # fmt: skip
+    p.add_argument("--min-velocity", metavar="V", type=number, default=0.02,
+                   help="fit a joint's equation only where it moves at least V rad/s (0.02; 0 keeps all)")  # fmt: skip
     p.add_argument("--cutoff", metavar="HZ", type=number, help="low-pass cut-off (default: from the band)")
     p.add_argument("--excitation", metavar="FILE", type=path,
                    help="the excitation file the logs played (its band H f0 sets the cut-off)")  # fmt: skip
+    p.add_argument("--torque-shift", metavar="S", type=number, default=0.0,
+                   help="the logged torque acts at t + S s (0; h/2 held after its sample, −h/2 before)")  # fmt: skip
     p.add_argument("--derivatives", choices=("filter", "given"), default="filter",
                    help="filter (default: from q alone) or given (the logs' v[joint], a[joint] columns)")  # fmt: skip
     p.add_argument("--out", metavar="DIR", type=path, default=Path("armtrack-out/identify"), help="output folder")
@@ -67,18 +71,23 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run)
 
 
+def _velocity(text: str) -> float | str:
+    return "auto" if text.strip() == "auto" else number(text)
+
+
 def run(args: argparse.Namespace) -> int:
     """``armtrack identify``."""
     from armtrack.experiment.loading import load_robot
     from armtrack.identify import IdentifySettings, ModelTerms, identify, read_log, report
-    from armtrack.identify.pipeline import model_of
+    from armtrack.identify.pipeline import require_urdf
     from armtrack.trajectories.fourier import FourierSeries
 
     robot = load_robot(robot_table(args))
     terms = ModelTerms(friction=not args.no_friction, armature=not args.no_armature, offset=args.offset,
                        friction_velocity=args.friction_velocity)  # fmt: skip
-    settings = IdentifySettings(method=args.method, terms=terms, cutoff=args.cutoff, derivatives=args.derivatives)
-    model_of(robot, terms)  # refuses a robot without a URDF before any log is read
+    settings = IdentifySettings(method=args.method, terms=terms, cutoff=args.cutoff, derivatives=args.derivatives,
+                                torque_shift=args.torque_shift, min_velocity=args.min_velocity)  # fmt: skip
+    require_urdf(robot)  # before any log is read
     report.check_outputs(args.out, overwrite=args.force, fmt=args.format)
     band = None if args.excitation is None else FourierSeries.from_file(args.excitation, robot.joint_names).band
     given = args.derivatives == "given"

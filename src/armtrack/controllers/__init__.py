@@ -3,7 +3,7 @@
 * :class:`BacksteppingController` — the paper's eq. (14);
 * :class:`ComputedTorqueController`, :class:`PDGravityController` — baselines to compare with;
 * :class:`SlotineLiController` — Slotine and Li's passivity-based law;
-* :class:`FrictionFeedforward` — any of them plus a friction model fed forward on q̇_d;
+* :class:`FrictionCompensated` — any of them plus a friction model fed forward on q̇_d;
 * :class:`TorqueLimited` — any of them behind effort limits (deprecated: use the actuator stage
   :class:`armtrack.actuators.Actuator`).
 """
@@ -11,7 +11,7 @@
 from armtrack.controllers.backstepping import BacksteppingController
 from armtrack.controllers.base import Controller
 from armtrack.controllers.computed_torque import ComputedTorqueController, PDGravityController
-from armtrack.controllers.feedforward import FrictionFeedforward
+from armtrack.controllers.feedforward import FrictionCompensated
 from armtrack.controllers.saturation import TorqueLimited
 from armtrack.controllers.slotine_li import SlotineLiController
 
@@ -19,7 +19,7 @@ __all__ = [
     "BacksteppingController",
     "ComputedTorqueController",
     "Controller",
-    "FrictionFeedforward",
+    "FrictionCompensated",
     "PDGravityController",
     "SlotineLiController",
     "TorqueLimited",

@@ -19,7 +19,7 @@ from armtrack.models.friction import FrictionModel
 from armtrack.reference import Reference
 
 
-class FrictionFeedforward(Controller):
+class FrictionCompensated(Controller):
     """``controller`` plus the friction model's torque at q̇_d (see the module).
 
     Args:
@@ -32,9 +32,9 @@ class FrictionFeedforward(Controller):
 
     def __init__(self, controller: Controller, friction: FrictionModel) -> None:
         if not isinstance(controller, Controller):
-            raise ConfigError(f"FrictionFeedforward wraps a Controller, got {type(controller).__name__}")
+            raise ConfigError(f"FrictionCompensated wraps a Controller, got {type(controller).__name__}")
         if not isinstance(friction, FrictionModel):
-            raise ConfigError(f"FrictionFeedforward needs a FrictionModel, got {type(friction).__name__}")
+            raise ConfigError(f"FrictionCompensated needs a FrictionModel, got {type(friction).__name__}")
         robot = getattr(controller, "robot", None)
         if robot is not None:
             friction.check_size(robot.nv, f"the controller's robot '{robot.name}'")
@@ -60,4 +60,4 @@ class _Run:
         return self.run.torque(t, q, v_hat, ref) + self.friction.torque(ref.v)
 
 
-__all__ = ["FrictionFeedforward"]
+__all__ = ["FrictionCompensated"]

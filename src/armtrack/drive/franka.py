@@ -10,8 +10,11 @@ Sequence of :func:`drive` (every check before the first motion):
 3. move to q(0) with franky's own joint motion (``JointMotion``, slowed by ``move_speed``);
 4. run a ``SimpleTorqueMotion`` whose callback feeds the measured q (only q) to the
    :class:`~armtrack.online.Tracker` and publishes u = τ (+ an optional friction feedforward
-   from the reference, :class:`FrictionFeedforward`) − G(q), clipped and rate-limited
-   (:func:`~armtrack.drive.safety.shape_command`); the robot adds gravity itself;
+   from the reference, a :class:`~armtrack.models.friction.FrictionModel`: the ``[drive]``
+   table's :class:`FrictionFeedforward` or an identification's) − G(q), clipped and rate-limited
+   (:func:`~armtrack.drive.safety.shape_command`); the robot adds gravity itself. The controller
+   and observer run on the experiment's controller model (``[model]``, ``--model DIR``: an
+   identification with its rotor inertia), G(q) is the robot's own URDF model's;
 5. at t_final, on an abort condition, an error or Ctrl-C: hand over to franky's
    ``TorqueStopMotion`` (torque ramped into joint damping until the arm rests) and keep the log.
 
@@ -33,6 +36,7 @@ import pinocchio as pin
 from armtrack.drive.model import Load, check_against_driver, check_postures, save_model
 from armtrack.drive.safety import Monitor, SafetyLimits, check_reference, check_start, shape_command
 from armtrack.errors import ArmtrackError, ConfigError
+from armtrack.models.friction import FrictionModel
 from armtrack.online import Tracker
 from armtrack.robot import Robot
 from armtrack.simulation.result import SimulationResult
@@ -77,6 +81,7 @@ class DriveLog:
         step_latency: wall time of each tracker step (s), ``(T,)``.
         loop_latency: wall time of the whole callback (tracker step + command shaping) (s), ``(T,)``.
         command: the torque published, u = τ − G(q) after clipping and rate limiting (N·m), ``(T, nv)``.
+        joint_torque: the joint torque the robot reports (``tau_J``) at each sample (N·m), ``(T, nv)``.
         at_limit: whether some |τ_j| reached its effort limit, ``(T,)``.
         aborted: the reason the drive stopped early, or ``None``.
         info: checks, settings and counts, JSON-ready.
@@ -87,6 +92,7 @@ class DriveLog:
     step_latency: np.ndarray
     loop_latency: np.ndarray
     command: np.ndarray
+    joint_torque: np.ndarray
     at_limit: np.ndarray
     aborted: str | None
     info: dict[str, Any] = field(default_factory=dict)
@@ -123,6 +129,10 @@ class FrictionFeedforward:
             )
         return np.array(self.coulomb, dtype=float)
 
+    def model(self, nv: int) -> FrictionModel:
+        """The law f_c tanh(q̇_d / ε) as a :class:`FrictionModel` (no damping)."""
+        return FrictionModel((0.0,) * nv, tuple(self.vector(nv)), self.velocity_scale)
+
 
 class _TorqueLoop:
     """The callback of the torque motion; runs in franky's control thread."""
@@ -134,17 +144,18 @@ class _TorqueLoop:
         limits: SafetyLimits,
         t_final: float,
         motion,
-        friction: FrictionFeedforward,
+        friction: FrictionModel,
     ) -> None:
         self.tracker, self.limits, self.t_final, self.motion = tracker, limits, t_final, motion
-        self.f_c, self.inv_eps = friction.vector(robot.nv), 1.0 / friction.velocity_scale
-        self.use_friction = bool(np.any(self.f_c))
+        friction.check_size(robot.nv, f"robot '{robot.name}'")
+        self.friction, self.use_friction = friction, not friction.is_zero
         self.model, self.data = robot.model, robot.model.createData()
         self.effort = robot.effort_limits
         self.monitor = Monitor(limits, tracker.rate)
         n, nv = tracker.capacity, robot.nv
         self.period, self.latency = np.full(n, np.nan), np.full(n, np.nan)
         self.command, self.at_limit = np.full((n, nv), np.nan), np.zeros(n, dtype=bool)
+        self.joint_torque = np.full((n, nv), np.nan)
         self.u = np.zeros(nv)
         self.zero = np.zeros(nv)
         self.started = self.finished = False
@@ -162,12 +173,13 @@ class _TorqueLoop:
                 self.started = True
             tau = self.tracker.step(t, q, state.dq)
             if self.use_friction:
-                tau = tau + self.f_c * np.tanh(self.tracker.reference.v * self.inv_eps)
+                tau = tau + self.friction.torque(self.tracker.reference.v)
             g = pin.computeGeneralizedGravity(self.model, self.data, q)
             u, at_limit = shape_command(tau, g, self.u, self.effort, self.limits.max_delta_tau)
             k = self.tracker.n - 1
             lat = time.perf_counter() - tick
             self.period[k], self.latency[k], self.command[k], self.at_limit[k] = dt.to_sec(), lat, u, at_limit
+            self.joint_torque[k] = state.tau_J
             reason = self.monitor.check(q, tau, self.tracker.error_norm, dt.to_sec() if k else 0.0, lat, at_limit)
             if reason is not None:
                 self.abort = f"aborted at t = {t - self.tracker.t0:.3f} s: {reason}"
@@ -210,14 +222,16 @@ def drive(
     robot: Robot,
     limits: SafetyLimits,
     *,
-    friction: FrictionFeedforward = FrictionFeedforward(),
+    friction: FrictionModel | None = None,
     dry_run: bool = False,
     log=print,
 ) -> DriveLog | None:
     """Check, move to the start and track ``exp.trajectory`` on the connected robot ``handle``.
 
-    ``exp`` is an :class:`~armtrack.experiment.Experiment` on ``robot`` (sampled at 1 kHz);
-    ``friction`` an optional feedforward from the reference (off by default).
+    ``exp`` is an :class:`~armtrack.experiment.Experiment` on ``robot`` (sampled at 1 kHz); its
+    controller model (``exp.controller_model``: ``robot``, or an identified model) runs the
+    controller and observer; ``friction`` is fed forward from the reference (default
+    ``exp.model_friction``, else none).
     Returns ``None`` after a dry run, else the :class:`DriveLog` (also when aborted).
 
     Raises:
@@ -243,9 +257,12 @@ def drive(
     from armtrack.controllers import BacksteppingController
     from armtrack.observers import LinearVelocityObserver
 
-    ctrl = BacksteppingController(robot, gains["Lambda1"], gains["K1"])
-    obs = LinearVelocityObserver(robot, gains["L_d"], discretization=exp.discretization)
-    tracker = Tracker(robot, exp.trajectory, ctrl, obs, FRANKA_RATE, duration=exp.t_final + TAIL)
+    model = exp.controller_model
+    if friction is None:
+        friction = exp.model_friction if exp.model_friction is not None else FrictionModel.zero(robot.nv)
+    ctrl = BacksteppingController(model, gains["Lambda1"], gains["K1"])
+    obs = LinearVelocityObserver(model, gains["L_d"], discretization=exp.discretization)
+    tracker = Tracker(model, exp.trajectory, ctrl, obs, FRANKA_RATE, duration=exp.t_final + TAIL)
     try:
         handle.recover_from_errors()
         handle.move(franky.JointMotion(target.tolist(), relative_dynamics_factor=limits.move_speed))
@@ -313,7 +330,9 @@ def _log(tracker: Tracker, loop: _TorqueLoop, exp, checks, distance) -> DriveLog
     keep = 0 if res is None else len(res.t)
     info = {
         "aborted": loop.abort,
-        "friction_feedforward": {"coulomb": loop.f_c.tolist(), "velocity_scale": 1.0 / loop.inv_eps},
+        "friction_feedforward": loop.friction.to_dict(),
+        "controller_model": exp.controller_model.name,
+        "armature": exp.controller_model.model.armature.tolist(),
         "reference_checks": checks,
         "start_distance_rad": distance,
         "late_samples": loop.monitor.late_total,
@@ -323,8 +342,8 @@ def _log(tracker: Tracker, loop: _TorqueLoop, exp, checks, distance) -> DriveLog
         "loop_latency_us": _stats(loop.latency[:keep]),
     }
     step = tracker.latency[:keep] if tracker.n else np.empty(0)
-    return DriveLog(res, loop.period[:keep], step, loop.latency[:keep], loop.command[:keep], loop.at_limit[:keep],
-                    loop.abort, info)  # fmt: skip
+    return DriveLog(res, loop.period[:keep], step, loop.latency[:keep], loop.command[:keep],
+                    loop.joint_torque[:keep], loop.at_limit[:keep], loop.abort, info)  # fmt: skip
 
 
 def _stats(x: np.ndarray) -> dict[str, float]:

@@ -3,8 +3,9 @@
 * ``trajectory.csv`` — the drive in the same format as ``armtrack run`` (every 0.01 s: ``t``,
   then per joint ``q, q_ref, v, v_hat, tau``; ``v`` is the robot's measured q̇, a diagnostic);
 * ``drive.csv`` — every sample: ``t``, the robot-clock period (ms), the step latency of the
-  tracker and of the whole callback (µs), the torque-limit flag and the published command
-  u = τ − G(q) per joint (N·m);
+  tracker and of the whole callback (µs), the torque-limit flag, the published command
+  u = τ − G(q) per joint (N·m), the measured joint positions ``q[joint]`` (rad) and the joint
+  torque the robot reports ``tau_J[joint]`` (N·m): the log ``armtrack identify`` reads;
 * ``robot.urdf`` — the robot's URDF with its flange load, as armtrack modelled it;
 * ``experiment.toml`` — the same experiment on that URDF, for ``armtrack run``;
 * ``model/`` — that ``armtrack run`` (``trajectory.csv``, ``summary.json``, figures);
@@ -70,12 +71,15 @@ def write_drive_csv(path: Path, log, *, overwrite: bool = False) -> None:
     step_lat = log.step_latency
     header = ["t", "period_ms", "step_latency_us", "loop_latency_us", "at_torque_limit"]
     header += [f"u[{j}]" for j in res.joint_names]
+    header += [f"q[{j}]" for j in res.joint_names] + [f"tau_J[{j}]" for j in res.joint_names]
+    q = res.q  # joint coordinates, (T, nv)
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(header)
         for k in range(n):
             row = [res.t[k], log.period[k] * 1e3, step_lat[k] * 1e6, log.loop_latency[k] * 1e6, int(log.at_limit[k])]
-            w.writerow([f"{x:.10g}" for x in row] + [f"{x:.10g}" for x in log.command[k]])
+            values = [*row, *log.command[k], *q[k], *log.joint_torque[k]]
+            w.writerow([f"{x:.10g}" for x in values])
 
 
 def _toml_value(x: Any) -> str:

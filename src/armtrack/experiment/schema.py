@@ -114,7 +114,7 @@ class Experiment:
             ``[actuator]`` and ``[model]`` (:class:`~armtrack.components.Components`).
         model: the controller's and observer's robot (``[model]``); default ``robot``.
         model_friction: a friction model the controller feeds forward on q̇_d
-            (:class:`~armtrack.controllers.FrictionFeedforward`; ``[model] identified``); default none.
+            (:class:`~armtrack.controllers.FrictionCompensated`; ``[model] identified``); default none.
     """
 
     robot: Robot
@@ -257,9 +257,9 @@ class Experiment:
             )
         controller = comps.build_controller(model, self.gains, gain, run)
         if self.model_friction is not None:
-            from armtrack.controllers.feedforward import FrictionFeedforward
+            from armtrack.controllers.feedforward import FrictionCompensated
 
-            controller = FrictionFeedforward(controller, self.model_friction)
+            controller = FrictionCompensated(controller, self.model_friction)
         return {
             "controller": controller,
             "observer": comps.build_observer(model, self.gains, gain, run),

@@ -82,14 +82,45 @@ class Consistency:
     solver: str = "none"
 
 
-def check_consistency(regressor: Regressor, pi: np.ndarray, fixed: np.ndarray, margin: float = MARGIN) -> Consistency:
-    """Whether ``pi`` satisfies the constraints of the module (``fixed`` ``(nb, 10)``: F_b)."""
+def from_pseudo_inertia(J: np.ndarray) -> np.ndarray:
+    """The 10 parameters of a pseudo-inertia J ``(4, 4)``: m = J₄₄, h = J[:3, 3], I = tr(Σ) 𝟙 − Σ."""
+    sigma = J[:3, :3]
+    inertia = np.trace(sigma) * np.eye(3) - sigma
+    return np.array([J[3, 3], *J[:3, 3], inertia[0, 0], inertia[0, 1], inertia[1, 1], inertia[0, 2],
+                     inertia[1, 2], inertia[2, 2]])  # fmt: skip
+
+
+def polish(regressor: Regressor, pi: np.ndarray, fixed: np.ndarray, margin: float = MARGIN) -> np.ndarray:
+    """``pi`` with every link's own pseudo-inertia lifted to at least its floor, max(ε λ_min(J⁰),
+    1e-9 λ_max(J⁰)), and the bounded terms to ≥ 0: it moves π only by the solver's round-off, so
+    that what ``identified.urdf`` holds is strictly a rigid body (as the URDF loader checks)."""
+    pi = np.array(pi, dtype=float)
+    nominal = regressor.nominal[: regressor.n_inertial].reshape(regressor.nb, 10)
+    for b in range(regressor.nb):
+        sl = slice(10 * b, 10 * b + 10)
+        eig0 = np.linalg.eigvalsh(pseudo_inertia(nominal[b] - fixed[b]))
+        floor = max(margin * eig0[0], 1e-9 * max(eig0[-1], 1e-300))
+        lam, V = np.linalg.eigh(pseudo_inertia(pi[sl] - fixed[b]))
+        if lam[0] < floor:
+            pi[sl] = from_pseudo_inertia((V * np.maximum(lam, floor)) @ V.T) + fixed[b]
+    for term in NONNEGATIVE_TERMS:
+        idx = [regressor.term_index(term, j) for j in range(regressor.nv)]
+        if idx[0] is not None:
+            pi[idx] = np.maximum(pi[idx], 0.0)
+    return pi
+
+
+def check_consistency(
+    regressor: Regressor, pi: np.ndarray, fixed: np.ndarray, margin: float = MARGIN, tolerance: float = 1e-7
+) -> Consistency:
+    """Whether ``pi`` satisfies the constraints of the module (``fixed`` ``(nb, 10)``: F_b), to
+    ``tolerance`` relative to the largest entry of each nominal J⁰."""
     own = pi[: regressor.n_inertial].reshape(regressor.nb, 10) - fixed
     own0 = regressor.nominal[: regressor.n_inertial].reshape(regressor.nb, 10) - fixed
     ok, eigs = True, []
     for b in range(regressor.nb):
         J, J0 = pseudo_inertia(own[b]), pseudo_inertia(own0[b])
-        tol = 1e-7 * max(1e-12, float(np.abs(J0).max()))
+        tol = tolerance * max(1e-12, float(np.abs(J0).max()))
         ok &= bool(np.linalg.eigvalsh(J - margin * J0).min() >= -tol)
         eigs.append(float(np.linalg.eigvalsh(J).min()))
     terms = regressor.split(pi)
@@ -138,15 +169,11 @@ def consistent_fit(
     c = z - R @ base.K @ pi0
     delta = np.linalg.lstsq(A, c, rcond=None)[0]  # minimum norm: the URDF's values where Y sees nothing
     pi = pi0 + scale * delta
-    report = check_consistency(regressor, pi, fixed, margin)
+    report = check_consistency(regressor, pi, fixed, margin, tolerance=0.0)
     if report.ok:
         return pi, report
     delta, status = _solve(regressor, base, A, c, fixed, scale, margin)
-    pi = pi0 + scale * delta
-    for term in NONNEGATIVE_TERMS:  # the solver's round-off below a bound
-        idx = [regressor.term_index(term, j) for j in range(regressor.nv)]
-        if idx[0] is not None:
-            pi[idx] = np.maximum(pi[idx], 0.0)
+    pi = polish(regressor, pi0 + scale * delta, fixed, margin)  # the solver's round-off below a bound
     report = check_consistency(regressor, pi, fixed, 0.99 * margin)
     return pi, Consistency(report.ok, report.min_eigenvalue, report.masses, status)
 

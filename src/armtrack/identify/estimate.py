@@ -1,11 +1,12 @@
 """Least-squares estimates of the base parameters, their standard errors, and the check that a
 motion excites them all.
 
-With the base regressor Y_B ``(N nv, r)`` and the stacked torques τ ``(N nv,)``:
+With the base regressor Y_B ``(M, r)`` and the stacked torques τ ``(M,)`` (M rows, each one
+joint's equation at one sample; ``joints`` ``(M,)`` says which joint):
 
 * ordinary least squares (OLS): β̂ = argmin ‖Y_B β − τ‖²;
 * weighted (WLS): each joint's rows divided by its noise level σ_j, the RMS of the joint's OLS
-  residual (Gautier's weighting; σ_j² = ‖r_j‖² / (N − r / nv)), so that a joint with large
+  residual (Gautier's weighting; σ_j² = ‖r_j‖² / (N_j − r / nv)), so that a joint with large
   torques does not drown the others: β̂ = argmin ‖W (Y_B β − τ)‖², W = diag(1/σ_j);
 * standard errors from the residual covariance: Cov(β̂) = s² (Y_Bᵀ W² Y_B)⁻¹ with
   s² = ‖W r‖² / (N nv − r), σ(β̂_i) = √Cov_ii.
@@ -36,13 +37,19 @@ class LeastSquares:
         beta: β̂ ``(r,)``.
         cov: Cov(β̂) ``(r, r)``.
         weights: 1/σ_j per joint ``(nv,)`` (ones for OLS).
-        residual: τ − Y_B β̂ per sample and joint ``(N, nv)`` (N·m).
+        residual: τ − Y_B β̂ per row ``(M,)`` (N·m).
+        joints: the joint of each row ``(M,)``.
     """
 
     beta: np.ndarray
     cov: np.ndarray
     weights: np.ndarray
     residual: np.ndarray
+    joints: np.ndarray
+
+    def residual_rms(self, nv: int) -> np.ndarray:
+        """RMS of the residual per joint ``(nv,)`` (N·m)."""
+        return np.array([np.sqrt(np.mean(self.residual[self.joints == j] ** 2)) for j in range(nv)])
 
     @property
     def sigma(self) -> np.ndarray:
@@ -50,10 +57,12 @@ class LeastSquares:
         return np.sqrt(np.maximum(np.diag(self.cov), 0.0))
 
 
-def least_squares(Yb: np.ndarray, tau: np.ndarray, nv: int, weights: np.ndarray | None = None) -> LeastSquares:
-    """β̂ and its covariance for rows weighted by joint (``weights`` ``(nv,)``, default ones)."""
+def least_squares(
+    Yb: np.ndarray, tau: np.ndarray, joints: np.ndarray, nv: int, weights: np.ndarray | None = None
+) -> LeastSquares:
+    """β̂ and its covariance for rows weighted by their joint (``weights`` ``(nv,)``, default ones)."""
     w = np.ones(nv) if weights is None else np.asarray(weights, dtype=float)
-    row_w = np.tile(w, len(tau) // nv)
+    row_w = w[joints]
     A, y = Yb * row_w[:, None], tau * row_w
     Q, R = np.linalg.qr(A)
     beta = np.linalg.solve(R, Q.T @ y)
@@ -62,14 +71,15 @@ def least_squares(Yb: np.ndarray, tau: np.ndarray, nv: int, weights: np.ndarray 
     s2 = float(r @ r) / dof
     R_inv = np.linalg.inv(R)
     cov = s2 * (R_inv @ R_inv.T)
-    residual = (tau - Yb @ beta).reshape(-1, nv)
-    return LeastSquares(beta, cov, w, residual)
+    return LeastSquares(beta, cov, w, tau - Yb @ beta, joints)
 
 
-def joint_weights(residual: np.ndarray, rank: int) -> np.ndarray:
-    """1/σ_j from the residuals ``(N, nv)`` of a first fit, σ_j² = ‖r_j‖² / (N − r/nv)."""
-    n, nv = residual.shape
-    sigma = np.sqrt(np.sum(residual**2, axis=0) / max(n - rank / nv, 1.0))
+def joint_weights(fit: LeastSquares, nv: int, rank: int) -> np.ndarray:
+    """1/σ_j from the residuals of a first fit, σ_j² = ‖r_j‖² / (N_j − r/nv)."""
+    sigma = np.array(
+        [np.sqrt(np.sum(fit.residual[fit.joints == j] ** 2) / max(np.sum(fit.joints == j) - rank / nv, 1.0))
+         for j in range(nv)]
+    )  # fmt: skip
     floor = 1e-9 * max(float(sigma.max()), 1e-300)
     return 1.0 / np.maximum(sigma, floor)
 

@@ -7,18 +7,21 @@ base frequency f₀ are given). Problem, solved by SLSQP (``scipy.optimize.minim
 
     minimise   log κ(Y_B(q(t), q̇(t), q̈(t)) D⁻¹)          over one period, :data:`OBJECTIVE_POINTS` times
     subject to Σₗ l a_jl = 0,  Σₗ l² b_jl = 0               (at rest at t = 0 and after every period)
-               q_min,j + m ≤ q_j(t) ≤ q_max,j − m           (position limits with margin m)
+               q_min,j + m ≤ q_j(t) ≤ q_max,j − m           (position limits with margin m,
+               |q_j(t) − s_j| ≤ A_j                          and an optional range A about the start)
                |q̇_j(t)| ≤ α v_max,j,  |q̈_j(t)| ≤ a_max,j    (velocity fraction α, acceleration limit)
+               |τ_j(t)| ≤ β τ_max,j                         (the nominal model's RNEA, effort fraction β)
 
 κ is the condition number of the base regressor (inertial, friction and rotor-inertia columns of
 :mod:`~armtrack.identify.regressor`, reduced to the base parameters of
 :mod:`~armtrack.identify.base`) with unit-norm columns D, so it does not depend on units. q, q̇
-and q̈ are linear in the coefficients, so every limit is a linear inequality, imposed on a grid
-of :data:`CONSTRAINT_POINTS_PER_HARMONIC` H points per period; the result is checked on a
-1 ms grid afterwards and shrunk towards s if a limit is crossed between grid points. The
-nominal model's torque is then checked against ``torque_fraction`` of the effort limits, and
-the motion shrunk until it fits. The initial coefficients are seeded random numbers decaying
-like 1/l, projected onto the rest conditions and scaled inside the limits.
+and q̈ are linear in the coefficients, so every kinematic limit is a linear inequality, imposed
+on a grid of :data:`CONSTRAINT_POINTS_PER_HARMONIC` H points per period; the torque limit is a
+nonlinear one on the same grid, with its exact Jacobian from Pinocchio's RNEA derivatives
+(∂τ/∂x = ∂τ/∂q ∂q/∂x + ∂τ/∂q̇ ∂q̇/∂x + M ∂q̈/∂x). The result is checked on a 1 ms grid
+afterwards and shrunk towards s until no limit is crossed between grid points. The initial
+coefficients are seeded random numbers decaying like 1/l, projected onto the rest conditions
+and scaled inside the limits.
 """
 
 from __future__ import annotations
@@ -42,6 +45,8 @@ OBJECTIVE_POINTS = 12
 CONSTRAINT_POINTS_PER_HARMONIC = 10
 #: spacing of the final check of the limits (s)
 CHECK_DT = 1e-3
+#: the optimiser's torque bound, as a share of the one asked for (the rest absorbs its round-off)
+TORQUE_SAFETY = 0.98
 
 
 @dataclass(frozen=True)
@@ -53,6 +58,9 @@ class ExcitationSettings:
         harmonics: H ≥ 1; base_frequency: f₀ (Hz).
         start: s ``(nv,)``, the posture at rest at the start and end (default the robot's reference posture).
         position_margin: m (rad) kept from each position limit.
+        amplitude: A, the largest |q_j − s_j| (rad), one value or one per joint; default none (the
+            limits alone). A box about a posture known to be free keeps the arm away from
+            obstacles and from itself, which the excitation does not model.
         velocity_fraction: α of the URDF velocity limits, in (0, 1].
         max_acceleration: a_max, one value or one per joint (rad/s²).
         torque_fraction: the nominal model's torque stays below this fraction of the effort limits.
@@ -65,6 +73,7 @@ class ExcitationSettings:
     base_frequency: float = 0.1
     start: tuple[float, ...] | None = None
     position_margin: float = 0.1
+    amplitude: float | tuple[float, ...] | None = None
     velocity_fraction: float = 0.5
     max_acceleration: float | tuple[float, ...] = 3.0
     torque_fraction: float = 0.5
@@ -90,6 +99,10 @@ class ExcitationSettings:
                 raise ConfigError(f"excitation {name} must be a whole number ≥ {1 if name != 'seed' else 0}, got {x!r}")
         if not (np.isfinite(self.position_margin) and self.position_margin >= 0):
             raise ConfigError(f"excitation position_margin must be ≥ 0 rad, got {self.position_margin!r}")
+        if self.amplitude is not None:
+            amp = np.atleast_1d(np.asarray(self.amplitude, dtype=float))
+            if not np.all(np.isfinite(amp)) or np.any(amp <= 0):
+                raise ConfigError(f"excitation amplitude must be positive (rad), got {self.amplitude!r}")
         acc = np.atleast_1d(np.asarray(self.max_acceleration, dtype=float))
         if not np.all(np.isfinite(acc)) or np.any(acc <= 0):
             raise ConfigError(f"excitation max_acceleration must be positive (rad/s²), got {self.max_acceleration!r}")
@@ -118,6 +131,9 @@ def _limits(robot: Robot, s: ExcitationSettings, start: np.ndarray) -> dict[str,
     lo, hi = robot.position_limits
     lo, hi = lo + s.position_margin, hi - s.position_margin
     bad = np.flatnonzero((start < lo) | (start > hi))
+    if s.amplitude is not None and not bad.size:
+        amp = np.broadcast_to(np.asarray(s.amplitude, dtype=float), (robot.nv,))
+        lo, hi = np.maximum(lo, start - amp), np.minimum(hi, start + amp)
     if bad.size:
         j = int(bad[0])
         raise ConfigError(
@@ -204,7 +220,8 @@ def design_excitation(robot: Robot, settings: ExcitationSettings = ExcitationSet
         return _log_condition(regressor.matrix(conf, v, a)[:, base.independent])
 
     x0 = _initial(nv, H, s.seed, E, G, h)
-    x = _optimise(log_kappa, x0, G, h, E, s.iterations)
+    torque = _TorqueLimit(robot, con, start, TORQUE_SAFETY * s.torque_fraction)
+    x = _optimise(log_kappa, x0, G, h, E, torque, s.iterations)
     series, shrink = _within_limits(robot, x.reshape(nv, 2 * H), start, lim, s)
     kappas = [_kappa(regressor, base, robot, obj, z, start) for z in (x0, series_x(series))]
     report = _report(robot, series, s, lim, kappas, regressor, base, shrink, time.perf_counter() - clock)
@@ -225,16 +242,71 @@ def series_x(series: FourierSeries) -> np.ndarray:
     return np.hstack([series.a, series.b]).reshape(-1)
 
 
-def _optimise(fun, x0: np.ndarray, G: np.ndarray, h: np.ndarray, E: np.ndarray, iterations: int) -> np.ndarray:
+class _TorqueLimit:
+    """β τ_max,j ∓ τ_j(t_i) ≥ 0 on the grid of ``basis``, with the nominal model's RNEA, and its Jacobian."""
+
+    def __init__(self, robot: Robot, basis: _Bases, start: np.ndarray, fraction: float) -> None:
+        import pinocchio as pin
+
+        self.pin, self.robot, self.basis, self.start = pin, robot, basis, start
+        self.model, self.data = robot.model, robot.model.createData()
+        effort = robot.effort_limits
+        self.bound = np.where(effort > 0, fraction * effort, np.inf)
+        self.checked = np.isfinite(self.bound)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        nv = self.robot.nv
+        q, v, a = self.basis.states(x.reshape(nv, -1), self.start)
+        tau = np.stack([self.pin.rnea(self.model, self.data, self.robot.to_configuration(q[i]), v[i], a[i])
+                        for i in range(len(q))])[:, self.checked]  # fmt: skip
+        b = self.bound[self.checked]
+        return np.concatenate([(b - tau).ravel(), (b + tau).ravel()])
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        nv, B = self.robot.nv, self.basis
+        q, v, a = B.states(x.reshape(nv, -1), self.start)
+        rows = []
+        for i in range(len(q)):
+            dq, dv, M = self.pin.computeRNEADerivatives(
+                self.model, self.data, self.robot.to_configuration(q[i]), v[i], a[i]
+            )
+            M = np.triu(M) + np.triu(M, 1).T
+            # ∂τ/∂x[:, block j] = dq[:, j] Pq_i + dv[:, j] Pv_i + M[:, j] Pa_i
+            d = dq[:, :, None] * B.q[i] + dv[:, :, None] * B.v[i] + M[:, :, None] * B.a[i]
+            rows.append(d.reshape(nv, -1)[self.checked])
+        J = np.stack(rows).reshape(-1, x.size)
+        return np.vstack([-J, J])
+
+
+def _optimise(fun, x0: np.ndarray, G: np.ndarray, h: np.ndarray, E: np.ndarray, torque, iterations: int) -> np.ndarray:
     from scipy.optimize import minimize
 
     constraints = [
         {"type": "eq", "fun": lambda x: E @ x, "jac": lambda x: E},
         {"type": "ineq", "fun": lambda x: G @ x + h, "jac": lambda x: G},
+        {"type": "ineq", "fun": torque, "jac": torque.jacobian},
     ]
+    x0 = _torque_feasible(x0, torque)
     res = minimize(fun, x0, method="SLSQP", constraints=constraints, options={"maxiter": iterations, "ftol": 1e-6})
-    x = res.x if np.all(G @ res.x + h >= -1e-9) and fun(res.x) <= fun(x0) else x0
+    ok = np.all(G @ res.x + h >= -1e-6) and np.all(torque(res.x) >= -1e-3)
+    x = res.x if ok and fun(res.x) <= fun(x0) else x0
     return x - E.T @ np.linalg.solve(E @ E.T, E @ x)  # exactly at rest at the ends
+
+
+def _torque_feasible(x: np.ndarray, torque) -> np.ndarray:
+    """``x`` shrunk (×0.8 at a time) until the torque limit holds on the grid.
+
+    Raises:
+        ConfigError: not even a small motion about the start fits.
+    """
+    for _ in range(40):
+        if np.all(torque(x) >= 0):
+            return x
+        x = 0.8 * x
+    raise ConfigError(
+        "the nominal model needs more than the allowed fraction of the effort limits even at rest at the start "
+        "posture; choose another --start (one the arm holds easily) or a larger --torque-fraction"
+    )
 
 
 def _within_limits(robot: Robot, x: np.ndarray, start: np.ndarray, lim: dict, s: ExcitationSettings):
@@ -251,14 +323,14 @@ def _within_limits(robot: Robot, x: np.ndarray, start: np.ndarray, lim: dict, s:
               *(lim["acceleration"] / np.maximum(np.abs(a).max(axis=0), 1e-300)).tolist()]  # fmt: skip
     factor = min(ratios)
     effort = robot.effort_limits
-    for _ in range(30):
+    for _ in range(100):
         qs, vs, acs = fine.states(factor * x, start)
         conf = np.stack([robot.to_configuration(th) for th in qs[::10]])
         tau = np.stack([robot.inverse_dynamics(c, vv, aa) for c, vv, aa in zip(conf, vs[::10], acs[::10], strict=True)])
         use = np.abs(tau).max(axis=0) / np.where(effort > 0, effort, np.inf)
         if use.max() <= s.torque_fraction:
             break
-        factor *= 0.85
+        factor *= 0.98
     else:
         raise ConfigError(
             f"the nominal model needs more than {s.torque_fraction:.0%} of the effort limits even for a small motion "
@@ -295,6 +367,7 @@ def _report(robot, series, s, lim, kappas, regressor, base, shrink, elapsed) -> 
             "position_lower": lim["lower"].tolist(),
             "position_upper": lim["upper"].tolist(),
             "position_margin": s.position_margin,
+            "amplitude": s.amplitude,
             "velocity": lim["velocity"].tolist(),
             "velocity_fraction": s.velocity_fraction,
             "acceleration": lim["acceleration"].tolist(),

@@ -30,6 +30,7 @@ A log with ``derivatives="given"`` (exact q̇, q̈ of a synthetic motion) skips 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -45,9 +46,9 @@ JITTER = 0.01
 BAND_ENERGY = 0.995
 #: Butterworth order, cut-off factor over the band, its floor (Hz) and ceiling (fraction of the rate)
 ORDER = 4
-CUTOFF_FACTOR = 10.0
+CUTOFF_FACTOR = 40.0
 MIN_CUTOFF = 2.0
-MAX_CUTOFF_FRACTION = 0.2
+MAX_CUTOFF_FRACTION = 0.1
 #: seconds dropped at each end, in periods of the cut-off
 EDGE_PERIODS = 3.0
 #: the decimated rate, in multiples of the cut-off
@@ -57,15 +58,15 @@ DECIMATED_RATE_FACTOR = 2.5
 @dataclass(frozen=True, eq=False)
 class Prepared:
     """The samples of one log as the regression uses them, each ``(N, nv)`` (t ``(N,)``):
-    q, q̇, q̈, τ and ``coulomb``, the filtered tanh(q̇ / v_s); ``info``: how they were obtained
-    (rate, band, cut-off, order, decimation, trimmed time)."""
+    q, q̇, q̈, τ and ``coulomb``, the filtered tanh(q̇ / v_s) for each v_s asked for (v_s → array);
+    ``info``: how they were obtained (rate, band, cut-off, order, decimation, trimmed time)."""
 
     t: np.ndarray
     q: np.ndarray
     v: np.ndarray
     a: np.ndarray
     tau: np.ndarray
-    coulomb: np.ndarray
+    coulomb: dict[float, np.ndarray]
     info: dict[str, Any]
 
 
@@ -100,13 +101,14 @@ def prepare(
     band: float | None = None,
     continuous: np.ndarray | None = None,
     derivatives: str = "filter",
-    friction_velocity: float = DEFAULT_VELOCITY_SCALE,
+    friction_velocity: float | Sequence[float] = DEFAULT_VELOCITY_SCALE,
     torque_shift: float = 0.0,
 ) -> Prepared:
     """The regression's samples of ``log`` (see the module). ``cutoff`` (Hz) overrides the
     choice from the band; ``band`` (Hz) replaces the band estimated from the log;
     ``continuous`` ``(nv,)`` marks joints to unwrap; ``derivatives="given"`` uses the log's own
-    v and a, unfiltered; ``friction_velocity`` is v_s of the Coulomb column; ``torque_shift``
+    v and a, unfiltered; ``friction_velocity`` is v_s of the Coulomb column (one, or several to
+    compare); ``torque_shift``
     (s) as in the module's step 1.
 
     Raises:
@@ -116,7 +118,8 @@ def prepare(
         if log.v is None or log.a is None:
             raise ConfigError(f"{log.source}: derivatives='given' needs v[joint] and a[joint] columns")
         info = {"derivatives": "given (the log's v and a, no filter)", "rate_hz": log.rate, "samples": len(log.t)}
-        return Prepared(log.t, log.q, log.v, log.a, log.tau, np.tanh(log.v / friction_velocity), info)
+        coulomb = {float(v_s): np.tanh(log.v / v_s) for v_s in np.atleast_1d(friction_velocity)}
+        return Prepared(log.t, log.q, log.v, log.a, log.tau, coulomb, info)
     t, q, tau, gaps = _uniform(log)
     if torque_shift:
         tau = np.column_stack([np.interp(t - torque_shift, t, tau[:, j]) for j in range(log.nv)])
@@ -139,7 +142,6 @@ def prepare(
     dt = 1.0 / rate
     v = np.gradient(q_f, dt, axis=0, edge_order=2)
     a = np.gradient(v, dt, axis=0, edge_order=2)
-    coulomb = signal.sosfiltfilt(sos, np.tanh(v / friction_velocity), axis=0)
     edge = int(np.ceil(EDGE_PERIODS / f_c * rate))
     step = max(1, int(np.floor(rate / (DECIMATED_RATE_FACTOR * f_c))))
     keep = slice(edge, len(t) - edge, step)
@@ -162,7 +164,10 @@ def prepare(
         "decimated_rate_hz": rate / step,
         "samples": len(range(*keep.indices(len(t)))),
     }
-    return Prepared(t[keep], q_f[keep], v[keep], a[keep], tau_f[keep], coulomb[keep], info)
+    coulomb = {
+        float(v_s): signal.sosfiltfilt(sos, np.tanh(v / v_s), axis=0)[keep] for v_s in np.atleast_1d(friction_velocity)
+    }
+    return Prepared(t[keep], q_f[keep], v[keep], a[keep], tau_f[keep], coulomb, info)
 
 
 def _uniform(log: MotionLog) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:

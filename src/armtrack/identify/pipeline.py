@@ -6,9 +6,13 @@
    on the samples of all logs, stacked; its base parameters (:mod:`~armtrack.identify.base`)
    give Y_B, and a motion that does not excite them all is refused
    (:func:`~armtrack.identify.estimate.check_excitation`);
-3. OLS, then WLS with each joint weighted by its OLS residual, then (the default) the
+3. with ``friction_velocity = "auto"``, the Coulomb law's v_s is the one of
+   :data:`~armtrack.identify.regressor.FRICTION_VELOCITIES` whose OLS fit leaves the least
+   residual, Σ_j RMS(r_j)² / RMS(τ_j)² (a real joint's dry friction is not exactly f_c tanh(q̇/v_s),
+   and the law's sharpness matters at the velocity reversals);
+4. OLS, then WLS with each joint weighted by its OLS residual, then (the default) the
    physically consistent fit on WLS's reduced problem (:mod:`~armtrack.identify.consistent`);
-4. standard errors of β from the (weighted) residual covariance.
+5. standard errors of β from the (weighted) residual covariance.
 
 The result is an :class:`~armtrack.identify.result.Identification`.
 """
@@ -17,7 +21,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -27,9 +31,10 @@ from armtrack.identify.consistent import MARGIN, Consistency, check_consistency,
 from armtrack.identify.estimate import check_excitation, joint_weights, least_squares
 from armtrack.identify.filtering import Prepared, prepare
 from armtrack.identify.log import MotionLog
-from armtrack.identify.regressor import ModelTerms, Regressor
+from armtrack.identify.regressor import FRICTION_VELOCITIES, ModelTerms, Regressor
 from armtrack.identify.result import Identification
 from armtrack.identify.urdf import moving_links
+from armtrack.models.friction import DEFAULT_VELOCITY_SCALE
 from armtrack.robot import Robot
 
 #: the estimators, the default last
@@ -50,6 +55,9 @@ class IdentifySettings:
         derivatives: ``"filter"`` (default: from q alone) or ``"given"`` (the logs' own v and a).
         margin: ε of the consistency constraints.
         torque_shift: s (s): the logged torque acts at t + s (h/2 for a zero-order hold of period h).
+        min_velocity: a joint's equation at a sample enters the fit only when the joint moves at
+            least this fast (rad/s): near rest a real joint's dry friction is stiction, not
+            f_c tanh(q̇/v_s), and those samples would bias f_c (Gautier's practice); 0 keeps all.
     """
 
     method: str = "consistent"
@@ -59,6 +67,7 @@ class IdentifySettings:
     derivatives: str = "filter"
     margin: float = MARGIN
     torque_shift: float = 0.0
+    min_velocity: float = 0.02
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -71,8 +80,20 @@ class IdentifySettings:
                 raise ConfigError(f"{name} must be a positive frequency in Hz, got {x!r}")
         if not (isinstance(self.torque_shift, (int, float)) and np.isfinite(self.torque_shift)):
             raise ConfigError(f"torque_shift must be a finite time in s, got {self.torque_shift!r}")
+        if not (isinstance(self.min_velocity, (int, float)) and 0 <= self.min_velocity < np.inf):
+            raise ConfigError(f"min_velocity must be a speed ≥ 0 in rad/s, got {self.min_velocity!r}")
         if not (isinstance(self.margin, (int, float)) and 0 <= self.margin < 1):
             raise ConfigError(f"margin must lie in [0, 1), got {self.margin!r}")
+
+
+def require_urdf(robot: Robot) -> None:
+    """Raise :class:`UnsupportedRobotError` unless ``robot`` was loaded from a URDF (the
+    identification writes its result back into that file)."""
+    if robot.urdf_path is None:
+        raise UnsupportedRobotError(
+            f"robot '{robot.name}' was not loaded from a URDF; armtrack identify writes the identified model back "
+            "into the robot's URDF: give --urdf or --robot"
+        )
 
 
 def model_of(robot: Robot, terms: ModelTerms) -> tuple[Regressor, np.ndarray]:
@@ -82,11 +103,7 @@ def model_of(robot: Robot, terms: ModelTerms) -> tuple[Regressor, np.ndarray]:
     Raises:
         UnsupportedRobotError: the robot was not loaded from a URDF (the result is written into one).
     """
-    if robot.urdf_path is None:
-        raise UnsupportedRobotError(
-            f"robot '{robot.name}' was not loaded from a URDF; armtrack identify writes the identified model back "
-            "into the robot's URDF: give --urdf or --robot"
-        )
+    require_urdf(robot)
     links = moving_links(robot.urdf_path, robot.joint_names)
     regressor = Regressor(robot, terms, body_links=tuple(link.link or link.joint for link in links))
     nominal = regressor.nominal[: regressor.n_inertial].reshape(regressor.nb, 10)
@@ -119,51 +136,98 @@ def identify(
                 f"{log.source}: the log's joints {list(log.joint_names)} are not robot '{robot.name}''s "
                 f"{list(robot.joint_names)}"
             )
-    regressor, fixed = model_of(robot, settings.terms)
+    terms = settings.terms
+    auto = terms.friction_velocity == "auto"
+    candidates = FRICTION_VELOCITIES if auto and terms.friction else (DEFAULT_VELOCITY_SCALE,) if auto else None
+    v_s = terms.friction_velocity if candidates is None else candidates[0]
+    regressor, fixed = model_of(robot, replace(terms, friction_velocity=v_s))
     continuous = np.array([j.kind == "continuous" for j in robot.joints])
     prepared = [prepare(log, cutoff=settings.cutoff, band=band or settings.band, continuous=continuous,
-                        derivatives=settings.derivatives, friction_velocity=settings.terms.friction_velocity,
+                        derivatives=settings.derivatives, friction_velocity=candidates or v_s,
                         torque_shift=settings.torque_shift) for log in logs]  # fmt: skip
     t_prep = time.perf_counter()
     base = base_parameters(regressor)
-    Y, tau, t = _stack(regressor, robot, prepared)
-    Yb = Y[:, base.independent]
-    kappa = check_excitation(Yb, base, ", ".join(log.source for log in logs))
+    rows = _Rows(regressor, robot, prepared, v_s, settings.min_velocity)
+    search = None
+    if candidates is not None and len(candidates) > 1:
+        v_s, search = _choose_friction_velocity(rows, base, candidates)
+        regressor = Regressor(robot, replace(terms, friction_velocity=v_s), body_links=regressor.body_links)
+        rows.set_coulomb(v_s)
+    Yb = rows.Y[:, base.independent]
+    kappa = check_excitation(Yb[rows.keep], base, ", ".join(log.source for log in logs))
     t_reg = time.perf_counter()
-    fit = least_squares(Yb, tau, robot.nv)
+    fit = rows.fit(Yb, None)
     if settings.method != "ols":
-        fit = least_squares(Yb, tau, robot.nv, joint_weights(fit.residual, base.rank))
-    pi, consistency = _standard(regressor, base, fit, Yb, Y, tau, fixed, settings)
+        fit = rows.fit(Yb, joint_weights(fit, robot.nv, base.rank))
+    pi, consistency = _standard(regressor, base, fit, Yb, rows, fixed, settings)
     beta = base.values(pi)
     timings = {"prepare_s": t_prep - clock, "regressor_s": t_reg - t_prep, "fit_s": time.perf_counter() - t_reg}
+    nv = robot.nv
     return Identification(
         robot=robot, regressor=regressor, base=base, settings=settings, pi=pi, beta=beta, cov=fit.cov,
-        weights=fit.weights, residual=(tau - Yb @ beta).reshape(-1, robot.nv), torque=tau.reshape(-1, robot.nv),
+        weights=fit.weights, residual=(rows.tau - Yb @ beta).reshape(-1, nv), torque=rows.tau.reshape(-1, nv),
         condition=kappa, filters=[p.info for p in prepared], fixed=fixed, consistency=consistency,
-        sources=[log.source for log in logs], t=t, nominal_torque=(Y @ regressor.nominal).reshape(-1, robot.nv),
-        timings=timings,
+        sources=[log.source for log in logs], t=rows.t, nominal_torque=(rows.Y @ regressor.nominal).reshape(-1, nv),
+        timings=timings, friction_velocity_search=search, rows_used=int(rows.keep.sum()),
     )  # fmt: skip
 
 
-def _stack(regressor: Regressor, robot: Robot, prepared: Sequence[Prepared]):
-    """Y ``(N nv, p)``, τ ``(N nv,)`` and the times ``(N,)`` of all logs, one after the other."""
-    blocks, taus, times, end = [], [], [], 0.0
-    for p in prepared:
-        q = np.stack([robot.to_configuration(th) for th in p.q]) if robot.has_continuous_joints else p.q
-        blocks.append(regressor.matrix(q, p.v, p.a, p.coulomb))
-        taus.append(p.tau.reshape(-1))
-        times.append(p.t - p.t[0] + end)
-        end = times[-1][-1] + (p.t[1] - p.t[0] if len(p.t) > 1 else 0.0)
-    return np.vstack(blocks), np.concatenate(taus), np.concatenate(times)
+class _Rows:
+    """Y ``(N nv, p)``, τ ``(N nv,)`` and the times ``(N,)`` of all logs, one after the other (row
+    k nv + j: joint j at sample k), and which rows the fit uses: those whose joint moves at
+    least ``min_velocity`` (rad/s)."""
+
+    def __init__(self, regressor: Regressor, robot: Robot, prepared: Sequence[Prepared], v_s: float, min_velocity):
+        blocks, taus, times, end = [], [], [], 0.0
+        for p in prepared:
+            q = np.stack([robot.to_configuration(th) for th in p.q]) if robot.has_continuous_joints else p.q
+            blocks.append(regressor.matrix(q, p.v, p.a, p.coulomb[v_s]))
+            taus.append(p.tau.reshape(-1))
+            times.append(p.t - p.t[0] + end)
+            end = times[-1][-1] + (p.t[1] - p.t[0] if len(p.t) > 1 else 0.0)
+        self.regressor, self.prepared, self.nv = regressor, prepared, regressor.nv
+        self.Y, self.tau, self.t = np.vstack(blocks), np.concatenate(taus), np.concatenate(times)
+        speed = np.abs(np.concatenate([p.v for p in prepared]).reshape(-1))
+        self.keep = speed >= min_velocity
+        self.joints = np.tile(np.arange(self.nv), len(self.t))[self.keep]
+
+    def set_coulomb(self, v_s: float) -> None:
+        """Y's friction columns (in place) for the velocity scale v_s."""
+        C = np.concatenate([p.coulomb[v_s] for p in self.prepared])
+        for j in range(self.nv):
+            k = self.regressor.term_index("friction", j)
+            if k is not None:
+                self.Y[j :: self.nv, k] = C[:, j]
+
+    def fit(self, Yb: np.ndarray, weights: np.ndarray | None):
+        """(Weighted) least squares on the rows used."""
+        return least_squares(Yb[self.keep], self.tau[self.keep], self.joints, self.nv, weights)
 
 
-def _standard(regressor, base, fit, Yb, Y, tau, fixed, settings) -> tuple[np.ndarray, Consistency]:
+def _choose_friction_velocity(rows: _Rows, base, candidates) -> tuple[float, dict]:
+    """The v_s of ``candidates`` whose OLS fit (on the rows used) leaves the least
+    Σ_j RMS(r_j)² / RMS(τ_j)² over *all* rows, the slow ones included: v_s shapes the law near
+    rest, which is where the rows left out of the fit are (see the module)."""
+    nv = rows.nv
+    tau = rows.tau.reshape(-1, nv)
+    scale = np.mean(tau**2, axis=0)
+    scores = []
+    for v_s in candidates:
+        rows.set_coulomb(v_s)
+        Yb = rows.Y[:, base.independent]
+        residual = (rows.tau - Yb @ rows.fit(Yb, None).beta).reshape(-1, nv)
+        scores.append(float(np.sum(np.mean(residual**2, axis=0) / np.maximum(scale, 1e-300))))
+    best = candidates[int(np.argmin(scores))]
+    return best, {"candidates": list(candidates), "scores": scores, "chosen": best}
+
+
+def _standard(regressor, base, fit, Yb, rows: _Rows, fixed, settings) -> tuple[np.ndarray, Consistency]:
     """π of the chosen method: the least-squares β completed with the URDF's values in the
     unidentifiable directions, or the consistent fit."""
-    scale = parameter_scale(regressor, fixed, Y, tau)
-    row_w = np.tile(fit.weights, len(tau) // regressor.nv)
-    Q, R = np.linalg.qr(Yb * row_w[:, None])
-    z = Q.T @ (tau * row_w)
+    scale = parameter_scale(regressor, fixed, rows.Y, rows.tau)
+    row_w = fit.weights[rows.joints]
+    Q, R = np.linalg.qr(Yb[rows.keep] * row_w[:, None])
+    z = Q.T @ (rows.tau[rows.keep] * row_w)
     if settings.method == "consistent":
         return consistent_fit(regressor, base, R, z, fixed, scale, settings.margin)
     pi0 = regressor.nominal
@@ -172,4 +236,4 @@ def _standard(regressor, base, fit, Yb, Y, tau, fixed, settings) -> tuple[np.nda
     return pi, check_consistency(regressor, pi, fixed, settings.margin)
 
 
-__all__ = ["DERIVATIVES", "METHODS", "IdentifySettings", "identify", "model_of"]
+__all__ = ["DERIVATIVES", "METHODS", "IdentifySettings", "identify", "model_of", "require_urdf"]

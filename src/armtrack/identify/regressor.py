@@ -24,9 +24,10 @@ import numpy as np
 import pinocchio as pin
 
 from armtrack.errors import ConfigError
-from armtrack.models.friction import DEFAULT_VELOCITY_SCALE
 from armtrack.robot import Robot
 
+#: the v_s (rad/s) compared when ``friction_velocity = "auto"``: 1e-3.5 … 1e-0.5, ratio 10^0.125
+FRICTION_VELOCITIES = tuple(float(x) for x in np.logspace(-3.5, -0.5, 25))
 #: the 10 standard parameters of a body, in Pinocchio's order
 INERTIAL = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 #: the per-joint terms a model may have, in column order
@@ -44,18 +45,21 @@ class ModelTerms:
         friction: viscous damping b and Coulomb friction f_c per joint.
         armature: rotor inertia I_a per joint.
         offset: a constant torque per joint.
-        friction_velocity: v_s (rad/s) of f_c tanh(q̇ / v_s), > 0 (default: PinocchioPlant's).
+        friction_velocity: v_s (rad/s) of f_c tanh(q̇ / v_s), > 0, or ``"auto"``: the identification
+            chooses it (:data:`FRICTION_VELOCITIES`, the one whose fit leaves the least residual).
     """
 
     friction: bool = True
     armature: bool = True
     offset: bool = False
-    friction_velocity: float = DEFAULT_VELOCITY_SCALE
+    friction_velocity: float | str = "auto"
 
     def __post_init__(self) -> None:
         v_s = self.friction_velocity
+        if v_s == "auto":
+            return
         if isinstance(v_s, bool) or not isinstance(v_s, (int, float)) or not np.isfinite(v_s) or v_s <= 0:
-            raise ConfigError(f"friction_velocity must be a positive speed in rad/s, got {v_s!r}")
+            raise ConfigError(f"friction_velocity must be a positive speed in rad/s or 'auto', got {v_s!r}")
 
     @property
     def joint_terms(self) -> tuple[str, ...]:
@@ -74,6 +78,8 @@ class Regressor:
     """
 
     def __init__(self, robot: Robot, terms: ModelTerms = ModelTerms(), body_links: tuple[str, ...] | None = None):
+        if terms.friction_velocity == "auto":
+            raise ConfigError("the regressor needs a number for friction_velocity; 'auto' is resolved by identify()")
         self.robot, self.terms = robot, terms
         model = robot.model
         self.model, self.data = model, model.createData()

@@ -87,7 +87,11 @@ def to_dict(ident: Identification, validation: Validation | None = None) -> dict
         "method": ident.settings.method,
         "model_terms": list(reg.terms.joint_terms),
         "joints": {j: {k: float(terms[k][i]) for k in terms} for i, j in enumerate(robot.joint_names)},
-        "friction_model": {"law": "b q̇ + f_c tanh(q̇ / v_s)", "velocity_scale": reg.terms.friction_velocity},
+        "friction_model": {
+            "law": "b q̇ + f_c tanh(q̇ / v_s)",
+            "velocity_scale": reg.terms.friction_velocity,
+            "velocity_scale_search": ident.friction_velocity_search,
+        },
         "links": {
             link: {
                 "mass": float(own[b, 0]),
@@ -146,6 +150,10 @@ def summary_lines(ident: Identification, validation: Validation | None = None) -
         lines.append(
             f"filter: band {f['band_hz']:.3g} Hz → Butterworth order {f['order']} zero-phase, cut-off "
             f"{f['cutoff_hz']:.3g} Hz; {f['rate_hz']:g} Hz decimated ×{f['decimation']} to {f['samples']} samples"
+        )
+    if ident.friction_velocity_search is not None:
+        lines.append(
+            f"Coulomb law f_c tanh(q̇/v_s): v_s = {ident.regressor.terms.friction_velocity:.3g} rad/s (least residual)"
         )
     c = ident.consistency
     lines.append(f"physically consistent: {'yes' if c.ok else 'NO'} (solver: {c.solver})")

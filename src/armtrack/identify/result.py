@@ -91,6 +91,8 @@ class Identification:
     t: np.ndarray
     nominal_torque: np.ndarray
     timings: dict[str, float] = field(default_factory=dict)
+    friction_velocity_search: dict[str, Any] | None = None
+    rows_used: int = 0
 
     @property
     def sigma(self) -> np.ndarray:
@@ -110,7 +112,7 @@ class Identification:
     def friction_model(self) -> FrictionModel:
         """The identified b and f_c with the fit's v_s."""
         terms = self.joint_terms()
-        return FrictionModel(tuple(terms["damping"]), tuple(terms["friction"]), self.settings.terms.friction_velocity)
+        return FrictionModel(tuple(terms["damping"]), tuple(terms["friction"]), self.regressor.terms.friction_velocity)
 
     def own_links(self) -> np.ndarray:
         """Each moving link's own identified 10 parameters ``(nb, 10)`` (π_b − F_b)."""
@@ -130,13 +132,13 @@ class Identification:
         info = self.filters[0]
         cutoff = info.get("cutoff_hz")
         continuous = np.array([j.kind == "continuous" for j in self.robot.joints])
-        v_s = self.settings.terms.friction_velocity
+        v_s = self.regressor.terms.friction_velocity
         p = prepare(log, cutoff=cutoff, continuous=continuous, derivatives=self.settings.derivatives,
                     friction_velocity=v_s, torque_shift=self.settings.torque_shift)  # fmt: skip
         q = np.stack([self.robot.to_configuration(th) for th in p.q]) if self.robot.has_continuous_joints else p.q
-        nominal = self.predict(q, p.v, p.a, nominal=True, coulomb=p.coulomb)
+        nominal = self.predict(q, p.v, p.a, nominal=True, coulomb=p.coulomb[v_s])
         return Validation(
-            log.source, p.t, p.tau, self.predict(q, p.v, p.a, coulomb=p.coulomb), nominal, self.robot.joint_names
+            log.source, p.t, p.tau, self.predict(q, p.v, p.a, coulomb=p.coulomb[v_s]), nominal, self.robot.joint_names
         )
 
 
