@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import sys
 import tempfile
@@ -26,7 +27,8 @@ experiment file: as for armtrack run (see armtrack run --help), without [robot],
             max_saturation_time (s, 0.05), max_missed_deadlines (5), max_delta_tau (N·m, 1.0),
             move_speed (franky relative dynamics factor, 0.1);
             friction_feedforward (N·m per joint, off) and friction_velocity_scale (rad/s, 0.01):
-            Coulomb friction fed forward from the reference, f_c tanh(q̇_d / ε)
+            Coulomb friction fed forward from the reference, f_c tanh(q̇_d / ε); with an identified
+            model, friction_velocity_scale alone sets ε of its feedforward (default: the identified v_s)
   [initial_state] q0: where the joint motion takes the arm before torque control (default q_d(0))
   [model]   identified = "DIR" (or --model DIR): the controller and observer use an identification
             of armtrack identify (its inertias and rotor inertias), and its damping and friction are
@@ -89,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
     from armtrack.drive.franka import FrictionFeedforward
 
     table = dict(data.pop("drive", {}))
+    scale_given = "friction_velocity_scale" in table
     friction = FrictionFeedforward(
         tuple(table.pop("friction_feedforward", ())), float(table.pop("friction_velocity_scale", 0.01))
     )
@@ -115,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"franky-sim (MuJoCo) serving a simulated FR3 on {host}", file=sys.stderr)
         else:
             host, realtime = args.franka, not args.no_realtime
-        return _drive(args, data, limits, friction, out, host, realtime, stack)
+        return _drive(args, data, limits, (friction, scale_given), out, host, realtime, stack)
 
 
 def _drive(args, data, limits, friction, out: Path, host: str, realtime: bool, stack: contextlib.ExitStack) -> int:
@@ -138,7 +141,10 @@ def _drive(args, data, limits, friction, out: Path, host: str, realtime: bool, s
     if exp.model is not None:
         print(f"controller model: {exp.model.name} ({'identified' if exp.model_friction is not None else '[model]'})",
               file=sys.stderr)  # fmt: skip
+    friction, scale_given = friction
     ff = friction.model(robot.nv) if friction.coulomb else None
+    if ff is None and exp.model_friction is not None and scale_given:  # the feedforward's ε, not the fit's v_s
+        ff = dataclasses.replace(exp.model_friction, velocity_scale=friction.velocity_scale)
     outcome = franka.drive(
         handle, exp, robot, limits, friction=ff, dry_run=args.dry_run, log=lambda s: print(s, file=sys.stderr)
     )

@@ -22,6 +22,10 @@ QR factor R ``(r, r)`` and z = Qᵀ W τ of the weighted base regressor W Y_B = 
 
     minimise  ‖R K (π⁰ + S δ) − z‖² + λ ‖Nᵀ δ‖²    s.t. the LMIs and bounds above
 
+(first tried with the fit held exactly, R K (π⁰ + S δ) = z, minimising ‖Nᵀ δ‖² alone: when the
+least-squares β is the β of some rigid bodies, the consistent fit is then the least-squares
+one, to the solver's accuracy on the constraints rather than on a flat objective)
+
 N ``(p, p − r)`` spans the changes of π that no torque sees (K S N = 0). Their regulariser,
 weight λ = :data:`REGULARISATION` ‖R K S‖², picks among the parameter sets that fit the data
 equally well the one closest to the URDF (for the arm's first joint, how its fixed-axis inertia
@@ -179,36 +183,54 @@ def consistent_fit(
 
 
 def _solve(regressor, base, A, c, fixed, scale, margin) -> tuple[np.ndarray, str]:
+    """δ of the LMI problem: first with the least-squares fit kept exactly (A δ = c: only the
+    unidentifiable directions move, ‖Nᵀδ‖² minimised), which keeps the estimate unbiased when the
+    least-squares β is consistent with some rigid bodies; when it is not (noise, model error),
+    the fit itself gives way (the module's problem)."""
     cp = _cvxpy()
-    p = regressor.p
-    delta = cp.Variable(p)
+    delta = cp.Variable(regressor.p)
     null = base.null_space(scale)
-    lam = REGULARISATION * float(np.linalg.norm(A, 2)) ** 2
-    objective = cp.sum_squares(A @ delta - c) + (lam * cp.sum_squares(null.T @ delta) if null.size else 0)
+    norm = float(np.linalg.norm(A, 2))  # the objective divided by ‖A‖²: well scaled for the solver
+    A, c = A / norm, c / norm
+    regulariser = cp.sum_squares(null.T @ delta) if null.size else cp.Constant(0.0)
+    constraints = _constraints(cp, regressor, delta, fixed, scale, margin)
+    exact = cp.Problem(cp.Minimize(regulariser), [*constraints, A @ delta == c])
+    status = _run(cp, exact)
+    if status in ("optimal", "optimal_inaccurate") and delta.value is not None:
+        return np.asarray(delta.value, dtype=float), f"clarabel, least squares kept ({status})"
+    fit = cp.Problem(cp.Minimize(cp.sum_squares(A @ delta - c) + REGULARISATION * regulariser), constraints)
+    status = _run(cp, fit)
+    if status not in ("optimal", "optimal_inaccurate") or delta.value is None:
+        raise SolverError(f"the consistent fit's LMI solver (Clarabel) ended with status '{status}'; try --method wls")
+    return np.asarray(delta.value, dtype=float), f"clarabel, fit traded for consistency ({status})"
+
+
+def _constraints(cp, regressor, delta, fixed, scale, margin) -> list:
+    """J(π_b − F_b) − ε J⁰ ⪰ 0 per link and the bounds, as cvxpy constraints on δ (each J an
+    affine map of the link's 10 entries of δ, one matrix product: quick to compile)."""
     constraints = []
     pi0 = regressor.nominal
-    basis = [pseudo_inertia(np.eye(10)[k]) for k in range(10)]
+    basis = np.stack([pseudo_inertia(np.eye(10)[k]).ravel(order="F") for k in range(10)], axis=1)  # (16, 10)
     for b in range(regressor.nb):
         sl = slice(10 * b, 10 * b + 10)
         J0 = pseudo_inertia(pi0[sl] - fixed[b])
         X = cp.Variable((4, 4), PSD=True)
-        expr = (1.0 - margin) * J0 + sum(scale[10 * b + k] * delta[10 * b + k] * basis[k] for k in range(10))
-        constraints.append(expr == X)
-    for term in NONNEGATIVE_TERMS:
-        for j in range(regressor.nv):
-            k = regressor.term_index(term, j)
-            if k is not None:
-                constraints.append(pi0[k] + scale[k] * delta[k] >= 0)
-    problem = cp.Problem(cp.Minimize(objective), constraints)
+        J = cp.reshape((basis * scale[sl]) @ delta[sl], (4, 4), order="F")
+        constraints.append((1.0 - margin) * J0 + J == X)
+    bounded = [k for term in NONNEGATIVE_TERMS for j in range(regressor.nv)
+               if (k := regressor.term_index(term, j)) is not None]  # fmt: skip
+    if bounded:
+        idx = np.array(bounded)
+        constraints.append(pi0[idx] + cp.multiply(scale[idx], delta[idx]) >= 0)
+    return constraints
+
+
+def _run(cp, problem) -> str:
     try:
         problem.solve(solver=cp.CLARABEL)
-    except cp.error.SolverError as exc:
-        raise SolverError(f"the consistent fit's LMI solver (Clarabel) failed: {exc}; try --method wls") from None
-    if problem.status not in ("optimal", "optimal_inaccurate") or delta.value is None:
-        raise SolverError(
-            f"the consistent fit's LMI solver (Clarabel) ended with status '{problem.status}'; try --method wls"
-        )
-    return np.asarray(delta.value, dtype=float), f"clarabel ({problem.status})"
+    except cp.error.SolverError:
+        return "solver_error"
+    return str(problem.status)
 
 
 def _cvxpy():

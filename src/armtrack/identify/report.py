@@ -117,9 +117,10 @@ def to_dict(ident: Identification, validation: Validation | None = None) -> dict
 
 
 def write(ident: Identification, out: str | Path, *, validation: Validation | None = None,
-          overwrite: bool = False, fmt: str = "png") -> list[str]:  # fmt: skip
-    """Write the folder's files (see the module); returns their names."""
-    from armtrack.identify import figures
+          overwrite: bool = False, fmt: str = "png", figures: bool = True) -> list[str]:  # fmt: skip
+    """Write the folder's files (see the module; ``figures=False``: the URDF and the JSON only);
+    returns their names."""
+    from armtrack.identify import figures as figures_module
     from armtrack.plotting import save_figure
 
     folder = check_outputs(out, overwrite=overwrite, fmt=fmt)
@@ -133,9 +134,10 @@ def write(ident: Identification, out: str | Path, *, validation: Validation | No
     names = list(output_files(fmt, validation is not None))
     (folder / IDENTIFIED_URDF).write_text(write_identified_urdf(text, links, dynamics), encoding="utf-8")
     (folder / IDENTIFICATION_JSON).write_text(dumps(to_dict(ident, validation), indent=2) + "\n", encoding="utf-8")
-    torque = figures.torque_figure(ident, validation)
-    save_figure(torque, folder / names[2], overwrite=True)
-    save_figure(figures.parameter_figure(ident), folder / names[3], overwrite=True)
+    if not figures:
+        return names[:2]
+    save_figure(figures_module.torque_figure(ident, validation), folder / names[2], overwrite=True)
+    save_figure(figures_module.parameter_figure(ident), folder / names[3], overwrite=True)
     return names
 
 
