@@ -93,9 +93,60 @@ def test_drive_tracks_the_example_on_the_simulated_fr3(tmp_path, capsys):
     q1, v1 = a[:, header.index("q[joint1]")], a[:, header.index("v[joint1]")]
     slope = np.gradient(q1, a[:, 0])
     assert np.abs(slope - v1)[after[: len(slope)]].max() < 0.02
-    _, d = _rows(out / "drive.csv")
+    header, d = _rows(out / "drive.csv")
     assert d.shape[0] == drive["samples"] and np.all(d[1:, 1] > 0.5)  # one row per sample, each period ~1 ms
     assert (out / "overlay.png").stat().st_size > 10_000
+    # every sample's measured q and the robot's joint torque: the log armtrack identify reads
+    assert "q[joint7]" in header and "tau_J[joint1]" in header
+    from armtrack.identify import read_log
+
+    log = read_log(out / "drive.csv", tuple(f"joint{i}" for i in range(1, 8)))
+    q1 = a_drive[:, h_drive.index("q[joint1]")]
+    np.testing.assert_allclose(np.interp(a_drive[:, 0], log.t, log.q[:, 0]), q1, atol=1e-3)
+
+
+def test_drive_with_an_identified_model(tmp_path):
+    """--model DIR: the controller runs on the identification's URDF with its rotor inertia and
+    feeds its friction forward; the robot's own URDF is still the one checked against the robot."""
+    import pinocchio as pin
+
+    from armtrack import Robot
+    from armtrack.identify import IdentifySettings, ModelTerms, MotionLog, identify
+    from armtrack.identify import report as id_report
+    from armtrack.trajectories import FourierSeries
+
+    first = _experiment(tmp_path, "first", simulation={"t_final": 1.0, "settle_time": 0.5},
+                        drive={"max_tracking_error": 0.1, "max_missed_deadlines": 100})  # fmt: skip
+    assert main(["drive", str(first), "--franka-sim"]) == 0
+    robot = Robot.from_urdf(tmp_path / "out_first" / "robot.urdf")
+    truth = robot.model.copy()
+    truth.armature = np.full(7, 0.1)
+    rng = np.random.default_rng(0)
+    k = np.arange(1, 4)
+    a, b = 0.2 * rng.standard_normal((7, 3)) / k, 0.2 * rng.standard_normal((7, 3)) / k
+    a[:, -1], b[:, -1] = -(a[:, :-1] @ k[:-1]) / 3, -(b[:, :-1] @ k[:-1] ** 2) / 9
+    traj = FourierSeries(np.array([0, 0, 0, -1.57, 0, 1.57, 0.785]), a, b, 0.2, periods=2)
+    t = np.arange(0.0, traj.duration, 0.02)
+    q, v, acc = traj.evaluate_many(t)
+    data = truth.createData()
+    tau = np.stack([pin.rnea(truth, data, *s) for s in zip(q, v, acc, strict=True)]) + 0.2 * v
+    tau += 0.5 * np.tanh(v / 0.01)
+    result = identify([MotionLog(t, q, tau, robot.joint_names, v=v, a=acc)], robot,
+                      IdentifySettings(terms=ModelTerms(friction_velocity=0.01), derivatives="given"))  # fmt: skip
+    id_report.write(result, tmp_path / "identified", figures=False)
+    second = _experiment(tmp_path, "second", simulation={"t_final": 1.0, "settle_time": 0.5},
+                         drive={"max_tracking_error": 0.1, "max_missed_deadlines": 100})  # fmt: skip
+    model = ["--model", str(tmp_path / "identified")]
+    assert main(["drive", str(second), "--franka-sim", *model]) == 2  # with its [drive] friction_feedforward: refused
+    data = tomllib.loads(second.read_text())
+    for key in ("friction_feedforward", "friction_velocity_scale"):
+        data["drive"].pop(key)
+    write_experiment_toml(second, data, "test experiment second", overwrite=True)
+    assert main(["drive", str(second), "--franka-sim", *model]) == 0
+    drive = json.loads((tmp_path / "out_second" / "summary.json").read_text())["drive"]
+    assert drive["aborted"] is None
+    assert np.allclose(drive["armature"], 0.1, rtol=1e-6)
+    assert np.allclose(drive["friction_feedforward"]["damping"], 0.2, rtol=1e-6)
 
 
 def test_bad_gain_aborts_and_keeps_the_log(tmp_path, capsys):

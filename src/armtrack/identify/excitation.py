@@ -27,7 +27,7 @@ and scaled inside the limits.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -36,6 +36,7 @@ from armtrack.errors import ConfigError
 from armtrack.identify.base import base_parameters
 from armtrack.identify.estimate import condition
 from armtrack.identify.regressor import ModelTerms, Regressor
+from armtrack.models.friction import DEFAULT_VELOCITY_SCALE
 from armtrack.robot import Robot
 from armtrack.trajectories.fourier import FourierSeries
 
@@ -205,7 +206,8 @@ def design_excitation(robot: Robot, settings: ExcitationSettings = ExcitationSet
             f"excitation start needs {nv} values (one per joint {list(robot.joint_names)}), got {start.shape}"
         )
     lim = _limits(robot, s, start)
-    regressor = Regressor(robot, s.terms)
+    v_s = DEFAULT_VELOCITY_SCALE if s.terms.friction_velocity == "auto" else s.terms.friction_velocity
+    regressor = Regressor(robot, replace(s.terms, friction_velocity=v_s))  # the Coulomb column's v_s: the plant's
     base = base_parameters(regressor)
     period = 1.0 / s.base_frequency
     points = max(OBJECTIVE_POINTS * H, 2 * base.rank // nv + 4)  # enough rows for every base parameter
