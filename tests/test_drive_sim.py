@@ -145,7 +145,7 @@ def test_drive_with_an_identified_model(tmp_path):
     assert main(["drive", str(second), "--franka-sim", *model]) == 0
     drive = json.loads((tmp_path / "out_second" / "summary.json").read_text())["drive"]
     assert drive["aborted"] is None
-    assert np.allclose(drive["armature"], 0.1, rtol=1e-6)
+    assert np.allclose(drive["armature"], 0.1, rtol=1e-3)  # joint 1's sits partly in link 1's I_zz
     assert np.allclose(drive["friction_feedforward"]["damping"], 0.2, rtol=1e-6)
 
 
