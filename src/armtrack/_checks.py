@@ -173,7 +173,9 @@ def regular_file(path: Path, what: str, max_bytes: int) -> int:
     if stat.S_ISDIR(info.st_mode):
         raise ConfigError(f"{what} {str(path)!r} is a folder; give the file itself")
     if not stat.S_ISREG(info.st_mode):
-        raise ConfigError(f"{what} {str(path)!r} is not a regular file (a device, pipe or socket); give a file on disk")
+        raise ConfigError(
+            f"{what} {str(path)!r} is not a regular file (a device, pipe or socket); give a file on disk"
+        )
     if info.st_size > max_bytes:
         raise ConfigError(
             f"{what} {str(path)!r} is {info.st_size / 2**20:.1f} MiB; the limit is {max_bytes / 2**20:g} MiB "

@@ -171,7 +171,9 @@ def _execute(exp: Experiment, args: argparse.Namespace) -> int:
         if args.html is not None:  # a path that cannot be written is reported now, not after the run
             _outputs.check_file(args.html, overwrite=args.force, what="HTML replay", hint="choose another --html FILE")
             viz.check_html_path(args.html, overwrite=args.force)
-    check_outputs(out, overwrite=args.force, extra=[args.html] if args.html is not None else [], fmt=exp.figure_format)
+    check_outputs(
+        out, overwrite=args.force, extra=[args.html] if args.html is not None else [], fmt=exp.figure_format
+    )
     if viz is not None:
         exp.robot.visual_model()  # so are missing meshes
     _log.info("%s", _headline(exp))

@@ -62,13 +62,15 @@ def read_mjcf(path: str | Path) -> ET.Element:
     if not path.is_file():
         raise ArmtrackFileNotFoundError(
             f"MJCF file not found: {path} (resolved to {path.resolve()}); check the path"
-            ' (CLI: --mjcf PATH; experiment file: [robot] mjcf = "PATH", relative to the file)'
+            " (CLI: --mjcf PATH; experiment file: [robot] mjcf = \"PATH\", relative to the file)"
         )
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as exc:
         line, col = exc.position
-        raise URDFParseError(f"{path} is not well-formed XML (line {line}, column {col}): {exc}; fix the file") from exc
+        raise URDFParseError(
+            f"{path} is not well-formed XML (line {line}, column {col}): {exc}; fix the file"
+        ) from exc
     if root.tag != "mujoco":
         hint = " (this looks like a URDF: use --urdf / Robot.from_urdf)" if root.tag == "robot" else ""
         raise URDFParseError(f"{path}: the root element is <{root.tag}>, an MJCF file needs <mujoco>{hint}")
@@ -82,7 +84,9 @@ def lint_mjcf(path: str | Path) -> list[str]:
     path = Path(path)
     root = read_mjcf(path)
     if root.find("include") is not None or root.find(".//include") is not None:
-        raise UnsupportedRobotError(f"{path}: <include> is not supported; merge the included files into one MJCF file")
+        raise UnsupportedRobotError(
+            f"{path}: <include> is not supported; merge the included files into one MJCF file"
+        )
     if root.find("freejoint") is not None or root.find(".//freejoint") is not None:
         raise UnsupportedRobotError(
             f"{path}: the model has a <freejoint>; armtrack controls fixed-base arms: remove it so that "
