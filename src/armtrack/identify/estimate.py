@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 
 from armtrack.errors import ConditionError
 from armtrack.identify.base import BaseParameters
@@ -57,6 +58,22 @@ class LeastSquares:
         return np.sqrt(np.maximum(np.diag(self.cov), 0.0))
 
 
+def triangular_factor(A: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """R ``(r, r)`` and z = Qᵀ y of the thin QR factorisation A = Q R of a tall A ``(M, r)``, by
+    CholeskyQR2 on unit-norm columns: G = AᵀA = R₁ᵀR₁, Q₁ = A R₁⁻¹, then once more on Q₁ (the
+    second pass restores orthogonality to round-off for κ(A) up to about 1e7). Only r × r
+    factorisations and matrix products: a Householder QR of a tall matrix on a busy machine spends
+    most of its time waiting on BLAS threads, these products do not."""
+    norms = np.linalg.norm(A, axis=0)
+    d = np.where(norms > 0, norms, 1.0)
+    As = A / d
+    R1 = scipy.linalg.cholesky(As.T @ As)
+    Q1 = scipy.linalg.solve_triangular(R1, As.T, trans="T").T
+    R = scipy.linalg.cholesky(Q1.T @ Q1) @ R1 * d  # the columns of R scaled back: A = As D
+    z = scipy.linalg.solve_triangular(R, A.T @ y, trans="T")
+    return R, z
+
+
 def least_squares(
     Yb: np.ndarray, tau: np.ndarray, joints: np.ndarray, nv: int, weights: np.ndarray | None = None
 ) -> LeastSquares:
@@ -64,8 +81,8 @@ def least_squares(
     w = np.ones(nv) if weights is None else np.asarray(weights, dtype=float)
     row_w = w[joints]
     A, y = Yb * row_w[:, None], tau * row_w
-    Q, R = np.linalg.qr(A)
-    beta = np.linalg.solve(R, Q.T @ y)
+    R, z = triangular_factor(A, y)
+    beta = scipy.linalg.solve_triangular(R, z)
     r = y - A @ beta
     dof = max(len(y) - Yb.shape[1], 1)
     s2 = float(r @ r) / dof
@@ -85,10 +102,12 @@ def joint_weights(fit: LeastSquares, nv: int, rank: int) -> np.ndarray:
 
 
 def condition(Yb: np.ndarray) -> float:
-    """κ of ``Yb`` with unit-norm columns (does not depend on the parameters' units)."""
+    """κ of ``Yb`` with unit-norm columns (does not depend on the parameters' units), from the
+    eigenvalues of its r × r Gram matrix."""
     norms = np.linalg.norm(Yb, axis=0)
-    s = np.linalg.svd(Yb / np.where(norms > 0, norms, 1.0), compute_uv=False)
-    return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+    Yn = Yb / np.where(norms > 0, norms, 1.0)
+    eig = np.linalg.eigvalsh(Yn.T @ Yn)
+    return float(np.sqrt(eig[-1] / eig[0])) if eig[0] > 0 else float("inf")
 
 
 def check_excitation(Yb: np.ndarray, base: BaseParameters, where: str) -> float:
@@ -106,10 +125,10 @@ def check_excitation(Yb: np.ndarray, base: BaseParameters, where: str) -> float:
             "identify fewer terms (--no-armature, --no-friction)"
         )
     Yn = Yb / norms
-    _, s, vt = np.linalg.svd(Yn, full_matrices=False)
-    kappa = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+    eig, vec = np.linalg.eigh(Yn.T @ Yn)  # κ² of Y_B: the Gram matrix is r × r
+    kappa = float(np.sqrt(eig[-1] / eig[0])) if eig[0] > 0 else float("inf")
     if kappa > MAX_CONDITION:
-        worst = np.argsort(-np.abs(vt[-1]))[:3]
+        worst = np.argsort(-np.abs(vec[:, 0]))[:3]
         names = ", ".join(base.label(int(i)) for i in worst)
         raise ConditionError(
             f"{where}: the motion does not excite every base parameter: the base regressor's condition number is "

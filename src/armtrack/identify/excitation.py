@@ -3,7 +3,7 @@
 Van Brussel, IEEE T-RA 1997) whose base regressor is as well conditioned as the limits allow.
 
 Decision variables: the coefficients a_jl, b_jl (2 H nv numbers; the start posture s and the
-base frequency f₀ are given). Problem, solved by SLSQP (``scipy.optimize.minimize``):
+base frequency f₀ are given). Problem, solved by SLSQP (``scipy.optimize.minimize``)::
 
     minimise   log κ(Y_B(q(t), q̇(t), q̈(t)) D⁻¹)          over one period, :data:`OBJECTIVE_POINTS` times
     subject to Σₗ l a_jl = 0,  Σₗ l² b_jl = 0               (at rest at t = 0 and after every period)

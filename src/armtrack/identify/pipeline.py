@@ -28,7 +28,7 @@ import numpy as np
 from armtrack.errors import ConfigError, UnsupportedRobotError
 from armtrack.identify.base import base_parameters
 from armtrack.identify.consistent import MARGIN, Consistency, check_consistency, consistent_fit, parameter_scale
-from armtrack.identify.estimate import check_excitation, joint_weights, least_squares
+from armtrack.identify.estimate import check_excitation, joint_weights, least_squares, triangular_factor
 from armtrack.identify.filtering import Prepared, prepare
 from armtrack.identify.log import MotionLog
 from armtrack.identify.regressor import FRICTION_VELOCITIES, ModelTerms, Regressor
@@ -226,8 +226,7 @@ def _standard(regressor, base, fit, Yb, rows: _Rows, fixed, settings) -> tuple[n
     unidentifiable directions, or the consistent fit."""
     scale = parameter_scale(regressor, fixed, rows.Y, rows.tau)
     row_w = fit.weights[rows.joints]
-    Q, R = np.linalg.qr(Yb[rows.keep] * row_w[:, None])
-    z = Q.T @ (rows.tau[rows.keep] * row_w)
+    R, z = triangular_factor(Yb[rows.keep] * row_w[:, None], rows.tau[rows.keep] * row_w)
     if settings.method == "consistent":
         return consistent_fit(regressor, base, R, z, fixed, scale, settings.margin)
     pi0 = regressor.nominal
