@@ -25,7 +25,7 @@ import scipy.linalg
 from armtrack.identify.regressor import Regressor
 
 #: random states used to find the structure of Y
-SAMPLES = 400
+SAMPLES = 200
 #: relative size of R's diagonal below which a pivoted column is dependent
 RANK_TOLERANCE = 1e-9
 #: |coefficient| below which a combination's term is dropped from the text (and from K)
