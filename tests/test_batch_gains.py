@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from armtrack import Robot, simulate_batch
-from armtrack.batch import GainSet
 from armtrack.errors import ConfigError
+from armtrack.gains import GainSet
 from armtrack.models.closed_form import PAPER_PARAMS, mass_matrix
 from armtrack.trajectories import paper_case
 

@@ -8,9 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-from armtrack import experiment, formats
+from armtrack import experiment
 from armtrack.cli import paper
-from armtrack.formats import CSV_DT, dumps, jsonable
+from armtrack.io import formats
+from armtrack.io.formats import CSV_DT, dumps, jsonable
 
 
 def test_nan_is_null_and_infinities_are_named() -> None:

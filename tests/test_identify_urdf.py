@@ -13,7 +13,7 @@ import pinocchio as pin
 import pytest
 
 from armtrack import Robot
-from armtrack.controllers import BacksteppingController, FrictionCompensated
+from armtrack.parts.controllers import BacksteppingController, FrictionCompensated
 from armtrack.errors import ArmtrackFileNotFoundError, ConfigError
 from armtrack.experiment import experiment_from_dict
 from armtrack.identify import IdentifySettings, ModelTerms, MotionLog, identify
@@ -202,8 +202,8 @@ def test_friction_model_law_and_checks():
 def test_friction_law_is_the_plants(paper):
     """One law: the default v_s and the torque of PinocchioPlant's friction."""
     from armtrack.models.friction import DEFAULT_VELOCITY_SCALE
-    from armtrack.plants import PinocchioPlant
-    from armtrack.plants.pinocchio import DEFAULT_FRICTION_VELOCITY
+    from armtrack.parts.plants import PinocchioPlant
+    from armtrack.parts.plants.pinocchio import DEFAULT_FRICTION_VELOCITY
 
     assert DEFAULT_VELOCITY_SCALE == DEFAULT_FRICTION_VELOCITY
     plant = PinocchioPlant(paper, damping=[0.3, 0.2], friction=[1.0, 0.5])

@@ -27,7 +27,7 @@ from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simu
 from armtrack.identify import IdentifySettings, MotionLog, identify
 from armtrack.identify import report as id_report
 from armtrack.identify.excitation import ExcitationSettings, design_excitation
-from armtrack.plants.mujoco import MujocoPlant
+from armtrack.parts.plants.mujoco import MujocoPlant
 from armtrack.trajectories import Sinusoid
 
 FINGERS = ["panda_finger_joint1", "panda_finger_joint2"]

@@ -12,14 +12,15 @@ from typing import Any
 
 import numpy as np
 
-from armtrack.components import SECTION_NAMES, Components
+from armtrack._validation import did_you_mean, number
 from armtrack.errors import (
     ConfigError,
 )
-from armtrack.formats import CSV_DT, jsonable
-from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, PAPER_LD, Gain
+from armtrack.gains import MDIAG, PAPER_K1, PAPER_LAMBDA1, PAPER_LD, Gain
+from armtrack.io.formats import CSV_DT, jsonable
 from armtrack.models.examples import EXAMPLES
-from armtrack.observers.linear import DISCRETIZATIONS
+from armtrack.parts.build import SECTION_NAMES, Components
+from armtrack.parts.observers.linear import DISCRETIZATIONS
 from armtrack.robot import Robot
 from armtrack.simulation import MODES, InitialState, SimulationResult, simulate
 from armtrack.simulation._validate import check_size
@@ -28,8 +29,6 @@ from armtrack.trajectories.spec import (
     check_limits,
     check_start_inside_limits,
     describe_trajectory,
-    did_you_mean,
-    number,
     per_joint,
 )
 
@@ -46,10 +45,6 @@ GAIN_NAMES = ("Lambda1", "K1", "L_d")
 
 
 PAPER_GAINS: Mapping[str, float] = {"Lambda1": PAPER_LAMBDA1, "K1": PAPER_K1, "L_d": PAPER_LD}
-
-
-#: prefix of a gain scaled by the diagonal of the mass matrix at q0
-MDIAG = "mdiag:"
 
 
 #: the metrics are taken over t ≥ min(DEFAULT_SETTLE_TIME, t_final / 2) unless settle_time is given
@@ -69,7 +64,7 @@ SECTIONS: Mapping[str, tuple[str, ...]] = {
     "initial_state": ("q0", "v0", "q_hat0"),
     "simulation": ("mode", "rate", "t_final", "settle_time", "discretization"),
     "output": ("dir", "format"),
-    **{name: () for name in SECTION_NAMES},  # their keys depend on the component: armtrack.components
+    **{name: () for name in SECTION_NAMES},  # their keys depend on the component: armtrack.parts.build
 }
 
 
@@ -111,10 +106,10 @@ class Experiment:
         source: where the description came from (experiment file, ``"command line"``, …).
         trajectory_spec: the trajectory's family and keys as written, for summary.json.
         components: the tables of ``[controller]``, ``[observer]``, ``[plant]``, ``[sensor]``,
-            ``[actuator]`` and ``[model]`` (:class:`~armtrack.components.Components`).
+            ``[actuator]`` and ``[model]`` (:class:`~armtrack.parts.build.Components`).
         model: the controller's and observer's robot (``[model]``); default ``robot``.
         model_friction: a friction model the controller feeds forward on q̇_d
-            (:class:`~armtrack.controllers.FrictionCompensated`; ``[model] identified``); default none.
+            (:class:`~armtrack.parts.controllers.FrictionCompensated`; ``[model] identified``); default none.
     """
 
     robot: Robot
@@ -257,7 +252,7 @@ class Experiment:
             )
         controller = comps.build_controller(model, self.gains, gain, run)
         if self.model_friction is not None:
-            from armtrack.controllers.feedforward import FrictionCompensated
+            from armtrack.parts.controllers.feedforward import FrictionCompensated
 
             controller = FrictionCompensated(controller, self.model_friction)
         return {

@@ -24,9 +24,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from armtrack import _outputs, provenance
+from armtrack.io import outputs as _outputs
+from armtrack.io import provenance
 from armtrack.errors import OverwriteError
-from armtrack.formats import dumps
+from armtrack.io.formats import dumps
 from armtrack.identify.result import Identification, Validation
 from armtrack.identify.urdf import write_identified_urdf
 from armtrack.models.identified import FORMAT, IDENTIFICATION_JSON, IDENTIFIED_URDF

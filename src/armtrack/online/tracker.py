@@ -39,10 +39,10 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from armtrack import _checks
-from armtrack.controllers import BacksteppingController, Controller
+import armtrack._validation as _validation
 from armtrack.errors import ConfigError, NonFiniteError, ShapeError
-from armtrack.observers import LinearVelocityObserver, Observer
+from armtrack.parts.controllers import BacksteppingController, Controller
+from armtrack.parts.observers import LinearVelocityObserver, Observer
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 from armtrack.simulation import native
@@ -80,8 +80,8 @@ class Tracker:
         *,
         duration: float = 10.0,
     ) -> None:
-        rate = _checks.scalar(rate, "rate")
-        duration = _checks.scalar(duration, "duration")
+        rate = _validation.scalar(rate, "rate")
+        duration = _validation.scalar(duration, "duration")
         if rate <= 0:
             raise ConfigError(f"Tracker: rate must be a positive frequency in Hz, got {rate:g}")
         if duration <= 0:
@@ -135,7 +135,7 @@ class Tracker:
         grid was built with the tracker, so this is cheap enough to call inside a driver's
         first control cycle."""
         robot = self.robot
-        self.t0 = _checks.scalar(t0, "t0")
+        self.t0 = _validation.scalar(t0, "t0")
         q0 = self._configuration(q0, "q0")
         q_hat0 = q0 if q_hat0 is None else self._configuration(q_hat0, "q_hat0")
         self._v.fill(np.nan)
@@ -153,7 +153,7 @@ class Tracker:
         robot = self.robot
         if np.shape(q) == (robot.nq,):
             return robot.check_q(q, what)
-        return robot.to_configuration(_checks.vector(q, robot.nv, what, labels=robot.joint_names))
+        return robot.to_configuration(_validation.vector(q, robot.nv, what, labels=robot.joint_names))
 
     # ------------------------------------------------------------------ one sample
     def step(self, t: float, q: np.ndarray, v: np.ndarray | None = None) -> np.ndarray:
@@ -166,24 +166,11 @@ class Tracker:
         tracker's record of the sample: read it, do not change it in place.
 
         Raises:
-            ConfigError: not started, ``t`` off the grid, not advancing, or past ``duration``.
-            ShapeError, NonFiniteError: ``q`` of the wrong shape, or with NaN or inf.
+            ConfigError: not started, ``t`` off the grid, before ``t0``, not advancing, or past ``duration``.
+            ShapeError, NonFiniteError: ``q`` (or ``v``) of the wrong shape, ``q`` or ``t`` with NaN or inf.
         """
         tick = time.perf_counter()
-        if not self._started:
-            raise ConfigError("Tracker.step before Tracker.start(t0, q0)")
-        x = (t - self.t0) * self.rate
-        k = round(x)
-        if abs(x - k) > GRID_TOLERANCE or k <= self._k_prev or k >= self.capacity:
-            self._refuse_time(t, x, k)
-        q = np.asarray(q, dtype=float)
-        if q.shape != self._q_prev.shape:
-            raise ShapeError(f"Tracker.step: q must have shape ({self.robot.nq},), got {q.shape}")
-        if not math.isfinite(q.dot(q)):  # NaN and inf propagate into the sum of squares
-            raise NonFiniteError(
-                f"Tracker.step: the measured q at t = {t:.6g} s contains NaN or inf ({q!r}); no torque can be "
-                "computed from it: stop the robot (the samples before this one are kept in the record)"
-            )
+        k, q = self._checked(t, q, v)
         n, h, k0 = self.n, self.h, self._k_prev
         if k0 >= 0:
             self.skipped += k - k0 - 1
@@ -192,17 +179,7 @@ class Tracker:
             v_hat, tau, q_hat = self._v_hat[n], self._tau[n], self._q_hat_conf
             self._native.step(k, q, tau, v_hat, q_hat)
         else:
-            obs, refs = self._obs, self._refs
-            if k0 >= 0:  # the observer's discrete rule over each period since the last sample
-                y, tau0, v_hat0 = self._q_prev, self._tau_prev, self._v_hat_prev
-                for j in range(k0, k):
-                    if j > k0:  # a missed sample: the last measurement held
-                        v_hat0 = obs.velocity(j * h, y, refs[j])
-                    obs.advance(j * h, y, refs[j], tau0, refs[j + 1], v_hat0)
-            ref = refs[k]
-            v_hat = obs.velocity(tk, q, ref)
-            tau = self._ctrl.torque(tk, q, v_hat, ref)
-            q_hat = obs.position()
+            v_hat, tau, q_hat = self._python_period(k, k0, tk, q)
         theta = self._theta
         if self._same:
             theta[:] = q
@@ -224,7 +201,59 @@ class Tracker:
         self._lat[n] = time.perf_counter() - tick
         return tau
 
+    def _checked(self, t: object, q: object, v: object) -> tuple[int, np.ndarray]:
+        """The sample index k of ``t`` and ``q`` as a float array, or the refusal (see :meth:`step`)."""
+        if not self._started:
+            raise ConfigError("Tracker.step before Tracker.start(t0, q0)")
+        try:
+            x = float((t - self.t0) * self.rate)
+        except (TypeError, ValueError):
+            raise ShapeError(
+                f"Tracker.step: t must be a time in s (one number), got {type(t).__name__} {t!r}"
+            ) from None
+        if not math.isfinite(x):  # NaN or inf in t
+            raise NonFiniteError(
+                f"Tracker.step: t = {t!r} is not a finite time in s; pass the driver's clock reading, "
+                f"t0 + k/{self.rate:g} for sample k"
+            )
+        k = round(x)
+        if abs(x - k) > GRID_TOLERANCE or k <= self._k_prev or k >= self.capacity:
+            self._refuse_time(t, x, k)
+        q = np.asarray(q, dtype=float)
+        if q.shape != self._q_prev.shape:
+            raise ShapeError(f"Tracker.step: q must have shape ({self.robot.nq},), got {q.shape}")
+        if v is not None and np.shape(v) != (self.robot.nv,):
+            raise ShapeError(
+                f"Tracker.step: v (the driver's velocity, for the record) must have shape ({self.robot.nv},), "
+                f"got {np.shape(v)}; pass one value per joint, or None"
+            )
+        if not math.isfinite(q.dot(q)):  # NaN and inf propagate into the sum of squares
+            raise NonFiniteError(
+                f"Tracker.step: the measured q at t = {t:.6g} s contains NaN or inf ({q!r}); no torque can be "
+                "computed from it: stop the robot (the samples before this one are kept in the record)"
+            )
+        return k, q
+
+    def _python_period(self, k: int, k0: int, tk: float, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q̂̇ₖ, τₖ and q̂ in Python: the observer advanced over each period since sample ``k0``."""
+        obs, refs, h = self._obs, self._refs, self.h
+        if k0 >= 0:  # the observer's discrete rule over each period since the last sample
+            y, tau0, v_hat0 = self._q_prev, self._tau_prev, self._v_hat_prev
+            for j in range(k0, k):
+                if j > k0:  # a missed sample: the last measurement held
+                    v_hat0 = obs.velocity(j * h, y, refs[j])
+                obs.advance(j * h, y, refs[j], tau0, refs[j + 1], v_hat0)
+        ref = refs[k]
+        v_hat = obs.velocity(tk, q, ref)
+        tau = self._ctrl.torque(tk, q, v_hat, ref)
+        return v_hat, tau, obs.position()
+
     def _refuse_time(self, t: float, x: float, k: int) -> None:
+        if x < -GRID_TOLERANCE:
+            raise ConfigError(
+                f"Tracker.step: t = {t:.6g} s is {self.t0 - t:.6g} s before t0 = {self.t0:.6g} s, where the "
+                "reference starts; step from t0 on (or call start again with an earlier t0)"
+            )
         if k >= self.capacity:
             raise ConfigError(
                 f"Tracker.step: t = {t:.6g} s is past the buffer's end t0 + {self.duration:g} s; "

@@ -22,7 +22,7 @@ workers, and a run that fails there gets status ``error`` with the message.
 
 Runs are cut into chunks by the study alone (never by the number of workers): runs that share
 robot, reference and sampled scheme (they differ only in ``[gains]`` and ``[initial_state]``)
-form batches of ``chunk`` runs for :func:`armtrack.batch.simulate_batch`; every other run is
+form batches of ``chunk`` runs for :func:`armtrack.simulation.simulate_batch`; every other run is
 simulated on its own, one to a task (``SERIAL_CHUNK``). The same study therefore always computes the
 same numbers.
 """
@@ -32,21 +32,16 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from armtrack.errors import ArmtrackError, ArmtrackFileNotFoundError, ConfigError, DivergenceError
+from armtrack._validation import did_you_mean, integer, real, with_context
+from armtrack.errors import ArmtrackError, ConfigError, DivergenceError
 from armtrack.experiment import Experiment, experiment_from_dict
+from armtrack.io.toml import read_toml
 from armtrack.study.axes import METHODS, Axis, draw_points, parse_axes, run_seed
-from armtrack.trajectories.spec import did_you_mean
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 SWEEP_KEYS = ("method", "n", "seed", "chunk", "record_dt", "axes")
 #: every run is validated up front when the study has at most this many (about 15 ms each)
@@ -256,12 +251,7 @@ def study_from_dict(data: Mapping[str, Any], *, base_dir: str | Path = ".", sour
 
 
 def _read_toml(path: Path, what: str) -> dict[str, Any]:
-    if not path.is_file():
-        raise ArmtrackFileNotFoundError(f"{what} {path} not found (resolved to {path.resolve()})")
-    try:
-        return tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not a valid TOML file: {exc}") from exc
+    return read_toml(path, what)
 
 
 def _merge(into: dict[str, Any], over: Mapping[str, Any]) -> None:
@@ -275,19 +265,15 @@ def _merge(into: dict[str, Any], over: Mapping[str, Any]) -> None:
 def _count(table: Mapping[str, Any], key: str, default: int | None, *, minimum: int = 1) -> int | None:
     if key not in table:
         return default
-    value = table[key]
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ConfigError(f"[sweep] {key}: expected a whole number ≥ {minimum}, got {value!r}")
-    return value
+    return integer(
+        table[key], f"[sweep] {key}", minimum=minimum, expected=f"a whole number ≥ {minimum}", whole_floats=False
+    )
 
 
 def _positive(table: Mapping[str, Any], key: str) -> float | None:
     if key not in table:
         return None
-    value = table[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-        raise ConfigError(f"[sweep] {key}: expected a positive number of seconds, got {value!r}")
-    return float(value)
+    return real(table[key], f"[sweep] {key}", "a positive number of seconds", minimum=0.0, allow_inf=True)
 
 
 # ---------------------------------------------------------------------- validation
@@ -301,7 +287,7 @@ def validate_study(study: Study, *, validate_all_max: int = VALIDATE_ALL_MAX) ->
     try:
         base = experiment_from_dict(study.experiment, base_dir=study.base_dir, source=study.source)
     except ArmtrackError as exc:
-        raise type(exc)(f"{_name(study)}: the base experiment: {exc}") from exc
+        raise with_context(exc, f"{_name(study)}: the base experiment") from exc
     for axis in study.axes:
         for value in axis.values:
             tables = copy.deepcopy(study.experiment)
@@ -317,8 +303,9 @@ def _build(study: Study, tables: dict[str, Any], what: str) -> None:
     try:
         experiment_from_dict(tables, base_dir=study.base_dir, source=study.source)
     except ArmtrackError as exc:
-        kind = ConfigError if isinstance(exc, DivergenceError) else type(exc)  # nothing runs here
-        raise kind(f"{_name(study)}: {what}: {exc}") from exc
+        if isinstance(exc, DivergenceError):  # nothing runs here: report it as a bad setting
+            raise ConfigError(f"{_name(study)}: {what}: {exc}") from exc
+        raise with_context(exc, f"{_name(study)}: {what}") from exc
 
 
 def _name(study: Study) -> str:
