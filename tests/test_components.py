@@ -9,13 +9,14 @@ import argparse
 import numpy as np
 import pytest
 
+from armtrack._validation import with_context
 from armtrack.cli._component_args import add_component_arguments, component_tables, typed
-from armtrack.components import Components
-from armtrack.controllers import ComputedTorqueController, PDGravityController
-from armtrack.errors import ConfigError, GainError, ShapeError, UnknownNameError
+from armtrack.errors import ArmtrackError, ConfigError, DivergenceError, GainError, ShapeError, UnknownNameError
 from armtrack.experiment import experiment_from_dict
-from armtrack.observers import DirtyDerivativeObserver, LinearVelocityObserver, ModelBasedObserver
-from armtrack.registry import CONTROLLERS, OBSERVERS, PLANTS, Registry
+from armtrack.parts.build import Components
+from armtrack.parts.controllers import ComputedTorqueController, PDGravityController
+from armtrack.parts.observers import DirtyDerivativeObserver, LinearVelocityObserver, ModelBasedObserver
+from armtrack.parts.registry import CONTROLLERS, OBSERVERS, PLANTS, Registry
 
 BASE = {
     "robot": {"example": "paper_arm"},
@@ -47,11 +48,50 @@ def test_parameters_come_from_the_constructor() -> None:
 
 
 def test_a_new_component_is_one_line() -> None:
-    registry = Registry("observer", {"my_derivative": "armtrack.observers.dirty_derivative:DirtyDerivativeObserver"})
+    registry = Registry(
+        "observer", {"my_derivative": "armtrack.parts.observers.dirty_derivative:DirtyDerivativeObserver"}
+    )
     robot = _exp().robot
     obs = registry.build("my_derivative", robot, {"bandwidth": 80.0}, gain=lambda n, v, m: v)
     assert isinstance(obs, DirtyDerivativeObserver)
     np.testing.assert_array_equal(obs.bandwidth.matrix, 80.0 * np.eye(2))
+
+
+class _LimitError(ArmtrackError, ValueError):
+    """An error whose constructor needs more than the message (as DivergenceError's does)."""
+
+    def __init__(self, message: str, *, limit: float) -> None:
+        super().__init__(message)
+        self.limit = limit
+
+
+class _StrictDerivative(DirtyDerivativeObserver):
+    def __init__(self, robot, bandwidth: float = 50.0) -> None:
+        if bandwidth > 60.0:
+            raise _LimitError(f"bandwidth {bandwidth:g} rad/s is above 60 rad/s", limit=60.0)
+        super().__init__(robot, bandwidth)
+
+
+def test_an_error_with_required_arguments_is_raised_again_with_the_section_in_front() -> None:
+    """Re-raising ``type(exc)(message)`` would fail for such a class (its ``limit`` is required);
+    the error comes back whole: same class, same attributes, the section named first."""
+    registry = Registry("observer", {"strict": f"{__name__}:_StrictDerivative"})
+    robot = _exp().robot
+    with pytest.raises(_LimitError, match=r"^\[observer\] \(strict\): bandwidth 80 rad/s is above 60 rad/s$") as info:
+        registry.build("strict", robot, {"bandwidth": 80.0}, gain=lambda n, v, m: v)
+    assert info.value.limit == 60.0
+    assert isinstance(info.value.__cause__, _LimitError) and info.value.__cause__ is not info.value
+
+
+def test_with_context_keeps_a_divergence_whole() -> None:
+    partial = object()
+    exc = DivergenceError("the state left its bound at t = 1.5 s", time=1.5, joint="joint2", partial=partial)
+    with pytest.raises(TypeError):  # why the class itself cannot be called again with a message
+        type(exc)(f"exp.toml: {exc}")
+    again = with_context(exc, "exp.toml")
+    assert type(again) is DivergenceError and str(again) == "exp.toml: the state left its bound at t = 1.5 s"
+    assert (again.time, again.joint, again.partial) == (1.5, "joint2", partial)
+    assert str(exc) == "the state left its bound at t = 1.5 s"  # the original is left as it was
 
 
 def test_unknown_type_suggests_the_closest() -> None:
@@ -157,13 +197,13 @@ def test_mujoco_plant_from_a_file() -> None:
         ({"plant": {"damping": [0.1, 0.2, 0.3]}}, ShapeError, r"\[plant\] \(pinocchio\)"),
         ({"plant": {"dampin": 0.1}}, ConfigError, r"unknown key 'dampin' \(did you mean 'damping'\?\)"),
         ({"plant": {"disturbance": "big"}}, ConfigError, "cannot read 'big' as a number"),
-        ({"sensor": {"bits": 0}}, ConfigError, r"\[sensor\] bits: expected a whole number ≥ 1"),
+        ({"sensor": {"bits": 0}}, ConfigError, r"\[sensor\] bits must be a whole number ≥ 1"),
         ({"sensor": {"bits": 14, "resolution": 1e-3}}, ConfigError, "give one of bits, counts_per_rev or resolution"),
-        ({"sensor": {"delay": 1.5}}, ConfigError, r"\[sensor\] delay: expected a whole number ≥ 0 samples"),
+        ({"sensor": {"delay": 1.5}}, ConfigError, r"\[sensor\] delay must be a whole number ≥ 0 samples"),
         ({"sensor": {"bitz": 14}}, ConfigError, r"unknown key 'bitz' \(did you mean 'bits'\?\)"),
         ({"sensor": {"type": "camera"}}, ConfigError, "unknown sensor 'camera'; valid types: encoder"),
         ({"actuator": {"limits": "max"}}, ConfigError, "limits: expected 'urdf', 'none' or torques"),
-        ({"actuator": {"delay": -1}}, ConfigError, r"\[actuator\] delay: expected a whole number ≥ 0"),
+        ({"actuator": {"delay": -1}}, ConfigError, r"\[actuator\] delay must be a whole number ≥ 0"),
         ({"model": {"inertia_scale": 0.0}}, ConfigError, r"\[model\] inertia_scale: .*> 0"),
         ({"model": {"scale": 1.2}}, ConfigError, r"unknown key 'scale'"),
         ({"controller": "backstepping"}, ConfigError, r"\[controller\] must be a table"),
@@ -249,7 +289,7 @@ def test_a_part_gets_the_runs_rate_and_is_told_its_required_keys(tmp_path) -> No
     """A component whose constructor takes ``rate`` receives the loop's; keys without a default are required."""
     module = tmp_path / "my_parts.py"
     module.write_text(
-        "from armtrack.observers.dirty_derivative import DirtyDerivativeObserver\n"
+        "from armtrack.parts.observers.dirty_derivative import DirtyDerivativeObserver\n"
         "class RateObserver(DirtyDerivativeObserver):\n"
         "    def __init__(self, robot, variance: float, rate: float = 0.0) -> None:\n"
         "        super().__init__(robot)\n"

@@ -16,7 +16,7 @@ import pytest
 from armtrack import BacksteppingController, LinearVelocityObserver, simulate
 from armtrack.identify import IdentifySettings, ModelTerms, MotionLog, identify
 from armtrack.identify.consistent import pseudo_inertia
-from armtrack.plants import PinocchioPlant
+from armtrack.parts.plants import PinocchioPlant
 from armtrack.trajectories import FourierSeries
 
 DAMPING, COULOMB, ARMATURE = np.array([0.3, 0.2]), np.array([1.0, 0.5]), np.array([0.05, 0.02])

@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     from armtrack.drive.report import write_experiment_toml
     from armtrack.drive.safety import SafetyLimits
     from armtrack.experiment.loading import load_robot
-    from armtrack.formats import dumps
+    from armtrack.io.formats import dumps
     from armtrack.identify.excitation import design_excitation
     from armtrack.identify.figures import excitation_figure
     from armtrack.plotting import save_figure
@@ -120,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _check(out: Path, force: bool) -> Path:
-    from armtrack import _outputs
+    from armtrack.io import outputs as _outputs
     from armtrack.errors import OverwriteError
 
     folder = _outputs.check_folder(out)

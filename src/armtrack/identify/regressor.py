@@ -8,7 +8,7 @@ Columns of Y ``(nv, p)`` per sample, p = 10 n_b + (terms) · nv:
   frame of the joint that moves the body — the frame of its child link in the URDF);
 * per joint j, when asked for: ``damping`` (column q̇_j; b_j in N·m·s/rad), ``friction``
   (tanh(q̇_j / v_s); the Coulomb level f_c,j in N·m, the smooth law of
-  :class:`~armtrack.plants.PinocchioPlant` and :class:`~armtrack.models.friction.FrictionModel`),
+  :class:`~armtrack.parts.plants.PinocchioPlant` and :class:`~armtrack.models.friction.FrictionModel`),
   ``armature`` (q̈_j; the rotor inertia I_a,j in kg·m², Pinocchio's ``model.armature``) and
   ``offset`` (1; a constant torque o_j in N·m, e.g. a sensor's bias).
 

@@ -5,7 +5,7 @@ identification (:mod:`armtrack.identify`):
 
 with b ``(nv,)`` the viscous damping (N·m·s/rad), f_c ``(nv,)`` the Coulomb friction level
 (N·m) and v_s the velocity scale of the smooth sign (rad/s). It is the law of
-:class:`~armtrack.plants.PinocchioPlant` (same v_s by default, :data:`DEFAULT_VELOCITY_SCALE`);
+:class:`~armtrack.parts.plants.PinocchioPlant` (same v_s by default, :data:`DEFAULT_VELOCITY_SCALE`);
 the identification fits b and f_c with that v_s, so a model identified on an arm predicts
 the torque its friction takes away, and the controller can feed it forward on q̇_d.
 """
