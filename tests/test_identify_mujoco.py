@@ -15,7 +15,7 @@ from armtrack.identify import IdentifySettings, MotionLog, identify
 from armtrack.trajectories import FourierSeries, Sinusoid
 
 pytest.importorskip("mujoco")
-from armtrack.parts.plants.mujoco import MujocoPlant  # noqa: E402
+from armtrack.parts.plants.mujoco import MujocoPlant
 
 H = 1e-3
 BITS, TORQUE_NOISE = 18, 0.02

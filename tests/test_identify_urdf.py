@@ -13,13 +13,13 @@ import pinocchio as pin
 import pytest
 
 from armtrack import Robot
-from armtrack.parts.controllers import BacksteppingController, FrictionCompensated
 from armtrack.errors import ArmtrackFileNotFoundError, ConfigError
 from armtrack.experiment import experiment_from_dict
 from armtrack.identify import IdentifySettings, ModelTerms, MotionLog, identify
 from armtrack.identify import report as id_report
 from armtrack.models.friction import FrictionModel
 from armtrack.models.identified import load_identified
+from armtrack.parts.controllers import BacksteppingController, FrictionCompensated
 from armtrack.reference import Reference
 from armtrack.trajectories import FourierSeries
 

@@ -235,7 +235,7 @@ class Robot:
         """A copy whose model carries rotor inertia I_a ``(nv,)`` (kg·m², ≥ 0), Pinocchio's
         ``model.armature``: CRBA gives M(q) + diag(I_a), RNEA adds I_a ⊙ q̈ and ABA solves with
         M + diag(I_a); C(q, q̇) and G(q) are unchanged (I_a is constant)."""
-        arr = _checks.vector(armature, self.nv, "armature", labels=self.joint_names)
+        arr = _validation.vector(armature, self.nv, "armature", labels=self.joint_names)
         if np.any(arr < 0):
             raise DynamicsLintError(f"with_armature: rotor inertias must be ≥ 0 kg·m², got {arr.tolist()}")
         model = self._model.copy()

@@ -90,9 +90,9 @@ def run(args: argparse.Namespace) -> int:
     from armtrack.drive.report import write_experiment_toml
     from armtrack.drive.safety import SafetyLimits
     from armtrack.experiment.loading import load_robot
-    from armtrack.io.formats import dumps
     from armtrack.identify.excitation import design_excitation
     from armtrack.identify.figures import excitation_figure
+    from armtrack.io.formats import dumps
     from armtrack.plotting import save_figure
 
     table = robot_table(args)
@@ -120,8 +120,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _check(out: Path, force: bool) -> Path:
-    from armtrack.io import outputs as _outputs
     from armtrack.errors import OverwriteError
+    from armtrack.io import outputs as _outputs
 
     folder = _outputs.check_folder(out)
     paths = [folder / f for f in FILES]

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from armtrack import _validation as _checks
+import armtrack._validation as _checks
 from armtrack.errors import ArmtrackFileNotFoundError, ConfigError, MissingDependencyError, NonFiniteError, ShapeError
 
 #: the largest log file read (bytes)

@@ -24,12 +24,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from armtrack.io import outputs as _outputs
-from armtrack.io import provenance
 from armtrack.errors import OverwriteError
-from armtrack.io.formats import dumps
 from armtrack.identify.result import Identification, Validation
 from armtrack.identify.urdf import write_identified_urdf
+from armtrack.io import outputs as _outputs
+from armtrack.io import provenance
+from armtrack.io.formats import dumps
 from armtrack.models.identified import FORMAT, IDENTIFICATION_JSON, IDENTIFIED_URDF
 
 #: the figures of an identification folder, by stem

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from armtrack.parts.controllers.base import Controller, ControllerRun
 from armtrack.errors import ConfigError
 from armtrack.models.friction import FrictionModel
+from armtrack.parts.controllers.base import Controller, ControllerRun
 from armtrack.reference import Reference
 
 
