@@ -77,7 +77,9 @@ def main(out: Path) -> None:
     start = nominal.to_coordinates(nominal.reference_configuration())
     clock = time.perf_counter()
     series, design = design_excitation(nominal, ExcitationSettings(duration=60.0, start=tuple(start), amplitude=0.6))
-    print(f"excitation designed in {time.perf_counter() - clock:.1f} s: condition number {design['condition_number']:.3g}")
+    print(
+        f"excitation designed in {time.perf_counter() - clock:.1f} s: condition number {design['condition_number']:.3g}"
+    )
     excite = log_of(nominal, plant, series, 60.0, seed=1)
     check = log_of(nominal, plant, Sinusoid(offset=start, amplitude=0.25, frequency=np.linspace(0.15, 0.4, 7),
                                            phase=np.linspace(0, 2, 7)), 20.0, seed=2)  # fmt: skip
@@ -88,8 +90,8 @@ def main(out: Path) -> None:
     id_report.write(result, out / "identified", validation=validation, overwrite=True)
     d = validation.to_dict()
     for name, e in (("identified", d["identified"]), ("nominal URDF", d["nominal"])):
-        print(f"{name:>13}: torque RMS error on the other motion {100 * e['overall_relative_rms_error']:.2f} % overall, "
-              f"per joint {np.round(100 * np.array(e['relative_rms_error']), 2).tolist()} %")  # fmt: skip
+        overall, per_joint = 100 * e["overall_relative_rms_error"], np.round(100 * np.array(e["relative_rms_error"]), 2)
+        print(f"{name:>13}: torque RMS error on the other motion {overall:.2f} % overall, per joint {per_joint.tolist()} %")
     terms = result.joint_terms()
     for key, truth in (("damping", DAMPING), ("friction", FRICTION), ("armature", ARMATURE)):
         print(f"  {key}: identified {np.round(terms[key], 3).tolist()}, true {truth}")
@@ -98,7 +100,9 @@ def main(out: Path) -> None:
         clock = time.perf_counter()
         identify([excite], nominal, settings, band=series.band)
         times.append(time.perf_counter() - clock)
-    print(f"identify 60 s at 1 kHz of the 7-joint Panda: {np.median(times):.2f} s (median of 3: {np.round(times, 2).tolist()})")
+    print(
+        f"identify 60 s at 1 kHz of the 7-joint Panda: {np.median(times):.2f} s (median of 3: {np.round(times, 2).tolist()})"
+    )
 
 
 if __name__ == "__main__":

@@ -34,22 +34,26 @@ def error_norm(folder: Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def main(out: Path) -> None:
-    fig = Figure(figsize=(7.5, 3.8), layout="constrained")
+    fig = Figure(figsize=(7.5, 4.6), layout="constrained")
     ax = fig.subplots()
     for folder, label, colour, style in RUNS:
         if not (folder / "trajectory.csv").is_file():
             continue
         t, e = error_norm(folder)
         after = t >= SETTLE
-        print(f"{label}: max ‖q − q_d‖ over t ≥ {SETTLE:g} s {e[after].max():.3e} rad, RMS {np.sqrt(np.mean(e[after] ** 2)):.3e} rad")
-        ax.semilogy(t, e, style, color=colour, lw=1.2, label=f"{label}: max {e[after].max():.2g} rad")
+        print(
+            f"{label}: max ‖q − q_d‖ over t ≥ {SETTLE:g} s {e[after].max():.3e} rad, RMS {np.sqrt(np.mean(e[after] ** 2)):.3e} rad"
+        )
+        ax.semilogy(
+            t, e, style, color=colour, lw=1.2, label=f"{label}: max {e[after].max():.2g} rad over t ≥ {SETTLE:g} s"
+        )
     ax.axvline(SETTLE, color="0.7", lw=0.8)
     ax.set_xlabel(r"$t$ [s]")
     ax.set_ylabel(r"$\|q - q_d\|$ [rad]")
     ax.set_title("Simulated FR3 (franky-sim), examples/drive_fr3.toml's reference: before and after identification",
                  fontsize=9)  # fmt: skip
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7, loc="upper right")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=False)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=150)
     print(f"wrote {out}")
