@@ -108,24 +108,14 @@ def prepare(
     choice from the band; ``band`` (Hz) replaces the band estimated from the log;
     ``continuous`` ``(nv,)`` marks joints to unwrap; ``derivatives="given"`` uses the log's own
     v and a, unfiltered; ``friction_velocity`` is v_s of the Coulomb column (one, or several to
-    compare); ``torque_shift``
-    (s) as in the module's step 1.
+    compare); ``torque_shift`` (s) as in the module's step 1.
 
     Raises:
         ConfigError: a cut-off at or above the Nyquist frequency, or a log too short for the filter.
     """
     if derivatives == "given":
-        if log.v is None or log.a is None:
-            raise ConfigError(f"{log.source}: derivatives='given' needs v[joint] and a[joint] columns")
-        info = {"derivatives": "given (the log's v and a, no filter)", "rate_hz": log.rate, "samples": len(log.t)}
-        coulomb = {float(v_s): np.tanh(log.v / v_s) for v_s in np.atleast_1d(friction_velocity)}
-        return Prepared(log.t, log.q, log.v, log.a, log.tau, coulomb, info)
-    t, q, tau, gaps = _uniform(log)
-    if torque_shift:
-        tau = np.column_stack([np.interp(t - torque_shift, t, tau[:, j]) for j in range(log.nv)])
-    if continuous is not None and np.any(continuous):
-        q = q.copy()
-        q[:, continuous] = np.unwrap(q[:, continuous], axis=0)
+        return _given(log, friction_velocity)
+    t, q, tau, gaps = _grid(log, torque_shift, continuous)
     rate = 1.0 / (t[1] - t[0])
     band = excitation_band(t, q) if band is None else float(band)
     f_c = choose_cutoff(band, rate) if cutoff is None else float(cutoff)
@@ -150,7 +140,16 @@ def prepare(
             f"{log.source}: too short for a {f_c:g} Hz filter: {log.duration:.3g} s, of which {2 * edge / rate:.3g} s "
             "are the filter's transients at the ends; record a longer motion"
         )
-    info = {
+    info = _info(rate, gaps, torque_shift, band, f_c, edge, step, len(range(*keep.indices(len(t)))))
+    coulomb = {
+        float(v_s): signal.sosfiltfilt(sos, np.tanh(v / v_s), axis=0)[keep] for v_s in np.atleast_1d(friction_velocity)
+    }
+    return Prepared(t[keep], q_f[keep], v[keep], a[keep], tau_f[keep], coulomb, info)
+
+
+def _info(rate, gaps, torque_shift, band, f_c, edge, step, samples) -> dict[str, Any]:
+    """How a log was prepared (JSON-ready; stored in identification.json's ``filter``)."""
+    return {
         "derivatives": "zero-phase Butterworth low-pass of q and τ, then central differences of q",
         "rate_hz": rate,
         "resampled_gaps": gaps,
@@ -162,12 +161,28 @@ def prepare(
         "trimmed_s": edge / rate,
         "decimation": step,
         "decimated_rate_hz": rate / step,
-        "samples": len(range(*keep.indices(len(t)))),
+        "samples": samples,
     }
-    coulomb = {
-        float(v_s): signal.sosfiltfilt(sos, np.tanh(v / v_s), axis=0)[keep] for v_s in np.atleast_1d(friction_velocity)
-    }
-    return Prepared(t[keep], q_f[keep], v[keep], a[keep], tau_f[keep], coulomb, info)
+
+
+def _given(log: MotionLog, friction_velocity) -> Prepared:
+    """The log's own q, q̇, q̈ and τ, unfiltered (``derivatives="given"``)."""
+    if log.v is None or log.a is None:
+        raise ConfigError(f"{log.source}: derivatives='given' needs v[joint] and a[joint] columns")
+    info = {"derivatives": "given (the log's v and a, no filter)", "rate_hz": log.rate, "samples": len(log.t)}
+    coulomb = {float(v_s): np.tanh(log.v / v_s) for v_s in np.atleast_1d(friction_velocity)}
+    return Prepared(log.t, log.q, log.v, log.a, log.tau, coulomb, info)
+
+
+def _grid(log: MotionLog, torque_shift: float, continuous: np.ndarray | None):
+    """``(t, q, τ, gaps)`` on a uniform grid, τ moved by ``torque_shift``, continuous joints unwrapped."""
+    t, q, tau, gaps = _uniform(log)
+    if torque_shift:
+        tau = np.column_stack([np.interp(t - torque_shift, t, tau[:, j]) for j in range(log.nv)])
+    if continuous is not None and np.any(continuous):
+        q = q.copy()
+        q[:, continuous] = np.unwrap(q[:, continuous], axis=0)
+    return t, q, tau, gaps
 
 
 def _uniform(log: MotionLog) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
