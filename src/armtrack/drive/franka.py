@@ -41,6 +41,7 @@ from armtrack.drive.safety import (
     check_start,
 )
 from armtrack.errors import ArmtrackError, ConfigError
+from armtrack.models.friction import FrictionModel
 from armtrack.online import Tracker
 from armtrack.robot import Robot
 
@@ -102,7 +103,7 @@ class DrivePlan:
     Attributes:
         exp, robot, limits: the experiment, armtrack's model of the arm, the safety limits.
         tracker: the observer and controller to step (its buffers cover t_final + :data:`TAIL`).
-        friction: f_c ``(nv,)`` (N·m) and 1/ε of the friction feedforward.
+        friction: the friction fed forward from the reference (b, f_c, ε; zero when off).
         target: q_d(0) in joint coordinates ``(nv,)`` (rad): where the joint motion goes first.
         checks: the reference's use of the limits; ``distance``: the start's distance (rad).
         stability: armtrack's sampled-loop check of the gains at the drive's rate.
@@ -112,7 +113,7 @@ class DrivePlan:
     robot: Robot
     limits: SafetyLimits
     tracker: Tracker
-    friction: FrictionFeedforward
+    friction: FrictionModel
     target: np.ndarray
     checks: dict[str, float]
     distance: float
@@ -125,7 +126,7 @@ def prepare(
     robot: Robot,
     limits: SafetyLimits,
     *,
-    friction: FrictionFeedforward | None = None,
+    friction: FrictionModel | FrictionFeedforward | None = None,
     allow_unstable: bool = False,
     log=print,
 ) -> DrivePlan:
@@ -140,8 +141,11 @@ def prepare(
         raise ConfigError(f"[simulation] rate = {exp.rate:g} Hz: a Franka torque loop runs at {FRANKA_RATE:g} Hz")
     if np.any(exp.initial_state().v):
         raise ConfigError("[initial_state] v0 must be zero on a robot: the drive starts from rest")
-    friction = friction or FrictionFeedforward()
-    friction.vector(robot.nv)  # one value per joint, or off
+    if isinstance(friction, FrictionFeedforward):
+        friction = friction.model(robot.nv)  # one value per joint, or off
+    if friction is None:
+        friction = exp.model_friction if exp.model_friction is not None else FrictionModel.zero(robot.nv)
+    friction.check_size(robot.nv, f"robot '{robot.name}'")
     checks = check_reference(robot, exp.trajectory, exp.t_final + TAIL, limits)
     target = robot.to_coordinates(exp.initial_state().q)
     distance = check_start(robot, np.array(handle.state.q, dtype=float), target, limits)
@@ -149,10 +153,11 @@ def prepare(
     from armtrack.parts.controllers import BacksteppingController
     from armtrack.parts.observers import LinearVelocityObserver
 
-    ctrl = BacksteppingController(robot, gains["Lambda1"], gains["K1"])
-    obs = LinearVelocityObserver(robot, gains["L_d"], discretization=exp.discretization)
-    stability = check_sampled_loop(robot, ctrl, obs, exp.trajectory, FRANKA_RATE, exp.t_final, allow_unstable)
-    tracker = Tracker(robot, exp.trajectory, ctrl, obs, FRANKA_RATE, duration=exp.t_final + TAIL)
+    model = exp.controller_model  # the robot's URDF, or an identified model ([model], --model)
+    ctrl = BacksteppingController(model, gains["Lambda1"], gains["K1"])
+    obs = LinearVelocityObserver(model, gains["L_d"], discretization=exp.discretization)
+    stability = check_sampled_loop(model, ctrl, obs, exp.trajectory, FRANKA_RATE, exp.t_final, allow_unstable)
+    tracker = Tracker(model, exp.trajectory, ctrl, obs, FRANKA_RATE, duration=exp.t_final + TAIL)
     log(
         f"checks passed: reference uses ≤ {checks['max_velocity_fraction']:.0%} of the velocity and "
         f"≤ {checks['max_torque_fraction']:.0%} of the torque limits; start {distance:.3f} rad away; "
@@ -168,15 +173,17 @@ def drive(
     robot: Robot,
     limits: SafetyLimits,
     *,
-    friction: FrictionFeedforward | None = None,
+    friction: FrictionModel | FrictionFeedforward | None = None,
     dry_run: bool = False,
     allow_unstable: bool = False,
     log=print,
 ) -> DriveLog | None:
     """Check (:func:`prepare`), move to the start and track ``exp.trajectory`` (:func:`execute`).
 
-    ``exp`` is an :class:`~armtrack.experiment.Experiment` on ``robot`` (sampled at 1 kHz);
-    ``friction`` an optional feedforward from the reference (off by default).
+    ``exp`` is an :class:`~armtrack.experiment.Experiment` on ``robot`` (sampled at 1 kHz); its
+    controller model (``exp.controller_model``: ``robot``, or an identified model) runs the
+    controller and observer; ``friction`` is fed forward from the reference (default
+    ``exp.model_friction``, else none).
     Returns ``None`` after a dry run, else the :class:`DriveLog` (also when aborted).
 
     Raises:
@@ -294,7 +301,9 @@ def _log(tracker: Tracker, loop: TorqueLoop, exp, checks, distance) -> DriveLog:
     keep = 0 if res is None else len(res.t)
     info = {
         "aborted": loop.abort,
-        "friction_feedforward": {"coulomb": loop.f_c.tolist(), "velocity_scale": 1.0 / loop.inv_eps},
+        "friction_feedforward": loop.friction.to_dict(),
+        "controller_model": exp.controller_model.name,
+        "armature": exp.controller_model.model.armature.tolist(),
         "reference_checks": checks,
         "start_distance_rad": distance,
         "late_samples": loop.monitor.late_total,
@@ -305,7 +314,7 @@ def _log(tracker: Tracker, loop: TorqueLoop, exp, checks, distance) -> DriveLog:
     }
     step = tracker.latency[:keep] if tracker.n else np.empty(0)
     return DriveLog(res, loop.period[:keep], step, loop.latency[:keep], loop.command[:keep], loop.at_limit[:keep],
-                    loop.abort, info, tracker.robot.joint_names)  # fmt: skip
+                    loop.abort, info, tracker.robot.joint_names, loop.joint_torque[:keep])  # fmt: skip
 
 
 def _stats(x: np.ndarray) -> dict[str, float]:
