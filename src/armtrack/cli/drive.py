@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import shutil
 import signal
@@ -24,7 +25,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from armtrack.errors import ArmtrackError, DivergenceError
+from armtrack.errors import ArmtrackError, ConfigError, DivergenceError
 
 #: exit codes of ``armtrack drive``; every code but 2 means that the robot moved
 EXIT_CODES = {
@@ -46,8 +47,12 @@ experiment file: as for armtrack run (see armtrack run --help), without [robot],
             max_saturation_time (s, 0.05), max_missed_deadlines (5), max_delta_tau (N·m, 1.0),
             move_speed (franky relative dynamics factor, 0.1);
             friction_feedforward (7 values, N·m per joint, off) and friction_velocity_scale
-            (rad/s, 0.01): Coulomb friction fed forward from the reference, f_c tanh(q̇_d / ε)
+            (rad/s, 0.01): Coulomb friction fed forward from the reference, f_c tanh(q̇_d / ε); with an
+            identified model, friction_velocity_scale alone sets ε of its feedforward (default: its v_s)
   [initial_state] q0: where the joint motion takes the arm before torque control (default q_d(0))
+  [model]   identified = "DIR" (or --model DIR): the controller and observer use an identification
+            of armtrack identify (its inertias and rotor inertias), and its damping and friction are
+            fed forward on q̇_d; the robot's own URDF is still checked against the robot
 
 A loop that armtrack's sampled-loop check predicts unstable (spectral radius ρ ≥ 1 on the
 robot's model) is refused before moving unless --allow-unstable.
@@ -86,6 +91,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="drive even if the sampled-loop check predicts the loop unstable (ρ ≥ 1), e.g. to test the aborts",
     )
+    p.add_argument("--model", metavar="DIR", type=Path, help="the controller's model: an armtrack identify folder")
     p.set_defaults(run=run)
 
 
@@ -110,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     from armtrack.drive import report
     from armtrack.drive.settings import DEFAULT_OUT, read_drive_file
 
-    settings = read_drive_file(args.experiment)
+    settings = _with_model(read_drive_file(args.experiment), args)
     out = args.out or settings.out_dir or DEFAULT_OUT
     if not args.dry_run:
         out = report.check_drive_outputs(out, overwrite=args.force, fmt=settings.figure_format)
@@ -131,6 +137,34 @@ def run(args: argparse.Namespace) -> int:
         return 2
 
 
+def _with_model(settings, args: argparse.Namespace):
+    """The drive file with ``--model DIR`` as its ``[model] identified``; an identified model and a
+    ``[drive] friction_feedforward`` (two sources of the same friction) are refused."""
+    tables = dict(settings.tables)
+    if args.model is not None:
+        if "model" in tables:
+            raise ConfigError(f"{args.experiment.name}: [model] is given in the file and as --model; keep one")
+        tables["model"] = {"identified": str(args.model.expanduser().resolve())}
+    if settings.coulomb and "identified" in tables.get("model", {}):
+        raise ConfigError(
+            f"{args.experiment.name}: [drive] friction_feedforward and an identified model both give the friction "
+            "to feed forward; remove friction_feedforward (the identification's damping and friction are used)"
+        )
+    return dataclasses.replace(settings, tables=tables)
+
+
+def _feedforward(settings, exp, nv: int):
+    """The friction fed forward: the [drive] table's, else the identified model's (its ε from
+    ``friction_velocity_scale`` when the file sets it), else none (None)."""
+    from armtrack.drive import franka
+
+    if settings.coulomb:
+        return franka.FrictionFeedforward(settings.coulomb, settings.velocity_scale).model(nv)
+    if exp.model_friction is not None and settings.velocity_scale_given:
+        return dataclasses.replace(exp.model_friction, velocity_scale=settings.velocity_scale)
+    return None
+
+
 def _drive(args, settings, out: Path, host: str, realtime: bool, stack: contextlib.ExitStack) -> int:
     from armtrack.drive import franka, report
     from armtrack.experiment import experiment_from_dict
@@ -148,7 +182,10 @@ def _drive(args, settings, out: Path, host: str, realtime: bool, stack: contextl
     tables = {**data, "robot": {"urdf": str((model_dir / "robot.urdf").resolve())}}
     tables.setdefault("simulation", {}).setdefault("mode", "sampled")
     exp = experiment_from_dict(tables, base_dir=args.experiment.parent, source=str(args.experiment))
-    friction = franka.FrictionFeedforward(settings.coulomb, settings.velocity_scale)
+    friction = _feedforward(settings, exp, robot.nv)
+    if exp.model is not None:
+        kind = "identified" if exp.model_friction is not None else "[model]"
+        print(f"controller model: {exp.model.name} ({kind})", file=sys.stderr)
 
     def log(text: str) -> None:
         print(text, file=sys.stderr)
@@ -235,6 +272,7 @@ def _outputs_after(args, exp, tables, outcome, out: Path, attempt) -> dict[str, 
     model_tables = {"description": tables.get("description", ""), "robot": {"urdf": "robot.urdf"}, **model_tables}
     # the gains as the drive resolved them (K1 = "mdiag:..." would otherwise use the new q0)
     model_tables["gains"] = {name: gain.to_list() for name, gain in exp.controller_gains().items()}
+    model_tables["trajectory"] = _absolute_paths(tables["trajectory"], args.experiment.parent)
     if len(res.t):  # the model starts where the robot did after the move to the start
         model_tables["initial_state"] = {"q0": [float(x) for x in res.q[0]]}
     header = (
@@ -286,6 +324,16 @@ def _summary(args, exp, outcome, model_info, limits, extra, written, failed, not
 
 def _json_bytes(summary: dict[str, Any]) -> bytes:
     return (json.dumps(_jsonable(summary), indent=2) + "\n").encode()
+
+
+def _absolute_paths(table: dict[str, Any], base: Path) -> dict[str, Any]:
+    """The [trajectory] table with its files (``csv``, ``file``) made absolute, as the experiment
+    file meant them, so that the copy written into the output folder still finds them."""
+    out = dict(table)
+    for key in ("csv", "file"):
+        if isinstance(out.get(key), str):
+            out[key] = str((base / Path(out[key]).expanduser()).resolve())
+    return out
 
 
 def _jsonable(x: Any) -> Any:

@@ -46,6 +46,8 @@ class DriveFile:
     velocity_scale: float = 0.01
     out_dir: Path | None = None
     figure_format: str = field(default="png")
+    #: whether the file sets friction_velocity_scale (with an identified model: the feedforward's ε)
+    velocity_scale_given: bool = False
 
 
 def read_drive_file(path: str | Path) -> DriveFile:
@@ -99,6 +101,7 @@ def read_drive_file(path: str | Path) -> DriveFile:
         velocity_scale=scale,
         out_dir=None if out_dir is None else path.parent / out_dir,
         figure_format=fmt if isinstance(fmt, str) else "png",
+        velocity_scale_given="friction_velocity_scale" in friction,
     )
 
 
