@@ -120,11 +120,18 @@ def _advance(observer: Any, plant: Any) -> Advance:
     """The rest of the period: the observer's discrete rule, then the plant's step with τ held
     (without a plant, the state is returned as it is and dx is None)."""
     rule = observer.advance
-    step = None if plant is None else plant.step
+    if plant is None:
+
+        def observer_only(t, q, v, y, ref, tau, ref_next, v_hat):
+            rule(t, y, ref, tau, ref_next, v_hat)
+            return q, v, None
+
+        return observer_only
+    step = plant.step
 
     def advance(t, q, v, y, ref, tau, ref_next, v_hat):
         rule(t, y, ref, tau, ref_next, v_hat)
-        return (q, v, None) if step is None else step(t, q, v, tau)
+        return step(t, q, v, tau)
 
     return advance
 
