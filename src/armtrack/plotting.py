@@ -11,21 +11,21 @@ Every label is mathtext with its unit. Without an ``ax``, the figures keep every
 one panel per joint for trajectories and torques (joints that share a reference never hide
 each other), the velocity error as its transient beside a logarithmic view of the whole run.
 
-Units on the axes: time in s, positions in rad, velocities in rad/s, torques in N·m (for a
-prismatic joint read m, m/s and N).
+Units on the axes: time in s; positions, velocities and torques in each joint's own units
+(:attr:`SimulationResult.units`: rad, rad/s, N·m for a revolute joint, m, m/s, N for a
+prismatic one; an axis shared by both kinds names both, e.g. ``[rad, m]``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from armtrack.errors import ConfigError, UnknownNameError
-from armtrack.io.outputs import replaceable
+from armtrack.io.figures import DPI, FORMATS, figure_name, save_figure, saved_by_armtrack
 from armtrack.simulation.result import SimulationResult
 
 JointSelection = Sequence[str | int] | None
@@ -37,19 +37,17 @@ ROW_HEIGHT = 1.9
 #: size (in) of a single-axes figure and of the 2×2 overview
 FIGSIZE = (WIDTH, 4.0)
 OVERVIEW_FIGSIZE = (12.0, 8.0)
-#: resolution of saved raster figures (dots per inch)
-DPI = 150
-#: figure file formats :func:`save_figure` writes (``--format`` on the command line)
-FORMATS = ("png", "pdf", "svg")
 
-#: axis labels, all in mathtext with their units
+#: the time axis; the joint axes are mathtext symbols with the unit of their quantity (axis_label)
 T_LABEL = r"$t$ [s]"
-Q_LABEL = r"$q$ [rad]"
-Z1_LABEL = r"$z_1 = q - q_d$ [rad]"
-Z1_NORM_LABEL = r"$\|z_1\| = \|q - q_d\|$ [rad]"
-VERR_LABEL = r"$\dot q - \dot{\hat q}$ [rad/s]"
-VERR_ABS_LABEL = r"$|\dot q_j - \dot{\hat q}_j|$ [rad/s]"
-TAU_LABEL = r"$\tau$ [N·m]"
+SYMBOLS = {
+    "q": (r"$q$", "position"),
+    "z1": (r"$z_1 = q - q_d$", "position"),
+    "z1_norm": (r"$\|z_1\| = \|q - q_d\|$", "position"),
+    "verr": (r"$\dot q - \dot{\hat q}$", "velocity"),
+    "verr_abs": (r"$|\dot q_j - \dot{\hat q}_j|$", "velocity"),
+    "tau": (r"$\tau$", "effort"),
+}
 DESIRED_LABEL = r"desired $q_d$"
 ACTUAL_LABEL = r"actual $q$"
 #: line styles cycled with the colours, so lines that coincide stay distinguishable
@@ -60,15 +58,12 @@ LINESTYLES = ("-", "--", "-.", ":")
 TRANSIENT_FRACTION = 0.01
 TRANSIENT_MARGIN = 1.5
 MIN_TRANSIENT = 0.5
-#: the name :func:`save_figure` writes into a figure's ``Software``/``Creator`` metadata
-SOFTWARE = "armtrack"
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 def plot_tracking(
     result: SimulationResult, ax: Axes | None = None, joints: JointSelection = None, title: str | None = None
 ) -> Figure:
-    """Joint trajectories: desired q_d(t) dotted, actual q(t) solid (rad).
+    """Joint trajectories: desired q_d(t) dotted, actual q(t) solid (rad, or m).
 
     Without ``ax``: one panel per joint on a shared time axis (two columns beyond three
     joints), so joints that share a reference never hide each other, with one legend and one
@@ -80,20 +75,20 @@ def plot_tracking(
             name = result.joint_names[i]
             ax.plot(result.t, result.q_ref[:, i], ":", color=colour, lw=2.0, label=f"{name} {DESIRED_LABEL}")
             ax.plot(result.t, result.q[:, i], "-", color=colour, lw=1.2, label=f"{name} {ACTUAL_LABEL}")
-        _finish(ax, Q_LABEL, title)
+        _finish(ax, axis_label("q", result, selected), title)
         return ax.figure
     fig, axes = _panels(len(selected))
     for panel, (i, _) in zip(axes, selected, strict=True):
         panel.plot(result.t, result.q[:, i], "-", color="C0", lw=1.4, label=ACTUAL_LABEL)
         panel.plot(result.t, result.q_ref[:, i], ":", color="k", lw=1.8, label=DESIRED_LABEL)
-        _panel(panel, result.joint_names[i], Q_LABEL)
+        _panel(panel, result.joint_names[i], axis_label("q", result, [(i, "")]))
     return _figure_done(fig, axes, title or "Joint trajectories")
 
 
 def plot_velocity_error(
     result: SimulationResult, ax: Axes | None = None, joints: JointSelection = None, title: str | None = None
 ) -> Figure:
-    """Velocity estimation error q̇ − q̂̇ per joint (rad/s).
+    """Velocity estimation error q̇ − q̂̇ per joint (rad/s, or m/s).
 
     Without ``ax``: two panels, the signed error over the transient (from t = 0 until every
     joint's error has stayed below 1 % of its peak, times 1.5, at least 0.5 s) and
@@ -106,7 +101,7 @@ def plot_velocity_error(
         for k, (i, colour) in enumerate(selected):
             ax.plot(result.t, err[:, i], color=colour, ls=_style(k), lw=1.2, label=result.joint_names[i])
         ax.axhline(0.0, color="0.6", lw=0.6)
-        _finish(ax, VERR_LABEL, title)
+        _finish(ax, axis_label("verr", result, selected), title)
         return ax.figure
     fig = Figure(figsize=(WIDE, 4.2), layout="constrained")
     early, whole = fig.subplots(1, 2)
@@ -119,7 +114,10 @@ def plot_velocity_error(
     early.axhline(0.0, color="0.6", lw=0.6)
     early.set_title(rf"transient, $0 \leq t \leq {t_end:.2g}$ s", fontsize="medium")
     whole.set_title("whole run, logarithmic scale", fontsize="medium")
-    for panel, label in ((early, VERR_LABEL), (whole, VERR_ABS_LABEL)):
+    for panel, label in (
+        (early, axis_label("verr", result, selected)),
+        (whole, axis_label("verr_abs", result, selected)),
+    ):
         panel.set_xlabel(T_LABEL)
         panel.set_ylabel(label)
         panel.grid(True, alpha=0.3)
@@ -136,7 +134,7 @@ def plot_tracking_error(
     *,
     log: bool = False,
 ) -> Figure:
-    """Tracking error z1 = q − q_d per joint (rad).
+    """Tracking error z1 = q − q_d per joint (rad, or m).
 
     With ``log=True``: the norm ‖z1‖ of the selected joints on a logarithmic axis, on which an
     exponential decay ‖z1‖ ≈ a e^(−λt) is a straight line of slope −λ (the rate that
@@ -150,12 +148,12 @@ def plot_tracking_error(
         norm = np.linalg.norm(z1[:, [i for i, _ in selected]], axis=1)
         # exact zeros (e.g. z1(0) = 0) have no logarithm: leave them out of the line
         ax.semilogy(result.t, _positive(norm), "-", color="C0", lw=1.2, label=r"$\|z_1\|$")
-        ylabel, default = Z1_NORM_LABEL, "Tracking error norm"
+        ylabel, default = axis_label("z1_norm", result, selected), "Tracking error norm"
     else:
         for k, (i, colour) in enumerate(selected):
             ax.plot(result.t, z1[:, i], color=colour, ls=_style(k), lw=1.2, label=result.joint_names[i])
         ax.axhline(0.0, color="0.6", lw=0.6)
-        ylabel, default = Z1_LABEL, "Tracking error"
+        ylabel, default = axis_label("z1", result, selected), "Tracking error"
     _finish(ax, ylabel, None if own else title)
     if own:
         ax.figure.suptitle(title or default)
@@ -165,7 +163,7 @@ def plot_tracking_error(
 def plot_torque(
     result: SimulationResult, ax: Axes | None = None, joints: JointSelection = None, title: str | None = None
 ) -> Figure:
-    """Applied joint torque τ per joint (N·m); in sampled mode the held value, drawn as steps.
+    """Applied joint torque τ per joint (N·m, or N); in sampled mode the held value, drawn as steps.
 
     Without ``ax``: one panel per joint, each on its own scale (a wrist's torque is a small
     fraction of the shoulder's). With ``ax``: every selected joint in that axes.
@@ -176,12 +174,12 @@ def plot_torque(
         for k, (i, colour) in enumerate(selected):
             name = result.joint_names[i]
             ax.plot(result.t, result.tau[:, i], color=colour, ls=_style(k), lw=1.2, drawstyle=style, label=name)
-        _finish(ax, TAU_LABEL, title)
+        _finish(ax, axis_label("tau", result, selected), title)
         return ax.figure
     fig, axes = _panels(len(selected))
     for panel, (i, _) in zip(axes, selected, strict=True):
         panel.plot(result.t, result.tau[:, i], "-", color="C3", lw=1.2, drawstyle=style)
-        _panel(panel, result.joint_names[i], TAU_LABEL)
+        _panel(panel, result.joint_names[i], axis_label("tau", result, [(i, "")]))
     return _figure_done(fig, axes, title or "Joint torque", legend=False)
 
 
@@ -190,11 +188,11 @@ def plot_errors(result: SimulationResult, joints: JointSelection = None, title: 
     fig = Figure(figsize=(WIDTH, 6.5), layout="constrained")
     top, bottom = fig.subplots(2, 1, sharex=True)
     plot_tracking_error(result, ax=top, joints=joints, log=True)
-    err = result.velocity_error
-    for k, (i, colour) in enumerate(_joints(result, joints)):
+    err, selected = result.velocity_error, _joints(result, joints)
+    for k, (i, colour) in enumerate(selected):
         name = result.joint_names[i]
         bottom.semilogy(result.t, _positive(np.abs(err[:, i])), color=colour, ls=_style(k), lw=1.1, label=name)
-    _finish(bottom, VERR_ABS_LABEL, None)
+    _finish(bottom, axis_label("verr_abs", result, selected), None)
     top.set_xlabel("")
     fig.suptitle(title or "Tracking and velocity estimation errors")
     return fig
@@ -215,76 +213,15 @@ def plot_overview(result: SimulationResult, joints: JointSelection = None, title
     return fig
 
 
-def save_figure(fig: Figure, path: str | Path, *, overwrite: bool = False) -> Path:
-    """Save ``fig`` at ``path`` as PNG (150 dpi, Agg renderer), PDF or SVG, chosen by its suffix.
-
-    The file's metadata name armtrack (a PNG's ``Software`` text chunk, a PDF's or SVG's
-    ``Creator``), see :func:`saved_by_armtrack`.
-
-    Raises:
-        OverwriteError: ``path`` exists and ``overwrite`` is false.
-        ConfigError: ``path`` does not end in ``.png``, ``.pdf`` or ``.svg``.
-    """
-    from armtrack._version import __version__
-
-    path = Path(path)
-    fmt = path.suffix.lower().lstrip(".")
-    if fmt not in FORMATS:
-        raise ConfigError(
-            f"save_figure writes {', '.join(FORMATS)} files; give a path ending in "
-            f"{', '.join('.' + f for f in FORMATS)}, got {str(path)!r}"
-        )
-    path = replaceable(path, overwrite=overwrite)
-    stamp = f"{SOFTWARE} {__version__}"
-    metadata = {"Software": stamp} if fmt == "png" else {"Creator": stamp}
-    backend = "agg" if fmt == "png" else None
-    fig.savefig(path, format=fmt, dpi=DPI, backend=backend, bbox_inches="tight", metadata=metadata)
-    return path
-
-
-def figure_name(stem: str, fmt: str = "png") -> str:
-    """``stem.fmt`` after checking ``fmt`` is one of :data:`FORMATS`.
-
-    Raises:
-        ConfigError: an unknown format.
-    """
-    fmt = str(fmt).lower().lstrip(".")
-    if fmt not in FORMATS:
-        raise ConfigError(f"figure format must be one of {', '.join(FORMATS)}, got {fmt!r}")
-    return f"{stem}.{fmt}"
-
-
-def saved_by_armtrack(path: str | Path) -> bool:
-    """Whether ``path`` is a figure written by :func:`save_figure` (its metadata name armtrack).
-
-    For a PNG only the chunks before the image data are read; a missing or unreadable file is
-    ``False``.
-    """
-    path = Path(path)
-    try:
-        if path.suffix.lower() == ".pdf":
-            return f"/Creator ({SOFTWARE} ".encode() in path.read_bytes()
-        if path.suffix.lower() == ".svg":
-            head = path.read_bytes()[:4096]
-            return b"<svg" in head and f"<dc:title>{SOFTWARE} ".encode() in head
-        with path.open("rb") as fh:
-            if fh.read(8) != _PNG_SIGNATURE:
-                return False
-            while True:
-                head = fh.read(8)
-                if len(head) < 8:
-                    return False
-                length, kind = int.from_bytes(head[:4], "big"), head[4:]
-                if kind in (b"IDAT", b"IEND"):
-                    return False
-                data = fh.read(length + 4)[:length]  # the chunk and its CRC
-                if kind == b"tEXt" and data.startswith(b"Software\x00" + SOFTWARE.encode()):
-                    return True
-    except OSError:
-        return False
-
-
 # ---------------------------------------------------------------------- helpers
+def axis_label(name: str, result: SimulationResult, selected: Sequence[tuple[int, str]] | None = None) -> str:
+    """The label of a joint axis of :data:`SYMBOLS` with the unit of the ``selected`` joints
+    (``(index, colour)`` pairs of :func:`_joints`; default all): ``"$q$ [rad]"``, ``"$q$ [m]"``."""
+    symbol, quantity = SYMBOLS[name]
+    chosen = None if selected is None else [i for i, _ in selected]
+    return f"{symbol} [{result.units.common(quantity, chosen)}]"
+
+
 def _axes(ax: Axes | None) -> Axes:
     if ax is not None:
         return ax
@@ -392,7 +329,9 @@ def _finish(ax: Axes, ylabel: str, title: str | None) -> None:
 
 
 __all__ = [
+    "DPI",
     "FORMATS",
+    "axis_label",
     "figure_name",
     "plot_errors",
     "plot_overview",

@@ -40,6 +40,7 @@ from armtrack.models._capture import captured_stderr
 from armtrack.models.capacity import check_model_fits
 from armtrack.models.lint import mimic_joints
 from armtrack.models.meshes import geometry_text
+from armtrack.models.units import JointUnits
 from armtrack.models.urdf_load import load_urdf_model
 from armtrack.models.urdf_source import read_urdf_source, vector
 
@@ -276,6 +277,11 @@ class Robot:
     def effort_limits(self) -> np.ndarray:
         """Joint effort limits, ``(nv,)`` (N·m or N) as stated in the URDF."""
         return np.array(self._model.effortLimit, dtype=float)
+
+    @property
+    def units(self) -> JointUnits:
+        """The unit of each joint's quantities: rad, rad/s, N·m, or m, m/s, N for a prismatic joint."""
+        return JointUnits.of(self)
 
     def joint_index(self, name: str) -> int:
         """Velocity index of joint ``name``; unknown names list the valid ones."""

@@ -44,6 +44,7 @@ def decimate(res: SimulationResult, dt: float = CSV_DT) -> SimulationResult:
         joint_names=res.joint_names,
         info=res.info,
         continuous_joints=res.continuous_joints,
+        joint_kinds=res.joint_kinds,
     )
 
 

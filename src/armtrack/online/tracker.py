@@ -292,4 +292,5 @@ class Tracker:
             joint_names=robot.joint_names,
             info=full,
             continuous_joints=cont,
+            joint_kinds=tuple(j.kind for j in robot.joints),
         )

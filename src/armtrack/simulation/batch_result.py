@@ -34,6 +34,7 @@ class BatchResult:
         n_samples: ``(N,)`` number of recorded samples of each run (``T`` unless diverged).
         joint_names: names of the nv joints.
         continuous_joints: per joint, whether it is continuous (unwrapped angle).
+        joint_kinds: per joint, its type (``"revolute"``, ``"continuous"``, ``"prismatic"``): its units.
         info: JSON-ready description of what all runs share (robot, rate, integrator, ...).
         run_info: per run, the JSON-ready gains and initial state.
         wall_time: wall-clock seconds spent in the lockstep loop.
@@ -57,6 +58,7 @@ class BatchResult:
     info: dict[str, Any] = field(default_factory=dict)
     run_info: tuple[dict[str, Any], ...] = ()
     wall_time: float = float("nan")
+    joint_kinds: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name in (*SERIES, "diverged", "diverged_at", "n_samples"):
@@ -96,6 +98,7 @@ class BatchResult:
             joint_names=self.joint_names,
             info=info,
             continuous_joints=self.continuous_joints,
+            joint_kinds=self.joint_kinds,
         )
 
     def runs(self) -> list[SimulationResult]:

@@ -16,7 +16,7 @@ import pinocchio as pin
 
 from armtrack.reference import Reference
 from armtrack.robot import Robot
-from armtrack.simulation.result import SimulationResult
+from armtrack.simulation.result import SimulationResult, robot_kinds
 
 
 def _empty(robot: Robot, info: dict) -> SimulationResult:
@@ -25,7 +25,7 @@ def _empty(robot: Robot, info: dict) -> SimulationResult:
     cont = tuple(j.kind == "continuous" for j in robot.joints)
     return SimulationResult(
         t=np.empty(0), q=e, v=e, q_hat=e, v_hat=e, q_ref=e, v_ref=e, a_ref=e, tau=e,
-        joint_names=robot.joint_names, info=info, continuous_joints=cont,
+        joint_names=robot.joint_names, info=info, continuous_joints=cont, joint_kinds=robot_kinds(robot),
     )  # fmt: skip
 
 
@@ -67,7 +67,7 @@ class DenseRecorder:
         return SimulationResult(
             t=t, q=theta, v=v.copy(), q_hat=q_hat, v_hat=v_hat,
             q_ref=ref.q, v_ref=v_d, a_ref=a_d, tau=tau, joint_names=robot.joint_names, info=info,
-            continuous_joints=cont,
+            continuous_joints=cont, joint_kinds=robot_kinds(robot),
         )  # fmt: skip
 
     def _observer(self, robot: Robot, t, x, v, s, theta, ref) -> tuple[np.ndarray, np.ndarray]:

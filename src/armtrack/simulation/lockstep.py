@@ -276,6 +276,7 @@ class Lockstep:
             n_samples=self.n_samples,
             joint_names=robot.joint_names,
             continuous_joints=tuple(j.kind == "continuous" for j in robot.joints),
+            joint_kinds=tuple(j.kind for j in robot.joints),
             info=info,
             run_info=run_info,
             wall_time=wall,

@@ -18,7 +18,7 @@ from armtrack.simulation import _validate, native
 from armtrack.simulation import loop as core
 from armtrack.simulation.dense import DenseRecorder
 from armtrack.simulation.initial import InitialState, start_coordinates
-from armtrack.simulation.result import SERIES, SimulationResult
+from armtrack.simulation.result import SERIES, SimulationResult, robot_kinds
 
 
 class _Recorder:
@@ -35,7 +35,9 @@ class _Recorder:
         nv = robot.nv
         arrays = {k: (np.array(v) if v else np.empty((0,) if k == "t" else (0, nv))) for k, v in self.rows.items()}
         cont = tuple(j.kind == "continuous" for j in robot.joints)
-        return SimulationResult(**arrays, joint_names=robot.joint_names, info=info, continuous_joints=cont)
+        return SimulationResult(
+            **arrays, joint_names=robot.joint_names, info=info, continuous_joints=cont, joint_kinds=robot_kinds(robot)
+        )
 
 
 class Loop:
@@ -321,6 +323,7 @@ class _Series:
             joint_names=robot.joint_names,
             info=info,
             continuous_joints=cont,
+            joint_kinds=robot_kinds(robot),
         )
 
 

@@ -14,6 +14,7 @@ import numpy as np
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
 from armtrack.io.outputs import replaceable
+from armtrack.models.units import JointUnits
 
 #: the per-joint CSV columns, in order; each becomes ``name[joint]``
 CSV_FIELDS = ("q", "q_ref", "v", "v_hat", "tau")
@@ -74,6 +75,10 @@ class SimulationResult:
         tau: applied torque (N·m); in sampled mode the value held from that sample on.
         joint_names: names of the nv joints.
         info: JSON-ready description of the run (robot, mode, rate, gains, solver).
+        continuous_joints: per joint, whether it is continuous (its angle is unwrapped).
+        joint_kinds: per joint, ``"revolute"``, ``"continuous"`` or ``"prismatic"``; it gives
+            the units (:attr:`units`: rad, rad/s, N·m, or m, m/s, N for a prismatic joint).
+            Default: continuous or revolute, from ``continuous_joints``.
 
     Every series is stored read-only: a float64 array that is already read-only is kept as
     given (no copy; the simulators hand over their own buffers this way), anything else is
@@ -92,6 +97,7 @@ class SimulationResult:
     joint_names: tuple[str, ...]
     info: dict[str, Any] = field(default_factory=dict)
     continuous_joints: tuple[bool, ...] = ()
+    joint_kinds: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name in SERIES:
@@ -101,7 +107,16 @@ class SimulationResult:
                 arr.setflags(write=False)
             object.__setattr__(self, name, arr)
         if not self.continuous_joints:
-            object.__setattr__(self, "continuous_joints", (False,) * len(self.joint_names))
+            cont = tuple(k == "continuous" for k in self.joint_kinds) or (False,) * len(self.joint_names)
+            object.__setattr__(self, "continuous_joints", cont)
+        if not self.joint_kinds:
+            kinds = tuple("continuous" if c else "revolute" for c in self.continuous_joints)
+            object.__setattr__(self, "joint_kinds", kinds)
+
+    @property
+    def units(self) -> JointUnits:
+        """The unit of each joint's quantities (:class:`~armtrack.models.units.JointUnits`)."""
+        return JointUnits.of(self.joint_kinds)
 
     # ------------------------------------------------------------------ derived series
     def _wrap(self, d: np.ndarray) -> np.ndarray:
@@ -143,8 +158,9 @@ class SimulationResult:
     def _take(self, idx: np.ndarray) -> SimulationResult:
         series = {k: getattr(self, k)[idx] for k in SERIES}
         return SimulationResult(
-            **series, joint_names=self.joint_names, info=self.info, continuous_joints=self.continuous_joints
-        )
+            **series, joint_names=self.joint_names, info=self.info, continuous_joints=self.continuous_joints,
+            joint_kinds=self.joint_kinds,
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ metrics
     def metrics(self, settle_time: float = 5.0, fit_floor: float = 1e-9) -> Metrics:
@@ -257,3 +273,8 @@ def _fit_rate(t: np.ndarray, z: np.ndarray, floor: float) -> tuple[float, tuple[
     tt, lz = t[start:stop], np.log(z[start:stop])
     slope = np.polyfit(tt, lz, 1)[0]
     return float(-slope), (float(tt[0]), float(tt[-1]))
+
+
+def robot_kinds(robot: Any) -> tuple[str, ...]:
+    """The type of each moving joint of ``robot`` (velocity order), for :attr:`SimulationResult.joint_kinds`."""
+    return tuple(j.kind for j in robot.joints)
