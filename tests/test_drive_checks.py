@@ -136,6 +136,10 @@ def test_monitor_conditions():
     assert late[:2] == [None, None] and "3 late samples in a row" in late[2]
     m = Monitor(lim, 1000.0)
     assert "late samples" in [m.check(q, tau, 0.0, 1e-3, 2e-3, False) for _ in range(3)][2]
+    # a simulator on its own clock waits for a late step: counted, never an abort
+    m = Monitor(lim, 1000.0, deadlines=False)
+    assert [m.check(q, tau, 0.0, 2e-3, 2e-3, False) for _ in range(10)] == [None] * 10 and m.late_total == 10
+    assert "above max_tracking_error" in m.check(q, tau, 0.06, 1e-3, 1e-4, False)  # the other conditions hold
 
 
 # ---------------------------------------------------------------------- the command, before any connection
@@ -174,3 +178,13 @@ def test_drive_never_replaces_a_log_without_force(tmp_path, capsys):
     assert main(["drive", str(EXAMPLE), "--franka", "127.0.0.77", "--out", str(out)]) == 2
     assert "trajectory.csv already exist; pass --force" in capsys.readouterr().err
     assert (out / "trajectory.csv").read_text() == "keep me"
+
+
+def test_sim_clock_applies_to_the_simulator_only(tmp_path, capsys):
+    from armtrack.cli import main
+
+    assert main(["drive", str(EXAMPLE), "--franka", "127.0.0.77", "--sim-clock", "realtime"]) == 2
+    assert "--sim-clock sets the clock of franky-sim: use it with --franka-sim" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # argparse: an unknown clock
+        main(["drive", str(EXAMPLE), "--franka-sim", "--sim-clock", "fast"])
+    assert "invalid choice: 'fast'" in capsys.readouterr().err

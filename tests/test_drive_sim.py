@@ -1,7 +1,18 @@
 """`armtrack drive` end to end against franky-sim on loopback: a simulated FR3 behind the
 robot's own network protocol (franky → libfranka → UDP/TCP on 127.0.0.1 → MuJoCo).
 
-Each drive runs in the simulator's real time (1 kHz of wall clock), so they are kept short.
+The drives run on the simulator's lockstep clock (the default of ``--franka-sim``): each 1 ms
+step of the simulated arm waits for the torque of the sample before it, never faster than the
+wall clock. Nothing here then depends on the machine's load: every sample of the robot's time
+is computed (3 s are 3001 samples, none skipped), so the counts and the tracking bounds below
+are exact properties of the experiment. The drives are kept short (they take at least their
+own duration).
+
+``test_realtime_clock_*`` (marker ``realtime``) drives franky-sim's own wall-clock loop, as a
+robot would run. There a loaded machine may skip samples or end the motion (franky's 50 ms torque
+watchdog), so that test asserts only what franky-sim guarantees at any load (see
+:mod:`armtrack.drive.sim`): the robot's clock advances in whole 1 ms steps, every step is either
+a recorded sample or a skipped one, and a drive that stops early says why.
 """
 
 from __future__ import annotations
@@ -27,8 +38,8 @@ pytest.importorskip("franky")
 pytest.importorskip("franky_sim")
 from armtrack.drive.sim import EmbeddedSim
 
-# slow; and on one worker, one after the other: two real-time simulators at once on a 2-core
-# machine miss samples (`make test` distributes with --dist loadgroup)
+# slow; and on one worker, one after the other (`make test` distributes with --dist loadgroup):
+# each simulator paces itself at the wall clock, two at once only compete for the cores
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("realtime")]
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "drive_fr3.toml"
@@ -65,16 +76,15 @@ def test_drive_tracks_the_example_on_the_simulated_fr3(tmp_path, capsys):
     out = tmp_path / "out_track"
     summary = json.loads((out / "summary.json").read_text())
     drive = summary["drive"]
-    # 3 s at 1 kHz is 3001 samples; on a loaded machine the real-time simulator may skip or end a few early
-    assert drive["aborted"] is None and 2990 <= drive["samples"] <= 3001 and drive["skipped_samples"] <= 10
+    # on the lockstep clock 3 s at 1 kHz are exactly 3001 samples, none skipped, whatever the load
+    assert drive["simulator"] == {"name": "franky-sim", "clock": "lockstep"} and drive["late_samples_abort"] is False
+    assert drive["aborted"] is None and drive["samples"] == 3001 and drive["skipped_samples"] == 0
     assert summary["model_check"]["mass_rel_diff"] < 1e-12 and summary["model_check"]["gravity_checked"] == 4
-    # the drive and the model run are written in the same format
+    # the drive and the model run are written in the same format, on the same times
     h_drive, a_drive = _rows(out / "trajectory.csv")
     h_model, a_model = _rows(out / "model" / "trajectory.csv")
-    assert h_drive == h_model and a_model.shape == (301, 1 + 5 * 7) and a_drive.shape[1] == a_model.shape[1]
-    assert 299 <= len(a_drive) <= 301
-    # the same output times, up to a few real-time samples taken late on a loaded machine
-    np.testing.assert_allclose(a_drive[:, 0], a_model[: len(a_drive), 0], atol=5e-3)
+    assert h_drive == h_model and a_model.shape == (301, 1 + 5 * 7) and a_drive.shape == a_model.shape
+    np.testing.assert_allclose(a_drive[:, 0], a_model[:, 0], atol=1e-9)
     t, z = _errors(out / "trajectory.csv")
     _, z_model = _errors(out / "model" / "trajectory.csv")
     after = t >= 1.5
@@ -94,23 +104,56 @@ def test_drive_tracks_the_example_on_the_simulated_fr3(tmp_path, capsys):
     slope = np.gradient(q1, a[:, 0])
     assert np.abs(slope - v1)[after[: len(slope)]].max() < 0.02
     _, d = _rows(out / "drive.csv")
-    assert d.shape[0] == drive["samples"] and np.all(d[1:, 1] > 0.5)  # one row per sample, each period ~1 ms
+    # one row per sample, every period exactly one step of the robot's clock (1 ms)
+    assert d.shape[0] == drive["samples"] and np.allclose(d[1:, 1], 1.0, atol=1e-6)
     assert (out / "overlay.png").stat().st_size > 10_000
 
 
 def test_bad_gain_aborts_and_keeps_the_log(tmp_path, capsys):
     exp = _experiment(tmp_path, "bad", gains={"K1": "mdiag:300"}, simulation={"t_final": 3.0, "settle_time": 1.5},
-                      drive={"max_saturation_time": 2.0, "max_missed_deadlines": 100})  # fmt: skip
-    assert main(["drive", str(exp), "--franka-sim"]) == 1
-    assert "UNSTABLE" in capsys.readouterr().err  # the model run of the same gains is warned about
+                      drive={"max_saturation_time": 2.0})  # fmt: skip
+    assert main(["-q", "drive", str(exp), "--franka-sim"]) == 1
+    captured = capsys.readouterr()
+    assert "UNSTABLE" in captured.err  # the model run of the same gains is warned about, -q or not
     out = tmp_path / "out_bad"
     drive = json.loads((out / "summary.json").read_text())["drive"]
     assert "tracking error" in drive["aborted"] and "above max_tracking_error = 0.05" in drive["aborted"]
+    # the reason is printed on stderr, -q included, as the last line
+    assert captured.err.rstrip().splitlines()[-1] == f"armtrack drive: {drive['aborted']}"
     t, z = _errors(out / "trajectory.csv")
     assert 0.02 < t[-1] < 1.0  # aborted early, the samples up to then kept
     norm = np.linalg.norm(z, axis=1)
     assert norm.max() < 0.08  # stopped near the threshold, not after a runaway
     assert drive["samples"] < 1000
+
+
+@pytest.mark.realtime
+def test_realtime_clock_keeps_what_franky_sim_guarantees(tmp_path, capsys):
+    """franky-sim's own wall-clock loop, as a robot runs: how many samples a loaded machine skips,
+    and whether franky's 50 ms torque watchdog ends the motion, depend on the load; these do not."""
+    exp = _experiment(tmp_path, "rt", simulation={"t_final": 2.0, "settle_time": 1.0})
+    code = main(["-q", "drive", str(exp), "--franka-sim", "--sim-clock", "realtime"])
+    err = capsys.readouterr().err
+    out = tmp_path / "out_rt"
+    drive = json.loads((out / "summary.json").read_text())["drive"]
+    assert drive["simulator"] == {"name": "franky-sim", "clock": "realtime"} and drive["late_samples_abort"] is True
+    if drive["aborted"] is None:  # done: the whole reference, up to t_final
+        assert code == 0 and drive["samples"] >= 1 and "aborted" not in err
+    else:  # stopped early (e.g. the watchdog on a loaded machine): exit 1, the reason on stderr, the log kept
+        assert code == 1 and err.rstrip().splitlines()[-1] == f"armtrack drive: {drive['aborted']}"
+    if drive["samples"] == 0:
+        return
+    _, d = _rows(out / "drive.csv")
+    steps = d[:, 0] / 1e-3
+    # the robot's clock advances in whole 1 ms physics steps, from 0 at the first torque sample
+    np.testing.assert_allclose(steps, np.round(steps), atol=1e-6)
+    assert steps[0] == 0 and np.all(np.diff(np.round(steps)) >= 1) and len(steps) == drive["samples"]
+    # each sample's period is the robot's time since the previous one; the steps between two
+    # recorded samples are the skipped ones (the count also covers a gap past t_final)
+    np.testing.assert_allclose(d[1:, 1], np.diff(steps), atol=1e-6)
+    assert np.sum(np.diff(np.round(steps)) - 1) <= drive["skipped_samples"]
+    if drive["aborted"] is None:
+        assert steps[-1] == pytest.approx(2000.0, abs=1e-6) or drive["skipped_samples"] > 0
 
 
 @pytest.fixture
@@ -158,9 +201,12 @@ def test_ctrl_c_stops_the_robot(tmp_path, sim):
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 130, err
+    assert "armtrack drive: aborted: interrupted (Ctrl-C)" in err
     summary = json.loads((tmp_path / "out_sigint" / "summary.json").read_text())
     assert summary["drive"]["aborted"] == "aborted: interrupted (Ctrl-C)"
-    assert 50 < summary["drive"]["samples"] < 9000  # about 1 s of robot time (slower on a loaded machine)
+    # stopped after at most about 1 s of the robot's time (its clock never runs ahead of the wall
+    # clock), long before the 10 s of the experiment; at least one sample ran
+    assert 1 <= summary["drive"]["samples"] < 9000
     # after the graceful stop the arm rests: two readings 0.3 s apart agree
     q1 = np.array(sim.joint_positions)
     time.sleep(0.3)

@@ -29,7 +29,16 @@ experiment file: as for armtrack run (see armtrack run --help), without [robot],
             Coulomb friction fed forward from the reference, f_c tanh(q̇_d / ε)
   [initial_state] q0: where the joint motion takes the arm before torque control (default q_d(0))
 
-exit status: 0 done, 1 aborted by a safety condition (the log is written), 2 refused, 130 Ctrl-C
+--franka-sim clocks (--sim-clock):
+  lockstep  (default) each 1 ms step of the simulated arm waits for the torque of the sample
+            before it: a busy computer slows the drive down but never makes it miss, skip or
+            delay a sample (late steps are counted, not aborted on)
+  realtime  franky-sim's own 1 kHz wall clock, as a robot: a late torque is not waited for,
+            the previous one is held; a busy computer can then skip samples or end the motion
+            (franky's 50 ms torque watchdog, max_missed_deadlines)
+
+exit status: 0 done, 1 aborted by a safety condition (the log is written and the reason
+  printed on stderr), 2 refused, 130 Ctrl-C
 
 examples:
   armtrack drive examples/drive_fr3.toml --franka-sim
@@ -50,6 +59,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--franka", metavar="HOST", help="the robot's FCI address")
     where.add_argument("--franka-sim", action="store_true", help="start franky-sim on loopback and drive it")
+    p.add_argument(
+        "--sim-clock",
+        choices=("lockstep", "realtime"),
+        help="with --franka-sim: the simulator's clock, see below (lockstep)",
+    )
     p.add_argument("--dry-run", action="store_true", help="connect and check everything, do not move")
     p.add_argument("--out", metavar="DIR", type=Path, help="output folder (default armtrack-out/drive)")
     p.add_argument("--force", action="store_true", help="replace existing output files")
@@ -81,6 +95,8 @@ def run(args: argparse.Namespace) -> int:
     from armtrack.drive.safety import SafetyLimits
 
     data = read_table(args.experiment)
+    if args.sim_clock is not None and not args.franka_sim:
+        raise ConfigError("--sim-clock sets the clock of franky-sim: use it with --franka-sim")
     from armtrack.drive.franka import FrictionFeedforward
 
     table = dict(data.pop("drive", {}))
@@ -96,15 +112,17 @@ def run(args: argparse.Namespace) -> int:
         if args.franka_sim:
             from armtrack.drive.sim import EmbeddedSim
 
-            sim = stack.enter_context(EmbeddedSim())
+            clock = args.sim_clock or "lockstep"
+            sim = stack.enter_context(EmbeddedSim(clock=clock))
             host, realtime = sim.host, False
-            print(f"franky-sim (MuJoCo) serving a simulated FR3 on {host}", file=sys.stderr)
+            print(f"franky-sim (MuJoCo) serving a simulated FR3 on {host}, {clock} clock", file=sys.stderr)
         else:
             host, realtime = args.franka, not args.no_realtime
         return _drive(args, data, limits, friction, out, host, realtime, stack)
 
 
 def _drive(args, data, limits, friction, out: Path, host: str, realtime: bool, stack: contextlib.ExitStack) -> int:
+    """Connect, build and check the model, drive (or only check), write and print; the exit status."""
     from armtrack.drive import franka
     from armtrack.experiment import experiment_from_dict
 
@@ -121,12 +139,16 @@ def _drive(args, data, limits, friction, out: Path, host: str, realtime: bool, s
     tables = {**data, "robot": {"urdf": str(urdf)}}
     tables.setdefault("simulation", {}).setdefault("mode", "sampled")
     exp = experiment_from_dict(tables, base_dir=args.experiment.parent, source=str(args.experiment))
+    lockstep = args.franka_sim and (args.sim_clock or "lockstep") == "lockstep"
     outcome = franka.drive(
-        handle, exp, robot, limits, friction=friction, dry_run=args.dry_run, log=lambda s: print(s, file=sys.stderr)
-    )
+        handle, exp, robot, limits, friction=friction, dry_run=args.dry_run,
+        log=lambda s: print(s, file=sys.stderr), deadlines=not lockstep,
+    )  # fmt: skip
     if outcome is None:
         print("dry run: all checks passed, nothing moved")
         return 0
+    if args.franka_sim:
+        outcome.info["simulator"] = {"name": "franky-sim", "clock": args.sim_clock or "lockstep"}
     summary = _write(args, exp, tables, outcome, model_info, limits, out)
     _print(summary, out)
     if outcome.aborted and "Ctrl-C" in outcome.aborted:
@@ -215,6 +237,6 @@ def _print(summary: dict[str, Any], out: Path) -> None:
         print(f"step latency p50/p99/max: {lat['p50_us']:.0f}/{lat['p99_us']:.0f}/{lat['max_us']:.0f} µs "
               f"(whole callback {loop['p50_us']:.0f}/{loop['p99_us']:.0f}/{loop['max_us']:.0f} µs), "
               f"{d['late_samples']} late samples")  # fmt: skip
-    if d["aborted"]:
-        print(d["aborted"])
     print(f"wrote {', '.join(summary['files'])} to {out}")
+    if d["aborted"]:  # on stderr, so that -q and a caller reading only stderr see why
+        print(f"armtrack drive: {d['aborted']}", file=sys.stderr)

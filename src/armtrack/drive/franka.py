@@ -135,13 +135,14 @@ class _TorqueLoop:
         t_final: float,
         motion,
         friction: FrictionFeedforward,
+        deadlines: bool = True,
     ) -> None:
         self.tracker, self.limits, self.t_final, self.motion = tracker, limits, t_final, motion
         self.f_c, self.inv_eps = friction.vector(robot.nv), 1.0 / friction.velocity_scale
         self.use_friction = bool(np.any(self.f_c))
         self.model, self.data = robot.model, robot.model.createData()
         self.effort = robot.effort_limits
-        self.monitor = Monitor(limits, tracker.rate)
+        self.monitor = Monitor(limits, tracker.rate, deadlines=deadlines)
         n, nv = tracker.capacity, robot.nv
         self.period, self.latency = np.full(n, np.nan), np.full(n, np.nan)
         self.command, self.at_limit = np.full((n, nv), np.nan), np.zeros(n, dtype=bool)
@@ -213,11 +214,13 @@ def drive(
     friction: FrictionFeedforward = FrictionFeedforward(),
     dry_run: bool = False,
     log=print,
+    deadlines: bool = True,
 ) -> DriveLog | None:
     """Check, move to the start and track ``exp.trajectory`` on the connected robot ``handle``.
 
     ``exp`` is an :class:`~armtrack.experiment.Experiment` on ``robot`` (sampled at 1 kHz);
-    ``friction`` an optional feedforward from the reference (off by default).
+    ``friction`` an optional feedforward from the reference (off by default); ``deadlines=False``
+    counts late samples without aborting on them (a simulator on its own clock waits for them).
     Returns ``None`` after a dry run, else the :class:`DriveLog` (also when aborted).
 
     Raises:
@@ -253,7 +256,7 @@ def drive(
         raise DriveError(f"the move to the start was refused: {type(exc).__name__}: {exc}") from exc
     log(f"at the start (|Δq| ≤ {np.abs(np.array(handle.state.q) - target).max():.1e} rad); torque control on")
     motion = franky.SimpleTorqueMotion(max_delta_tau=limits.max_delta_tau)
-    loop = _TorqueLoop(tracker, robot, limits, exp.t_final, motion, friction)
+    loop = _TorqueLoop(tracker, robot, limits, exp.t_final, motion, friction, deadlines)
     motion.register_callback(loop)
     interrupted = None
     sigints: list[int] = []
@@ -317,6 +320,7 @@ def _log(tracker: Tracker, loop: _TorqueLoop, exp, checks, distance) -> DriveLog
         "reference_checks": checks,
         "start_distance_rad": distance,
         "late_samples": loop.monitor.late_total,
+        "late_samples_abort": loop.monitor.deadlines,
         "samples_at_torque_limit": loop.monitor.saturated_total,
         "skipped_samples": tracker.skipped,
         "step_latency_us": tracker.latency_stats(),

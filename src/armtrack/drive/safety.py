@@ -167,10 +167,13 @@ def shape_command(
 
 
 class Monitor:
-    """The per-sample abort conditions of a running drive (see the module docstring)."""
+    """The per-sample abort conditions of a running drive (see the module docstring).
 
-    def __init__(self, limits: SafetyLimits, rate: float) -> None:
-        self.limits, self.h = limits, 1.0 / rate
+    ``deadlines=False`` counts late samples without aborting on them: for a simulated robot on
+    its own clock (franky-sim in lockstep), which waits for a late step instead of missing it."""
+
+    def __init__(self, limits: SafetyLimits, rate: float, *, deadlines: bool = True) -> None:
+        self.limits, self.h, self.deadlines = limits, 1.0 / rate, deadlines
         self._max_sat = max(1, round(limits.max_saturation_time * rate))
         self.saturated_run = self.late_run = 0
         self.late_total = self.saturated_total = 0
@@ -195,7 +198,7 @@ class Monitor:
         late = period > 1.5 * self.h or latency > self.h
         self.late_run = self.late_run + 1 if late else 0
         self.late_total += late
-        if self.late_run > lim.max_missed_deadlines:
+        if self.deadlines and self.late_run > lim.max_missed_deadlines:
             return (
                 f"{self.late_run} late samples in a row (last period {period * 1e3:.2f} ms, "
                 f"step {latency * 1e6:.0f} µs; "

@@ -11,6 +11,25 @@ The server runs in a child process (its physics loop is Python and would otherwi
 for the interpreter lock with the torque loop's callback, as a real robot never does). The
 child ignores Ctrl-C, so that the drive can still stop the arm gracefully, and exits when
 :meth:`EmbeddedSim.close` asks it to or when its parent disappears.
+
+Two clocks (``clock=``):
+
+* ``"lockstep"`` (default): while a motion runs, each 1 ms physics step waits for the
+  client's command in reply to the state it was sent, then steps, and never runs faster than
+  1 ms of wall clock per step. On a quiet computer this is the robot's 1 kHz; on a busy one
+  the simulated arm slows down with the client, and no sample is ever missed, skipped or late
+  in the robot's time. If the client stays silent for :data:`STALL` s (less than libfranka's
+  own 1 s wait for a state) the simulator steps on at 1 kHz of wall clock until it answers
+  again (a client that hung is then ended by franky's own watchdog, as on a robot).
+* ``"realtime"``: franky-sim's own loop. Each step (commands read, one 1 ms MuJoCo step, the
+  state sent) is followed by a sleep to 1 ms of wall clock; the simulator never catches up a
+  late step, so its clock runs at most at wall-clock speed. A command that arrives late is not
+  waited for: the previous torque is held for that step. libfranka keeps only the newest state
+  when several are waiting, so a client that falls behind skips samples (time steps of 2 ms
+  or more), and franky's ``SimpleTorqueMotion`` ends the motion with a
+  ``TorqueSignalTimeoutException`` when no new torque has been published for 50 ms of the
+  robot's time. On a loaded computer any of these can happen; the outcome is then not a
+  property of the experiment.
 """
 
 from __future__ import annotations
@@ -33,24 +52,65 @@ from armtrack.errors import ArmtrackError, ConfigError
 LOOPBACK_CANDIDATES = tuple(f"127.0.0.{i}" for i in range(1, 33))
 #: seconds to wait for the child to build MuJoCo's model and bind
 START_TIMEOUT = 60.0
+#: the simulator's clocks (see the module docstring)
+CLOCKS = ("lockstep", "realtime")
+#: lockstep: the simulator's step (s), and the wall time it waits for a client's command (s); the
+#: client's own wait for a state (libfranka's receive timeout) is 1 s, so STALL stays below it
+TICK = 1e-3
+STALL = 0.5
 
 
 class SimulatorUnavailableError(ArmtrackError, RuntimeError):
     """franky-sim (or its MuJoCo) is missing or could not start."""
 
 
-def _loopback_only(module, host: str) -> None:  # pragma: no cover - runs in the child process
-    """Make ``module``'s sockets bind ``host`` where they would bind every interface."""
+def _loopback_only(module, host: str) -> list:  # pragma: no cover - runs in the child process
+    """Make ``module``'s sockets bind ``host`` where they would bind every interface; returns
+    the list to which every datagram (UDP) socket it binds is appended."""
     import socket
     import types
+
+    datagrams: list = []
 
     class _LoopbackSocket(socket.socket):
         def bind(self, address):
             if isinstance(address, tuple) and address[0] in ("", "0.0.0.0"):
                 address = (host, *address[1:])
             super().bind(address)
+            if self.type == socket.SOCK_DGRAM:
+                datagrams.append(self)
 
     module.socket = types.SimpleNamespace(**{**vars(socket), "socket": _LoopbackSocket})
+    return datagrams
+
+
+def _lockstep(server, datagrams: list) -> None:  # pragma: no cover - runs in the child process
+    """The ``"lockstep"`` clock: while a motion runs and its client answers each state with a
+    command, wait (up to :data:`STALL` s) for that command before the next step; at most one
+    step per :data:`TICK` of wall clock. Until the first command of a motion (libfranka reads
+    states without answering while it starts one), and after a stall, step every TICK until
+    the client answers."""
+    import threading
+
+    robot_server = server.robot_servers[0]
+
+    def loop() -> None:
+        answering, motion = False, 0
+        while server.running:
+            start = time.monotonic()
+            sock = datagrams[-1] if datagrams else None
+            if robot_server.current_motion_id and sock is not None and sock.fileno() >= 0:
+                answering = answering and robot_server.current_motion_id == motion
+                answering = bool(select.select([sock], [], [], STALL if answering else TICK)[0])
+            else:
+                answering = False
+            motion = robot_server.current_motion_id
+            server.run_once(realtime=False)
+            time.sleep(max(0.0, TICK - (time.monotonic() - start)))
+
+    server.running = True
+    server.async_thread = threading.Thread(target=loop, daemon=True)
+    server.async_thread.start()
 
 
 PREFIX = "armtrack-sim "
@@ -60,7 +120,7 @@ def _send(message: object) -> None:  # pragma: no cover - runs in the child proc
     print(PREFIX + json.dumps(message), flush=True)
 
 
-def _serve(initial_q, candidates) -> None:  # pragma: no cover - runs in the child process
+def _serve(initial_q, candidates, clock) -> None:  # pragma: no cover - runs in the child process
     """The child: start the server, say ``ready HOST``, then answer ``q`` and stop on ``stop``/EOF."""
     import logging
     import signal
@@ -84,8 +144,11 @@ def _serve(initial_q, candidates) -> None:  # pragma: no cover - runs in the chi
         _send(["error", f"franky-sim could not bind {candidates[0]} … {candidates[-1]} (ports 1337/1338): {exc}"])
         sim.cleanup()
         return
-    _loopback_only(franka_server, arm.hostname)
-    server.run_async()
+    datagrams = _loopback_only(franka_server, arm.hostname)
+    if clock == "lockstep":
+        _lockstep(server, datagrams)
+    else:
+        server.run_async()
     _send(["ready", arm.hostname])
     try:
         for line in sys.stdin:  # ends when the parent closes the pipe or disappears
@@ -104,17 +167,27 @@ class EmbeddedSim:
     Args:
         initial_q: the simulated arm's posture at start ``(7,)`` (rad); default franky-sim's.
         candidates: addresses to try, each must be loopback.
+        clock: ``"lockstep"`` (each step waits for the client's command; no sample missed on
+            a busy computer) or ``"realtime"`` (franky-sim's wall-clock loop); see the module.
 
     Attributes:
         host: the address the server bound (connect ``franky.Robot(host)`` to it).
     """
 
-    def __init__(self, initial_q: Sequence[float] | None = None, candidates: Sequence[str] = LOOPBACK_CANDIDATES):
+    def __init__(
+        self,
+        initial_q: Sequence[float] | None = None,
+        candidates: Sequence[str] = LOOPBACK_CANDIDATES,
+        clock: str = "lockstep",
+    ):
+        if clock not in CLOCKS:
+            raise ConfigError(f"the embedded simulator's clock is one of {', '.join(CLOCKS)}; got {clock!r}")
+        self.clock = clock
         for c in candidates:
             if not ipaddress.ip_address(c).is_loopback:
                 raise ConfigError(f"the embedded simulator binds loopback addresses only; {c!r} is not one")
         args = json.dumps({"initial_q": None if initial_q is None else [float(x) for x in initial_q],
-                           "candidates": list(candidates)})  # fmt: skip
+                           "candidates": list(candidates), "clock": clock})  # fmt: skip
         src = str(Path(__file__).resolve().parents[2])
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [src, os.environ.get("PYTHONPATH")]))}
         self._proc = subprocess.Popen(
@@ -185,4 +258,4 @@ class EmbeddedSim:
 
 if __name__ == "__main__":  # pragma: no cover - the child process
     _opts = json.loads(sys.argv[1])
-    _serve(_opts["initial_q"], _opts["candidates"])
+    _serve(_opts["initial_q"], _opts["candidates"], _opts.get("clock", "lockstep"))
