@@ -196,7 +196,7 @@ def test_ctrl_c_stops_the_robot(tmp_path, sim):
                 break
         time.sleep(1.0)
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=600)  # a limit for a hang only: the stop, the files and the model run
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -41,6 +41,8 @@ from armtrack.simulation.result import SimulationResult
 FRANKA_RATE = 1000.0
 #: reference and buffers run this long past t_final, while the stop motion takes over (s)
 TAIL = 0.5
+#: longest wall-clock wait for the stop motion to end (s)
+STOP_WAIT = 60.0
 
 
 class DriveError(ArmtrackError, RuntimeError):
@@ -299,13 +301,15 @@ def _catch_sigint(handle, sigints: list[int]):
 
 
 def _stop(handle, franky, limits: SafetyLimits) -> str | None:
-    """Hand over to franky's graceful torque stop and wait (up to 5 s) until the arm rests.
+    """Hand over to franky's graceful torque stop and wait until the arm rests (the stop motion
+    ends by itself within 2 s of the robot's time; :data:`STOP_WAIT` of wall clock bounds the
+    wait for a robot that stopped answering, and leaves a simulator slowed by a busy machine time).
 
     Returns the error the motion ended with, if any (the arm is stopped by then)."""
     try:
         if handle.poll_motion():
             handle.move(franky.TorqueStopMotion(max_delta_tau=limits.max_delta_tau), asynchronous=True)
-        handle.join_motion(timeout=5.0)
+        handle.join_motion(timeout=STOP_WAIT)
     except Exception as exc:  # the motion already ended with an error: nothing left to stop
         return f"{type(exc).__name__}: {exc}"
     return None

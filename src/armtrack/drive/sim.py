@@ -50,8 +50,11 @@ from armtrack.errors import ArmtrackError, ConfigError
 
 #: candidate addresses, all loopback: 127.0.0.1, then 127.0.0.2 … (when a port is taken)
 LOOPBACK_CANDIDATES = tuple(f"127.0.0.{i}" for i in range(1, 33))
-#: seconds to wait for the child to build MuJoCo's model and bind
-START_TIMEOUT = 60.0
+#: seconds to wait for the child to build MuJoCo's model and bind, and for its answer to a
+#: query: limits for a child that hangs, not for a slow one (a busy machine took 30–130 s to
+#: start it; a child that ends is noticed at once)
+START_TIMEOUT = 600.0
+ANSWER_TIMEOUT = 120.0
 #: the simulator's clocks (see the module docstring)
 CLOCKS = ("lockstep", "realtime")
 #: lockstep: the simulator's step (s), and the wall time it waits for a client's command (s); the
@@ -228,7 +231,7 @@ class EmbeddedSim:
         """The simulated arm's joint angles now (rad), read from the physics."""
         self._proc.stdin.write("q\n")
         self._proc.stdin.flush()
-        kind, value = self._receive(10.0)
+        kind, value = self._receive(ANSWER_TIMEOUT)
         if kind != "q":
             raise SimulatorUnavailableError(value)
         return tuple(value)
@@ -242,7 +245,7 @@ class EmbeddedSim:
             self._proc.stdin.write("stop\n")
             self._proc.stdin.close()
         try:
-            self._proc.wait(timeout=10.0)
+            self._proc.wait(timeout=ANSWER_TIMEOUT)
         except subprocess.TimeoutExpired:
             self._proc.terminate()
             self._proc.wait(timeout=5.0)
