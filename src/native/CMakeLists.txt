@@ -9,15 +9,31 @@ project(armtrack_native LANGUAGES NONE)
 # The robot descriptions ship inside the package whatever happens below.
 install(DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/../../urdf/ DESTINATION armtrack/_urdf)
 
+# What this build did, installed next to the extension as the module _armtrack_build
+# (armtrack --version and summary.json read it): whether the compiled sample period was
+# built and, when it was not, why. A skipped build also prints one line at configure time.
+function(armtrack_build_note built reason)
+  if(built)
+    set(_text "COMPILED = True\nREASON = \"\"\n")
+  else()
+    message(NOTICE "armtrack: the compiled sample period is not built (${reason}); armtrack will run its Python path")
+    string(REPLACE "\"" "'" _reason "${reason}")
+    set(_text "COMPILED = False\nREASON = \"${_reason}\"\n")
+  endif()
+  file(WRITE "${CMAKE_CURRENT_BINARY_DIR}/_armtrack_build.py"
+       "\"\"\"Written by armtrack's build (src/native/CMakeLists.txt): was the compiled sample period built?\"\"\"\n\n${_text}")
+  install(FILES "${CMAKE_CURRENT_BINARY_DIR}/_armtrack_build.py" DESTINATION .)
+endfunction()
+
 if(DEFINED ENV{ARMTRACK_NO_NATIVE} AND NOT "$ENV{ARMTRACK_NO_NATIVE}" STREQUAL "" AND NOT "$ENV{ARMTRACK_NO_NATIVE}" STREQUAL "0")
-  message(STATUS "armtrack: ARMTRACK_NO_NATIVE is set; the compiled loop is not built (Python path only)")
+  armtrack_build_note(FALSE "ARMTRACK_NO_NATIVE=$ENV{ARMTRACK_NO_NATIVE} was set at install")
   return()
 endif()
 
 include(CheckLanguage)
 check_language(CXX)
 if(NOT CMAKE_CXX_COMPILER)
-  message(WARNING "armtrack: no C++ compiler found; the compiled loop is not built (Python path only)")
+  armtrack_build_note(FALSE "no C++ compiler was found at install")
   return()
 endif()
 enable_language(CXX)
@@ -60,10 +76,10 @@ find_library(PINOCCHIO_LIBRARY pinocchio_default HINTS ${_lib} NO_DEFAULT_PATH)
 find_library(BOOST_SERIALIZATION_LIBRARY boost_serialization HINTS ${_lib} NO_DEFAULT_PATH)
 if(NOT nanobind_FOUND OR NOT PINOCCHIO_INCLUDE_DIR OR NOT EIGEN_INCLUDE_DIR OR NOT PINOCCHIO_LIBRARY
    OR NOT BOOST_SERIALIZATION_LIBRARY)
-  message(WARNING "armtrack: Pinocchio's C++ library (pin wheel), Eigen (cmeel-eigen) or nanobind not found "
-                  "in the build environment; the compiled loop is not built (Python path only)")
+  armtrack_build_note(FALSE "Pinocchio's C++ library (pin wheel), Eigen (cmeel-eigen) or nanobind was not found in the build environment")
   return()
 endif()
+armtrack_build_note(TRUE "")
 
 nanobind_add_module(_armtrack_native NB_STATIC src/loop.cpp src/serialize.cpp src/module.cpp)
 target_include_directories(_armtrack_native SYSTEM PRIVATE "${PINOCCHIO_INCLUDE_DIR}" "${EIGEN_INCLUDE_DIR}")
