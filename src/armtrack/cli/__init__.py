@@ -40,9 +40,9 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=exit_codes_text(),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    from armtrack._version import __version__
-
-    parser.add_argument("--version", action="version", version=f"armtrack {__version__}")
+    parser.add_argument(
+        "--version", action=_Version, help="show the version and which sample period this installation runs, then exit"
+    )
     _verbosity_arguments(parser, default=0)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for module in COMMANDS.values():
@@ -50,6 +50,36 @@ def build_parser() -> argparse.ArgumentParser:
     for command in sub.choices.values():  # -q/-v also after the command name
         _verbosity_arguments(command, default=argparse.SUPPRESS)
     return parser
+
+
+class _Version(argparse.Action):
+    """``--version``: :func:`version_text`, computed only when asked for."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings=option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser.exit(message=version_text() + "\n")
+
+
+def version_text() -> str:
+    """The version, the versions it runs on, and which sample-period implementation this
+    installation offers and why (compiled, or Python only: not built, disabled, built
+    against another Pinocchio)."""
+    import platform
+
+    import numpy as np
+    import pinocchio as pin
+
+    from armtrack._version import __version__
+    from armtrack.simulation import native
+
+    st = native.status()
+    what = "compiled (C++)" if st["available"] == "compiled" else "Python only"
+    return (
+        f"armtrack {__version__} (Python {platform.python_version()}, Pinocchio {pin.__version__}, "
+        f"numpy {np.__version__})\nsample period: {what}: {st['why']}"
+    )
 
 
 def _verbosity_arguments(parser: argparse.ArgumentParser, default: object) -> None:

@@ -25,6 +25,7 @@ EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
 EXIT_NOT_CERTIFIED = 4
+EXIT_GROWING = 5
 EXIT_INTERRUPTED = 130
 EXIT_CODES = {
     EXIT_OK: "success (certify: the report was written, certified or not, unless --strict)",
@@ -32,6 +33,8 @@ EXIT_CODES = {
     EXIT_BAD_INPUT: "bad input: an option, file, setting or output path was refused before anything ran",
     EXIT_DIVERGED: "the simulated closed loop diverged (nothing was written)",
     EXIT_NOT_CERTIFIED: "certify --strict: the stability conditions do not hold",
+    EXIT_GROWING: "track/run: the sampled loop was predicted unstable (ρ ≥ 1) and the run's error grows; "
+    "the results were written and the verdict printed",
     EXIT_INTERRUPTED: "interrupted (Ctrl-C)",
 }
 
@@ -45,6 +48,10 @@ CLI_REMEDIES: tuple[tuple[str, str], ...] = (
     ("check with the sampled-loop analysis in armtrack.analysis", "check the rate with armtrack certify --rate HZ"),
     ("--force (overwrite=True)", "--force"),
     ("pass overwrite=True to replace it", "pass --force to replace it"),
+    (
+        "(simulate(..., substeps=N); [simulation] substeps = N in an experiment file)",
+        "(--substeps N, or [simulation] substeps = N in an experiment file)",
+    ),
 )
 
 _LOGGER = "armtrack"
@@ -116,6 +123,7 @@ __all__ = [
     "EXIT_BAD_INPUT",
     "EXIT_CODES",
     "EXIT_DIVERGED",
+    "EXIT_GROWING",
     "EXIT_INTERNAL",
     "EXIT_INTERRUPTED",
     "EXIT_NOT_CERTIFIED",

@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from armtrack.cli._component_args import COMPONENT_HELP, add_component_arguments, component_tables
-from armtrack.cli._console import tidy_path
+from armtrack.cli._console import EXIT_GROWING, tidy_path
 from armtrack.cli._robot_args import add_robot_arguments, robot_table
 from armtrack.cli._types import number, path
 from armtrack.experiment import (
@@ -30,6 +31,7 @@ from armtrack.experiment import (
     run_experiment,
 )
 from armtrack.io import outputs
+from armtrack.models.units import JointUnits
 from armtrack.parts.observers.linear import DISCRETIZATIONS
 from armtrack.simulation import MODES
 from armtrack.trajectories.spec import spec_help, split_spec
@@ -69,7 +71,7 @@ experiment file (TOML; paths are relative to the file):
   [gains]          Lambda1, K1, L_d: number, list, matrix or "mdiag:30" (K1)
   [initial_state]  q0 = "reference" | "neutral" | "offset:0.05" | [values];  v0; q_hat0
   [simulation]     mode = "continuous" | "sampled", rate (Hz), t_final (s), settle_time (s),
-                   discretization = "euler" | "exact"
+                   discretization = "euler" | "exact", substeps (RK4 steps of the plant per sample)
   [output]         dir = "...", format = "png" | "pdf" | "svg"
   [controller] [observer] [plant] [sensor] [actuator] [model]: the loop's parts, e.g.
                    [controller] type = "computed_torque", K_p = 100, K_d = 20
@@ -99,6 +101,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     track.add_argument("--rate", metavar="HZ", type=number, default=1000.0, help="sampling rate, sampled mode (1000)")
     track.add_argument(
         "--discretization", choices=DISCRETIZATIONS, default="euler", help="the observer's rule, sampled mode (euler)"
+    )
+    track.add_argument(
+        "--substeps", metavar="N", type=int, default=1, help="RK4 steps of the plant per sample, sampled mode (1)"
     )
     track.add_argument("--t-final", metavar="T", type=number, default=10.0, help="duration in s (10)")
     track.add_argument("--settle-time", metavar="T", type=number, help="metrics over t ≥ T s (min(5, t_final/2))")
@@ -145,6 +150,7 @@ def experiment_from_args(args: argparse.Namespace) -> Experiment:
     family, params = split_spec(args.trajectory)
     simulation: dict[str, Any] = {
         "mode": args.mode, "rate": args.rate, "t_final": args.t_final, "discretization": args.discretization,
+        "substeps": args.substeps,
     }  # fmt: skip
     if args.settle_time is not None:
         simulation["settle_time"] = args.settle_time
@@ -176,13 +182,55 @@ def _execute(exp: Experiment, args: argparse.Namespace) -> int:
         exp.robot.visual_model()  # so are missing meshes
     _log.info("%s", _headline(exp))
     result, summary = run_experiment(exp, out, overwrite=args.force, progress=args.progress)
+    for line in debug_lines(exp, result.info):
+        _log.debug("%s", line)
     print(format_summary(summary, out))
     if args.html is not None:
         path = viz.export_html(exp.robot, result, args.html, overwrite=args.force)
         print(f"wrote {tidy_path(path)}")
     if args.view:
         viz.serve_replay(exp.robot, result)
+    verdict = summary["sampled_loop"]
+    if verdict is not None and verdict["diverging"]:
+        print(growing_text(verdict, args.command), file=sys.stderr)
+        return EXIT_GROWING
     return 0
+
+
+def growing_text(verdict: dict[str, Any], command: str) -> str:
+    """The line printed when a run predicted unstable grows (exit code EXIT_GROWING)."""
+    growth = verdict["growth"]
+    return (
+        f"armtrack {command}: the sampled loop was predicted unstable (ρ = {verdict['rho']:.4g} ≥ 1: "
+        f"{verdict['verdict']}) and the run's error grows: over the last quarter of the run ‖q − q_d‖ reached "
+        f"{growth['tracking_error']:.3g}× and ‖q̇ − q̂̇‖ {growth['velocity_error']:.3g}× their largest over the "
+        f"quarter before; the results were written, but they do not converge (exit code {EXIT_GROWING})"
+    )
+
+
+def debug_lines(exp: Experiment, info: dict[str, Any]) -> list[str]:
+    """What ``-v`` shows after a run: the parts chosen, which implementation ran and why, the
+    solver's statistics and the sampled-loop check."""
+    parts = {k: v for k, v in exp.parts().items() if v is not None}
+    lines = ["parts: " + ", ".join(f"{role} {type(part).__name__}" for role, part in parts.items())]
+    lines.append(f"plant: {_entries(info.get('plant') or {}, 'type')}")
+    for key, what in (("sample_period", "sample period"), ("rhs", "continuous right-hand side")):
+        if key in info:
+            lines.append(f"{what}: {_entries(info[key], 'implementation')}")
+    if exp.mode == "continuous":
+        stats = info.get("solver_stats", {})
+        lines.append(
+            f"solver: {info.get('solver')} (rtol {info.get('rtol'):g}, atol {info.get('atol'):g}), "
+            f"{stats.get('steps')} steps, {stats.get('rhs_evaluations')} evaluations of the right-hand side"
+        )
+    else:
+        lines.append(
+            f"solver: {round(exp.t_final * exp.rate)} periods of {1e3 / exp.rate:.6g} ms, "
+            f"{info.get('plant_integrator')}"
+        )
+    if "sampled_check" in info:
+        lines.append(f"sampled-loop check: ρ = {info['sampled_check']['rho']:.6g}, {info['sampled_check']['verdict']}")
+    return lines
 
 
 def _headline(exp: Experiment) -> str:
@@ -191,18 +239,25 @@ def _headline(exp: Experiment) -> str:
     return f"{exp.robot.name} ({exp.robot.nv} joints), {family}, {exp.mode}{rate}, {exp.t_final:g} s"
 
 
+def _entries(d: dict[str, Any], head: str) -> str:
+    """``{"type": "pinocchio", "ideal": True}`` → ``"pinocchio (ideal: True)"``."""
+    rest = ", ".join(f"{k}: {v}" for k, v in d.items() if k != head)
+    return f"{d.get(head, '?')} ({rest})" if rest else str(d.get(head, "?"))
+
+
 def format_summary(summary: dict[str, Any], out: Path) -> str:
-    """The metrics of a summary as a few lines of text."""
+    """The metrics of a summary as a few lines of text, in each joint's units."""
     m = summary["metrics"]
     settle = m["settle_time"]
     rate = m["convergence_rate"]
-    peaks = ", ".join(f"{j} {v:.3g}" for j, v in m["peak_torque"].items())
+    units = JointUnits.of(summary["settings"]["robot"]["joint_types"])
+    peaks = ", ".join(f"{j} {v:.3g} {units.joint(i, 'effort')}" for i, (j, v) in enumerate(m["peak_torque"].items()))
     lines = [
-        f"max ‖q − q_d‖ over t ≥ {settle:g} s:    {m['max_tracking_error']:.3e} rad",
-        f"RMS ‖q − q_d‖ over t ≥ {settle:g} s:    {m['rms_tracking_error']:.3e} rad",
-        f"max ‖q̇ − q̂̇‖ over t ≥ {settle:g} s:    {m['max_velocity_error']:.3e} rad/s",
+        f"max ‖q − q_d‖ over t ≥ {settle:g} s:    {m['max_tracking_error']:.3e} {units.common()}",
+        f"RMS ‖q − q_d‖ over t ≥ {settle:g} s:    {m['rms_tracking_error']:.3e} {units.common()}",
+        f"max ‖q̇ − q̂̇‖ over t ≥ {settle:g} s:    {m['max_velocity_error']:.3e} {units.common('velocity')}",
         f"convergence rate of ‖q − q_d‖:      {'n/a' if rate is None else f'{rate:.3f} 1/s'}",
-        f"peak |τ| [N·m]: {peaks}",
+        f"peak |τ|: {peaks}",
         f"wrote {', '.join(summary['files'])} to {tidy_path(out)} (simulation {summary['wall_time_s']:.1f} s)",
     ]
     return "\n".join(lines)

@@ -199,6 +199,7 @@ def _simulation(table: Mapping[str, Any]) -> dict[str, Any]:
         "t_final": _get(sim, "t_final", float, "a number (s)", where, 10.0),
         "settle_time": _get(sim, "settle_time", float, "a number (s)", where),
         "discretization": _get(sim, "discretization", str, "a string", where, "euler"),
+        "substeps": sim.get("substeps", 1),  # a whole number ≥ 1, checked by Experiment
     }
 
 

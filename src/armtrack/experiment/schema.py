@@ -12,12 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from armtrack._validation import did_you_mean, number
-from armtrack.errors import (
-    ConfigError,
-)
+from armtrack._validation import did_you_mean, integer, number
+from armtrack.errors import ConfigError
 from armtrack.gains import MDIAG, PAPER_K1, PAPER_LAMBDA1, PAPER_LD, Gain
-from armtrack.io.formats import CSV_DT, jsonable
+from armtrack.io.formats import CSV_DT, jsonable, spacing, stride
 from armtrack.models.examples import EXAMPLES
 from armtrack.parts.build import SECTION_NAMES, Components
 from armtrack.parts.observers.linear import DISCRETIZATIONS
@@ -35,26 +33,18 @@ from armtrack.trajectories.spec import (
 #: the robot name that loads the paper's two-link arm (the other names are example-robot-data's)
 PAPER_ARM = "paper_arm"
 
-
 #: robot names accepted by ``[robot] example`` and ``armtrack track --robot``
 ROBOT_NAMES = (PAPER_ARM, *EXAMPLES)
 
-
 #: gains of eqs. (14)–(15) and the paper's values (Section 5)
 GAIN_NAMES = ("Lambda1", "K1", "L_d")
-
-
 PAPER_GAINS: Mapping[str, float] = {"Lambda1": PAPER_LAMBDA1, "K1": PAPER_K1, "L_d": PAPER_LD}
-
 
 #: the metrics are taken over t ≥ min(DEFAULT_SETTLE_TIME, t_final / 2) unless settle_time is given
 DEFAULT_SETTLE_TIME = 5.0
-
-
 DEFAULT_OUT_ROOT = Path("armtrack-out")
 #: file formats of the figures ([output] format, --format)
 FIGURE_FORMATS = ("png", "pdf", "svg")
-
 
 #: sections of an experiment file and their keys ([trajectory] also takes its family's keys)
 SECTIONS: Mapping[str, tuple[str, ...]] = {
@@ -62,18 +52,13 @@ SECTIONS: Mapping[str, tuple[str, ...]] = {
     "trajectory": ("family",),
     "gains": GAIN_NAMES,
     "initial_state": ("q0", "v0", "q_hat0"),
-    "simulation": ("mode", "rate", "t_final", "settle_time", "discretization"),
+    "simulation": ("mode", "rate", "t_final", "settle_time", "discretization", "substeps"),
     "output": ("dir", "format"),
     **{name: () for name in SECTION_NAMES},  # their keys depend on the component: armtrack.parts.build
 }
 
-
 TOP_LEVEL_KEYS = ("description",)
-
-
 GainValue = float | str | Sequence[float] | Sequence[Sequence[float]]
-
-
 StateValue = str | float | Sequence[float]
 
 
@@ -96,10 +81,14 @@ class Experiment:
         v0: initial velocity: ``"zero"`` (default), ``"reference"`` (q̇_d(0)) or values (rad/s).
         q_hat0: initial observer estimate: ``"q0"`` (default), ``"offset:X"`` (q0 + X), or as q0.
         mode: ``"continuous"`` or ``"sampled"`` (see :func:`armtrack.simulate`).
-        rate: sampling rate in sampled mode (Hz); 0.01 s and t_final must be whole periods.
+        rate: sampling rate in sampled mode (Hz); t_final must be a whole number of periods. The
+            CSV rows are 0.01 s apart when the period divides 0.01 s, else every m-th sample
+            (m periods nearest to 0.01 s; :func:`armtrack.io.formats.stride`).
         t_final: duration (s).
         settle_time: the metrics cover t ≥ settle_time (s); default min(5, t_final / 2).
         discretization: the observer's discrete rule in sampled mode, ``"euler"`` or ``"exact"``.
+        substeps: RK4 steps of the plant per sample in sampled mode (≥ 1; more for a stiff
+            friction model, see :meth:`~armtrack.parts.plants.PinocchioPlant.check_step`).
         out_dir: output folder; default ``armtrack-out/<robot name>``.
         description: free text, copied to summary.json.
         figure_format: file format of the figures, ``"png"``, ``"pdf"`` or ``"svg"``.
@@ -121,6 +110,7 @@ class Experiment:
     t_final: float = 10.0
     settle_time: float | None = None
     discretization: str = "euler"
+    substeps: int = 1
     out_dir: Path | None = None
     description: str = ""
     figure_format: str = "png"
@@ -149,8 +139,8 @@ class Experiment:
         self.parts()  # every component is built (and so checked) once here
 
     def _check_timing(self) -> None:
-        """Mode, discretisation, t_final, rate (a whole number of periods per CSV row and per run),
-        the run's size, settle_time; numbers normalised to floats."""
+        """Mode, discretisation, t_final, rate (a whole number of periods per run), substeps, the
+        run's size, settle_time; numbers normalised to floats."""
         if self.mode not in MODES:
             raise ConfigError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
         if self.figure_format not in FIGURE_FORMATS:
@@ -165,16 +155,13 @@ class Experiment:
         rate = number(self.rate, "rate")
         if rate <= 0:
             raise ConfigError(f"rate must be a positive frequency in Hz, got {rate:g}")
-        if self.mode == "sampled":
-            if not _whole(rate * CSV_DT):
-                raise ConfigError(
-                    f"rate = {rate:g} Hz: the CSV is written every {CSV_DT:g} s, which must be a whole number of "
-                    "sample periods; use a multiple of 100 Hz (e.g. 500, 1000, 2000)"
-                )
-            if not _whole(t_final * rate):
-                raise ConfigError(f"t_final = {t_final:g} s is not a whole number of sample periods 1/{rate:g} s")
+        if self.mode == "sampled" and not _whole(t_final * rate):
+            raise ConfigError(f"t_final = {t_final:g} s is not a whole number of sample periods 1/{rate:g} s")
+        substeps = integer(self.substeps, "[simulation] substeps (CLI: --substeps)", minimum=1, whole_floats=False,
+                           expected="a whole number of RK4 steps per sample ≥ 1")  # fmt: skip
         object.__setattr__(self, "t_final", t_final)
         object.__setattr__(self, "rate", rate)
+        object.__setattr__(self, "substeps", substeps)
         check_size(self.robot, self.mode, t_final, rate, None)  # before any grid over [0, t_final]
         if self.settle_time is not None:
             settle = number(self.settle_time, "settle_time")
@@ -287,6 +274,7 @@ class Experiment:
             t_final=self.t_final,
             mode=self.mode,
             rate=self.rate,
+            substeps=self.substeps,
             q0=state.q,
             v0=state.v,
             q_hat0=state.q_hat,
@@ -296,14 +284,17 @@ class Experiment:
     def settings(self) -> dict[str, Any]:
         """A JSON-ready description of the experiment, as written to summary.json."""
         robot, state, gains = self.robot, self.initial_state(), self.controller_gains()
+        rate = self.rate if self.mode == "sampled" else None
         simulation: dict[str, Any] = {
             "mode": self.mode,
             "t_final": self.t_final,
             "settle_time": self.metrics_from,
-            "csv_dt": CSV_DT,
+            "csv_dt": spacing(CSV_DT, rate),  # the rows of trajectory.csv: CSV_DT, or m samples apart
+            "csv_every_samples": stride(CSV_DT, rate),
         }
         if self.mode == "sampled":
-            simulation.update(rate=self.rate, hold="zero-order", observer_discretization=self.discretization)
+            simulation.update(rate=self.rate, hold="zero-order", observer_discretization=self.discretization,
+                              substeps=self.substeps)  # fmt: skip
         else:
             simulation.update(solver="DOP853", rtol=1e-10, atol=1e-10)
         return jsonable(
@@ -317,6 +308,7 @@ class Experiment:
                     "package_dirs": [str(p) for p in robot.package_dirs],
                     "locked": robot.locked,
                     "joint_names": list(robot.joint_names),
+                    "joint_types": list(robot.units.kinds),
                     "nq": robot.nq,
                     "nv": robot.nv,
                 },

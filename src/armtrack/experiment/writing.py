@@ -10,6 +10,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from armtrack._version import __version__
 from armtrack.errors import (
     OverwriteError,
@@ -17,7 +19,11 @@ from armtrack.errors import (
 from armtrack.experiment.schema import Experiment
 from armtrack.io import outputs, provenance
 from armtrack.io.formats import CSV_DT, dumps, jsonable
-from armtrack.simulation import SimulationResult
+from armtrack.simulation import SimulationResult, native
+
+#: a run's error grows when its largest value over the last quarter of the run is more than
+#: this factor times its largest over the quarter before
+GROWTH_FACTOR = 2.0
 
 #: the files run_experiment writes, in its output folder (figures as PNG; see output_files)
 OUTPUT_FILES = ("trajectory.csv", "summary.json", "tracking.png", "errors.png", "torque.png")
@@ -68,11 +74,15 @@ def run_experiment(
 
     Files (nothing else in the folder is touched):
 
-    * ``trajectory.csv`` — every 0.01 s: ``t``, then per joint j ``q[j], q_ref[j], v[j],
-      v_hat[j], tau[j]`` (rad, rad/s, N·m);
+    * ``trajectory.csv`` — every 0.01 s (a sampled run whose period does not divide 0.01 s:
+      every m-th sample, m periods nearest to 0.01 s; ``settings.simulation.csv_dt`` in
+      summary.json gives the spacing): ``t``, then per joint j ``q[j], q_ref[j], v[j],
+      v_hat[j], tau[j]`` (rad, rad/s, N·m; m, m/s, N for a prismatic joint);
     * ``summary.json`` — :meth:`Experiment.settings`, the metrics over t ≥ settle time
       (:meth:`SimulationResult.metrics`), what the plant, sensor and actuator stages did
-      (``result.info``, e.g. how often the torque saturated), the wall time and the file names;
+      (``result.info``, e.g. how often the torque saturated), the sampled-loop verdict
+      (:func:`sampled_loop_verdict`), which sample period this installation offers
+      (``sample_period_available``), the wall time and the file names;
     * ``tracking.png`` — desired (dotted) and actual (solid) joint trajectories, a panel per joint;
     * ``errors.png`` — ‖z1‖ = ‖q − q_d‖ and |q̇_j − q̂̇_j| on logarithmic axes;
     * ``torque.png`` — the applied torque τ, a panel per joint;
@@ -97,7 +107,9 @@ def run_experiment(
     wall = time.perf_counter() - tick
     out.mkdir(parents=True, exist_ok=True)
     paths = output_paths(out, fmt)
-    result.resample(CSV_DT).to_csv(paths["trajectory.csv"], overwrite=overwrite)
+    result.thinned(CSV_DT, exp.rate if exp.mode == "sampled" else None).to_csv(
+        paths["trajectory.csv"], overwrite=overwrite
+    )
     title = f"{exp.robot.name}: {exp.trajectory_spec.get('family', type(exp.trajectory).__name__)}, {exp.mode}"
     figures = {
         "tracking.png": plotting.plot_tracking(result, title=f"{title}: joint trajectories"),
@@ -113,6 +125,9 @@ def run_experiment(
             "settings": exp.settings(),
             "metrics": result.metrics(exp.metrics_from).to_dict(),
             "stages": {k: result.info.get(k) for k in ("plant", "sensor", "actuator")},  # what each did
+            "sampled_loop": sampled_loop_verdict(result),
+            "sample_period": result.info.get("sample_period"),  # which ran, and why
+            "sample_period_available": native.status(),  # what this installation offers, and why
             "wall_time_s": wall,
             "files": list(output_files(fmt)),
         }
@@ -121,4 +136,35 @@ def run_experiment(
     return result, summary
 
 
-__all__ = ["FIGURE_STEMS", "OUTPUT_FILES", "check_outputs", "output_files", "output_paths", "run_experiment"]
+def sampled_loop_verdict(result: SimulationResult) -> dict[str, Any] | None:
+    """What the sampled-loop check predicted before the run and what the run did (None when no
+    check ran: continuous mode, or parts the check does not cover).
+
+    ``diverging`` is true when the check predicted ρ ≥ 1 and the run's error grows: the largest
+    ‖q − q_d‖ or ‖q̇ − q̂̇‖ over the last quarter of the run exceeds :data:`GROWTH_FACTOR` times
+    its largest over the quarter before (an exponential growth, not yet a divergence the
+    simulator stops at). ``growth`` gives both ratios."""
+    check = result.info.get("sampled_check")
+    if check is None or len(result.t) < 8:
+        return None
+    t = result.t - result.t[0]
+    last, before = t >= 0.75 * t[-1], (t >= 0.5 * t[-1]) & (t < 0.75 * t[-1])
+    growth = {}
+    for name, err in (("tracking_error", result.tracking_error), ("velocity_error", result.velocity_error)):
+        norm = np.linalg.norm(err, axis=1)
+        late, early = float(norm[last].max()), float(norm[before].max())
+        growth[name] = late / early if early > 0 else (np.inf if late > 0 else 1.0)
+    diverging = (not check["stable"]) and max(growth.values()) > GROWTH_FACTOR
+    return {**check, "growth": growth, "diverging": bool(diverging)}
+
+
+__all__ = [
+    "FIGURE_STEMS",
+    "GROWTH_FACTOR",
+    "OUTPUT_FILES",
+    "check_outputs",
+    "output_files",
+    "output_paths",
+    "run_experiment",
+    "sampled_loop_verdict",
+]

@@ -1,7 +1,10 @@
 """The formats of the files armtrack writes, defined once (where they may be written: ``_outputs``).
 
 * :data:`CSV_DT` — the spacing (s) of the rows of every ``*.csv`` time series armtrack writes
-  (``armtrack paper``, ``track``, ``run``); the simulation itself may run finer.
+  (``armtrack paper``, ``track``, ``run``); the simulation itself may run finer. A sampled run
+  whose period does not divide it (125, 250, 1236 Hz, …) is written on its own nearest grid
+  instead: every m-th sample, m the whole number of periods nearest to CSV_DT
+  (:func:`stride`); the spacing used is stated in ``summary.json`` (``csv_dt``).
 * :func:`jsonable` / :func:`dumps` — the one JSON encoding, with one rule for numbers that JSON
   cannot hold: NaN (an undefined value, e.g. a rate that could not be fitted) becomes ``null``;
   +∞ and −∞ (a diverged error, an unbounded region) become the strings ``"inf"`` and
@@ -22,6 +25,27 @@ import numpy as np
 
 #: spacing (s) of the rows of the CSV files armtrack writes
 CSV_DT = 0.01
+
+
+def stride(dt: float, rate: float | None) -> int | None:
+    """How a series recorded every sample of a run at ``rate`` (Hz) is thinned to rows about
+    ``dt`` (s) apart: ``None`` when ``dt`` is a whole number of periods (or the run is
+    continuous, ``rate=None``) — then the rows are the exact grid 0, dt, 2 dt, … — else m ≥ 1,
+    the whole number of periods nearest to ``dt`` (a tie goes to the finer grid): every m-th
+    sample, m / rate apart. E.g. ``dt`` = 0.01 s: 1000 Hz → None, 125 Hz → 1 (8 ms),
+    250 Hz → 2 (8 ms), 1236 Hz → 12 (9.709 ms)."""
+    if rate is None:
+        return None
+    x = dt * rate
+    if abs(x - round(x)) <= 1e-9 * max(1.0, abs(x)):
+        return None
+    return max(1, math.ceil(x - 0.5))
+
+
+def spacing(dt: float, rate: float | None) -> float:
+    """The spacing (s) of the rows :func:`stride` gives: ``dt`` itself, or m / rate."""
+    m = stride(dt, rate)
+    return dt if m is None else m / float(rate)  # type: ignore[arg-type]
 
 
 def jsonable(x: Any) -> Any:
@@ -52,4 +76,4 @@ def dumps(x: Any, **kwargs: Any) -> str:
     return json.dumps(jsonable(x), allow_nan=False, **kwargs)
 
 
-__all__ = ["CSV_DT", "dumps", "jsonable"]
+__all__ = ["CSV_DT", "dumps", "jsonable", "spacing", "stride"]

@@ -147,9 +147,11 @@ def continuous(loop: Loop, t_final, output_dt, rtol, atol, info, report, actuato
     solver = DOP853(rhs, 0.0, y0, t_final, rtol=rtol, atol=atol)
     rec.add(t_out[:1], y0[:, None])
     k = 1
+    info["solver_stats"] = stats = {"steps": 0, "rhs_evaluations": 0}
     while solver.status == "running":
         try:
             solver.step()
+            stats["steps"], stats["rhs_evaluations"] = stats["steps"] + 1, solver.nfev
         except (ValueError, FloatingPointError) as exc:  # pragma: no cover - NaN inside pinocchio
             raise DivergenceError(
                 f"simulation failed at t = {solver.t:.4g} s: {exc}. {hint}",

@@ -42,6 +42,8 @@ import pinocchio as pin
 #: environment variable that disables the compiled sample period (any value but "" and "0")
 ENV_DISABLE = "ARMTRACK_NO_NATIVE"
 MODULE = "_armtrack_native"
+#: the module the build writes next to the extension: COMPILED (bool) and REASON (why not)
+BUILD_NOTE = "_armtrack_build"
 
 _log = logging.getLogger("armtrack")
 _loaded: dict[str, Any] = {}
@@ -87,12 +89,42 @@ def unavailable_reason() -> str | None:
     return None if module() is not None else _loaded["reason"]
 
 
+def status() -> dict[str, Any]:
+    """Which sample-period implementation this installation offers, and why (for
+    ``armtrack --version`` and summary.json): ``{"available": "compiled" | "python", "why": a
+    sentence, "built": whether the install built the compiled one (None: not recorded)}``.
+    Unlike :func:`module` it logs nothing."""
+    built, _ = build_note()
+    if disabled_by_env():
+        return {"available": "python", "why": unavailable_reason(), "built": built}
+    if "module" not in _loaded:
+        _loaded["module"], _loaded["reason"] = _load()
+    mod = _loaded["module"]
+    if mod is None:
+        return {"available": "python", "why": _loaded["reason"], "built": built}
+    version = getattr(mod, "PINOCCHIO_VERSION", "?")
+    return {"available": "compiled", "why": f"{MODULE} is installed, built against Pinocchio {version}", "built": True}
+
+
+def build_note() -> tuple[bool | None, str]:
+    """``(built, reason)`` as recorded by the build in the module ``_armtrack_build``
+    (``(None, "")`` when the installation predates that record)."""
+    try:
+        note = importlib.import_module(BUILD_NOTE)
+    except ImportError:
+        return None, ""
+    return bool(getattr(note, "COMPILED", False)), str(getattr(note, "REASON", ""))
+
+
 def _load() -> tuple[ModuleType | None, str]:
     import pinocchio as pin
 
     try:
         mod = importlib.import_module(MODULE)
     except ImportError as exc:
+        built, reason = build_note()
+        if built is False:
+            return None, f"the compiled sample period was not built: {reason}"
         return None, f"the compiled sample period ({MODULE}) is not installed ({exc})"
     built = getattr(mod, "PINOCCHIO_VERSION", "?")
     if built != pin.__version__:

@@ -13,6 +13,7 @@ import numpy as np
 
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
+from armtrack.io.formats import stride
 from armtrack.io.outputs import replaceable
 from armtrack.models.units import JointUnits
 
@@ -154,6 +155,19 @@ class SimulationResult:
         if len(grid) and np.max(np.abs(self.t[idx] - grid)) > 1e-9:
             raise ConfigError(f"resample: dt = {dt} s is not a multiple of the result's sample spacing")
         return self._take(idx)
+
+    def every(self, m: int) -> SimulationResult:
+        """Every ``m``-th sample from the first (m ≥ 1): the rows of a run whose period does not
+        divide the spacing asked for (see :func:`armtrack.io.formats.stride`)."""
+        m = _validation.integer(m, "every: m", minimum=1, expected="a whole number of samples ≥ 1")
+        return self._take(np.arange(0, len(self.t), m))
+
+    def thinned(self, dt: float, rate: float | None) -> SimulationResult:
+        """The rows about ``dt`` (s) apart of a run at ``rate`` (Hz; None: continuous): the exact
+        grid 0, dt, … when the period divides ``dt`` (:meth:`resample`), else every m-th sample
+        (:meth:`every`, m from :func:`armtrack.io.formats.stride`)."""
+        m = stride(dt, rate)
+        return self.resample(dt) if m is None else self.every(m)
 
     def _take(self, idx: np.ndarray) -> SimulationResult:
         series = {k: getattr(self, k)[idx] for k in SERIES}

@@ -170,10 +170,13 @@ def simulate(
         plant.check_step(grid[0], int(substeps), x0.q)
         info.update(rate=float(rate), plant_integrator=f"RK4 x{int(substeps)} per sample", hold="zero-order")
         if check_stability:
-            warn_if_unstable(
+            check = warn_if_unstable(
                 robot, controller, observer, trajectory, rate, t_final=t_final, substeps=substeps, stacklevel=3,
                 plant=plant,
             )  # fmt: skip
+            if check is not None:  # what the pre-check predicted, for the run's verdict
+                info["sampled_check"] = {"rho": check.rho, "stable": check.stable, "verdict": check.verdict(),
+                                         "rate_min": check.rate_min}  # fmt: skip
         result = sampled(loop, grid, float(rate), int(substeps), info, report, sensor, actuator, samples and samples[1])
     if report:
         report(1.0)

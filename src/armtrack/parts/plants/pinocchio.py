@@ -162,8 +162,9 @@ class PinocchioPlant(Plant):
             raise ConfigError(
                 f"PinocchioPlant: the friction model is too stiff for RK4 at dt = {dt:g} s: its rate "
                 f"λ = (f_c/v_s + b)/m_min = {lam:.4g} 1/s gives λ·dt = {lam * dt:.3g} > {RK4_STIFFNESS_LIMIT} "
-                f"(m_min = {m_min:.4g} kg·m² at the start). Use substeps ≥ {need}, "
-                f"or friction_velocity ≥ {v_s:.3g} rad/s"
+                f"(m_min = {m_min:.4g} kg·m² at the start). Use substeps ≥ {need} "
+                "(simulate(..., substeps=N); [simulation] substeps = N in an experiment file), "
+                f"or friction_velocity ≥ {v_s:.3g} rad/s (a key of the plant: [plant] friction_velocity)"
             )
 
     def native_form(self) -> dict | None:
