@@ -19,21 +19,24 @@ loop parts (each as TYPE[:key=value,...]; a value 'a;b;...' is one per joint):
                 plant effect reads the URDF's <dynamics damping friction> unless given)
   e.g. --controller computed_torque:K_p=100,K_d=20 --observer dirty_derivative:bandwidth=50
        --plant mujoco --friction 0.5 --encoder-bits 14 --delay 1 --torque-limits urdf
-sensor and actuator act in the sampled loop (--mode sampled)."""
+sensor and actuator act in the sampled loop (--mode sampled). Units are those of a revolute
+joint; for a prismatic joint read N·s/m, N, kg, m, N/s (the values in parentheses). An encoder
+of N bits (or counts) resolves 2π/2^N rad on a revolute joint and travel/2^N m on a
+prismatic one (travel = upper − lower limit of the URDF); --encoder-noise is rad (m)."""
 
 #: option → (section, key); the value is read as in an experiment file
 FLAGS: dict[str, tuple[str, str, str, str]] = {
     # dest: (section, key, metavar, help)
-    "damping": ("plant", "damping", "B", "plant viscous damping, N·m·s/rad (one or 'a;b;...')"),
-    "friction": ("plant", "friction", "FC", "plant Coulomb friction, N·m (one or per joint)"),
-    "armature": ("plant", "armature", "IA", "plant rotor inertia, kg·m² (one or per joint)"),
-    "encoder_bits": ("sensor", "bits", "N", "encoder resolution, bits per revolution"),
-    "counts_per_rev": ("sensor", "counts_per_rev", "N", "encoder resolution, counts per revolution"),
-    "encoder_noise": ("sensor", "noise", "STD", "encoder noise standard deviation, rad"),
+    "damping": ("plant", "damping", "B", "plant viscous damping, N·m·s/rad (N·s/m; one or 'a;b;...')"),
+    "friction": ("plant", "friction", "FC", "plant Coulomb friction, N·m (N; one or per joint)"),
+    "armature": ("plant", "armature", "IA", "plant rotor inertia, kg·m² (kg; one or per joint)"),
+    "encoder_bits": ("sensor", "bits", "N", "encoder resolution, bits per revolution (over the travel: prismatic)"),
+    "counts_per_rev": ("sensor", "counts_per_rev", "N", "encoder resolution, counts per revolution (or travel)"),
+    "encoder_noise": ("sensor", "noise", "STD", "encoder noise standard deviation, rad (m)"),
     "delay": ("sensor", "delay", "K", "measurement delay, samples"),
     "sensor_seed": ("sensor", "seed", "SEED", "seed of the encoder noise (0)"),
-    "torque_limits": ("actuator", "limits", "TAU", "saturation: 'urdf', 'none' or N·m (one or per joint)"),
-    "rate_limit": ("actuator", "rate_limit", "RHO", "torque-rate limit, N·m/s"),
+    "torque_limits": ("actuator", "limits", "TAU", "saturation: 'urdf', 'none' or N·m (N; one or per joint)"),
+    "rate_limit": ("actuator", "rate_limit", "RHO", "torque-rate limit, N·m/s (N/s)"),
     "actuator_delay": ("actuator", "delay", "K", "command delay, samples"),
     "inertia_scale": ("model", "inertia_scale", "S", "controller's model = plant with masses × S (e.g. 1.2)"),
 }

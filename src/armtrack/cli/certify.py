@@ -24,17 +24,17 @@ from pathlib import Path
 
 import numpy as np
 
-from armtrack._validation import integer, real
+from armtrack._validation import integer, real, with_context
 from armtrack.cli._console import EXIT_NOT_CERTIFIED, tidy_path
 from armtrack.cli._robot_args import add_robot_arguments, robot_table
 from armtrack.cli._types import number, path
-from armtrack.errors import OverwriteError
+from armtrack.errors import ConfigError, OverwriteError
 from armtrack.experiment import GAIN_NAMES, PAPER_GAINS, load_robot, parse_gains, resolve_gain
 from armtrack.io import provenance
 from armtrack.io.formats import dumps
 from armtrack.io.outputs import check_folder, check_no_links
 from armtrack.plotting import FORMATS, figure_name
-from armtrack.trajectories.spec import parse_trajectory, spec_help
+from armtrack.trajectories.spec import check_limits, check_start_inside_limits, parse_trajectory, spec_help
 
 _log = logging.getLogger(__name__)
 
@@ -52,6 +52,9 @@ gains SPEC: NAME=VALUE,... with NAME in {", ".join(GAIN_NAMES)} (default: the pa
 
 default reference: {DEFAULT_TRAJECTORY}, the paper's Case 1 started at the robot's
   reference posture (exactly Case 1 for the paper's arm); initial state q0 = q̂0 = q_d(0), q̇0 = 0.
+  The reference must stay inside the joint position and velocity limits over [0, --t-final]
+  (checked before the search, as armtrack track checks it); e.g. for a short prismatic joint
+  give a smaller delta.
 
 examples:
   armtrack certify --robot paper_arm
@@ -119,6 +122,19 @@ def _check_numbers(args: argparse.Namespace) -> None:
     integer(args.seed, "--seed", minimum=0)
 
 
+def _check_reference(robot, trajectory, theta0: np.ndarray, args: argparse.Namespace) -> None:
+    """The reference and its start inside the joint limits on [0, --t-final], as ``track``
+    checks them, before the (slow) search: the constants are computed over the limits."""
+    where = f"certify's reference --trajectory {args.trajectory}" + (
+        " (the default)" if args.trajectory == DEFAULT_TRAJECTORY else ""
+    )
+    try:
+        check_start_inside_limits(robot, theta0, "q_d(0)", "start the reference inside the limits")
+        check_limits(trajectory, robot, 0.0, args.t_final)
+    except ConfigError as exc:
+        raise with_context(exc, where) from None
+
+
 def _outputs(out: Path, empirical: bool, force: bool, fmt: str = "png") -> list[Path]:
     check_folder(out)  # writable (or creatable) before the constants are searched
     empirical_files = [out / EMPIRICAL_FILES[0], out / figure_name("region", fmt)]
@@ -144,6 +160,7 @@ def run(args: argparse.Namespace) -> int:
     files = _outputs(out, args.empirical, args.force, args.format)
     trajectory = parse_trajectory(args.trajectory, robot)
     theta0, _, _ = trajectory.evaluate(0.0)
+    _check_reference(robot, trajectory, theta0, args)
     q0 = robot.to_configuration(theta0)
     given = parse_gains(args.gains) if args.gains else {}
     gains = {name: resolve_gain(name, given.get(name, PAPER_GAINS[name]), robot, q0) for name in GAIN_NAMES}

@@ -9,8 +9,8 @@ the ideal Pinocchio plant, exact measurements, no actuator limits)::
     [plant]         type = "pinocchio" (default) | "mujoco"; damping (N·m·s/rad), friction (N·m),
                     armature (kg·m²): one number or one per joint; pinocchio: friction_velocity
                     (rad/s), disturbance (constant N·m); mujoco: integrator, contacts, …
-    [sensor]        bits | counts_per_rev | resolution (rad); noise (rad, standard deviation);
-                    delay (samples); seed
+    [sensor]        bits | counts_per_rev (per revolution; over the travel of a prismatic joint) |
+                    resolution (rad, m); noise (rad, m, standard deviation); delay (samples); seed
     [actuator]      limits = "urdf" | "none" | N·m (one or per joint); rate_limit (N·m/s); delay (samples)
     [model]         the controller's and observer's model of the arm: inertia_scale (one number
                     or per joint, e.g. 1.2 for a 20 % heavier model), or a second robot

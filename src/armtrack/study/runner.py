@@ -34,6 +34,7 @@ import numpy as np
 
 from armtrack.errors import ArmtrackError, DivergenceError
 from armtrack.experiment import GAIN_NAMES, PAPER_GAINS, Experiment, experiment_from_dict, resolve_gain
+from armtrack.io.formats import spacing
 from armtrack.study.spec import PER_RUN_SECTIONS, Chunk, Run
 
 #: scalar metrics of a row, in column order
@@ -142,8 +143,9 @@ def _batched(built, chunk: Chunk, record_dt, save_series: bool, rows: dict, out:
         gains=gains,
         t_final=exp0.t_final,
         rate=exp0.rate,
-        output_dt=record_dt,
+        output_dt=None if record_dt is None else spacing(record_dt, exp0.rate),  # a whole number of periods
         discretization=exp0.discretization,
+        substeps=exp0.substeps,
         num_threads=1,
     )
     wall = (time.perf_counter() - tick) / len(built)
@@ -176,8 +178,8 @@ def _serial(built, chunk: Chunk, record_dt, save_series: bool, rows: dict, out: 
             rows[run.run_id] = _row(run, chunk, "error", f"{type(exc).__name__}: {exc}")
             continue
         wall = time.perf_counter() - tick
-        if record_dt is not None:
-            result = result.resample(record_dt)
+        if record_dt is not None:  # about record_dt apart: the nearest whole number of sample periods
+            result = result.thinned(record_dt, exp.rate if exp.mode == "sampled" else None)
         out.robot_seconds += exp.t_final
         rows[run.run_id] = _row(run, chunk, "ok", "", result=result, settle=exp.metrics_from, wall=wall)
         if save_series:

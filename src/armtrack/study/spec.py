@@ -94,7 +94,9 @@ class Study:
         axes: the swept keys.
         method, n, seed: how points are drawn (see :mod:`armtrack.study.axes`).
         chunk: runs per batched task.
-        record_dt: spacing (s) of the samples the metrics are computed on; ``None``: every sample.
+        record_dt: spacing (s) of the samples the metrics are computed on; ``None``: every sample. A
+            sampled run whose period does not divide it takes every m-th sample, m the whole number
+            of periods nearest to it (:func:`armtrack.io.formats.stride`).
         source: the study file (or ``"python"``).
     """
 

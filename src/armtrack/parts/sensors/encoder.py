@@ -34,16 +34,23 @@ class Encoder:
     Attributes:
         resolution: quantisation step (rad, or m for prismatic joints); e.g. a 14-bit
             encoder has 2π / 2¹⁴ ≈ 3.8e-4 rad. Scalar or one per joint.
-        noise_std: standard deviation of the noise (rad). Scalar or one per joint.
+        noise_std: standard deviation of the noise (rad, or m). Scalar or one per joint.
         seed: seed of the noise generator; the simulator draws a fresh generator from it
             at the start of every run, so runs are reproducible.
         delay: measurement delay in whole samples (≥ 0).
+        full_scale: set by :meth:`bits` and :meth:`counts` (0 otherwise): the encoder's counts
+            over its full scale, one revolution of a revolute or continuous joint and the whole
+            travel of a prismatic joint. Then ``resolution`` = 2π / full_scale is the rotational
+            step, and a prismatic joint's step is its travel (upper − lower limit, m) /
+            full_scale — an absolute linear encoder of that many counts over its stroke.
+            :meth:`resolution_for` gives each joint's step.
     """
 
     resolution: float | tuple[float, ...] = 0.0
     noise_std: float | tuple[float, ...] = 0.0
     seed: int = 0
     delay: int = 0
+    full_scale: int = 0
 
     def __post_init__(self) -> None:
         for name in ("resolution", "noise_std"):
@@ -58,28 +65,65 @@ class Encoder:
             raise ConfigError(f"Encoder: seed must be an integer, got {self.seed!r}")
         if isinstance(self.delay, bool) or not isinstance(self.delay, (int, np.integer)) or self.delay < 0:
             raise ConfigError(f"Encoder: delay must be a whole number of samples ≥ 0, got {self.delay!r}")
+        n = self.full_scale
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise ConfigError(f"Encoder: full_scale must be a whole number of counts ≥ 0, got {n!r}")
 
     @classmethod
     def bits(cls, bits: int, noise_std: float = 0.0, seed: int = 0, delay: int = 0) -> Encoder:
-        """An encoder of ``bits`` bits per revolution (resolution 2π / 2^bits)."""
+        """An encoder of ``bits`` bits per revolution (resolution 2π / 2^bits rad), or over the
+        travel of a prismatic joint (travel / 2^bits m); see ``full_scale``."""
         try:
             whole = not isinstance(bits, bool) and int(bits) == bits >= 1
         except (TypeError, ValueError, OverflowError):
             whole = False
         if not whole:
             raise ConfigError(f"Encoder.bits: bits must be a positive integer, got {bits!r}")
-        return cls(resolution=2 * np.pi / 2 ** int(bits), noise_std=noise_std, seed=seed, delay=delay)
+        return cls(
+            resolution=2 * np.pi / 2 ** int(bits),
+            noise_std=noise_std,
+            seed=seed,
+            delay=delay,
+            full_scale=2 ** int(bits),
+        )
 
     @classmethod
     def counts(cls, counts_per_rev: int, noise_std: float = 0.0, seed: int = 0, delay: int = 0) -> Encoder:
-        """An encoder of ``counts_per_rev`` counts per revolution (resolution 2π / counts)."""
+        """An encoder of ``counts_per_rev`` counts per revolution (resolution 2π / counts rad), or
+        over the travel of a prismatic joint (travel / counts m); see ``full_scale``."""
         try:
             whole = not isinstance(counts_per_rev, bool) and int(counts_per_rev) == counts_per_rev >= 1
         except (TypeError, ValueError, OverflowError):
             whole = False
         if not whole:
             raise ConfigError(f"Encoder.counts: counts_per_rev must be a positive integer, got {counts_per_rev!r}")
-        return cls(resolution=2 * np.pi / int(counts_per_rev), noise_std=noise_std, seed=seed, delay=delay)
+        n = int(counts_per_rev)
+        return cls(resolution=2 * np.pi / n, noise_std=noise_std, seed=seed, delay=delay, full_scale=n)
+
+    def resolution_for(self, robot: Robot) -> np.ndarray:
+        """Each joint's quantisation step ``(nv,)`` (rad, or m for a prismatic joint): ``resolution``,
+        except, when ``full_scale`` is set, travel / full_scale on a prismatic joint.
+
+        Raises:
+            ConfigError: ``full_scale`` set and a prismatic joint without a finite travel.
+            ShapeError: a per-joint ``resolution`` of the wrong length.
+        """
+        res = np.array(self._per_joint("resolution", robot), dtype=float)
+        if not self.full_scale:
+            return res
+        lo, hi = robot.position_limits
+        for j, kind in enumerate(robot.units.kinds):
+            if kind != "prismatic":
+                continue
+            travel = hi[j] - lo[j]
+            if not (np.isfinite(travel) and travel > 0):
+                raise ConfigError(
+                    f"Encoder: {self.full_scale} counts over the travel of prismatic joint '{robot.joint_names[j]}', "
+                    f"but it has no travel (limits [{lo[j]:g}, {hi[j]:g}] m); give its step in metres instead "
+                    "(resolution, one value per joint; [sensor] resolution)"
+                )
+            res[j] = travel / self.full_scale
+        return res
 
     def generator(self) -> np.random.Generator:
         """A fresh noise generator seeded with ``seed`` (one per run)."""
@@ -93,12 +137,15 @@ class Encoder:
         theta = self.measure_coordinates(robot, pin.difference(model, neutral, q), rng)
         return pin.integrate(model, neutral, theta)
 
-    def measure_coordinates(self, robot: Robot, theta: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Quantised, noisy joint coordinates ``(nv,)`` or ``(N, nv)`` for the true ones."""
+    def measure_coordinates(
+        self, robot: Robot, theta: np.ndarray, rng: np.random.Generator, resolution: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Quantised, noisy joint coordinates ``(nv,)`` or ``(N, nv)`` for the true ones
+        (``resolution``: :meth:`resolution_for` of ``robot``, computed here when not given)."""
         std = self._per_joint("noise_std", robot)
         if np.any(std > 0):
             theta = theta + std * rng.standard_normal(theta.shape)
-        res = self._per_joint("resolution", robot)
+        res = self.resolution_for(robot) if resolution is None else resolution
         if np.any(res > 0):
             step = np.where(res > 0, res, 1.0)
             theta = np.where(res > 0, step * np.round(theta / step), theta)
@@ -125,11 +172,11 @@ class Encoder:
     def native_form(self, robot: Robot) -> dict:
         """The encoder for the compiled sample period: resolution ``(nv,)`` and delay (the noise
         comes from :meth:`noise`)."""
-        return {"resolution": np.array(self._per_joint("resolution", robot), dtype=float), "delay": int(self.delay)}
+        return {"resolution": self.resolution_for(robot), "delay": int(self.delay)}
 
     def start(self, robot: Robot) -> SensorRun:
         """A per-run encoder (fresh noise generator, empty delay line)."""
-        self._per_joint("resolution", robot)
+        self.resolution_for(robot)
         self._per_joint("noise_std", robot)
         return EncoderRun(self, robot)
 
@@ -142,6 +189,7 @@ class Encoder:
         return {
             "type": "encoder",
             "resolution": np.asarray(self.resolution).tolist(),
+            "full_scale": self.full_scale,
             "noise_std": np.asarray(self.noise_std).tolist(),
             "seed": self.seed,
             "delay": self.delay,
@@ -172,6 +220,7 @@ class EncoderRun(SensorRun):
 
     def __init__(self, encoder: Encoder, robot: Robot) -> None:
         self.encoder, self.robot = encoder, robot
+        self.resolution = encoder.resolution_for(robot)
         self.rng = encoder.generator()
         self.model = robot.model
         self.neutral = pin.neutral(robot.model)
@@ -182,7 +231,7 @@ class EncoderRun(SensorRun):
     def measure(self, t, q):
         model = self.model
         theta = pin.difference(model, self.neutral, q)
-        meas = self.encoder.measure_coordinates(self.robot, theta, self.rng)
+        meas = self.encoder.measure_coordinates(self.robot, theta, self.rng, self.resolution)
         self.max_error = max(self.max_error, float(np.max(np.abs(meas - theta))))
         self.samples += 1
         self.line.append(meas)
@@ -192,7 +241,12 @@ class EncoderRun(SensorRun):
         return pin.integrate(model, self.neutral, out)
 
     def report(self) -> dict:
-        return {**self.encoder.describe(), "samples": self.samples, "max_quantisation_noise_error": self.max_error}
+        return {
+            **self.encoder.describe(),
+            "resolution_per_joint": self.resolution.tolist(),
+            "samples": self.samples,
+            "max_quantisation_noise_error": self.max_error,
+        }
 
 
 class EncoderBatch(SensorRun):
@@ -200,6 +254,7 @@ class EncoderBatch(SensorRun):
 
     def __init__(self, encoder: Encoder, robot: Robot, n_runs: int) -> None:
         self.encoder, self.robot = encoder, robot
+        self.resolution = encoder.resolution_for(robot)
         self.rngs = [encoder.generator() for _ in range(n_runs)]
         self.noisy = bool(np.any(np.asarray(encoder.noise_std) > 0))
         self.line: deque[np.ndarray] = deque()
@@ -208,10 +263,13 @@ class EncoderBatch(SensorRun):
     def measure(self, t, theta):
         if self.noisy:
             meas = np.array(
-                [self.encoder.measure_coordinates(self.robot, th, g) for th, g in zip(theta, self.rngs, strict=True)]
+                [
+                    self.encoder.measure_coordinates(self.robot, th, g, self.resolution)
+                    for th, g in zip(theta, self.rngs, strict=True)
+                ]
             )
         else:
-            meas = self.encoder.measure_coordinates(self.robot, theta, self.rngs[0])
+            meas = self.encoder.measure_coordinates(self.robot, theta, self.rngs[0], self.resolution)
         self.samples += 1
         d = self.encoder.delay
         self.line.append(meas)
