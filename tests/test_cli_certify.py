@@ -112,8 +112,8 @@ def test_gains_trajectory_and_empirical(tmp_path: Path, capsys) -> None:
         (["--robot", "paper_arm", "--samples", "0"], "--samples must be a positive number of configurations"),
         (
             [*PANDA, "--trajectory", "exponential:delta=3"],
-            "reference leaves the region the robot constants were "
-            "searched over (URDF position limits): joint 'panda_joint7'",
+            "certify's reference --trajectory exponential:delta=3: the reference trajectory leaves the "
+            "position limits of joint 'panda_joint7'",
         ),
     ],
 )

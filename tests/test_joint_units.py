@@ -139,8 +139,8 @@ def test_encoder_bits_refuse_a_slide_without_travel(tmp_path: Path) -> None:
     path = tmp_path / "free_slide.urdf"
     path.write_text(SLIDE_ARM.replace('lower="0" upper="0.45"', 'lower="0" upper="0"'))
     robot = Robot.from_urdf(path)
-    with pytest.raises(ConfigError, match=r"4096 counts over the travel of prismatic joint 'slide', but it has no travel "
-                       r"\(limits \[0, 0\] m\); give its step in metres instead \(resolution"):  # fmt: skip
+    message = r"4096 counts over the travel of prismatic joint 'slide', but it has no travel \(limits \[0, 0\] m\)"
+    with pytest.raises(ConfigError, match=message + r"; give its step in metres instead \(resolution"):
         Encoder.bits(12).resolution_for(robot)
     with pytest.raises(ConfigError, match="no travel"):  # refused before a run starts
         simulate(robot, Sinusoid(offset=[0.0, 0.0], amplitude=0.0, frequency=1.0), t_final=0.01, mode="sampled",

@@ -189,7 +189,7 @@ def test_the_paper_gains_are_not_stiff(paper: Robot) -> None:
 # ---------------------------------------------------------------------- joint limits
 def test_simulate_refuses_q0_outside_the_limits(paper: Robot) -> None:
     with pytest.raises(ConfigError, match=r"q0: joint 'joint1' starts at 4 rad, outside its limits \[-3.14159, "
-                                          r"3.14159\]; .*or pass check_limits=False"):  # fmt: skip
+                                          r"3.14159\] rad; .*or pass check_limits=False"):  # fmt: skip
         simulate(paper, paper_case(1), t_final=0.05, q0=[4.0, 0.0])
 
 

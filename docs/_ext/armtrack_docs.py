@@ -51,16 +51,32 @@ TOML_KEYS: dict[str, dict[str, tuple[str, str, str]]] = {
         "L_d": ("number, list, matrix or 'a;b;…'", "30", "L_d of eq. (15), 1/s"),
     },
     "initial_state": {
-        "q0": ("'reference', 'neutral', 'offset:X' or values", "'reference'", "initial configuration (rad)"),
-        "v0": ("'zero', 'reference' or values", "'zero'", "initial velocity (rad/s)"),
-        "q_hat0": ("'q0', 'reference', 'neutral', 'offset:X' or values", "'q0'", "initial observer estimate (rad)"),
+        "q0": ("'reference', 'neutral', 'offset:X' or values", "'reference'", "initial configuration (rad, m)"),
+        "v0": ("'zero', 'reference' or values", "'zero'", "initial velocity (rad/s, m/s)"),
+        "q_hat0": (
+            "'q0', 'reference', 'neutral', 'offset:X' or values",
+            "'q0'",
+            "initial observer estimate (rad, m)",
+        ),
     },
     "simulation": {
         "mode": ("'continuous' or 'sampled'", "'continuous'", "closed-loop model: ODE (DOP853) or zero-order hold"),
-        "rate": ("number", "1000", "sampling rate in sampled mode, Hz (a multiple of 100)"),
+        "rate": (
+            "number",
+            "1000",
+            "sampling rate in sampled mode, Hz (any; t_final must be a whole number of periods). trajectory.csv "
+            "is written every 0.01 s, or, when the period does not divide 0.01 s (125, 250, 1236 Hz), every m-th "
+            "sample with m periods nearest to 0.01 s; summary.json's settings.simulation.csv_dt gives the spacing",
+        ),
         "t_final": ("number", "10", "duration, s"),
         "settle_time": ("number", "min(5, t_final/2)", "the metrics are taken over t ≥ settle_time, s"),
         "discretization": ("'euler' or 'exact'", "'euler'", "the observer's discrete rule in sampled mode"),
+        "substeps": (
+            "integer ≥ 1",
+            "1",
+            "RK4 steps of the plant per sample in sampled mode (CLI: --substeps); raise it when the plant's "
+            "friction is too stiff for one step (the refusal names the number)",
+        ),
     },
     "output": {
         "dir": ("path", "armtrack-out/<robot>", "output folder"),

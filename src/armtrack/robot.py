@@ -187,14 +187,20 @@ class Robot:
 
         The URDF, SRDF and meshes come from the installed ``example-robot-data`` package.
         See :data:`armtrack.models.examples.EXAMPLES` for the names and, for each, the
-        joints one usually locks (e.g. the Panda's fingers).
+        joints one usually locks (e.g. the Panda's fingers) and, for an arm whose neutral
+        posture sits on a joint limit, the reference posture (:meth:`reference_configuration`).
         """
         if name == "paper_arm":  # the name --robot and [robot] example accept for the paper's arm
             if locked_joints:
                 raise ConfigError("the paper_arm has only two joints; it cannot lock any")
             return cls.paper_arm()
         urdf, srdf, share = _examples.example_paths(name)
-        return cls.from_urdf(urdf, locked_joints=locked_joints, package_dirs=[share], srdf=srdf, name=name)
+        robot = cls.from_urdf(urdf, locked_joints=locked_joints, package_dirs=[share], srdf=srdf, name=name)
+        posture = dict(_examples.example(name).posture)  # the registry's posture, where no SRDF gives one
+        if posture and robot._srdf_reference is None:
+            theta = np.array([posture.get(n, 0.0) for n in robot.joint_names])
+            robot._srdf_reference = robot.to_configuration(theta)
+        return robot
 
     @classmethod
     def paper_arm(cls) -> Robot:
@@ -562,5 +568,11 @@ def _reduce(
         ids.append(jid)
     if len(ids) == len(moving):
         raise UnsupportedRobotError(f"{path.name}: locking {sorted(values)} leaves no joint to control")
-    reduced = pin.buildReducedModel(full, ids, q_full)
+    try:
+        reduced = pin.buildReducedModel(full, ids, q_full)
+    except ValueError as exc:  # e.g. a joint and a link of the same name
+        raise UnsupportedRobotError(
+            f"{path.name}: Pinocchio cannot lock {sorted(values)}: {exc}; a joint to lock must not share its "
+            "name with a link: rename one in a copy of the URDF, or keep that joint moving"
+        ) from None
     return reduced, {k: float(v) for k, v in values.items()}, q_full

@@ -29,6 +29,7 @@ COMMANDS = {
     "compare": "compare",
     "sweep": "sweep",
     "drive": "drive",
+    "robots": "robots",
 }
 
 

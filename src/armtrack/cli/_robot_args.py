@@ -18,7 +18,9 @@ def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
     source.add_argument("--urdf", metavar="PATH", type=Path, help="the robot's URDF file")
     source.add_argument("--mjcf", metavar="PATH", type=Path, help="the robot's MuJoCo MJCF file")
     source.add_argument(
-        "--robot", metavar="NAME", help=f"a robot by name: {', '.join(ROBOT_NAMES)} (its usual locks applied)"
+        "--robot",
+        metavar="NAME",
+        help=f"a robot by name: {', '.join(ROBOT_NAMES[:6])}, … (armtrack robots lists all; their usual locks applied)",
     )
     parser.add_argument(
         "--lock",

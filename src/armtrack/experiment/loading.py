@@ -30,7 +30,7 @@ from armtrack.experiment.schema import (
     TOP_LEVEL_KEYS,
     Experiment,
 )
-from armtrack.models.examples import EXAMPLES
+from armtrack.models.examples import EXAMPLES, unknown_robot_message
 from armtrack.parts.build import SECTION_NAMES, Components
 from armtrack.robot import Robot
 from armtrack.simulation import MODES
@@ -244,9 +244,7 @@ def load_robot(table: Mapping[str, Any], base_dir: str | Path = ".") -> Robot:
                 raise ConfigError(f"[robot] the {PAPER_ARM} has only two joints; it cannot lock any")
             return Robot.paper_arm()
         if example not in EXAMPLES:
-            raise UnknownNameError(
-                f"unknown robot '{example}'{did_you_mean(example, ROBOT_NAMES)}; valid names: {', '.join(ROBOT_NAMES)}"
-            )
+            raise UnknownNameError(unknown_robot_message(example))
         return Robot.from_example(example, locked_joints=_usual_locks(example, lock, keep))
     dirs = table.get("package_dirs", [])
     if not isinstance(dirs, list) or not all(isinstance(d, str) for d in dirs):

@@ -198,12 +198,14 @@ _SHAPE_NUMBERS = {
 def mimic_joints(source: UrdfSource) -> dict[str, tuple[str, float, float]]:
     """``{joint: (leader, multiplier, offset)}`` for each joint with a ``<mimic>``
     (q_joint = multiplier · q_leader + offset). Pinocchio's default parser makes such a joint
-    independent, so :class:`~armtrack.robot.Robot` accepts it only when both are locked."""
+    independent, so :class:`~armtrack.robot.Robot` accepts it only when both are locked. A
+    ``<mimic>`` on a fixed joint is left out: that joint never moves in the URDF's model (a
+    simulator plugin may move it; e.g. the grippers of example-robot-data's Talos arm)."""
     path, out = source.path, {}
     names = {j.get("name") for j in source.root.findall("joint")}
     for joint in source.root.findall("joint"):
         mimic = joint.find("mimic")
-        if mimic is None:
+        if mimic is None or joint.get("type") == "fixed":
             continue
         where = f"the <mimic> of joint '{joint.get('name')}'"
         leader = mimic.get("joint")
