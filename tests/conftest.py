@@ -7,12 +7,46 @@ a copy).
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from armtrack import Robot
 
 #: the Panda's finger joints, locked in every Panda test (the arm's 7 joints remain)
 PANDA_FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
+
+#: an arm with a prismatic joint: a revolute shoulder about the vertical axis carrying a
+#: horizontal slide of travel [0, 0.45] m (neither joint is loaded by gravity)
+SLIDE_ARM = """<?xml version="1.0"?>
+<robot name="slide_arm">
+  <link name="base"/>
+  <link name="boom">
+    <inertial><origin xyz="0.2 0 0"/><mass value="2.0"/>
+      <inertia ixx="0.01" iyy="0.05" izz="0.05" ixy="0" ixz="0" iyz="0"/></inertial>
+  </link>
+  <link name="carriage">
+    <inertial><origin xyz="0 0 0"/><mass value="1.0"/>
+      <inertia ixx="0.002" iyy="0.002" izz="0.002" ixy="0" ixz="0" iyz="0"/></inertial>
+  </link>
+  <joint name="shoulder" type="revolute">
+    <parent link="base"/><child link="boom"/><axis xyz="0 0 1"/>
+    <limit effort="50" velocity="2" lower="-2.9" upper="2.9"/>
+  </joint>
+  <joint name="slide" type="prismatic">
+    <parent link="boom"/><child link="carriage"/><origin xyz="0.1 0 0"/><axis xyz="1 0 0"/>
+    <limit effort="200" velocity="0.5" lower="0" upper="0.45"/>
+  </joint>
+</robot>
+"""
+
+
+@pytest.fixture(scope="session")
+def slide_arm_urdf(tmp_path_factory) -> Path:
+    """:data:`SLIDE_ARM` written to a file."""
+    path = tmp_path_factory.mktemp("slide") / "slide_arm.urdf"
+    path.write_text(SLIDE_ARM)
+    return path
 
 
 @pytest.fixture(scope="session")

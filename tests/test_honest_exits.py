@@ -12,9 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from armtrack import Robot, simulate
+from armtrack import Robot, SampledLoopWarning, simulate
 from armtrack.cli import build_parser, main
 from armtrack.cli._console import EXIT_CODES, EXIT_GROWING
+from armtrack.experiment import experiment_from_dict
 from armtrack.parts.plants import PinocchioPlant
 from armtrack.trajectories import paper_case
 
@@ -78,12 +79,27 @@ def test_a_growing_unstable_run_exits_5_with_the_verdict(tmp_path: Path, capsys)
     summary = json.loads((out / "summary.json").read_text())  # the results were written
     verdict = summary["sampled_loop"]
     assert verdict["diverging"] and verdict["rho"] >= 1 and not verdict["stable"]
-    # the growth ratio, recomputed in plain numpy from the same run
-    exp_rows = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
-    t, v, v_hat = exp_rows[:, 0], exp_rows[:, 3::5], exp_rows[:, 4::5]
-    e = np.linalg.norm(v - v_hat, axis=1)
+    # the growth ratio, recomputed in plain numpy from the same run at full rate (the file's rows are 10 ms apart)
+    exp = load_experiment_tables(summary)
+    with pytest.warns(SampledLoopWarning):
+        res = exp.simulate()
+    t, e = res.t, np.linalg.norm(res.v - res.v_hat, axis=1)
     late, before = e[t >= 7.5].max(), e[(t >= 5.0) & (t < 7.5)].max()
-    assert late / before > 100 and verdict["growth"]["velocity_error"] == pytest.approx(late / before, rel=0.05)
+    assert late / before > 100 and verdict["growth"]["velocity_error"] == pytest.approx(late / before, rel=1e-12)
+
+
+def load_experiment_tables(summary: dict):
+    """The experiment of a track summary, rebuilt from its settings (robot, reference, gains)."""
+    settings = summary["settings"]
+    return experiment_from_dict(
+        {
+            "robot": {"example": settings["robot"]["name"]},
+            "trajectory": settings["trajectory"]["spec"],
+            "gains": {"K1": settings["gains"]["given"]["K1"]},
+            "simulation": {"mode": "sampled", "rate": settings["simulation"]["rate"], "t_final": 10.0},
+        },
+        base_dir=".",
+    )
 
 
 def test_a_brief_unstable_passage_that_recovers_exits_0(tmp_path: Path, capsys) -> None:
@@ -106,14 +122,8 @@ def test_exit_codes_are_documented_in_help() -> None:
     assert set(EXIT_CODES) == {0, 1, 2, 3, 4, 5, 130}
 
 
-SLIDE = Path(__file__).resolve().parent / "test_joint_units.py"
-
-
-def test_certify_refuses_a_reference_outside_the_limits(tmp_path: Path, capsys) -> None:
-    from test_joint_units import SLIDE_ARM
-
-    urdf = tmp_path / "slide_arm.urdf"
-    urdf.write_text(SLIDE_ARM)
+def test_certify_refuses_a_reference_outside_the_limits(slide_arm_urdf: Path, tmp_path: Path, capsys) -> None:
+    urdf = slide_arm_urdf
     out = tmp_path / "cert"
     assert main(["certify", "--urdf", str(urdf), "--out", str(out)]) == 2
     err = capsys.readouterr().err

@@ -2,8 +2,8 @@
 in the command's summary, in limit errors and in the encoder's resolution; revolute joints keep
 rad, rad/s, N·m and their numbers.
 
-The arm here: a revolute shoulder about the vertical axis carrying a horizontal slide of
-travel [0, 0.45] m (neither joint is loaded by gravity)."""
+The arm here is conftest's SLIDE_ARM: a revolute shoulder about the vertical axis carrying a
+horizontal slide of travel [0, 0.45] m (neither joint is loaded by gravity)."""
 
 from __future__ import annotations
 
@@ -22,34 +22,10 @@ from armtrack.parts.sensors.encoder import Encoder
 from armtrack.plotting import plot_errors, plot_torque, plot_tracking
 from armtrack.trajectories import Sinusoid
 
-SLIDE_ARM = """<?xml version="1.0"?>
-<robot name="slide_arm">
-  <link name="base"/>
-  <link name="boom">
-    <inertial><origin xyz="0.2 0 0"/><mass value="2.0"/>
-      <inertia ixx="0.01" iyy="0.05" izz="0.05" ixy="0" ixz="0" iyz="0"/></inertial>
-  </link>
-  <link name="carriage">
-    <inertial><origin xyz="0 0 0"/><mass value="1.0"/>
-      <inertia ixx="0.002" iyy="0.002" izz="0.002" ixy="0" ixz="0" iyz="0"/></inertial>
-  </link>
-  <joint name="shoulder" type="revolute">
-    <parent link="base"/><child link="boom"/><axis xyz="0 0 1"/>
-    <limit effort="50" velocity="2" lower="-2.9" upper="2.9"/>
-  </joint>
-  <joint name="slide" type="prismatic">
-    <parent link="boom"/><child link="carriage"/><origin xyz="0.1 0 0"/><axis xyz="1 0 0"/>
-    <limit effort="200" velocity="0.5" lower="0" upper="0.45"/>
-  </joint>
-</robot>
-"""
-
 
 @pytest.fixture(scope="module")
-def urdf(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("slide") / "slide_arm.urdf"
-    path.write_text(SLIDE_ARM)
-    return path
+def urdf(slide_arm_urdf: Path) -> Path:
+    return slide_arm_urdf
 
 
 @pytest.fixture(scope="module")
@@ -135,9 +111,9 @@ def test_encoder_bits_resolve_per_joint_type(arm: Robot, paper: Robot) -> None:
     np.testing.assert_array_equal(Encoder(resolution=[1e-4, 1e-6]).resolution_for(arm), [1e-4, 1e-6])
 
 
-def test_encoder_bits_refuse_a_slide_without_travel(tmp_path: Path) -> None:
+def test_encoder_bits_refuse_a_slide_without_travel(slide_arm_urdf: Path, tmp_path: Path) -> None:
     path = tmp_path / "free_slide.urdf"
-    path.write_text(SLIDE_ARM.replace('lower="0" upper="0.45"', 'lower="0" upper="0"'))
+    path.write_text(slide_arm_urdf.read_text().replace('lower="0" upper="0.45"', 'lower="0" upper="0"'))
     robot = Robot.from_urdf(path)
     message = r"4096 counts over the travel of prismatic joint 'slide', but it has no travel \(limits \[0, 0\] m\)"
     with pytest.raises(ConfigError, match=message + r"; give its step in metres instead \(resolution"):
