@@ -81,6 +81,9 @@ def test_wheel_and_sdist_carry_the_urdf_and_the_release_files(dist):
     assert "armtrack/_urdf/two_link_arm.urdf" in names
     assert "armtrack/_urdf/two_link_arm.xml" in names  # the MJCF twin
     assert "armtrack/py.typed" in names
+    # the build's record of what it built: this wheel was built with ARMTRACK_NO_NATIVE=1
+    note = zipfile.ZipFile(wheel).read("_armtrack_build.py").decode()
+    assert "COMPILED = False" in note and 'REASON = "ARMTRACK_NO_NATIVE=1 was set at install"' in note
     assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names)
     entry_points = next(n for n in names if n.endswith("entry_points.txt"))
     assert "armtrack = armtrack.cli:main" in zipfile.ZipFile(wheel).read(entry_points).decode()
