@@ -6,12 +6,13 @@ the ideal Pinocchio plant, exact measurements, no actuator limits)::
     [controller]    type = "backstepping" | "computed_torque" | "pd_gravity" | …  (armtrack.parts.registry)
                     and that controller's parameters, e.g. Lambda1 = 2.0, K1 = "mdiag:30"
     [observer]      type = "linear" | "dirty_derivative" | "model_based" | …, and its parameters
-    [plant]         type = "pinocchio" (default) | "mujoco"; damping (N·m·s/rad), friction (N·m),
-                    armature (kg·m²): one number or one per joint; pinocchio: friction_velocity
-                    (rad/s), disturbance (constant N·m); mujoco: integrator, contacts, …
+    [plant]         type = "pinocchio" (default) | "mujoco"; damping (N·m·s/rad; N·s/m), friction (N·m; N),
+                    armature (kg·m²; kg): one number or one per joint (the second unit: a prismatic
+                    joint); pinocchio: friction_velocity (rad/s), disturbance (constant N·m);
+                    mujoco: integrator, contacts, …
     [sensor]        bits | counts_per_rev (per revolution; over the travel of a prismatic joint) |
                     resolution (rad, m); noise (rad, m, standard deviation); delay (samples); seed
-    [actuator]      limits = "urdf" | "none" | N·m (one or per joint); rate_limit (N·m/s); delay (samples)
+    [actuator]      limits = "urdf" | "none" | N·m (N) one or per joint; rate_limit (N·m/s, N/s); delay (samples)
     [model]         the controller's and observer's model of the arm: inertia_scale (one number
                     or per joint, e.g. 1.2 for a 20 % heavier model), or a second robot
                     (example = … | urdf = …, with lock, package_dirs, srdf as in [robot])
@@ -155,7 +156,8 @@ class Components:
         if isinstance(limits, str):
             if limits not in (URDF_LIMITS, "none"):
                 raise ConfigError(
-                    f"[actuator] limits: expected 'urdf', 'none' or torques in N·m (one or per joint), got {limits!r}"
+                    "[actuator] limits: expected 'urdf', 'none' or torques in N·m (N for a prismatic joint; one or per "
+                    f"joint), got {limits!r}"
                 )
             limits = None if limits == "none" else limits
         else:

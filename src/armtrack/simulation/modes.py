@@ -76,14 +76,14 @@ class Loop:
         bad_s = ~np.isfinite(state)
         if not (bad_x.any() or bad_v.any() or bad_s.any()):
             return
-        names = self.robot.joint_names
+        names, units = self.robot.joint_names, self.robot.units
         if bad_v.any():
             j = int(np.flatnonzero(bad_v)[0])
-            what = f"joint '{names[j]}' velocity reached {v[j]:.3g} rad/s (bound {self.bound:g})"
+            what = f"joint '{names[j]}' velocity reached {v[j]:.3g} {units.joint(j, 'velocity')} (bound {self.bound:g})"
         elif bad_x.any():
             j = int(np.flatnonzero(bad_x)[0])
             what = (
-                f"joint '{names[j]}' moved {x[j]:.3g} rad from its initial position "
+                f"joint '{names[j]}' moved {x[j]:.3g} {units.joint(j)} from its initial position "
                 f"(bound {1e3 * max(1.0, self.bound):g})"
             )
         else:

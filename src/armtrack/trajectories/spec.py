@@ -107,8 +107,8 @@ class _Params:
         if len(given) != 1:
             got = "both" if given else "neither"
             raise ConfigError(
-                f"trajectory '{self.family}' needs exactly one of '{goal_key}' (absolute, rad) or 'delta' "
-                f"(offset from the start, rad); got {got}"
+                f"trajectory '{self.family}' needs exactly one of '{goal_key}' (absolute, rad or m) or 'delta' "
+                f"(offset from the start, rad or m); got {got}"
             )
         if goal_key in self.values:
             return self.vector(goal_key, 0.0)

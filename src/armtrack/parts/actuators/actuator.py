@@ -54,13 +54,14 @@ class Actuator:
             r = np.asarray(self.rate_limit, dtype=float)
             if r.ndim > 1 or not np.all(r > 0):
                 raise ConfigError(
-                    f"Actuator: rate_limit must be > 0 (N·m/s), one number or one per joint; got {self.rate_limit!r}"
+                    "Actuator: rate_limit must be > 0 (N·m/s, N/s), one number or one per joint; "
+                    f"got {self.rate_limit!r}"
                 )
         if not (self.limits is None or (isinstance(self.limits, str) and self.limits == URDF_LIMITS)):
             lim = np.asarray(self.limits, dtype=float)
             if lim.ndim > 1 or not np.all(lim > 0):
                 raise ConfigError(
-                    f"Actuator: limits must be 'urdf', None or positive torques (N·m), got {self.limits!r}"
+                    f"Actuator: limits must be 'urdf', None or positive torques (N·m, N), got {self.limits!r}"
                 )
 
     def torque_limits(self, robot: Robot) -> np.ndarray | None:
