@@ -1,6 +1,6 @@
 """Remedies that can be followed and honest exits (issue 23): the RK4 stiffness refusal names
 ``--substeps`` / ``[simulation] substeps`` and following it runs; a sampled run that the
-sampled-loop check predicted unstable and whose error then grows exits 5 with the verdict;
+sampled-loop check predicted unstable and whose error then grows exits 6 with the verdict;
 ``certify`` refuses a reference that leaves the joint limits; ``-v`` shows what ran and why."""
 
 from __future__ import annotations
@@ -67,15 +67,15 @@ def test_substeps_in_an_experiment_file(tmp_path: Path, capsys) -> None:
             assert re.search(message, err), err
 
 
-def test_a_growing_unstable_run_exits_5_with_the_verdict(tmp_path: Path, capsys) -> None:
+def test_a_growing_unstable_run_exits_6_with_the_verdict(tmp_path: Path, capsys) -> None:
     # the Kinova with K1 = 30 diag M(q0) at 1 kHz: ρ ≈ 1.003 predicted, ‖q̇ − q̂̇‖ grows to ~13 rad/s by 10 s
     out = tmp_path / "kinova"
     code = main(["-q", "track", "--robot", "kinova", "--trajectory", "quintic:delta=0.5", "--mode", "sampled",
                  "--gains", "K1=mdiag:30", "--out", str(out)])  # fmt: skip
     err = capsys.readouterr().err
-    assert code == EXIT_GROWING == 5
+    assert code == EXIT_GROWING == 6
     assert re.search(r"armtrack track: the sampled loop was predicted unstable \(ρ = 1\.00\d+ ≥ 1", err), err
-    assert "the run's error grows" in err and "(exit code 5)" in err
+    assert "the run's error grows" in err and "(exit code 6)" in err
     summary = json.loads((out / "summary.json").read_text())  # the results were written
     verdict = summary["sampled_loop"]
     assert verdict["diverging"] and verdict["rho"] >= 1 and not verdict["stable"]
@@ -118,8 +118,8 @@ def test_a_brief_unstable_passage_that_recovers_exits_0(tmp_path: Path, capsys) 
 
 def test_exit_codes_are_documented_in_help() -> None:
     text = build_parser().format_help()
-    assert "    5  track/run: the sampled loop was predicted unstable (ρ ≥ 1) and the run's error grows" in text
-    assert set(EXIT_CODES) == {0, 1, 2, 3, 4, 5, 130}
+    assert "    6  track/run: the sampled loop was predicted unstable (ρ ≥ 1) and the run's error grows" in text
+    assert set(EXIT_CODES) == {0, 1, 2, 3, 4, 6, 130}
 
 
 def test_certify_refuses_a_reference_outside_the_limits(slide_arm_urdf: Path, tmp_path: Path, capsys) -> None:

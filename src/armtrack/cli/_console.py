@@ -25,7 +25,7 @@ EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
 EXIT_NOT_CERTIFIED = 4
-EXIT_GROWING = 5
+EXIT_GROWING = 6  # 5 is armtrack drive's "moved, but an output could not be written"
 EXIT_INTERRUPTED = 130
 EXIT_CODES = {
     EXIT_OK: "success (certify: the report was written, certified or not, unless --strict)",
@@ -47,6 +47,7 @@ CLI_REMEDIES: tuple[tuple[str, str], ...] = (
     ("(e.g. K1 scaled by the diagonal of M(q0))", "(e.g. --gains K1=mdiag:30)"),
     ("check with the sampled-loop analysis in armtrack.analysis", "check the rate with armtrack certify --rate HZ"),
     ("--force (overwrite=True)", "--force"),
+    ("--allow-unstable (allow_unstable=True)", "--allow-unstable"),
     ("pass overwrite=True to replace it", "pass --force to replace it"),
     (
         "(simulate(..., substeps=N); [simulation] substeps = N in an experiment file)",
