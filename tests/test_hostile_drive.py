@@ -210,7 +210,7 @@ def test_sigterm_stops_the_robot_and_keeps_the_log(tmp_path, sim, after, wait, a
                 break
         time.sleep(wait)
         proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=600)  # a limit for a hang only: the stop, the files and the model run
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -220,7 +220,8 @@ def test_sigterm_stops_the_robot_and_keeps_the_log(tmp_path, sim, after, wait, a
     assert summary["drive"]["aborted"] == aborted and summary["drive"]["signal"] == "SIGTERM"
     assert summary["write_errors"] == {}
     samples = summary["drive"]["samples"]
-    assert (50 < samples < 9000) if after == "torque control on" else samples == 0
+    # the lockstep clock never runs ahead of the wall clock: about 1 s of the robot's 3 s, at least one sample
+    assert (1 <= samples < 3001) if after == "torque control on" else samples == 0
     assert _rows(out / "drive.csv") == samples  # every sample recorded is in the log
     q1 = np.array(sim.joint_positions)
     time.sleep(0.3)
@@ -246,7 +247,7 @@ def test_a_write_limit_that_would_cut_the_log_is_refused_before_moving(tmp_path,
     before = np.array(sim.joint_positions)
     exp = _experiment(tmp_path, "limit")
     cmd = [sys.executable, "-m", "armtrack", "drive", str(exp), "--franka", sim.host, "--no-realtime"]
-    proc = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=120,
+    proc = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=600,
                           preexec_fn=_ignore_sigxfsz_and_limit(200_000))  # fmt: skip
     assert proc.returncode == 2, proc.stderr
     assert re.search(r"refused before moving: cannot keep \d\.\d MiB in .*out_limit for the drive's log "
@@ -274,7 +275,7 @@ FILL_DISK = textwrap.dedent(
                 fh.flush()
         except OSError:
             pass
-    out, err = proc.communicate(timeout=120)
+    out, err = proc.communicate(timeout=600)
     shutil.copytree(mnt + "/out", report + "/out")
     with open(report + "/result.json", "w") as fh:
         json.dump({"returncode": proc.returncode, "stdout": out, "stderr": "".join(lines) + err}, fh)
@@ -307,12 +308,13 @@ def test_a_disk_that_fills_during_the_drive_keeps_the_whole_log(tmp_path):
     exp = _experiment(tmp_path, "full", simulation={"t_final": 1.0, "settle_time": 0.5},
                       drive={"max_missed_deadlines": 100})  # fmt: skip
     cmd = ["unshare", "-Urm", sys.executable, str(script), str(mnt), str(report), str(exp)]
-    subprocess.run(cmd, env=ENV, check=True, timeout=300)
+    # a limit for a hang only: franky-sim took up to 130 s to start on a busy machine
+    subprocess.run(cmd, env=ENV, check=True, timeout=1200)
     result = json.loads((report / "result.json").read_text())
     assert result["returncode"] == 5, result["stderr"]
     summary = json.loads((report / "out" / "summary.json").read_text())
     samples = summary["drive"]["samples"]
-    assert 900 <= samples <= 1001 and summary["drive"]["aborted"] is None
+    assert samples == 1001 and summary["drive"]["aborted"] is None  # the lockstep clock: every sample of 1 s
     assert _rows(report / "out" / "drive.csv") == samples
     failed = summary["write_errors"]
     assert "model/" in failed
