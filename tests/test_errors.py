@@ -324,7 +324,7 @@ def test_unknown_example_name() -> None:
     err = _raises(
         UnknownNameError,
         LookupError,
-        r"unknown example robot 'pandaa'; valid names: .*'?panda",
+        r"unknown robot 'pandaa' \(did you mean 'panda'\?\); armtrack knows paper_arm, panda, ",
         lambda: Robot.from_example("pandaa"),
     )
     for name in ("panda", "ur5", "kinova", "z1", "xarm7"):

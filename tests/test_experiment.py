@@ -312,7 +312,7 @@ def test_unknown_joint_and_robot(tmp_path: Path) -> None:
         tmp_path,
         PAPER.replace("paper_arm", "pandas"),
         UnknownNameError,
-        r"unknown robot 'pandas' \(did you mean 'panda'\?\); valid names: paper_arm, panda, ur5, kinova",
+        r"unknown robot 'pandas' \(did you mean 'panda'\?\); armtrack knows paper_arm, panda, panda_collision, ur3",
     )
 
 

@@ -132,7 +132,7 @@ def test_bad_sweep_tables_are_refused(sweep, error, match):
     ("axes", "error", "match"),
     [
         ({"gains.K2": [1.0]}, ConfigError, r"axis 'gains.K2' = 1.0: .*unknown key 'K2'"),
-        ({"simulation.rate": [500, 250]}, ConfigError, r"axis 'simulation.rate' = 250: .*multiple of 100 Hz"),
+        ({"simulation.rate": [500, 0.75]}, ConfigError, r"axis 'simulation.rate' = 0.75: .*not a whole number"),
         (
             {"robot.example": ["paper_arm", "paper_armm"]},
             UnknownNameError,
