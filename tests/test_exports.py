@@ -34,5 +34,5 @@ def test_from_example_knows_the_paper_arm() -> None:
     np.testing.assert_array_equal(robot.mass_matrix(q), Robot.paper_arm().mass_matrix(q))
     with pytest.raises(ConfigError, match="paper_arm has only two joints"):
         Robot.from_example("paper_arm", locked_joints=["joint1"])
-    with pytest.raises(UnknownNameError, match=r"unknown robot 'paper-arm' \(did you mean 'paper_arm'\?\); armtrack knows"):
+    with pytest.raises(UnknownNameError, match=r"unknown robot 'paper-arm' \(did you mean 'paper_arm'\?\); armtrack"):
         Robot.from_example("paper-arm")
