@@ -21,7 +21,7 @@ from armtrack.simulation import loop as core
 from armtrack.simulation.dense import DenseRecorder
 from armtrack.simulation.initial import InitialState, start_coordinates
 from armtrack.simulation.period import ContinuousRhs, Period
-from armtrack.simulation.result import SimulationResult
+from armtrack.simulation.result import SimulationResult, robot_kinds
 
 
 class Loop:
@@ -50,14 +50,14 @@ class Loop:
         bad_s = ~np.isfinite(state)
         if not (bad_x.any() or bad_v.any() or bad_s.any()):
             return
-        names = self.robot.joint_names
+        names, units = self.robot.joint_names, self.robot.units
         if bad_v.any():
             j = int(np.flatnonzero(bad_v)[0])
-            what = f"joint '{names[j]}' velocity reached {v[j]:.3g} rad/s (bound {self.bound:g})"
+            what = f"joint '{names[j]}' velocity reached {v[j]:.3g} {units.joint(j, 'velocity')} (bound {self.bound:g})"
         elif bad_x.any():
             j = int(np.flatnonzero(bad_x)[0])
             what = (
-                f"joint '{names[j]}' moved {x[j]:.3g} rad from its initial position "
+                f"joint '{names[j]}' moved {x[j]:.3g} {units.joint(j)} from its initial position "
                 f"(bound {1e3 * max(1.0, self.bound):g})"
             )
         else:
@@ -133,9 +133,11 @@ def _integrate(loop: Loop, solver, rec: DenseRecorder, t_final: float, output_dt
     t_out[-1] = min(t_out[-1], t_final)
     hint = "Try smaller gains, a smoother reference, or check the initial state."
     k = 1
+    info["solver_stats"] = stats = {"steps": 0, "rhs_evaluations": 0}
     while solver.status == "running":
         try:
             solver.step()
+            stats["steps"], stats["rhs_evaluations"] = stats["steps"] + 1, solver.nfev
         except (ValueError, FloatingPointError) as exc:  # pragma: no cover - NaN inside pinocchio
             raise DivergenceError(
                 f"simulation failed at t = {solver.t:.4g} s: {exc}. {hint}",
@@ -314,6 +316,7 @@ class _Series:
             joint_names=robot.joint_names,
             info=info,
             continuous_joints=cont,
+            joint_kinds=robot_kinds(robot),
         )
 
 

@@ -13,7 +13,9 @@ import numpy as np
 
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
+from armtrack.io.formats import stride
 from armtrack.io.outputs import replaceable
+from armtrack.models.units import JointUnits
 
 #: the per-joint CSV columns, in order; each becomes ``name[joint]``
 CSV_FIELDS = ("q", "q_ref", "v", "v_hat", "tau")
@@ -74,6 +76,10 @@ class SimulationResult:
         tau: applied torque (N·m); in sampled mode the value held from that sample on.
         joint_names: names of the nv joints.
         info: JSON-ready description of the run (robot, mode, rate, gains, solver).
+        continuous_joints: per joint, whether it is continuous (its angle is unwrapped).
+        joint_kinds: per joint, ``"revolute"``, ``"continuous"`` or ``"prismatic"``; it gives
+            the units (:attr:`units`: rad, rad/s, N·m, or m, m/s, N for a prismatic joint).
+            Default: continuous or revolute, from ``continuous_joints``.
 
     Every series is stored read-only: a float64 array that is already read-only is kept as
     given (no copy; the simulators hand over their own buffers this way), anything else is
@@ -92,6 +98,7 @@ class SimulationResult:
     joint_names: tuple[str, ...]
     info: dict[str, Any] = field(default_factory=dict)
     continuous_joints: tuple[bool, ...] = ()
+    joint_kinds: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name in SERIES:
@@ -101,7 +108,16 @@ class SimulationResult:
                 arr.setflags(write=False)
             object.__setattr__(self, name, arr)
         if not self.continuous_joints:
-            object.__setattr__(self, "continuous_joints", (False,) * len(self.joint_names))
+            cont = tuple(k == "continuous" for k in self.joint_kinds) or (False,) * len(self.joint_names)
+            object.__setattr__(self, "continuous_joints", cont)
+        if not self.joint_kinds:
+            kinds = tuple("continuous" if c else "revolute" for c in self.continuous_joints)
+            object.__setattr__(self, "joint_kinds", kinds)
+
+    @property
+    def units(self) -> JointUnits:
+        """The unit of each joint's quantities (:class:`~armtrack.models.units.JointUnits`)."""
+        return JointUnits.of(self.joint_kinds)
 
     # ------------------------------------------------------------------ derived series
     def _wrap(self, d: np.ndarray) -> np.ndarray:
@@ -140,11 +156,25 @@ class SimulationResult:
             raise ConfigError(f"resample: dt = {dt} s is not a multiple of the result's sample spacing")
         return self._take(idx)
 
+    def every(self, m: int) -> SimulationResult:
+        """Every ``m``-th sample from the first (m ≥ 1): the rows of a run whose period does not
+        divide the spacing asked for (see :func:`armtrack.io.formats.stride`)."""
+        m = _validation.integer(m, "every: m", minimum=1, expected="a whole number of samples ≥ 1")
+        return self._take(np.arange(0, len(self.t), m))
+
+    def thinned(self, dt: float, rate: float | None) -> SimulationResult:
+        """The rows about ``dt`` (s) apart of a run at ``rate`` (Hz; None: continuous): the exact
+        grid 0, dt, … when the period divides ``dt`` (:meth:`resample`), else every m-th sample
+        (:meth:`every`, m from :func:`armtrack.io.formats.stride`)."""
+        m = stride(dt, rate)
+        return self.resample(dt) if m is None else self.every(m)
+
     def _take(self, idx: np.ndarray) -> SimulationResult:
         series = {k: getattr(self, k)[idx] for k in SERIES}
         return SimulationResult(
-            **series, joint_names=self.joint_names, info=self.info, continuous_joints=self.continuous_joints
-        )
+            **series, joint_names=self.joint_names, info=self.info, continuous_joints=self.continuous_joints,
+            joint_kinds=self.joint_kinds,
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ metrics
     def metrics(self, settle_time: float = 5.0, fit_floor: float = 1e-9) -> Metrics:
@@ -257,3 +287,8 @@ def _fit_rate(t: np.ndarray, z: np.ndarray, floor: float) -> tuple[float, tuple[
     tt, lz = t[start:stop], np.log(z[start:stop])
     slope = np.polyfit(tt, lz, 1)[0]
     return float(-slope), (float(tt[0]), float(tt[-1]))
+
+
+def robot_kinds(robot: Any) -> tuple[str, ...]:
+    """The type of each moving joint of ``robot`` (velocity order), for :attr:`SimulationResult.joint_kinds`."""
+    return tuple(j.kind for j in robot.joints)

@@ -141,10 +141,13 @@ def _sampled(loop: Loop, s: SimulationSettings, info: dict, report, sensor, actu
     loop.plant.check_step(grid[0], s.substeps, loop.x0.q)
     info.update(rate=float(s.rate), plant_integrator=f"RK4 x{s.substeps} per sample", hold="zero-order")
     if s.check_stability:
-        warn_if_unstable(
+        check = warn_if_unstable(
             loop.robot, loop.ctrl, loop.obs, loop.traj, s.rate, t_final=s.t_final, substeps=s.substeps,
             stacklevel=4, plant=loop.plant,
         )  # fmt: skip
+        if check is not None:  # what the pre-check predicted, for the run's verdict
+            info["sampled_check"] = {"rho": check.rho, "stable": check.stable, "verdict": check.verdict(),
+                                     "rate_min": check.rate_min}  # fmt: skip
     return sampled(loop, grid, s.rate, s.substeps, info, report, sensor, actuator, refs)
 
 
