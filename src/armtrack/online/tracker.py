@@ -7,8 +7,9 @@ it hands the tracker the measured configuration and gets back the torque to appl
     while running:
         tau = tracker.step(t, q)        # q measured at t, (nq,); tau (nv,) in N·m
 
-Each step is the measurement half of the loop core's period (:mod:`armtrack.simulation.loop`),
-on the same per-run forms of the observer and controller (``Observer.start``, ``Controller.start``)::
+Each step is the measurement half of the sample period (:class:`armtrack.simulation.period.Period`,
+the one the sampled loop runs), on the same per-run forms of the observer and controller
+(``Observer.start``, ``Controller.start``) and without a plant (the driver owns the arm)::
 
     q̂̇ₖ = observer.velocity(tₖ, qₖ, refₖ)            (eq. 15 for the linear observer)
     τₖ  = controller.torque(tₖ, qₖ, q̂̇ₖ, refₖ)        (eq. 14 for the backstepping law)
@@ -46,6 +47,7 @@ from armtrack.parts.observers import LinearVelocityObserver, Observer
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 from armtrack.simulation import native
+from armtrack.simulation.period import Period
 from armtrack.simulation.result import SimulationResult
 from armtrack.trajectories import Trajectory
 
@@ -142,7 +144,9 @@ class Tracker:
         if self._native is not None:
             self._native.start(q_hat0)
         else:
-            self._obs, self._ctrl = self.observer.start(q_hat0, self.h), self.controller.start(self.h)
+            self._period = Period(
+                observer=self.observer.start(q_hat0, self.h), controller=self.controller.start(self.h)
+            )
         self._q_prev, self._theta = q0.copy(), np.array(robot.to_coordinates(q0))
         self._k_prev, self._v_hat_prev, self._tau_prev = -1, np.zeros(robot.nv), np.zeros(robot.nv)
         self.n, self.skipped, self.error_norm = 0, 0, 0.0
@@ -235,18 +239,17 @@ class Tracker:
         return k, q
 
     def _python_period(self, k: int, k0: int, tk: float, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """q̂̇ₖ, τₖ and q̂ in Python: the observer advanced over each period since sample ``k0``."""
-        obs, refs, h = self._obs, self._refs, self.h
-        if k0 >= 0:  # the observer's discrete rule over each period since the last sample
-            y, tau0, v_hat0 = self._q_prev, self._tau_prev, self._v_hat_prev
-            for j in range(k0, k):
-                if j > k0:  # a missed sample: the last measurement held
-                    v_hat0 = obs.velocity(j * h, y, refs[j])
-                obs.advance(j * h, y, refs[j], tau0, refs[j + 1], v_hat0)
-        ref = refs[k]
-        v_hat = obs.velocity(tk, q, ref)
-        tau = self._ctrl.torque(tk, q, v_hat, ref)
-        return v_hat, tau, obs.position()
+        """q̂̇ₖ, τₖ and q̂ in Python, by the sample period's halves: the rest of sample k0's period
+        and any missed ones (the last measurement and torque held), then the measurement half at
+        sample k."""
+        period, refs, h = self._period, self._refs, self.h
+        if k0 >= 0:
+            y, tau0 = self._q_prev, self._tau_prev
+            period.advance(k0 * h, y, None, y, refs[k0], tau0, refs[k0 + 1], self._v_hat_prev)
+            for j in range(k0 + 1, k):  # a missed sample: the last measurement held
+                period.held(j * h, y, refs[j], tau0, refs[j + 1])
+        _y, v_hat, tau = period.measure(tk, q, None, refs[k])
+        return v_hat, tau, period.observer.position()
 
     def _refuse_time(self, t: float, x: float, k: int) -> None:
         if x < -GRID_TOLERANCE:
