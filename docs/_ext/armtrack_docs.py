@@ -303,7 +303,7 @@ def _table(head: list[str], rows: list[list[str]]) -> nodes.table:
 #: the API pages: title of each subpackage's page (a new subpackage gets its name as title)
 API_TITLES = {
     "core": "Robot, reference, gains, errors and plotting",
-    "io": "Files: formats, provenance, outputs, tables",
+    "io": "Files: formats, provenance, outputs, tables, TOML",
     "models": "Robot files and models",
     "trajectories": "Reference trajectories",
     "parts": "The parts of the loop: registry and building",
@@ -321,6 +321,7 @@ API_TITLES = {
     "study": "Parameter studies (sweeps)",
     "drive": "Driving a robot",
     "bench": "Benchmarks",
+    "identify": "identify",
     "cli": "The command's Python side",
 }
 
