@@ -34,13 +34,18 @@ def read_only(tmp_path: Path) -> Path:
     folder.chmod(0o755)
 
 
+#: why a read-only folder is refused: the probe failed, or (for root, whom permission bits do
+#: not stop, the fixture gives a folder of /proc) the kernel's file system
+READ_ONLY = r"(it does not accept new files|a file system of the kernel)"
+
+
 def _listing(folder: Path) -> list[str]:
     return sorted(p.name for p in folder.iterdir())
 
 
 # ---------------------------------------------------------------------- unwritable folders
 def test_out_under_proc_is_refused_before_the_run(capsys) -> None:
-    with pytest.raises(ConfigError, match=r"cannot create the output folder /proc/x in /proc: it does not accept new"):
+    with pytest.raises(ConfigError, match=r"cannot create the output folder /proc/x: /proc/x is in /proc, a file system"):
         check_outputs("/proc/x")
     assert main([*TRACK, "--out", "/proc/x"]) == 2
     err = capsys.readouterr().err
@@ -48,13 +53,13 @@ def test_out_under_proc_is_refused_before_the_run(capsys) -> None:
 
 
 def test_read_only_folder_is_refused_before_the_run(read_only: Path, capsys) -> None:
-    with pytest.raises(ConfigError, match=r"cannot write to the output folder .*: it does not accept new files"):
+    with pytest.raises(ConfigError, match=rf"cannot write to the output folder .*: .*{READ_ONLY}"):
         check_outputs(read_only)
-    with pytest.raises(ConfigError, match=r"cannot create the output folder .*sub in .*: it does not accept new files"):
+    with pytest.raises(ConfigError, match=rf"cannot create the output folder .*sub.*: .*{READ_ONLY}"):
         check_outputs(read_only / "sub")
     assert main([*TRACK, "--out", str(read_only)]) == 2
     assert HEADLINE not in capsys.readouterr().err
-    with pytest.raises(ConfigError, match=r"cannot write to the output folder .*: it does not accept new files"):
+    with pytest.raises(ConfigError, match=rf"cannot write to the output folder .*: .*{READ_ONLY}"):
         run_paper(read_only, cases=(1,), t_final=6.0)
 
 
@@ -130,12 +135,18 @@ def test_an_output_folder_that_is_a_dangling_link(tmp_path: Path) -> None:
         check_outputs(tmp_path / "out" / "sub")
 
 
-def test_an_output_folder_that_links_to_a_folder_is_used(tmp_path: Path) -> None:
+@pytest.mark.parametrize("force", [False, True])
+def test_an_output_folder_that_is_a_link_is_refused_even_with_force(tmp_path: Path, capsys, force) -> None:
+    """The folder itself is never written through a link (it would put the files elsewhere);
+    the message names the folder to give instead."""
     real = tmp_path / "real"
     real.mkdir()
     (tmp_path / "link").symlink_to(real)
-    assert main([*TRACK, "--out", str(tmp_path / "link")]) == 0
-    assert _listing(real) == sorted(OUTPUT_FILES)
+    assert main([*TRACK, "--out", str(tmp_path / "link"), *(["--force"] if force else [])]) == 2
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'link'}: it is a symbolic link (-> {real})" in err and f"give the folder itself ({real})" in err
+    assert _listing(real) == [] and HEADLINE not in err
+    assert main([*TRACK, "--out", str(real)]) == 0 and _listing(real) == sorted(OUTPUT_FILES)
 
 
 # ---------------------------------------------------------------------- ~ in output paths

@@ -79,6 +79,23 @@ class OverwriteError(ArmtrackError, FileExistsError):
     """A file that armtrack did not write would be overwritten."""
 
 
+class OutputError(ArmtrackError, OSError):
+    """A file could not be written (a full disk, a quota, an I/O error) after the work began.
+
+    Nothing is left half-written: the temporary file is removed and the file of that name, if
+    any, is kept as it was.
+
+    Attributes:
+        reason: the operating system's words (``"No space left on device"``).
+    """
+
+    reason: str = ""
+
+
+class FolderInUseError(ArmtrackError, BlockingIOError):
+    """Another armtrack command holds the output folder (its lock); two never share one."""
+
+
 class ConditionError(ArmtrackError, ValueError):
     """A structural property the method relies on does not hold for this robot."""
 
@@ -110,11 +127,13 @@ __all__ = [
     "ConfigError",
     "DivergenceError",
     "DynamicsLintError",
+    "FolderInUseError",
     "GainError",
     "InvalidConfigurationError",
     "MissingDependencyError",
     "ModelMismatchError",
     "NonFiniteError",
+    "OutputError",
     "OverwriteError",
     "PlantMismatchError",
     "ShapeError",

@@ -25,7 +25,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from armtrack.errors import ConfigError, UnknownNameError
-from armtrack.io.outputs import replaceable
+from armtrack.io.outputs import atomic_file
 from armtrack.simulation.result import SimulationResult
 
 JointSelection = Sequence[str | int] | None
@@ -216,17 +216,16 @@ def plot_overview(result: SimulationResult, joints: JointSelection = None, title
 
 
 def save_figure(fig: Figure, path: str | Path, *, overwrite: bool = False) -> Path:
-    """Save ``fig`` at ``path`` as PNG (150 dpi, Agg renderer), PDF or SVG, chosen by its suffix.
+    """Save ``fig`` at ``path`` as PNG (150 dpi, Agg renderer), PDF or SVG, chosen by its suffix,
+    atomically (a temporary file renamed once whole, see :func:`armtrack.io.outputs.atomic_file`).
 
     The file's metadata name armtrack (a PNG's ``Software`` text chunk, a PDF's or SVG's
     ``Creator``), see :func:`saved_by_armtrack`.
 
     Raises:
-        OverwriteError: ``path`` exists and ``overwrite`` is false.
+        OverwriteError: ``path`` exists and ``overwrite`` is false, or is a symbolic link.
         ConfigError: ``path`` does not end in ``.png``, ``.pdf`` or ``.svg``.
     """
-    from armtrack._version import __version__
-
     path = Path(path)
     fmt = path.suffix.lower().lstrip(".")
     if fmt not in FORMATS:
@@ -234,12 +233,20 @@ def save_figure(fig: Figure, path: str | Path, *, overwrite: bool = False) -> Pa
             f"save_figure writes {', '.join(FORMATS)} files; give a path ending in "
             f"{', '.join('.' + f for f in FORMATS)}, got {str(path)!r}"
         )
-    path = replaceable(path, overwrite=overwrite)
+    with atomic_file(path, overwrite=overwrite) as fh:
+        write_figure(fig, fh, fmt)
+    return path
+
+
+def write_figure(fig: Figure, fh, fmt: str) -> None:
+    """Render ``fig`` into the binary file object ``fh`` as :func:`save_figure` does (``fmt``
+    one of :data:`FORMATS`)."""
+    from armtrack._version import __version__
+
     stamp = f"{SOFTWARE} {__version__}"
     metadata = {"Software": stamp} if fmt == "png" else {"Creator": stamp}
     backend = "agg" if fmt == "png" else None
-    fig.savefig(path, format=fmt, dpi=DPI, backend=backend, bbox_inches="tight", metadata=metadata)
-    return path
+    fig.savefig(fh, format=fmt, dpi=DPI, backend=backend, bbox_inches="tight", metadata=metadata)
 
 
 def figure_name(stem: str, fmt: str = "png") -> str:

@@ -10,13 +10,11 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import os
 import sys
 from pathlib import Path
 
 from armtrack.cli._console import tidy_path
-from armtrack.errors import ConfigError, OverwriteError
-from armtrack.io import provenance
+from armtrack.io import outputs, provenance
 
 _log = logging.getLogger(__name__)
 
@@ -44,23 +42,13 @@ def run(args: argparse.Namespace) -> int:
     import armtrack.bench as bench
 
     out: Path = args.out
-    if out.exists() and out.is_dir():
-        raise ConfigError(f"--out {out} is a folder; give a file name such as {out / 'bench.json'}")
-    if out.exists() and not args.force:
-        raise OverwriteError(f"{out} already exists; pass --force to replace it, or choose another file with --out")
-    try:  # before the measurements, so that a bad --out fails at once
-        out.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        why = "a file is in the way" if isinstance(exc, (FileExistsError, NotADirectoryError)) else exc.strerror
-        raise ConfigError(f"--out {out}: cannot create the folder {out.parent} ({why}); choose another file") from exc
-    if not os.access(out.parent, os.W_OK):
-        raise ConfigError(f"--out {out}: the folder {out.parent} is not writable; choose another file")
-    results = bench.run_all(quick=args.quick, log=lambda msg: _log.info("%s", msg))
-    results[provenance.KEY] = provenance.provenance()
-    print(bench.format_table(results))
-    try:
-        out.write_text(json.dumps(results, indent=2) + "\n")
-    except OSError as exc:
-        raise ConfigError(f"--out {out}: cannot write it ({exc.strerror}); the tables above are the results") from exc
+    # before the measurements, so that a bad --out fails at once (links, folders, /proc, …)
+    with outputs.output_file(
+        out, overwrite=args.force, what="benchmark file", hint="choose another file with --out"
+    ) as folder:
+        results = bench.run_all(quick=args.quick, log=lambda msg: _log.info("%s", msg))
+        results[provenance.KEY] = provenance.provenance()
+        print(bench.format_table(results))
+        folder.write_text(out.name, json.dumps(results, indent=2) + "\n")
     print(f"wrote {tidy_path(out)}", file=sys.stderr)
     return 0

@@ -28,11 +28,9 @@ from armtrack._validation import integer, real
 from armtrack.cli._console import EXIT_NOT_CERTIFIED, tidy_path
 from armtrack.cli._robot_args import add_robot_arguments, robot_table
 from armtrack.cli._types import number, path
-from armtrack.errors import OverwriteError
 from armtrack.experiment import GAIN_NAMES, PAPER_GAINS, load_robot, parse_gains, resolve_gain
-from armtrack.io import provenance
+from armtrack.io import outputs, provenance
 from armtrack.io.formats import dumps
-from armtrack.io.outputs import check_folder, check_no_links
 from armtrack.plotting import FORMATS, figure_name
 from armtrack.trajectories.spec import parse_trajectory, spec_help
 
@@ -119,30 +117,29 @@ def _check_numbers(args: argparse.Namespace) -> None:
     integer(args.seed, "--seed", minimum=0)
 
 
-def _outputs(out: Path, empirical: bool, force: bool, fmt: str = "png") -> list[Path]:
-    check_folder(out)  # writable (or creatable) before the constants are searched
-    empirical_files = [out / EMPIRICAL_FILES[0], out / figure_name("region", fmt)]
-    files = [out / CERTIFICATE, *(empirical_files if empirical else [])]
-    check_no_links(files)
-    existing = [f for f in files if f.exists()]
-    if existing and not force:
-        raise OverwriteError(
-            f"{', '.join(map(str, existing))} already exist{'s' if len(existing) == 1 else ''}; pass --force to "
-            "replace, or choose another folder with --out DIR"
-        )
-    return files
+def _outputs(empirical: bool, fmt: str = "png") -> list[str]:
+    """The names of the files certify writes in its folder."""
+    return [CERTIFICATE, *([EMPIRICAL_FILES[0], figure_name("region", fmt)] if empirical else [])]
 
 
 def run(args: argparse.Namespace) -> int:
     """``armtrack certify``."""
-    from armtrack.analysis import certify, empirical_region, plot_region, sampled_loop_check
-
     _check_numbers(args)
     table = robot_table(args)
     robot = load_robot(table)
     out = args.out if args.out is not None else DEFAULT_OUT_ROOT / robot.name
-    files = _outputs(out, args.empirical, args.force, args.format)
+    names = _outputs(args.empirical, args.format)
+    # writable (or creatable), no link, nothing replaced without --force: before the search
+    outputs.check_output_folder(out, files=names, overwrite=args.force)
     trajectory = parse_trajectory(args.trajectory, robot)
+    with outputs.output_folder(out, files=names, overwrite=args.force) as folder:
+        return _certify(args, robot, trajectory, folder, names)
+
+
+def _certify(args: argparse.Namespace, robot, trajectory, folder: outputs.OutputFolder, names: list[str]) -> int:
+    from armtrack.analysis import certify, empirical_region, plot_region, sampled_loop_check
+    from armtrack.plotting import write_figure
+
     theta0, _, _ = trajectory.evaluate(0.0)
     q0 = robot.to_configuration(theta0)
     given = parse_gains(args.gains) if args.gains else {}
@@ -150,55 +147,30 @@ def run(args: argparse.Namespace) -> int:
     label = args.trajectory
     if args.trajectory == DEFAULT_TRAJECTORY:
         label += " (the paper's Case 1 started at the reference posture)"
-
     t0 = time.perf_counter()
     _log.info("certify %s: searching m_m, m_M, c_M over the joint limits …", robot.name)
-    cert = certify(
-        robot,
-        trajectory,
-        gains["Lambda1"],
-        gains["K1"],
-        gains["L_d"],
-        q0=q0,
-        v0=np.zeros(robot.nv),
-        q_hat0=q0,
-        t_final=args.t_final,
-        seed=args.seed,
-        samples=args.samples,
-        trajectory_label=label,
-    )
+    lam, k1, ld = gains["Lambda1"], gains["K1"], gains["L_d"]
+    cert = certify(robot, trajectory, lam, k1, ld, q0=q0, v0=np.zeros(robot.nv), q_hat0=q0, t_final=args.t_final,
+                   seed=args.seed, samples=args.samples, trajectory_label=label)  # fmt: skip
     if args.rate is not None:
-        cert = cert.with_sampled(
-            sampled_loop_check(
-                robot, trajectory, gains["Lambda1"], gains["K1"], gains["L_d"], args.rate, t_final=args.t_final
-            )
-        )
+        cert = cert.with_sampled(sampled_loop_check(robot, trajectory, lam, k1, ld, args.rate, t_final=args.t_final))
     print(cert.report())
     data = cert.to_dict()
     data["wall_time_s"] = time.perf_counter() - t0
     data[provenance.KEY] = provenance.provenance(provenance.robot_file(robot), seed=args.seed)
-    out.mkdir(parents=True, exist_ok=True)
-    files[0].write_text(dumps(data, indent=2) + "\n", encoding="utf-8")
-    print(f"\nwrote {tidy_path(files[0])}")
+    written = folder.write_text(names[0], dumps(data, indent=2) + "\n")
+    print(f"\nwrote {tidy_path(written)}")
     if args.empirical:
-        emp = empirical_region(
-            robot,
-            trajectory,
-            (gains["Lambda1"], gains["K1"], gains["L_d"]),
-            samples_per_distance=args.empirical_samples,
-            t_final=args.horizon,
-            progress=args.progress,
-            rtol=1e-8,
-            atol=1e-8,
-        )
+        emp = empirical_region(robot, trajectory, (lam, k1, ld), samples_per_distance=args.empirical_samples,
+                               t_final=args.horizon, progress=args.progress, rtol=1e-8, atol=1e-8)  # fmt: skip
         print(emp.summary())
         v0_max = cert.max_certified_V0
         print(f"Certified region: V0 < {v0_max:.4g}" if v0_max > 0 else "Certified region: empty (V0_max = 0)")
-        files[1].write_text(dumps(emp.to_dict(), indent=2) + "\n", encoding="utf-8")
-        from armtrack.plotting import save_figure
-
-        save_figure(plot_region(cert, emp).figure, files[2], overwrite=True)
-        print(f"wrote {tidy_path(files[1])}, {tidy_path(files[2])}")
+        with folder.transaction():
+            folder.write_text(names[1], dumps(emp.to_dict(), indent=2) + "\n")
+            with folder.file(names[2]) as fh:
+                write_figure(plot_region(cert, emp).figure, fh, args.format)
+        print(f"wrote {tidy_path(folder.path / names[1])}, {tidy_path(folder.path / names[2])}")
     if args.strict and not cert.certified:
         print(f"not certified: exit code {EXIT_NOT_CERTIFIED} (--strict)", file=sys.stderr)
         return EXIT_NOT_CERTIFIED

@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import sys
 import time
 from pathlib import Path
 
-from armtrack.errors import ConfigError, OverwriteError
+from armtrack.errors import ConfigError
 from armtrack.io import provenance
 from armtrack.plotting import FORMATS, figure_name
 
@@ -79,27 +78,41 @@ def _has_scenarios(path: Path) -> bool:
 
 def run(args: argparse.Namespace) -> int:
     """``armtrack compare``."""
-    from armtrack.compare import report, run_study
-    from armtrack.compare.figures import write_figures
-    from armtrack.io.progress import ProgressLine
+    from armtrack.compare import report
+    from armtrack.io import outputs
+    from armtrack.simulation.executors import worker_count
 
     study, out = _study(args)
     out = Path(out)
     figures = ["rms_map", *(f"errors_{r}" for r in study.robots)]
     names = [*report.FILES, *(figure_name(stem, args.format) for stem in figures)]
-    taken = [n for n in names if (out / n).exists()]
-    if taken and not args.force:
-        raise OverwriteError(f"{out} already holds {', '.join(taken)}; pass --force to replace them, or choose --out")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"--out {out}: cannot create the folder ({exc.strerror}); choose another") from exc
-    if not os.access(out, os.W_OK):
-        raise ConfigError(f"--out {out}: the folder is not writable; choose another")
-    workers = study.workers or os.cpu_count() or 1
     n_cells = len(study.robots) * len(study.schemes) * len(study.scenarios)
-    print(f"armtrack compare: {len(study.robots)} robot(s) × {len(study.schemes)} schemes × "
-          f"{len(study.scenarios)} scenarios = {n_cells} cells, on {workers} process(es)", file=sys.stderr)  # fmt: skip
+    # never more processes than runs of the first phase, nor than the memory holds
+    workers = worker_count(study.workers, tasks=_first_phase_runs(study), what="--workers")
+    study = dataclasses.replace(study, workers=workers)
+    with outputs.output_folder(out, files=names, overwrite=args.force) as folder:
+        size = f"{len(study.robots)} robot(s) × {len(study.schemes)} schemes × {len(study.scenarios)} scenarios"
+        print(f"armtrack compare: {size} = {n_cells} cells, on {workers} process(es)", file=sys.stderr)
+        paths, elapsed = _compare(study, folder, args)
+    print((out / "comparison.md").read_text())
+    print(f"{n_cells} cells in {elapsed:.1f} s on {workers} process(es); wrote "
+          + ", ".join(str(p) for p in paths), file=sys.stderr)  # fmt: skip
+    return 0
+
+
+def _first_phase_runs(study) -> int:
+    from armtrack.compare.schemes import SCHEMES
+
+    per_cell = sum(1 + (len(study.grid) if SCHEMES[name].tunable else 0) for name in study.schemes)
+    return len(study.robots) * len(study.scenarios) * per_cell
+
+
+def _compare(study, folder, args: argparse.Namespace) -> tuple[list[Path], float]:
+    """Run the study and write its files together (a killed run leaves none of them)."""
+    from armtrack.compare import report, run_study
+    from armtrack.compare.figures import write_figures
+    from armtrack.io.progress import ProgressLine
+
     progress = None if args.no_progress else ProgressLine("compare")
     t0 = time.perf_counter()
     rows = run_study(study, progress=progress)
@@ -111,12 +124,10 @@ def run(args: argparse.Namespace) -> int:
         "scenarios": [s.to_dict() for s in study.scenarios],
         "same_bandwidth": study.same_bandwidth,
         "grid": list(study.grid),
-        "workers": workers,
+        "workers": study.workers,
         "elapsed_s": round(elapsed, 1),
         provenance.KEY: provenance.provenance(seed=study.meta.get("seed")),
     }
-    paths = report.write_all(rows, meta, out) + write_figures(rows, out, args.format)
-    print((out / "comparison.md").read_text())
-    print(f"{n_cells} cells in {elapsed:.1f} s on {workers} process(es); wrote "
-          + ", ".join(str(p) for p in paths), file=sys.stderr)  # fmt: skip
-    return 0
+    with folder.transaction():
+        paths = report.write_all(rows, meta, folder) + write_figures(rows, folder, args.format)
+    return paths, elapsed

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import shutil
 import signal
 import sys
 import tempfile
@@ -116,6 +115,8 @@ def run(args: argparse.Namespace) -> int:
         out = report.check_drive_outputs(out, overwrite=args.force, fmt=settings.figure_format)
     try:
         with _sigterm_raises(), contextlib.ExitStack() as stack:
+            # locked for the drive's life; removed at the end if the drive wrote nothing there
+            folder = None if args.dry_run else stack.enter_context(report.open_drive_outputs(out, overwrite=args.force))
             if args.franka_sim:
                 from armtrack.drive.sim import EmbeddedSim
 
@@ -124,19 +125,24 @@ def run(args: argparse.Namespace) -> int:
                 print(f"franky-sim (MuJoCo) serving a simulated FR3 on {host}", file=sys.stderr)
             else:
                 host, realtime = args.franka, not args.no_realtime
-            return _drive(args, settings, out, host, realtime, stack)
+            return _drive(args, settings, folder, host, realtime, stack)
     except (KeyboardInterrupt, _Stopped) as exc:
         what = "Ctrl-C" if isinstance(exc, KeyboardInterrupt) else "SIGTERM"
         print(f"armtrack drive: {what} before the robot moved: nothing moved, nothing was written", file=sys.stderr)
         return 2
 
 
-def _drive(args, settings, out: Path, host: str, realtime: bool, stack: contextlib.ExitStack) -> int:
+def _drive(args, settings, folder, host: str, realtime: bool, stack: contextlib.ExitStack) -> int:
     from armtrack.drive import franka, report
     from armtrack.experiment import experiment_from_dict
 
     handle = franka.connect(host, realtime=realtime)
-    model_dir = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="armtrack-drive-")))
+    # robot.urdf is kept aside (inside the output folder, removed at the end) until the robot moves
+    model_dir = (
+        Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="armtrack-drive-")))
+        if folder is None
+        else folder.scratch()
+    )
     robot, model_info = franka.model_from_robot(handle, model_dir)
     mc = model_info["model_check"]
     print(
@@ -159,15 +165,11 @@ def _drive(args, settings, out: Path, host: str, realtime: bool, stack: contextl
         print("dry run: all checks passed, nothing moved")
         return 0
     rows = plan.tracker.capacity
-    reservation = report.LogReservation(
-        out, {"drive.csv": report.drive_csv_bytes(robot.joint_names, rows), "summary.json": report.SUMMARY_BYTES}
-    )
-    try:
-        outcome = franka.execute(handle, plan, log=log)  # from here on the robot moves; nothing is raised
-    except BaseException:
-        reservation.discard()  # raised before the first motion command
-        raise
-    return _finish(args, exp, tables, outcome, model_info, settings.limits, reservation, model_dir)
+    report.reserve_log(
+        folder, {"drive.csv": report.drive_csv_bytes(robot.joint_names, rows), "summary.json": report.SUMMARY_BYTES}
+    )  # a refusal, or an error before the first motion command: the folder's close removes the space
+    outcome = franka.execute(handle, plan, log=log)  # from here on the robot moves; nothing is raised
+    return _finish(args, exp, tables, outcome, model_info, settings.limits, folder, model_dir)
 
 
 @contextlib.contextmanager
@@ -185,12 +187,12 @@ def _signals_noted(noted: list[str]) -> Iterator[None]:
             signal.signal(s, handler)
 
 
-def _finish(args, exp, tables, outcome, model_info, limits, reservation, model_dir: Path) -> int:
-    """Write the log and the outputs after the motion, each on its own, and choose the exit code."""
-    import armtrack.io.outputs as _outputs
+def _finish(args, exp, tables, outcome, model_info, limits, folder, model_dir: Path) -> int:
+    """Write the log and the outputs after the motion, each on its own (each atomic, through the
+    drive's output folder), and choose the exit code."""
     from armtrack.drive import report
 
-    out, noted = reservation.out, []
+    out, noted = folder.path, []
     written: list[str] = []
     failed: dict[str, str] = {}
 
@@ -205,16 +207,14 @@ def _finish(args, exp, tables, outcome, model_info, limits, reservation, model_d
 
     with _signals_noted(noted):
         csv_text = report.drive_csv_text(outcome).encode()
-        if not attempt("drive.csv", lambda: reservation.write("drive.csv", csv_text)):
-            rescue = out / "drive.rescue.csv"
-            attempt(rescue.name, lambda: _outputs.replaceable(rescue, overwrite=True).write_bytes(csv_text))
-        urdf = out / "robot.urdf"
-        attempt(urdf.name, lambda: shutil.copyfile(model_dir / urdf.name, _outputs.replaceable(urdf, overwrite=True)))
-        extra = _outputs_after(args, exp, tables, outcome, out, attempt) if outcome.result is not None else {}
+        if not attempt("drive.csv", lambda: folder.write_bytes("drive.csv", csv_text)):  # into its reserved space
+            attempt("drive.rescue.csv", lambda: folder.write_bytes("drive.rescue.csv", csv_text))
+        urdf = (model_dir / "robot.urdf").read_bytes()
+        attempt("robot.urdf", lambda: folder.write_bytes("robot.urdf", urdf))
+        extra = _outputs_after(args, exp, tables, outcome, folder, attempt) if outcome.result is not None else {}
         summary = _summary(args, exp, outcome, model_info, limits, extra, written, failed, noted)
-        if not attempt("summary.json", lambda: reservation.write("summary.json", _json_bytes(summary))):
+        if not attempt("summary.json", lambda: folder.write_bytes("summary.json", _json_bytes(summary))):
             summary["files"] = written
-        reservation.discard()
     _print(summary, out, failed)
     if failed:
         return EXIT_WRITE_FAILED
@@ -223,14 +223,19 @@ def _finish(args, exp, tables, outcome, model_info, limits, reservation, model_d
     return 1 if outcome.aborted else 0
 
 
-def _outputs_after(args, exp, tables, outcome, out: Path, attempt) -> dict[str, Any]:
+def _outputs_after(args, exp, tables, outcome, folder, attempt) -> dict[str, Any]:
     """trajectory.csv, experiment.toml, the model run (model/) and overlay.png; their metrics."""
     import armtrack.plotting as plotting
     from armtrack.drive import report
     from armtrack.experiment import load_experiment, run_experiment
 
-    res, force = outcome.result, args.force
-    attempt("trajectory.csv", lambda: report.decimate(res).to_csv(out / "trajectory.csv", overwrite=force))
+    res, force, out = outcome.result, args.force, folder.path
+
+    def trajectory() -> None:
+        with folder.file("trajectory.csv", "w") as fh:
+            report.decimate(res).write_csv(fh)
+
+    attempt("trajectory.csv", trajectory)
     model_tables = {k: v for k, v in tables.items() if k != "robot"}
     model_tables = {"description": tables.get("description", ""), "robot": {"urdf": "robot.urdf"}, **model_tables}
     # the gains as the drive resolved them (K1 = "mdiag:..." would otherwise use the new q0)
@@ -241,8 +246,10 @@ def _outputs_after(args, exp, tables, outcome, out: Path, attempt) -> dict[str, 
         f"written by armtrack drive from {args.experiment.name}: the same experiment on the robot's model,\n"
         "from the posture the robot had when torque control began"
     )
-    attempt("experiment.toml", lambda: report.write_experiment_toml(out / "experiment.toml", model_tables, header,
-                                                                     overwrite=force))  # fmt: skip
+    attempt(
+        "experiment.toml",
+        lambda: folder.write_text("experiment.toml", report.experiment_toml_text(model_tables, header)),
+    )
     model: dict[str, Any] = {"metrics": None, "folder": "model", "diverged": None, "result": None}
 
     def model_run() -> None:
@@ -258,7 +265,8 @@ def _outputs_after(args, exp, tables, outcome, out: Path, attempt) -> dict[str, 
             raise RuntimeError("not drawn: the model run failed (see model/)")
         title = f"{exp.robot.name}: the drive (robot, solid) against armtrack run on its model (dashed)"
         fig = report.overlay_figure(res, model.pop("result"), title=title, aborted=outcome.aborted)
-        plotting.save_figure(fig, out / "overlay.png", overwrite=force)
+        with folder.file("overlay.png") as fh:
+            plotting.write_figure(fig, fh, "png")
 
     attempt("model/", model_run)
     attempt("overlay.png", overlay)

@@ -90,7 +90,8 @@ def run_paper(
     Args:
         out_dir: output folder (created if missing). Only the files of :func:`case_files` and
             ``summary.json`` are (over)written; ``summary.json`` describes this run's cases only.
-            Nothing is written unless every case has run.
+            Nothing is written unless every case has run; then every file is written to a
+            temporary name and all take their names together (a killed run leaves none).
         cases: which of the paper's cases (1, 2) to run.
         t_final: duration (s); a multiple of 0.01 s, longer than the 5 s settling time.
         mode: ``"continuous"`` (DOP853, rtol = atol = 1e-10) or ``"sampled"`` (zero-order hold).
@@ -111,10 +112,17 @@ def run_paper(
     plotting.figure_name("fig1", fmt)  # an unknown format is refused before anything runs
     robot = Robot.paper_arm()
     check_size(robot, mode, t_final, rate, None)
-    out = outputs.check_folder(out_dir)  # writable (or creatable), checked before any case runs
-    outputs.check_no_links([out / name for case in cases for name in case_files(case, fmt)] + [out / SUMMARY])
+    names = [name for case in cases for name in case_files(case, fmt)] + [SUMMARY]
+    # writable (or creatable), no link, checked before any case runs; its own files are replaced
+    out = outputs.check_output_folder(out_dir, files=names, overwrite=True)
     if not overwrite:
         _check_foreign_files(out, cases, robot, fmt)
+    with outputs.output_folder(out, files=names, overwrite=True) as folder:
+        return _run_cases(folder, robot, cases, t_final, mode, rate, fmt, progress)
+
+
+def _run_cases(folder, robot: Robot, cases, t_final: float, mode: str, rate: float, fmt: str, progress: bool):
+    """Simulate the cases, then write every file together (see :func:`run_paper`)."""
     controller = BacksteppingController(robot, Lambda1=PAPER_LAMBDA1, K1=PAPER_K1)
     observer = LinearVelocityObserver(robot, L_d=PAPER_LD)
     initial = {name: np.zeros(robot.nv) for name in ("q0", "v0", "q_hat0")}  # the documented default
@@ -155,22 +163,19 @@ def run_paper(
             progress=ProgressLine(f"case {case} ({mode})") if progress else None,
         )
         results[case] = (result, time.perf_counter() - tick)
-    # every case has run: only now create the folder and replace the files of an earlier run
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"cannot create the output folder {out}: {exc}; choose another with --out DIR") from exc
-    per_case = {
-        str(case): {
-            "reference": REFERENCES[case],
-            "metrics": result.metrics(settle_time=SETTLE_TIME).to_dict(),
-            "wall_time_s": wall,
-            "files": _write_case(out, case, result, fmt),
+    # every case has run: only now replace the files of an earlier run, all together
+    with folder.transaction():
+        per_case = {
+            str(case): {
+                "reference": REFERENCES[case],
+                "metrics": result.metrics(settle_time=SETTLE_TIME).to_dict(),
+                "wall_time_s": wall,
+                "files": _write_case(folder, case, result, fmt),
+            }
+            for case, (result, wall) in results.items()
         }
-        for case, (result, wall) in results.items()
-    }
-    summary = jsonable(build_summary(robot, settings, per_case, time.perf_counter() - wall0))
-    (out / SUMMARY).write_text(dumps(summary, indent=2) + "\n")
+        summary = jsonable(build_summary(robot, settings, per_case, time.perf_counter() - wall0))
+        folder.write_text(SUMMARY, dumps(summary, indent=2) + "\n")
     return summary
 
 
@@ -342,10 +347,11 @@ def _whole(x: float) -> bool:
     return abs(x - round(x)) <= 1e-9 * max(1.0, abs(x))
 
 
-def _write_case(out: Path, case: int, result: SimulationResult, fmt: str = "png") -> list[str]:
+def _write_case(folder: outputs.OutputFolder, case: int, result: SimulationResult, fmt: str = "png") -> list[str]:
     """Write the CSV (0.01 s grid) and the four figures (every recorded sample) of one case."""
     names = case_files(case, fmt)
-    result.resample(CSV_DT).to_csv(out / names[0], overwrite=True)
+    with folder.file(names[0], "w") as fh:
+        result.resample(CSV_DT).write_csv(fh)
     ref = REFERENCE_TEX[case]
     figures = (
         plotting.plot_tracking(result, title=f"Fig. {2 * case - 1}. Case {case}, {ref}: joint trajectories"),
@@ -354,5 +360,6 @@ def _write_case(out: Path, case: int, result: SimulationResult, fmt: str = "png"
         plotting.plot_torque(result, title=f"Case {case}, {ref}: applied torque"),
     )
     for fig, name in zip(figures, names[1:], strict=True):
-        plotting.save_figure(fig, out / name, overwrite=True)
+        with folder.file(name) as fh:
+            plotting.write_figure(fig, fh, fmt)
     return list(names)

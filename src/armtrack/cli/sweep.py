@@ -13,7 +13,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from armtrack.errors import ConfigError, OverwriteError
+from armtrack.errors import ConfigError
 
 DEFAULT_OUT_ROOT = Path("armtrack-out")
 DEFAULT_METRIC = "rms_tracking_error"
@@ -95,19 +95,26 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from armtrack.plotting import save_figure
+    from armtrack.io import outputs
+    from armtrack.plotting import FORMATS, write_figure
     from armtrack.study import read_results
     from armtrack.study.plots import heat_map, line_plot
 
     if args.x is None:
         raise ConfigError("--plot needs --x KEY (and --y KEY for a heat map)")
-    frame = read_results(args.plot)
     name = f"sweep-{args.metric}-{args.x}" + (f"-{args.y}" if args.y else "")
     path = args.plot_out if args.plot_out is not None else args.plot / f"{_safe(name)}.png"
-    if path.exists() and not args.force:
-        raise OverwriteError(f"{path} already exists; pass --force to replace it, or choose another with --plot-out")
-    ax = line_plot(frame, args.x, args.metric) if args.y is None else heat_map(frame, args.x, args.y, args.metric)
-    save_figure(ax.figure, path, overwrite=True)
+    fmt = path.suffix.lower().lstrip(".")
+    if fmt not in FORMATS:
+        raise ConfigError(f"--plot-out {path}: give a file ending in {', '.join('.' + f for f in FORMATS)}")
+    # the figure's own lock: it may be drawn while the sweep still runs into that folder
+    with outputs.output_file(
+        path, overwrite=args.force, what="figure", hint="choose another with --plot-out"
+    ) as folder:
+        frame = read_results(args.plot)
+        ax = line_plot(frame, args.x, args.metric) if args.y is None else heat_map(frame, args.x, args.y, args.metric)
+        with folder.file(path.name) as fh:
+            write_figure(ax.figure, fh, fmt)
     print(f"wrote {path}", file=sys.stderr)
     return 0
 

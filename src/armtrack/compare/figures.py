@@ -114,12 +114,15 @@ def rms_map(rows: Sequence[dict]) -> Figure:
     return fig
 
 
-def write_figures(rows: Sequence[dict], out: Path, fmt: str = "png") -> list[Path]:
-    """``errors_<robot>.<fmt>`` per robot and ``rms_map.<fmt>`` (PNG, PDF or SVG, stamped as armtrack's)."""
-    from armtrack.plotting import figure_name, save_figure
+def write_figures(rows: Sequence[dict], folder, fmt: str = "png") -> list[Path]:
+    """``errors_<robot>.<fmt>`` per robot and ``rms_map.<fmt>`` (PNG, PDF or SVG, stamped as
+    armtrack's), through the command's :class:`~armtrack.io.folder.OutputFolder`."""
+    from armtrack.plotting import figure_name, write_figure
 
-    paths = []
-    for robot in dict.fromkeys(r["robot"] for r in rows):
-        paths.append(save_figure(error_figure(rows, robot), out / figure_name(f"errors_{robot}", fmt), overwrite=True))
-    paths.append(save_figure(rms_map(rows), out / figure_name("rms_map", fmt), overwrite=True))
-    return paths
+    figures = {figure_name(f"errors_{robot}", fmt): error_figure(rows, robot)
+               for robot in dict.fromkeys(r["robot"] for r in rows)}  # fmt: skip
+    figures[figure_name("rms_map", fmt)] = rms_map(rows)
+    for name, fig in figures.items():
+        with folder.file(name) as fh:
+            write_figure(fig, fh, fmt)
+    return [folder.path / name for name in figures]

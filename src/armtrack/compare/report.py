@@ -8,8 +8,10 @@ import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import IO
 
 from armtrack.compare.schemes import SCHEMES
+from armtrack.io.folder import OutputFolder
 
 #: the CSV columns, in order
 COLUMNS = (
@@ -34,17 +36,18 @@ def _num(x: object) -> object:
     return x
 
 
-def write_csv(rows: Sequence[dict], path: Path) -> None:
-    with path.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in COLUMNS})
+def write_csv(rows: Sequence[dict], fh: IO[str]) -> None:
+    """``comparison.csv`` into the text file ``fh`` (opened with ``newline=""``)."""
+    w = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in COLUMNS})
 
 
-def write_json(rows: Sequence[dict], meta: dict, path: Path) -> None:
+def json_text(rows: Sequence[dict], meta: dict) -> str:
+    """``comparison.json``: the meta and every row but its trace."""
     clean = [{k: _num(v) for k, v in r.items() if k != "trace"} for r in rows]
-    path.write_text(json.dumps({"meta": meta, "rows": clean}, indent=1, allow_nan=False) + "\n")
+    return json.dumps({"meta": meta, "rows": clean}, indent=1, allow_nan=False) + "\n"
 
 
 def cell(row: dict) -> str:
@@ -151,11 +154,11 @@ def markdown(rows: Sequence[dict], meta: dict) -> str:
     return "\n".join(parts) + "\n"
 
 
-def write_traces(rows: Sequence[dict], path: Path) -> None:
-    """‖q − q_d‖(t) of every scored run (what the error figures draw), one entry per row."""
+def traces_text(rows: Sequence[dict]) -> str:
+    """``traces.json``: ‖q − q_d‖(t) of every scored run (what the error figures draw), one entry per row."""
     keys = ("robot", "scheme", "scenario", "tuning", "status")
     data = [{**{k: r[k] for k in keys}, **_num(r.get("trace", {"t": [], "error": []}))} for r in rows]
-    path.write_text(json.dumps(data, allow_nan=False) + "\n")
+    return json.dumps(data, allow_nan=False) + "\n"
 
 
 def load_rows(out: Path) -> list[dict]:
@@ -167,9 +170,11 @@ def load_rows(out: Path) -> list[dict]:
     return rows
 
 
-def write_all(rows: Sequence[dict], meta: dict, out: Path) -> list[Path]:
-    write_csv(rows, out / FILES[0])
-    write_json(rows, meta, out / FILES[1])
-    (out / FILES[2]).write_text(markdown(rows, meta))
-    write_traces(rows, out / FILES[3])
-    return [out / f for f in FILES]
+def write_all(rows: Sequence[dict], meta: dict, folder: OutputFolder) -> list[Path]:
+    """The four files of :data:`FILES`, through the command's output folder (each atomic)."""
+    with folder.file(FILES[0], "w") as fh:
+        write_csv(rows, fh)
+    folder.write_text(FILES[1], json_text(rows, meta))
+    folder.write_text(FILES[2], markdown(rows, meta))
+    folder.write_text(FILES[3], traces_text(rows))
+    return [folder.path / f for f in FILES]

@@ -14,20 +14,16 @@
 
 from __future__ import annotations
 
-import contextlib
 import csv
-import errno
 import io
 import json
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from armtrack.errors import ConfigError, OverwriteError
+from armtrack.errors import ConfigError
 from armtrack.simulation.result import SimulationResult
 
 #: the files a drive writes in its output folder (``model/`` holds armtrack run's own)
@@ -55,10 +51,10 @@ def decimate(res: SimulationResult, dt: float = CSV_DT) -> SimulationResult:
 def check_drive_outputs(out: Path, *, overwrite: bool, fmt: str = "png") -> Path:
     """Refuse, before connecting, an output folder the drive could not write its log to.
 
-    ``out`` (created later, by :class:`LogReservation`) must be creatable and writable; no file
-    the drive writes may be a symbolic link, dangling or not (never written through, even with
-    ``overwrite``); none may exist unless ``overwrite``; the model run's folder ``out/model``
-    is checked as ``armtrack run`` checks its own.
+    The checks of :func:`armtrack.io.outputs.check_output_folder` on ``out`` and the files of
+    :data:`DRIVE_FILES` (none a symbolic link, dangling or not, even with ``overwrite``; none
+    existing unless ``overwrite``), and on the model run's folder ``out/model`` as ``armtrack
+    run`` checks its own. Nothing is created.
 
     Raises:
         ConfigError: the folder cannot be created or written, or is a file.
@@ -67,16 +63,19 @@ def check_drive_outputs(out: Path, *, overwrite: bool, fmt: str = "png") -> Path
     import armtrack.io.outputs as _outputs
     from armtrack.experiment import check_outputs
 
-    out = _outputs.check_folder(out)
-    files = [out / f for f in DRIVE_FILES]
-    _outputs.check_no_links([*files, out / "model"])
-    existing = [f for f in files if f.exists()]
-    if existing and not overwrite:
-        raise OverwriteError(
-            f"{', '.join(map(str, existing))} already exist; pass --force to replace, or choose another --out DIR"
-        )
+    out = _outputs.check_output_folder(out, files=DRIVE_FILES, folders=["model"], overwrite=overwrite,
+                                       hint="choose another --out DIR")  # fmt: skip
     check_outputs(out / "model", overwrite=overwrite, fmt=fmt)
     return out
+
+
+def open_drive_outputs(out: Path, *, overwrite: bool):
+    """The drive's output folder opened and locked (before connecting) for the drive's life:
+    an :class:`~armtrack.io.folder.OutputFolder` (see :func:`armtrack.io.outputs.output_folder`)."""
+    import armtrack.io.outputs as _outputs
+
+    return _outputs.output_folder(out, files=DRIVE_FILES, folders=["model"], overwrite=overwrite,
+                                  hint="choose another --out DIR")  # fmt: skip
 
 
 #: the columns of drive.csv before the command u per joint
@@ -95,90 +94,27 @@ def drive_csv_bytes(joint_names: Sequence[str], rows: int) -> int:
     return header + rows * ((len(_CSV_COLUMNS) + len(joint_names)) * (_NUMBER_BYTES + 1) + 2)
 
 
-class LogReservation:
-    """The space of the drive's log (``drive.csv``, ``summary.json``), taken in the output folder
-    before the robot moves, so that a disk that fills during the drive cannot cost the log.
-
-    Each file is a private temporary file in ``out`` (created exclusively, never through a
-    link) whose blocks are allocated now (``posix_fallocate``, else written as zeros);
-    :meth:`write` fills it from the start, cuts it to its length, syncs it and renames it to
-    its name. :meth:`discard` removes what is left, and the folders this reservation created.
+def reserve_log(folder, sizes: Mapping[str, int]) -> None:
+    """Take the space of the drive's log (``drive.csv``, ``summary.json``) in the output folder
+    before the robot moves (:meth:`OutputFolder.reserve <armtrack.io.folder.OutputFolder.reserve>`),
+    so that a disk that fills during the drive cannot cost the log; written later with
+    ``folder.write_bytes(name, data)``, into that space.
 
     Raises:
         ConfigError: the space cannot be taken (a full disk, a file size limit, a read-only
-            folder); nothing is left behind.
+            folder); nothing is left behind when the folder is closed.
     """
+    from armtrack.errors import OutputError
 
-    def __init__(self, out: Path, sizes: Mapping[str, int]) -> None:
-        self.out = out
-        self._created: list[Path] = []
-        self._files: dict[str, tuple[int, Path]] = {}
-        try:
-            missing = [p for p in (out, *out.parents) if not p.exists()]
-            for folder in reversed(missing):
-                folder.mkdir()
-                self._created.append(folder)
-            umask = os.umask(0o022)
-            os.umask(umask)
-            for name, size in sizes.items():
-                fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".armtrack-tmp", dir=out)
-                self._files[name] = (fd, Path(tmp))
-                os.fchmod(fd, 0o666 & ~umask)  # as an ordinary file, not mkstemp's 0600
-                _allocate(fd, size)
-        except OSError as exc:
-            self.discard()
-            total = sum(sizes.values())
-            raise ConfigError(
-                f"refused before moving: cannot keep {total / 2**20:.1f} MiB in {out} for the drive's log "
-                f"({exc.strerror or exc}); free space there or choose another --out DIR"
-            ) from None
-
-    def write(self, name: str, data: bytes) -> Path:
-        """Write ``data`` as ``out/name`` through its reserved file; returns the path written."""
-        fd, tmp = self._files.pop(name)
-        try:
-            try:
-                view = memoryview(data)
-                while view:
-                    view = view[os.pwrite(fd, view, len(data) - len(view)) :]
-                os.ftruncate(fd, len(data))
-                os.fsync(fd)
-            finally:
-                os.close(fd)
-            final = self.out / name
-            os.replace(tmp, final)
-        except OSError:
-            with contextlib.suppress(OSError):
-                tmp.unlink()
-            raise
-        return final
-
-    def discard(self) -> None:
-        """Remove the reserved files not written and the folders created (when empty)."""
-        for fd, tmp in self._files.values():
-            with contextlib.suppress(OSError):
-                os.close(fd)
-            with contextlib.suppress(OSError):
-                tmp.unlink()
-        self._files.clear()
-        for folder in reversed(self._created):
-            with contextlib.suppress(OSError):
-                folder.rmdir()
-        self._created.clear()
-
-
-def _allocate(fd: int, size: int) -> None:
-    """Allocate ``size`` bytes of ``fd`` on disk (zeros where the file system has no fallocate)."""
     try:
-        os.posix_fallocate(fd, 0, size)
-        return
-    except OSError as exc:
-        if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
-            raise
-    block = bytes(1 << 16)
-    for start in range(0, size, len(block)):
-        os.pwrite(fd, block[: min(len(block), size - start)], start)
-    os.fsync(fd)
+        for name, size in sizes.items():
+            folder.reserve(name, size)
+    except OutputError as exc:
+        total = sum(sizes.values())
+        raise ConfigError(
+            f"refused before moving: cannot keep {total / 2**20:.1f} MiB in {folder.path} for the drive's log "
+            f"({exc.reason}); free space there or choose another --out DIR"
+        ) from None
 
 
 def drive_csv_text(log) -> str:
@@ -196,14 +132,6 @@ def drive_csv_text(log) -> str:
     return buffer.getvalue()
 
 
-def write_drive_csv(path: Path, log, *, overwrite: bool = False) -> None:
-    """``drive.csv`` written directly to ``path`` (not through a reservation)."""
-    import armtrack.io.outputs as _outputs
-
-    _outputs.replaceable(path, overwrite=overwrite)
-    path.write_text(drive_csv_text(log), newline="")
-
-
 def _toml_value(x: Any) -> str:
     if isinstance(x, bool):
         return "true" if x else "false"
@@ -216,10 +144,8 @@ def _toml_value(x: Any) -> str:
     raise TypeError(f"cannot write {x!r} to TOML")
 
 
-def write_experiment_toml(path: Path, data: Mapping[str, Any], header: str, *, overwrite: bool = False) -> None:
-    """The experiment tables ``data`` (plain values and lists only) as a TOML file."""
-    if path.exists() and not overwrite:
-        raise OverwriteError(f"{path} exists; pass --force to replace it")
+def experiment_toml_text(data: Mapping[str, Any], header: str) -> str:
+    """The experiment tables ``data`` (plain values and lists only) as TOML, ``header`` as comments."""
     lines = [f"# {line}" for line in header.splitlines()]
     for key, value in data.items():
         if not isinstance(value, Mapping):
@@ -227,7 +153,15 @@ def write_experiment_toml(path: Path, data: Mapping[str, Any], header: str, *, o
     for key, value in data.items():
         if isinstance(value, Mapping):
             lines += ["", f"[{key}]"] + [f"{k} = {_toml_value(v)}" for k, v in value.items()]
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return "\n".join(lines) + "\n"
+
+
+def write_experiment_toml(path: Path, data: Mapping[str, Any], header: str, *, overwrite: bool = False) -> None:
+    """:func:`experiment_toml_text` written to ``path`` (atomically, never through a link)."""
+    from armtrack.io.outputs import atomic_file
+
+    with atomic_file(path, overwrite=overwrite, mode="w") as fh:
+        fh.write(experiment_toml_text(data, header))
 
 
 def overlay_figure(drive: SimulationResult, model: SimulationResult, *, title: str, aborted: str | None = None):

@@ -39,21 +39,20 @@ def output_paths(out_dir: str | Path, fmt: str = "png") -> dict[str, Path]:
 def check_outputs(
     out_dir: str | Path, *, overwrite: bool = False, extra: Sequence[str | Path] = (), fmt: str = "png"
 ) -> Path:
-    """Raise before any work if a file the run would write already exists (and ``overwrite`` is false).
+    """Raise before any work if the run could not write its files (the checks of
+    :func:`armtrack.io.outputs.check_output_folder`; nothing is created).
 
     ``extra`` are further files the caller will write (e.g. an HTML replay).
 
     Raises:
         ConfigError: ``out_dir`` cannot be created or written (see :func:`armtrack.io.outputs.check_folder`).
         OverwriteError: listing the existing files; or an output file that is a symbolic link
-            (never written through, even with ``overwrite``).
+            (never written through, even with ``overwrite``), or the folder itself a link.
     """
-    out = outputs.check_folder(out_dir)
-    outputs.check_no_links([*output_paths(out, fmt).values(), *map(Path, extra)])
-    if overwrite:
-        return out
-    existing = [p for p in (*output_paths(out, fmt).values(), *map(Path, extra)) if p.exists()]
-    if existing:
+    out = outputs.check_output_folder(out_dir, files=output_files(fmt), overwrite=overwrite)
+    outputs.check_no_links(map(Path, extra))
+    existing = [p for p in map(Path, extra) if p.exists()]
+    if existing and not overwrite:
         raise OverwriteError(
             f"{', '.join(str(p) for p in existing)} already exist{'s' if len(existing) == 1 else ''}; "
             "pass --force (overwrite=True) to replace, or choose another folder with --out DIR"
@@ -79,45 +78,53 @@ def run_experiment(
 
     (figures in ``exp.figure_format``: PNG, PDF or SVG).
 
-    Existing files are checked *before* the simulation starts.
+    Existing files are checked *before* the simulation starts, and the folder is locked while
+    the run lasts (:func:`armtrack.io.outputs.output_folder`). The five files are written to
+    temporary names and take their names together once all are whole: a run killed at any
+    point leaves none of them (nor a truncated one), so its rerun needs no ``overwrite``.
 
     Returns:
         ``(result, summary)``: the full-rate result and the summary written to summary.json.
 
     Raises:
         OverwriteError: an output file exists and ``overwrite`` is false.
+        FolderInUseError: another armtrack command writes to that folder now.
         DivergenceError: the closed loop diverged (nothing is written).
+        OutputError: a file could not be written (a full disk): none of the five is replaced.
     """
     import armtrack.plotting as plotting  # matplotlib is imported only when figures are drawn
 
     fmt = exp.figure_format
-    out = check_outputs(exp.output_dir if out_dir is None else out_dir, overwrite=overwrite, fmt=fmt)
-    tick = time.perf_counter()
-    result = exp.simulate(progress=progress)
-    wall = time.perf_counter() - tick
-    out.mkdir(parents=True, exist_ok=True)
-    paths = output_paths(out, fmt)
-    result.resample(CSV_DT).to_csv(paths["trajectory.csv"], overwrite=overwrite)
-    title = f"{exp.robot.name}: {exp.trajectory_spec.get('family', type(exp.trajectory).__name__)}, {exp.mode}"
-    figures = {
-        "tracking.png": plotting.plot_tracking(result, title=f"{title}: joint trajectories"),
-        "errors.png": plotting.plot_errors(result, title=f"{title}: tracking and velocity estimation errors"),
-        "torque.png": plotting.plot_torque(result, title=f"{title}: applied torque"),
-    }
-    for name, fig in figures.items():
-        plotting.save_figure(fig, paths[name], overwrite=overwrite)
-    summary = jsonable(
-        {
-            "armtrack_version": __version__,
-            provenance.KEY: provenance.provenance(provenance.robot_file(exp.robot)),
-            "settings": exp.settings(),
-            "metrics": result.metrics(exp.metrics_from).to_dict(),
-            "stages": {k: result.info.get(k) for k in ("plant", "sensor", "actuator")},  # what each did
-            "wall_time_s": wall,
-            "files": list(output_files(fmt)),
+    names = dict(zip(OUTPUT_FILES, output_files(fmt), strict=True))
+    out_dir = exp.output_dir if out_dir is None else out_dir
+    with outputs.output_folder(out_dir, files=list(names.values()), overwrite=overwrite) as folder:
+        tick = time.perf_counter()
+        result = exp.simulate(progress=progress)
+        wall = time.perf_counter() - tick
+        title = f"{exp.robot.name}: {exp.trajectory_spec.get('family', type(exp.trajectory).__name__)}, {exp.mode}"
+        figures = {
+            "tracking.png": plotting.plot_tracking(result, title=f"{title}: joint trajectories"),
+            "errors.png": plotting.plot_errors(result, title=f"{title}: tracking and velocity estimation errors"),
+            "torque.png": plotting.plot_torque(result, title=f"{title}: applied torque"),
         }
-    )
-    paths["summary.json"].write_text(dumps(summary, indent=2) + "\n")
+        summary = jsonable(
+            {
+                "armtrack_version": __version__,
+                provenance.KEY: provenance.provenance(provenance.robot_file(exp.robot)),
+                "settings": exp.settings(),
+                "metrics": result.metrics(exp.metrics_from).to_dict(),
+                "stages": {k: result.info.get(k) for k in ("plant", "sensor", "actuator")},  # what each did
+                "wall_time_s": wall,
+                "files": list(output_files(fmt)),
+            }
+        )
+        with folder.transaction():  # the five files take their names together, or none does
+            with folder.file(names["trajectory.csv"], "w") as fh:
+                result.resample(CSV_DT).write_csv(fh)
+            for name, fig in figures.items():
+                with folder.file(names[name]) as fh:
+                    plotting.write_figure(fig, fh, fmt)
+            folder.write_text(names["summary.json"], dumps(summary, indent=2) + "\n")
     return result, summary
 
 

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from armtrack.errors import ConfigError
-from armtrack.io.outputs import replaceable
+from armtrack.io.outputs import atomic_file
 
 LAYOUTS = ("wide", "long")
 #: the per-joint series of a table, in column order
@@ -49,9 +49,10 @@ def batch_frame(batch: Any, layout: str = "wide"):
 
 
 def write_parquet(frame: Any, path: str | Path, *, overwrite: bool = False) -> Path:
-    """Write ``frame`` to ``path`` (Parquet, pyarrow); an existing file needs ``overwrite=True``."""
-    path = replaceable(path, overwrite=overwrite)
-    frame.to_parquet(path, index=False)
+    """Write ``frame`` to ``path`` (Parquet, pyarrow), atomically; an existing file needs ``overwrite=True``."""
+    path = Path(path)
+    with atomic_file(path, overwrite=overwrite) as fh:
+        frame.to_parquet(fh, index=False)
     return path
 
 

@@ -28,10 +28,14 @@ from typing import Any
 
 from armtrack._validation import integer
 from armtrack.errors import ConfigError
+from armtrack.simulation.scheduler import CONNECT_TIMEOUT, check_scheduler
 
 EXECUTORS = ("local", "dask")
 #: environment of the worker processes: one thread per numerical library
 SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+#: memory of one worker process (bytes): Python with numpy, Pinocchio, pandas and a robot
+#: loaded (about 200 MiB resident, measured), rounded up
+WORKER_BYTES = 256 * 2**20
 
 
 def available_cores() -> int:
@@ -42,12 +46,12 @@ def available_cores() -> int:
 
 
 class LocalExecutor:
-    """``workers`` local processes (default: all cores)."""
+    """``workers`` local processes (default: all cores; never more than ``tasks``)."""
 
     name = "local"
 
-    def __init__(self, workers: int | None = None) -> None:
-        self.workers = available_cores() if workers is None else _workers(workers)
+    def __init__(self, workers: int | None = None, tasks: int | None = None) -> None:
+        self.workers = worker_count(workers, tasks=tasks)
 
     def describe(self) -> dict[str, object]:
         return {"executor": self.name, "workers": self.workers}
@@ -65,18 +69,20 @@ class LocalExecutor:
 
 
 class DaskExecutor:
-    """A Dask cluster: ``scheduler`` address, or a local cluster of ``workers`` processes."""
+    """A Dask cluster: ``scheduler`` address (checked when the executor is made, see
+    :func:`~armtrack.simulation.scheduler.check_scheduler`), or a local cluster of ``workers``
+    processes (never more than ``tasks``)."""
 
     name = "dask"
 
-    def __init__(self, workers: int | None = None, scheduler: str | None = None) -> None:
+    def __init__(self, workers: int | None = None, scheduler: str | None = None, tasks: int | None = None) -> None:
         if scheduler is not None and workers is not None:
             raise ConfigError(
                 "--scheduler and --workers contradict each other: --scheduler uses the workers of an existing "
                 "cluster, --workers starts a local one"
             )
-        self.scheduler = scheduler
-        self.workers = None if scheduler is not None else (available_cores() if workers is None else _workers(workers))
+        self.scheduler = None if scheduler is None else check_scheduler(scheduler)
+        self.workers = None if scheduler is not None else worker_count(workers, tasks=tasks)
 
     def describe(self) -> dict[str, object]:
         return {"executor": self.name, "workers": self.workers, "scheduler": self.scheduler}
@@ -101,7 +107,7 @@ class DaskExecutor:
             raise ConfigError("--executor dask needs dask.distributed: pip install 'armtrack[study]'") from exc
         if self.scheduler is not None:
             try:
-                client = Client(self.scheduler, timeout="10s")
+                client = Client(self.scheduler, timeout=f"{CONNECT_TIMEOUT:g}s")
             except (OSError, TimeoutError) as exc:
                 raise ConfigError(
                     f"--scheduler {self.scheduler}: cannot connect ({exc}); start one with `dask scheduler` and "
@@ -117,19 +123,56 @@ class DaskExecutor:
             yield client
 
 
-def make_executor(name: str, *, workers: int | None = None, scheduler: str | None = None):
-    """The executor ``name`` (``"local"`` or ``"dask"``)."""
+def make_executor(name: str, *, workers: int | None = None, scheduler: str | None = None, tasks: int | None = None):
+    """The executor ``name`` (``"local"`` or ``"dask"``) for ``tasks`` tasks (None: unknown).
+
+    Everything is checked here, before the caller creates any file: the worker count (see
+    :func:`worker_count`) and the scheduler's address, which must answer as a Dask scheduler.
+    """
     if name == "local":
         if scheduler is not None:
             raise ConfigError("--scheduler applies to --executor dask")
-        return LocalExecutor(workers)
+        return LocalExecutor(workers, tasks)
     if name == "dask":
-        return DaskExecutor(workers, scheduler)
+        return DaskExecutor(workers, scheduler, tasks)
     raise ConfigError(f"--executor must be one of {', '.join(EXECUTORS)}, got {name!r}")
 
 
-def _workers(n: object) -> int:
-    return integer(n, "--workers", minimum=1, expected="a whole number ≥ 1", whole_floats=False)
+def worker_count(n: object, *, tasks: int | None = None, what: str = "--workers") -> int:
+    """The number of worker processes to start for ``n`` asked (``None``: every core): never
+    more than ``tasks`` (a worker without a task only costs its start), and refused when
+    ``n`` processes of :data:`WORKER_BYTES` each would not fit in the memory available.
+
+    Raises:
+        ConfigError: ``n`` is not a whole number ≥ 1, or too many to fit, naming how many would.
+    """
+    n = available_cores() if n is None else integer(n, what, minimum=1, expected="a whole number ≥ 1",
+                                                     whole_floats=False)  # fmt: skip
+    start = n if tasks is None else max(1, min(n, tasks))
+    free = available_memory()
+    if free is not None and start * WORKER_BYTES > free:
+        fits = max(1, int(free // WORKER_BYTES))
+        raise ConfigError(
+            f"{what} {n}: {start} worker processes need about {start * WORKER_BYTES / 2**30:.3g} GiB "
+            f"({WORKER_BYTES / 2**20:.0f} MiB each) and this machine has {free / 2**30:.3g} GiB available; "
+            f"at most {fits} fit (this machine has {available_cores()} cores)"
+        )
+    return start
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to new processes (Linux's ``MemAvailable``), None if unknown."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (OSError, ValueError, AttributeError):  # pragma: no cover - not POSIX
+        return None
 
 
 def _ignore_sigint() -> None:

@@ -13,7 +13,7 @@ import numpy as np
 
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
-from armtrack.io.outputs import replaceable
+from armtrack.io.outputs import atomic_file
 
 #: the per-joint CSV columns, in order; each becomes ``name[joint]``
 CSV_FIELDS = ("q", "q_ref", "v", "v_hat", "tau")
@@ -185,17 +185,22 @@ class SimulationResult:
         return csv_header(self.joint_names)
 
     def to_csv(self, path: str | Path, *, overwrite: bool = False) -> Path:
-        """Write ``t`` then, per joint j, ``q[j], q_ref[j], v[j], v_hat[j], tau[j]``."""
-        path = replaceable(path, overwrite=overwrite)
+        """Write ``t`` then, per joint j, ``q[j], q_ref[j], v[j], v_hat[j], tau[j]`` (atomically:
+        a temporary file renamed once whole, see :func:`armtrack.io.outputs.atomic_file`)."""
+        path = Path(path)
+        with atomic_file(path, overwrite=overwrite, mode="w") as fh:
+            self.write_csv(fh)
+        return path
+
+    def write_csv(self, fh) -> None:
+        """The CSV of :meth:`to_csv` into the text file object ``fh`` (opened with ``newline=""``)."""
         cols = [self.t[:, None]]
         for i in range(self.n):
             cols.append(np.stack([getattr(self, f)[:, i] for f in CSV_FIELDS], axis=1))
         table = np.concatenate(cols, axis=1)
-        with path.open("w", newline="") as fh:
-            writer = csv.writer(fh)
-            writer.writerow(self.csv_header())
-            writer.writerows([f"{x:.10g}" for x in row] for row in table)
-        return path
+        writer = csv.writer(fh)
+        writer.writerow(self.csv_header())
+        writer.writerows([f"{x:.10g}" for x in row] for row in table)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain lists and dicts (JSON-ready)."""
@@ -206,8 +211,10 @@ class SimulationResult:
         return d
 
     def to_json(self, path: str | Path, *, overwrite: bool = False) -> Path:
-        path = replaceable(path, overwrite=overwrite)
-        path.write_text(json.dumps(self.to_dict()))
+        """Write :meth:`to_dict` as JSON (atomically, as :meth:`to_csv`)."""
+        path = Path(path)
+        with atomic_file(path, overwrite=overwrite, mode="w") as fh:
+            fh.write(json.dumps(self.to_dict()))
         return path
 
     def to_pandas(self, layout: str = "wide"):

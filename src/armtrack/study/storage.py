@@ -1,35 +1,44 @@
 """The output folder of a study: results written as chunks finish, resumable.
 
-Layout of ``DIR``:
+Layout of ``DIR`` (written through :func:`armtrack.io.outputs.output_folder`: checked before
+any run, locked while the sweep runs, no file written or removed through a link, every file
+written to a temporary name and renamed once whole):
 
-* ``study.json`` — the study (experiment tables, axes, method, seeds), its hash, the versions
-  of armtrack and its libraries, the machine, and one entry per session (start time, executor,
-  workers, whether it resumed);
-* ``parts/chunk-000012.parquet`` — the rows of one finished chunk, written to a temporary name
-  and renamed, so a part is whole or absent: a crash or Ctrl-C loses only the chunks in flight;
+* ``study.json`` — the study (experiment tables, axes, method, seeds), its hash, the schema
+  version, the versions of armtrack and its libraries, the machine, and one entry per session
+  (start time, executor, workers, whether it resumed);
+* ``parts/chunk-000012.parquet`` — the rows of one finished chunk with the study's fingerprint
+  (:mod:`armtrack.study.parts`), so a part is whole or absent: a crash, a kill -9 or Ctrl-C
+  loses only the chunks in flight;
 * ``results.parquet`` — every finished row, sorted by ``run_id``, consolidated from the parts
   at most every :data:`CONSOLIDATE_EVERY` seconds and when the session ends (also on Ctrl-C);
 * ``series/run-000012.parquet`` — with ``--save-series``, each run's time series (wide layout
   of :mod:`armtrack.io.tables`).
 
-``--resume`` keeps the parts of the same study (same hash) and runs the other chunks;
-it refuses when the study changed. Files are only replaced with ``--force``.
+``--resume`` keeps the parts of the same study only: ``study.json`` must be whole and agree
+with its own hash and the study's, and every part in ``parts/`` must carry that hash and the
+schema (:func:`armtrack.study.parts.check_part`); anything else is refused with the file named.
+Files are only replaced with ``--force``. A session that ends (by an error or Ctrl-C) before
+its first chunk is stored leaves nothing behind, so its rerun needs neither flag.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import io
 import json
 import os
 import platform
 import socket
 import time
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from armtrack.errors import ConfigError, OverwriteError
-from armtrack.study.axes import Axis
+from armtrack.io import outputs
+from armtrack.io.folder import OutputFolder
+from armtrack.study.parts import SCHEMA, check_part, part_id, part_name, rows_frame, write_part
 from armtrack.study.runner import METRIC_COLUMNS, ChunkResult
 from armtrack.study.spec import Study
 
@@ -40,6 +49,11 @@ SERIES = "series"
 CONSOLIDATE_EVERY = 10.0
 #: the columns that differ between two sessions of the same study (timings, not results)
 TIMING_COLUMNS = ("wall_time_s",)
+#: the largest study.json read back (bytes)
+MAX_STUDY_JSON = 64 * 2**20
+#: the largest results.parquet read back (bytes)
+MAX_RESULTS = 4 * 2**30
+_START_OVER = "pass --force to start the study over, or choose another folder with --out"
 
 
 class ResultStore:
@@ -48,93 +62,142 @@ class ResultStore:
     def __init__(self, out_dir: str | Path, study: Study) -> None:
         self.out = Path(out_dir)
         self.study = study
+        self.chunks = study.chunks()
+        self._chunks = {c.chunk_id: c for c in self.chunks}
         self._last_consolidation = 0.0
+        self._folder: OutputFolder | None = None
+        self._parts: OutputFolder | None = None
+        self._fresh = False
+        self._stored: set[int] = set()
 
     @property
     def parts(self) -> Path:
         return self.out / PARTS
 
-    def open(self, *, resume: bool = False, force: bool = False, session: dict[str, Any] | None = None) -> set[int]:
-        """Prepare the folder; returns the ids of the chunks already finished (``resume``).
+    def check(self, *, resume: bool = False, force: bool = False) -> None:
+        """The checks of :meth:`open` that need no lock (nothing is created): before any work.
 
         Raises:
-            OverwriteError: the folder holds results and neither ``resume`` nor ``force``.
-            ConfigError: ``resume`` on a changed study, or with nothing to resume.
+            OverwriteError: the folder holds a study and neither ``resume`` nor ``force``.
+            ConfigError: ``resume`` with nothing to resume, both flags, or a bad folder.
         """
-        meta_path = self.out / STUDY_JSON
-        if self.out.exists() and not self.out.is_dir():
-            raise ConfigError(f"--out {self.out} exists and is not a folder; choose another with --out DIR")
         if resume and force:
             raise ConfigError(
                 "--resume and --force contradict each other: --resume keeps the results, --force drops them"
             )
-        existing = [p for p in (meta_path, self.out / RESULTS, self.parts) if p.exists()]
-        meta: dict[str, Any]
-        if resume:
-            if not meta_path.is_file():
-                raise ConfigError(f"--resume: {meta_path} not found; there is no study to resume in {self.out}")
-            meta = json.loads(meta_path.read_text())
-            if meta.get("study_hash") != self.study.hash:
-                stored = str(meta.get("study_hash", "?"))[:12]
-                raise ConfigError(
-                    f"--resume: the study changed since {self.out} was written (hash {stored}… "
-                    f"there, {self.study.hash[:12]}… now); resume only the same study, or pass --force to start "
-                    "over, or choose another folder with --out"
-                )
-        elif existing and not force:
+        out = outputs.check_output_folder(self.out, files=[STUDY_JSON, RESULTS], folders=[PARTS, SERIES],
+                                          overwrite=True, hint="choose another folder with --out")  # fmt: skip
+        existing = [p for p in (out / STUDY_JSON, out / RESULTS, out / PARTS) if p.exists()]
+        if resume and not (out / STUDY_JSON).is_file():
+            raise ConfigError(f"--resume: {out / STUDY_JSON} not found; there is no study to resume in {out}")
+        if existing and not (resume or force):
             raise OverwriteError(
-                f"{self.out} already holds a study ({', '.join(p.name for p in existing)}); pass --resume to "
+                f"{out} already holds a study ({', '.join(p.name for p in existing)}); pass --resume to "
                 "continue it, --force to replace it, or choose another folder with --out"
             )
-        else:
-            self._clear()
-            meta = self._meta()
-        meta.setdefault("sessions", []).append({"started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "resumed": resume,
-                                                **(session or {})})  # fmt: skip
-        self.parts.mkdir(parents=True, exist_ok=True)
-        _write_atomic(meta_path, (json.dumps(meta, indent=2, default=str) + "\n").encode())
-        for stale in self.parts.glob("*.tmp"):
-            stale.unlink()
-        return self.finished_chunks()
+
+    def open(self, *, resume: bool = False, force: bool = False, session: dict[str, Any] | None = None) -> set[int]:
+        """Check, lock and prepare the folder; returns the ids of the chunks already finished
+        (``resume``: every part checked whole and of this study).
+
+        Raises:
+            OverwriteError: the folder holds results and neither ``resume`` nor ``force``.
+            ConfigError: ``resume`` on a changed or tampered study, or a part that is not this study's.
+            FolderInUseError: another command writes to the folder.
+        """
+        self.check(resume=resume, force=force)
+        folder = self._folder = outputs.output_folder(self.out, folders=[PARTS, SERIES], overwrite=True)
+        try:
+            if resume:
+                meta = self._read_meta()
+                self._parts = folder.subfolder(PARTS)
+                self._stored = self._check_parts()
+            else:
+                self._clear()
+                self._fresh, meta = True, self._meta()
+                self._parts = folder.subfolder(PARTS)
+            meta.setdefault("sessions", []).append({"started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                                                    "resumed": resume, **(session or {})})  # fmt: skip
+            folder.write_text(STUDY_JSON, json.dumps(meta, indent=2, default=str) + "\n")
+        except BaseException:
+            self.close()
+            raise
+        return set(self._stored)
+
+    def close(self) -> None:
+        """Release the folder; a fresh session that stored no chunk removes what it wrote."""
+        if self._folder is None:
+            return
+        if self._fresh and not self._stored:
+            self._folder.remove(STUDY_JSON)
+        self._folder.close()
+        self._folder = self._parts = None
 
     def finished_chunks(self) -> set[int]:
-        return {int(p.stem.split("-")[1]) for p in self.parts.glob("chunk-*.parquet")}
+        return set(self._stored)
 
     def write(self, result: ChunkResult) -> None:
         """Store one finished chunk (and its series); consolidate if the last was long ago."""
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-
+        folder, parts = self._opened()
         if result.series:  # before the part: a stored part means the chunk is complete
-            (self.out / SERIES).mkdir(exist_ok=True)
-            for run_id, series in result.series.items():
-                series.to_parquet(self.out / SERIES / f"run-{run_id:06d}.parquet", index=False)
-        frame = rows_frame(result.rows, self.study.axes)
-        tmp = self.parts / f"chunk-{result.chunk_id:06d}.tmp"
-        pq.write_table(pa.Table.from_pandas(frame, preserve_index=False), tmp)
-        os.replace(tmp, self.parts / f"chunk-{result.chunk_id:06d}.parquet")
+            series = folder.subfolder(SERIES)
+            for run_id, frame in result.series.items():
+                with series.file(f"run-{run_id:06d}.parquet") as fh:
+                    frame.to_parquet(fh, index=False)
+        write_part(parts, result.chunk_id, rows_frame(result.rows, self.study.axes), self.study.hash)
+        self._stored.add(result.chunk_id)
         if time.monotonic() - self._last_consolidation > CONSOLIDATE_EVERY:
             self.consolidate()
 
     def consolidate(self):
         """Write ``results.parquet`` from the parts; returns the table."""
-        frame = read_parts(self.out, self.study.axes)
-        tmp = self.out / (RESULTS + ".tmp")
-        frame.to_parquet(tmp, index=False)
-        os.replace(tmp, self.out / RESULTS)
+        folder, parts = self._opened()
+        frame = _ordered([check_part(parts, part_name(i), self._chunks[i], self.study.axes, self.study.hash)
+                          for i in sorted(self._stored)], self.study)  # fmt: skip
+        with folder.file(RESULTS) as fh:
+            frame.to_parquet(fh, index=False)
         self._last_consolidation = time.monotonic()
         return frame
 
+    def _opened(self) -> tuple[OutputFolder, OutputFolder]:
+        if self._folder is None or self._parts is None:
+            raise ConfigError(f"the results of {self.out} are not open: call ResultStore.open() first")
+        return self._folder, self._parts
+
+    def _read_meta(self) -> dict[str, Any]:
+        """``study.json`` read back and checked: whole, of this schema, agreeing with its own
+        hash (not edited) and with the study's."""
+        meta = read_meta(self._folder, "--resume: ")  # type: ignore[arg-type]
+        stored = meta["study_hash"]
+        if stored != self.study.hash:
+            raise ConfigError(
+                f"--resume: the study changed since {self.out} was written (hash {stored[:12]}… "
+                f"there, {self.study.hash[:12]}… now); resume only the same study, or pass --force to start "
+                "over, or choose another folder with --out"
+            )
+        return meta
+
+    def _check_parts(self) -> set[int]:
+        _, parts = self._opened()
+        return set(check_parts(parts, self._chunks, self.study.axes, self.study.hash))
+
     def _clear(self) -> None:
+        """``--force``: remove the files of the study there (links themselves, never their targets)."""
+        top = self._folder
+        if top is None:
+            raise ConfigError(f"the results of {self.out} are not open: call ResultStore.open() first")
         for name in (STUDY_JSON, RESULTS):
-            (self.out / name).unlink(missing_ok=True)
-        for folder, pattern in ((self.parts, "chunk-*"), (self.out / SERIES, "run-*.parquet")):
-            for p in folder.glob(pattern) if folder.is_dir() else ():
-                p.unlink()
+            top.remove(name)
+        for sub, prefix in ((PARTS, "chunk-"), (SERIES, "run-")):
+            if top.kind(sub) == "folder":
+                folder = top.subfolder(sub)
+                for name in folder.names():
+                    if name.startswith(prefix) and folder.kind(name) in ("file", "link"):
+                        folder.remove(name)
 
     def _meta(self) -> dict[str, Any]:
         return {
-            "format": 1,
+            "format": SCHEMA,
             "study_hash": self.study.hash,
             "source": self.study.source,
             "n_runs": self.study.n_runs,
@@ -145,66 +208,100 @@ class ResultStore:
         }
 
 
-def rows_frame(rows: Sequence[dict[str, Any]], axes: Sequence[Axis]):
-    """The rows of a chunk as a table with fixed column types (axes: float64 or text)."""
+def read_meta(folder: OutputFolder, prefix: str = "") -> dict[str, Any]:
+    """``study.json`` of ``folder`` read back and checked: whole JSON, of this schema, and
+    agreeing with its own hash (not edited since armtrack wrote it).
+
+    Raises:
+        ConfigError: naming the file, what is wrong and the fix.
+    """
+    where = folder.path / STUDY_JSON
+    try:
+        meta = json.loads(folder.read_bytes(STUDY_JSON, MAX_STUDY_JSON))
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{prefix}{where} is not valid JSON ({exc}); it was cut or edited: {_START_OVER}") from None
+    if not isinstance(meta, dict) or not isinstance(meta.get("study"), dict):
+        raise ConfigError(f"{prefix}{where} does not describe a study (no 'study' table): {_START_OVER}")
+    if meta.get("format") != SCHEMA:
+        raise ConfigError(
+            f"{prefix}{where} has format {meta.get('format')!r}; this armtrack writes format {SCHEMA}, whose parts "
+            f"carry the study's fingerprint: {_START_OVER}"
+        )
+    stored = meta.get("study_hash")
+    text = json.dumps(meta["study"], sort_keys=True, separators=(",", ":"), default=str)
+    if not isinstance(stored, str) or hashlib.sha256(text.encode()).hexdigest() != stored:
+        raise ConfigError(
+            f"{prefix}{where} was edited: its study does not match its own hash ({str(stored)[:12]}…): {_START_OVER}"
+        )
+    return meta
+
+
+def check_parts(parts: OutputFolder, chunks: dict[int, Any], axes, study_hash: str) -> dict[int, Any]:
+    """Every entry of ``parts/`` checked as a part of this study (see :mod:`armtrack.study.parts`);
+    their rows by chunk id."""
+    frames = {}
+    for name in parts.names():
+        chunk_id = part_id(parts, name, len(chunks))
+        frames[chunk_id] = check_part(parts, name, chunks[chunk_id], axes, study_hash)
+    return frames
+
+
+def _ordered(frames: list, study: Study):
+    """The rows of every part, sorted by ``run_id``, in the column order ``run_id, <axes>,
+    seed, status, message, diverged_at, <metrics>, peak_torque[…], wall_time_s, chunk``."""
     import pandas as pd
 
-    frame = pd.DataFrame(list(rows))
-    for axis in axes:
-        if axis.numeric:
-            frame[axis.key] = frame[axis.key].astype("float64")
-        else:
-            frame[axis.key] = [v if isinstance(v, str) else json.dumps(v) for v in frame[axis.key]]
-    frame["run_id"] = frame["run_id"].astype("int64")
-    frame["seed"] = frame["seed"].astype("int64")
-    frame["chunk"] = frame["chunk"].astype("int64")
-    return frame
-
-
-def read_parts(out_dir: str | Path, axes: Sequence[Axis] | None = None):
-    """Every finished row of the study in ``out_dir``, sorted by ``run_id``, in the column order
-    ``run_id, <axes>, seed, status, message, diverged_at, <metrics>, peak_torque[…], wall_time_s, chunk``."""
-    import pandas as pd
-
-    parts = sorted(Path(out_dir, PARTS).glob("chunk-*.parquet"))
-    if not parts:
-        raise ConfigError(f"{out_dir}: no finished chunk yet ({PARTS}/chunk-*.parquet); run the study first")
-    frames = [pd.read_parquet(p) for p in parts]
     frame = pd.concat(frames, ignore_index=True).sort_values("run_id", kind="stable").reset_index(drop=True)
-    keys = [a.key for a in axes] if axes is not None else _axis_keys(out_dir)
     peaks = list(dict.fromkeys(c for f in frames for c in f.columns if c.startswith("peak_torque[")))
-    order = [
-        "run_id",
-        *keys,
-        "seed",
-        "status",
-        "message",
-        "diverged_at",
-        *METRIC_COLUMNS,
-        *peaks,
-        "wall_time_s",
-        "chunk",
-    ]
+    order = ["run_id", *(a.key for a in study.axes), "seed", "status", "message", "diverged_at", *METRIC_COLUMNS,
+             *peaks, "wall_time_s", "chunk"]  # fmt: skip
     return frame[order]
 
 
 def read_results(out_dir: str | Path):
-    """The results table of the study in ``out_dir`` (``results.parquet``, refreshed from the
-    parts if some finished after it was written)."""
+    """The results table of the study in ``out_dir``: ``results.parquet``, or the parts when
+    some finished after it was written (each checked as the study's); nothing is changed there.
+
+    Raises:
+        ConfigError: not a study's folder, a changed ``study.json``, a part not the study's.
+    """
     import pandas as pd
 
     out = Path(out_dir)
     if not (out / STUDY_JSON).is_file():
         raise ConfigError(f"{out}: no {STUDY_JSON}; give the --out folder of an `armtrack sweep` run")
-    results = out / RESULTS
-    parts = list((out / PARTS).glob("chunk-*.parquet"))
-    if results.is_file() and all(p.stat().st_mtime <= results.stat().st_mtime for p in parts):
-        return pd.read_parquet(results)
-    return read_parts(out)
+    with OutputFolder.open(out, lock=None, create=False, clean=False) as folder:
+        meta = read_meta(folder)
+        study = stored_study(meta)
+        parts = folder.subfolder(PARTS) if folder.kind(PARTS) == "folder" else None
+        names = parts.names() if parts is not None else []
+        results = folder.stat(RESULTS)
+        if (
+            results is not None
+            and folder.kind(RESULTS) == "file"
+            and all(
+                parts.stat(n).st_mtime <= results.st_mtime
+                for n in names  # type: ignore[union-attr]
+            )
+        ):
+            return pd.read_parquet(io.BytesIO(folder.read_bytes(RESULTS, MAX_RESULTS)))
+        if parts is None or not names:
+            raise ConfigError(f"{out}: no finished chunk yet ({PARTS}/chunk-*.parquet); run the study first")
+        frames = check_parts(parts, {c.chunk_id: c for c in study.chunks()}, study.axes, meta["study_hash"])
+        return _ordered(list(frames.values()), study)
 
 
-def _axis_keys(out_dir: str | Path) -> list[str]:
-    return list(json.loads(Path(out_dir, STUDY_JSON).read_text())["axes"])
+def stored_study(meta: dict[str, Any]) -> Study:
+    """The :class:`Study` that ``study.json``'s ``study`` table describes (its axes and chunks)."""
+    from armtrack.study.axes import parse_axes
+
+    d, sweep = meta["study"], meta["study"].get("sweep", {})
+    try:
+        return Study(experiment=d["experiment"], base_dir=d["base_dir"], axes=parse_axes(sweep["axes"]),
+                     method=sweep["method"], n=sweep["n"], seed=sweep["seed"], chunk=sweep["chunk"],
+                     record_dt=sweep["record_dt"], source=str(meta.get("source", "study.json")))  # fmt: skip
+    except (KeyError, TypeError) as exc:
+        raise ConfigError(f"{STUDY_JSON}: its study lacks {exc}; {_START_OVER}") from None
 
 
 def versions() -> dict[str, str]:
@@ -229,9 +326,3 @@ def machine() -> dict[str, Any]:
         lines = Path("/proc/cpuinfo").read_text().splitlines()
         cpu = next(ln.split(":", 1)[1].strip() for ln in lines if ln.startswith("model name"))
     return {"host": socket.gethostname(), "cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform()}
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)

@@ -9,6 +9,7 @@ finishes, with a progress line and ETA over the whole study.
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
 from collections.abc import Callable
@@ -18,6 +19,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
+from armtrack.errors import ArmtrackError
 from armtrack.simulation.executors import make_executor
 from armtrack.study.runner import run_chunk
 from armtrack.study.spec import Chunk, Study, validate_study
@@ -112,16 +114,26 @@ def run_study(
     """
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
     tick = time.perf_counter()
-    base = validate_study(study)
-    chunks = study.chunks()
-    engine = make_executor(executor, workers=workers, scheduler=scheduler)
-    log(f"{Path(study.source).name}: " + estimate(study, chunks, base.robot.nv).text(engine.workers))
     store = ResultStore(out_dir, study)
+    store.check(resume=resume, force=force)  # the output folder, before anything is built or run
+    base = validate_study(study)
+    chunks = store.chunks
+    engine = make_executor(executor, workers=workers, scheduler=scheduler, tasks=len(chunks))
+    log(f"{Path(study.source).name}: " + estimate(study, chunks, base.robot.nv).text(engine.workers))
     finished = store.open(resume=resume, force=force, session=engine.describe())
-    todo = [c for c in chunks if c.chunk_id not in finished]
-    skipped = sum(len(c.runs) for c in chunks if c.chunk_id in finished)
-    if resume:
-        log(f"resuming: {skipped} runs already stored, {sum(len(c.runs) for c in todo)} to go")
+    try:
+        todo = [c for c in chunks if c.chunk_id not in finished]
+        skipped = sum(len(c.runs) for c in chunks if c.chunk_id in finished)
+        if resume:
+            log(f"resuming: {skipped} runs already stored, {sum(len(c.runs) for c in todo)} to go")
+        robot_s, done, counts = _run_chunks(study, engine, store, todo, save_series, progress)
+    finally:
+        store.close()
+    return StudyRun(Path(out_dir), study.n_runs, skipped, done, robot_s, time.perf_counter() - tick, counts)
+
+
+def _run_chunks(study: Study, engine, store: ResultStore, todo: list[Chunk], save_series: bool, progress: bool):
+    """Run ``todo`` on ``engine``, storing each chunk as it finishes; ``(robot-s, runs, status counts)``."""
     bar = EtaLine(f"sweep ({engine.name})", total=sum(len(c.runs) for c in todo)) if progress else None
     robot_s, done = 0.0, 0
     counts: dict[str, int] = {}
@@ -136,10 +148,14 @@ def run_study(
                     counts[row["status"]] = counts.get(row["status"], 0) + 1
                 if bar:
                     bar(done)
-    finally:  # also on Ctrl-C: what finished is in results.parquet
-        if store.finished_chunks():
-            store.consolidate()
-    return StudyRun(Path(out_dir), study.n_runs, skipped, done, robot_s, time.perf_counter() - tick, counts)
+    except BaseException:  # also on Ctrl-C or a full disk: what finished is in results.parquet
+        with contextlib.suppress(ArmtrackError):  # the first error is the one to report
+            if store.finished_chunks():
+                store.consolidate()
+        raise
+    if store.finished_chunks():
+        store.consolidate()
+    return robot_s, done, counts
 
 
 class EtaLine:

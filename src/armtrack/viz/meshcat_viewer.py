@@ -512,11 +512,14 @@ def export_html(
     in any browser with WebGL (meshcat's JavaScript and the robot's meshes are embedded).
 
     Raises:
-        OverwriteError: ``path`` exists and ``overwrite`` is false.
+        OverwriteError: ``path`` exists and ``overwrite`` is false, or is a symbolic link.
     """
+    from armtrack.io.outputs import atomic_file
+
     path = check_html_path(path, overwrite=overwrite)
     document = html_string(robot, result, ghost=ghost, fps=fps)
-    path.write_text(document, encoding="utf-8")
+    with atomic_file(path, overwrite=overwrite, mode="w") as fh:  # never through a link, never truncated
+        fh.write(document)
     return path
 
 
