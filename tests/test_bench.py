@@ -89,5 +89,5 @@ def test_an_unusable_output_path_fails_before_measuring(tmp_path: Path, capsys: 
     blocker.write_text("")
     assert main(["bench", "--quick", "--out", str(blocker / "bench.json")]) == 2
     err = capsys.readouterr()
-    assert "cannot create the folder" in err.err and "a file is in the way" in err.err
+    assert f"cannot write to the folder of the benchmark file {blocker}: {blocker} is a file, not a folder" in err.err
     assert err.out == ""  # nothing was measured

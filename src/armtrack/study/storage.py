@@ -30,6 +30,7 @@ import io
 import json
 import os
 import platform
+import re
 import socket
 import time
 from pathlib import Path
@@ -53,6 +54,7 @@ TIMING_COLUMNS = ("wall_time_s",)
 MAX_STUDY_JSON = 64 * 2**20
 #: the largest results.parquet read back (bytes)
 MAX_RESULTS = 4 * 2**30
+_PART_NAME = re.compile(r"^chunk-\d{6}\.parquet$")
 _START_OVER = "pass --force to start the study over, or choose another folder with --out"
 
 
@@ -68,7 +70,6 @@ class ResultStore:
         self._folder: OutputFolder | None = None
         self._parts: OutputFolder | None = None
         self._fresh = False
-        self._stored: set[int] = set()
 
     @property
     def parts(self) -> Path:
@@ -111,10 +112,10 @@ class ResultStore:
             if resume:
                 meta = self._read_meta()
                 self._parts = folder.subfolder(PARTS)
-                self._stored = self._check_parts()
+                stored = self._check_parts()
             else:
                 self._clear()
-                self._fresh, meta = True, self._meta()
+                self._fresh, meta, stored = True, self._meta(), set()
                 self._parts = folder.subfolder(PARTS)
             meta.setdefault("sessions", []).append({"started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
                                                     "resumed": resume, **(session or {})})  # fmt: skip
@@ -122,19 +123,23 @@ class ResultStore:
         except BaseException:
             self.close()
             raise
-        return set(self._stored)
+        return stored
 
     def close(self) -> None:
         """Release the folder; a fresh session that stored no chunk removes what it wrote."""
         if self._folder is None:
             return
-        if self._fresh and not self._stored:
+        if self._fresh and not self.finished_chunks():
             self._folder.remove(STUDY_JSON)
         self._folder.close()
         self._folder = self._parts = None
 
     def finished_chunks(self) -> set[int]:
-        return set(self._stored)
+        """The chunks whose part is in ``parts/`` (read from the folder: a part renamed into
+        place counts even if an interrupt came before this session noted it)."""
+        if self._parts is None:
+            return set()
+        return {int(n[6:12]) for n in self._parts.names() if _PART_NAME.match(n) and int(n[6:12]) in self._chunks}
 
     def write(self, result: ChunkResult) -> None:
         """Store one finished chunk (and its series); consolidate if the last was long ago."""
@@ -145,7 +150,6 @@ class ResultStore:
                 with series.file(f"run-{run_id:06d}.parquet") as fh:
                     frame.to_parquet(fh, index=False)
         write_part(parts, result.chunk_id, rows_frame(result.rows, self.study.axes), self.study.hash)
-        self._stored.add(result.chunk_id)
         if time.monotonic() - self._last_consolidation > CONSOLIDATE_EVERY:
             self.consolidate()
 
@@ -153,7 +157,7 @@ class ResultStore:
         """Write ``results.parquet`` from the parts; returns the table."""
         folder, parts = self._opened()
         frame = _ordered([check_part(parts, part_name(i), self._chunks[i], self.study.axes, self.study.hash)
-                          for i in sorted(self._stored)], self.study)  # fmt: skip
+                          for i in sorted(self.finished_chunks())], self.study)  # fmt: skip
         with folder.file(RESULTS) as fh:
             frame.to_parquet(fh, index=False)
         self._last_consolidation = time.monotonic()
