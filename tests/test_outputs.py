@@ -45,7 +45,7 @@ def _listing(folder: Path) -> list[str]:
 
 # ---------------------------------------------------------------------- unwritable folders
 def test_out_under_proc_is_refused_before_the_run(capsys) -> None:
-    with pytest.raises(ConfigError, match=r"cannot create the output folder /proc/x: /proc/x is in /proc, a file system"):
+    with pytest.raises(ConfigError, match=r"cannot create the output folder /proc/x: /proc/x is in /proc, a file"):
         check_outputs("/proc/x")
     assert main([*TRACK, "--out", "/proc/x"]) == 2
     err = capsys.readouterr().err
@@ -144,7 +144,8 @@ def test_an_output_folder_that_is_a_link_is_refused_even_with_force(tmp_path: Pa
     (tmp_path / "link").symlink_to(real)
     assert main([*TRACK, "--out", str(tmp_path / "link"), *(["--force"] if force else [])]) == 2
     err = capsys.readouterr().err
-    assert f"{tmp_path / 'link'}: it is a symbolic link (-> {real})" in err and f"give the folder itself ({real})" in err
+    assert f"{tmp_path / 'link'}: it is a symbolic link (-> {real})" in err
+    assert f"give the folder itself ({real})" in err
     assert _listing(real) == [] and HEADLINE not in err
     assert main([*TRACK, "--out", str(real)]) == 0 and _listing(real) == sorted(OUTPUT_FILES)
 

@@ -32,10 +32,13 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 from armtrack._validation import did_you_mean, integer, real
+from armtrack.compare.robots import RobotCase
 from armtrack.errors import ConfigError, UnknownNameError
 from armtrack.io.toml import read_toml
 
 MODES = ("continuous", "sampled")
+#: the duration (s) of compare's shortest runs (the tuning runs of the built-in robot cases)
+SHORTEST_RUN = min(f.default for f in fields(RobotCase) if f.name in ("t_final", "tuning_t_final"))
 
 
 @dataclass(frozen=True)
@@ -100,6 +103,14 @@ class Scenario:
             self.encoder_bits or self.noise_std or self.sensor_delay or self.actuator_delay
         ):
             raise ConfigError(f'{where}: encoders, noise and delays are sampled-loop effects; use mode = "sampled"')
+        longest = round(SHORTEST_RUN * self.rate)  # a delayed sample must arrive within every run
+        for key in ("sensor_delay", "actuator_delay"):
+            if getattr(self, key) > longest:
+                raise ConfigError(
+                    f"{where}: {key} = {getattr(self, key)} samples ({getattr(self, key) / self.rate:.4g} s at "
+                    f"{self.rate:g} Hz) is longer than compare's shortest runs ({SHORTEST_RUN:g} s, {longest} "
+                    f"samples), whose delayed samples would never arrive: at most {longest} fit"
+                )
 
     @property
     def sampled(self) -> bool:

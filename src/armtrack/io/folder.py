@@ -30,27 +30,31 @@ from __future__ import annotations
 
 import contextlib
 import errno
-import fcntl
-import logging
 import os
 import re
 import secrets
 import stat
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
-from armtrack.errors import ArmtrackError, ConfigError, FolderInUseError, OutputError, OverwriteError
+from armtrack.errors import ArmtrackError, ConfigError, OutputError
+from armtrack.io.folder_ops import (
+    DIR_FLAGS,
+    NEW_FLAGS,
+    allocate,
+    check_name,
+    open_error,
+    release_lock,
+    remove_tree,
+    take_lock,
+)
 
 #: the lock file of a folder of outputs
 LOCK = ".armtrack.lock"
 #: the end of every temporary file's name
 TMP_SUFFIX = ".armtrack-tmp"
 _TMP = re.compile(r"^\.(?P<name>.+)\.[0-9a-f]{8}" + re.escape(TMP_SUFFIX) + "$")
-_DIR_FLAGS = os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW | os.O_CLOEXEC
-_NEW_FLAGS = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC
-_log = logging.getLogger(__name__)
 
 
 def lock_name(file_name: str) -> str:
@@ -110,12 +114,12 @@ class OutputFolder:
             for folder in reversed(missing):
                 os.mkdir(folder)
                 created.append(folder)
-            fd = os.open(path, _DIR_FLAGS)
+            fd = os.open(path, DIR_FLAGS)
         except OSError as exc:
             for folder in reversed(created):
                 with contextlib.suppress(OSError):
                     os.rmdir(folder)
-            raise _open_error(path, exc) from None
+            raise open_error(path, exc) from None
         return cls(path, fd, created=tuple(created), lock=lock, clean=clean)
 
     def __enter__(self) -> OutputFolder:
@@ -140,11 +144,9 @@ class OutputFolder:
             self._discard(tmp)
         self._reserved.clear()
         for name in self._scratch:
-            _remove_tree(self._fd, name)
-        if self._lock_fd is not None:
-            with contextlib.suppress(OSError):  # removed while held: a waiting command then retries
-                os.unlink(self._lock_name, dir_fd=self._fd)
-            os.close(self._lock_fd)
+            remove_tree(self._fd, name)
+        if self._lock_fd is not None and self._lock_name is not None:
+            release_lock(self._fd, self._lock_name, self._lock_fd)
             self._lock_fd = None
         os.close(self._fd)
         for folder in reversed(self._created):
@@ -152,40 +154,9 @@ class OutputFolder:
                 os.rmdir(folder)
 
     def _lock(self, name: str) -> None:
-        from armtrack.io.provenance import command_line
-
-        for _ in range(20):
-            try:
-                fd = os.open(name, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644, dir_fd=self._fd)
-            except OSError as exc:
-                raise _open_error(self.path / name, exc) from None
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                holder = os.pread(fd, 4096, 0).decode("utf-8", "replace").strip() or "another armtrack command"
-                os.close(fd)
-                raise FolderInUseError(
-                    f"{self.path} is in use by {holder}; two armtrack commands never write to one folder: "
-                    "wait for that one to end, or choose another --out"
-                ) from None
-            except OSError as exc:  # a file system without locks: go on, and say so
-                _log.warning("%s: no lock could be taken (%s); do not run a second command into it", self.path, exc)
-                os.close(fd)
-                self._lock_name = None
-                return
-            try:
-                same = os.stat(name, dir_fd=self._fd, follow_symlinks=False).st_ino == os.fstat(fd).st_ino
-            except FileNotFoundError:
-                same = False
-            if not same:  # the last holder removed this file as it ended: take the new one
-                os.close(fd)
-                continue
-            text = f"pid {os.getpid()} ({command_line()}, since {time.strftime('%Y-%m-%d %H:%M:%S')})"
-            os.ftruncate(fd, 0)
-            os.pwrite(fd, text.encode(), 0)
-            self._lock_fd = fd
-            return
-        raise FolderInUseError(f"{self.path}: its lock keeps changing hands; wait, or choose another --out")
+        self._lock_fd = take_lock(self._fd, self.path, name)
+        if self._lock_fd is None:
+            self._lock_name = None
 
     def _remove_stale(self, only: str | None) -> None:
         """Remove the temporary files (and scratch folders) an interrupted command left (those
@@ -193,7 +164,7 @@ class OutputFolder:
         with os.scandir(self._fd) as entries:
             stale = [e.name for e in entries if (m := _TMP.match(e.name)) and only in (None, m["name"])]
         for name in stale:
-            _remove_tree(self._fd, name)
+            remove_tree(self._fd, name)
 
     def scratch(self) -> Path:
         """A private folder inside this one (``.scratch.XXXXXXXX.armtrack-tmp``, mode 0700) for
@@ -218,7 +189,7 @@ class OutputFolder:
             OverwriteError: ``name`` is a symbolic link.
             ConfigError: ``name`` is a file.
         """
-        _check_name(name)
+        check_name(name)
         try:
             os.mkdir(name, dir_fd=self._fd)
             made: str | None = name
@@ -227,9 +198,9 @@ class OutputFolder:
         except OSError as exc:
             raise self._write_error(name, exc) from None
         try:
-            fd = os.open(name, _DIR_FLAGS, dir_fd=self._fd)
+            fd = os.open(name, DIR_FLAGS, dir_fd=self._fd)
         except OSError as exc:
-            raise _open_error(self.path / name, exc) from None
+            raise open_error(self.path / name, exc) from None
         child = OutputFolder(self.path / name, fd, lock=None, clean=self._lock_name is not None)
         self._children.append((child, made))
         return child
@@ -287,7 +258,7 @@ class OutputFolder:
         """
         fd, tmp = self._temporary(name)
         try:
-            _allocate(fd, size)
+            allocate(fd, size)
         except OSError as exc:
             os.close(fd)
             self._discard(tmp)
@@ -320,7 +291,7 @@ class OutputFolder:
 
     def remove(self, name: str) -> None:
         """Remove the file ``name`` (a link is removed itself, never what it points to)."""
-        _check_name(name)
+        check_name(name)
         try:
             os.unlink(name, dir_fd=self._fd)
         except FileNotFoundError:
@@ -369,11 +340,11 @@ class OutputFolder:
 
     # ------------------------------------------------------------------ helpers
     def _temporary(self, name: str) -> tuple[int, str]:
-        _check_name(name)
+        check_name(name)
         for _ in range(100):
             tmp = f".{name[:200]}.{secrets.token_hex(4)}{TMP_SUFFIX}"
             try:
-                return os.open(tmp, _NEW_FLAGS, 0o666, dir_fd=self._fd), tmp
+                return os.open(tmp, NEW_FLAGS, 0o666, dir_fd=self._fd), tmp
             except FileExistsError:
                 continue
             except OSError as exc:
@@ -409,53 +380,6 @@ class OutputFolder:
         )
         error.reason = exc.strerror or str(exc)  # the system's words, for callers that phrase their own
         return error
-
-
-def _check_name(name: str) -> None:
-    if not name or "/" in name or name in (".", "..") or "\0" in name:
-        raise ConfigError(f"{name!r} is not a file name inside an output folder")
-
-
-def _open_error(path: Path, exc: OSError) -> ArmtrackError:
-    if exc.errno == errno.ELOOP or os.path.islink(path):
-        target = os.readlink(path) if os.path.islink(path) else "?"
-        return OverwriteError(
-            f"{path} -> {target}: is a symbolic link; armtrack does not write through links (even with --force), "
-            "which would create or replace files elsewhere: remove the link or choose another folder with --out DIR"
-        )
-    if exc.errno in (errno.ENOTDIR, errno.EEXIST):
-        return ConfigError(f"cannot write to {path}: it is a file, not a folder; choose another with --out DIR")
-    return ConfigError(f"cannot write to {path} ({exc.strerror or exc}); choose another with --out DIR")
-
-
-def _remove_tree(dir_fd: int, name: str) -> None:
-    """Remove the file, link or folder ``name`` of the open folder ``dir_fd`` (a folder with
-    everything in it), never following a link."""
-    with contextlib.suppress(OSError):
-        if not stat.S_ISDIR(os.stat(name, dir_fd=dir_fd, follow_symlinks=False).st_mode):
-            os.unlink(name, dir_fd=dir_fd)
-            return
-        fd = os.open(name, _DIR_FLAGS, dir_fd=dir_fd)
-        try:
-            for entry in os.listdir(fd):
-                _remove_tree(fd, entry)
-        finally:
-            os.close(fd)
-        os.rmdir(name, dir_fd=dir_fd)
-
-
-def _allocate(fd: int, size: int) -> None:
-    """Allocate ``size`` bytes of ``fd`` on disk (zeros where the file system has no fallocate)."""
-    try:
-        os.posix_fallocate(fd, 0, size)
-        return
-    except OSError as exc:
-        if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
-            raise
-    block = bytes(1 << 16)
-    for start in range(0, size, len(block)):
-        os.pwrite(fd, block[: min(len(block), size - start)], start)
-    os.fsync(fd)
 
 
 __all__ = ["LOCK", "TMP_SUFFIX", "OutputFolder", "lock_name"]

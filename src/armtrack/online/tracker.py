@@ -46,6 +46,7 @@ from armtrack.parts.observers import LinearVelocityObserver, Observer
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 from armtrack.simulation import native
+from armtrack.simulation._validate import check_size
 from armtrack.simulation.result import SimulationResult
 from armtrack.trajectories import Trajectory
 
@@ -86,6 +87,10 @@ class Tracker:
             raise ConfigError(f"Tracker: rate must be a positive frequency in Hz, got {rate:g}")
         if duration <= 0:
             raise ConfigError(f"Tracker: duration must be a positive number of seconds, got {duration:g}")
+        try:  # the buffers of duration · rate samples, estimated as simulate() estimates a sampled run's
+            check_size(robot, "sampled", duration, rate, None)
+        except ConfigError as exc:
+            raise ConfigError(f"Tracker: {str(exc).replace('t_final', 'duration')}") from None
         trajectory.check_size(robot.nv, f"robot '{robot.name}'")
         self.robot, self.trajectory = robot, trajectory
         self.controller = controller or BacksteppingController(robot)

@@ -27,6 +27,9 @@ from armtrack.trajectories.spec import check_limits as check_reference_limits
 
 #: memory (bytes) a single run may use for its recorded samples and reference grid
 MEMORY_LIMIT = 4 * 2**30
+#: RK4 steps of the plant one call may take, over all its runs (t_final · rate · substeps · N):
+#: at a few µs each (an ABA of a 7-joint arm is about 1 µs, four per step), hours of computing
+MAX_PLANT_STEPS = 2e9
 #: default spacing (s) of the recorded samples in continuous mode
 CONTINUOUS_OUTPUT_DT = 1e-3
 #: DOP853 is stable for h·|λ| ≤ 6.39 on the negative real axis (from its Butcher tableau)
@@ -142,6 +145,59 @@ def check_size(robot: Robot, mode: str, t_final: float, rate: float, output_dt: 
         f"{_size(MEMORY_LIMIT)} ({fits:.3g} periods of this {nv}-joint robot): lower the rate "
         f"(rate ≤ {fits / t_final:.3g} Hz) or shorten the run (t_final ≤ {fits / rate:.3g} s)"
     )
+
+
+def check_stages(
+    robot: Robot,
+    t_final: float,
+    rate: float,
+    *,
+    substeps: object = 1,
+    sensor: object = None,
+    actuator: object = None,
+    n_runs: int = 1,
+    what: str = "the run",
+) -> None:
+    """Refuse, before anything is allocated, a sampled run (``n_runs`` of them in a batch) whose
+    delays or substeps cannot fit:
+
+    * a sensor or actuator delay d (samples) longer than the run's n = t_final · rate periods
+      (its delayed samples would never arrive), or whose delay lines, N · d · nv floats, would
+      need more than :data:`MEMORY_LIMIT` bytes (the compiled path allocates them up front);
+    * more than :data:`MAX_PLANT_STEPS` RK4 steps of the plant, N · n · substeps.
+
+    Raises:
+        ConfigError: with the size asked, the limit and the largest setting that fits.
+    """
+    n_steps = max(1, round(t_final * rate))
+    for stage in (sensor, actuator):
+        delay = getattr(stage, "delay", 0) or 0
+        if not delay:
+            continue
+        name = f"{type(stage).__name__}(delay={delay})"
+        if delay > n_steps:
+            raise ConfigError(
+                f"{name}: a delay of {delay:.4g} samples ({delay / rate:.4g} s at {rate:g} Hz) is longer than "
+                f"{what} ({n_steps} sample periods, t_final = {t_final:g} s), so its delayed samples would never "
+                f"arrive; a delay of at most {n_steps} samples fits (or lengthen t_final)"
+            )
+        need = n_runs * delay * robot.nv * 8.0
+        if need > MEMORY_LIMIT:
+            fits = int(MEMORY_LIMIT // (n_runs * robot.nv * 8))
+            raise ConfigError(
+                f"{name}: {n_runs} delay line(s) of {delay} samples × {robot.nv} joints need about {_size(need)}; "
+                f"the limit is {_size(MEMORY_LIMIT)}: a delay of at most {fits} samples fits (or fewer runs)"
+            )
+    steps = n_runs * n_steps * int(substeps)  # type: ignore[call-overload]
+    if steps > MAX_PLANT_STEPS:
+        fits = int(MAX_PLANT_STEPS // (n_runs * n_steps))
+        runs = "" if n_runs == 1 else f"{n_runs} runs × "
+        raise ConfigError(
+            f"substeps = {substeps}: {runs}{n_steps} periods × {substeps} RK4 steps of the plant is {steps:.3g} "
+            f"steps, more than the {MAX_PLANT_STEPS:.0e} one call may take (hours of computing): at most "
+            f"substeps = {max(fits, 0)} fit"
+            + ("" if fits >= 1 else " (fewer runs, a shorter t_final or a lower rate then)")
+        )
 
 
 def check_start(

@@ -48,6 +48,7 @@ from armtrack.parts.sensors.encoder import Encoder
 from armtrack.robot import Robot
 from armtrack.simulation import loop as core
 from armtrack.simulation import native
+from armtrack.simulation._validate import check_stages
 from armtrack.simulation.batch_result import BatchResult
 from armtrack.simulation.integrators import sample_grid
 from armtrack.simulation.lockstep import Lockstep, ThreadChooser
@@ -154,20 +155,23 @@ def simulate_batch(
         robot, q0s=q0s, v0s=v0s, q_hat0s=q_hat0s, gains=gains, trajectories=trajectories,
         controllers=_per_run(controllers), observers=_per_run(observers),
     )  # fmt: skip
-    states = _initial_states(robot, n_runs, q0s, v0s, q_hat0s)
-    gain_sets = _gain_sets(robot, gains, n_runs, [s.q for s in states])
-    ctrls = _members(controllers, n_runs, "controllers") or _controllers(robot, gain_sets, n_runs)
-    obss = _members(observers, n_runs, "observers") or _observers(robot, gain_sets, n_runs, discretization)
-    plant = PinocchioPlant.ideal(robot) if plant is None else plant
-    plant.check_step(h, int(substeps), states[0].q)
+    # the sizes first (arithmetic): a batch that cannot fit is refused before N runs are built
     n_rec = n_steps // every + 1
     need = n_runs * n_rec * robot.nv * 8 * (5 + (3 if len(trajs) > 1 else 0))
     if need > MAX_RECORD_BYTES:
         raise ConfigError(
             f"recording {n_runs} runs × {n_rec} samples × {robot.nv} joints needs {need / 2**30:.1f} GiB "
             f"(limit {MAX_RECORD_BYTES / 2**30:.0f} GiB); pass a coarser output_dt (e.g. "
-            f"{every * h * max(2, int(np.ceil(need / MAX_RECORD_BYTES))):g} s)"
+            f"{every * h * max(2, int(np.ceil(need / MAX_RECORD_BYTES))):g} s) or at most "
+            f"{max(1, int(MAX_RECORD_BYTES // (need / n_runs)))} runs"
         )
+    check_stages(robot, t_final, rate, substeps=substeps, sensor=sensor, actuator=actuator, n_runs=n_runs)
+    states = _initial_states(robot, n_runs, q0s, v0s, q_hat0s)
+    gain_sets = _gain_sets(robot, gains, n_runs, [s.q for s in states])
+    ctrls = _members(controllers, n_runs, "controllers") or _controllers(robot, gain_sets, n_runs)
+    obss = _members(observers, n_runs, "observers") or _observers(robot, gain_sets, n_runs, discretization)
+    plant = PinocchioPlant.ideal(robot) if plant is None else plant
+    plant.check_step(h, int(substeps), states[0].q)
     if num_threads is None:  # a thread costs more than it saves on a handful of runs
         most = min(_available_cores(), max(1, n_runs // RUNS_PER_THREAD))
         candidates = tuple(sorted({1, most}))

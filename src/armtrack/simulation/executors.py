@@ -19,11 +19,12 @@ on the executor or the number of workers.
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import multiprocessing
 import os
 import signal
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
 from typing import Any
 
 from armtrack._validation import integer
@@ -99,7 +100,7 @@ class DaskExecutor:
             finally:
                 client.cancel(futures)
 
-    @contextmanager
+    @contextlib.contextmanager
     def _client(self):
         try:
             from distributed import Client, LocalCluster
@@ -116,9 +117,11 @@ class DaskExecutor:
             with client:
                 yield client
             return
+        # silence_logs: the workers' own log lines, down to the heartbeat error a worker logs when the
+        # scheduler closes first; a task's error reaches the client as its future's exception
         with _environment(SINGLE_THREAD_ENV), LocalCluster(
             n_workers=self.workers, threads_per_worker=1, processes=True, host="127.0.0.1", protocol="tcp",
-            dashboard_address=None, silence_logs=40,
+            dashboard_address=None, silence_logs=logging.CRITICAL,
         ) as cluster, Client(cluster) as client:  # fmt: skip
             yield client
 
@@ -179,7 +182,7 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-@contextmanager
+@contextlib.contextmanager
 def _environment(values: dict[str, str]):
     old = {k: os.environ.get(k) for k in values}
     os.environ.update(values)

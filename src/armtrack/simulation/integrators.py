@@ -11,8 +11,14 @@ def sample_grid(t_final: float, rate: float, output_dt: float | None) -> tuple[f
     ``t_final`` and the recording stride (one row every ``every`` samples).
 
     Raises:
-        ConfigError: t_final is not a whole number of periods, or output_dt not a multiple of h.
+        ConfigError: t_final is not a whole number of periods, or output_dt not a multiple of h
+            in (0, t_final] (NaN, inf and 1e300 included).
     """
+    if output_dt is not None and not (isinstance(output_dt, (int, float)) and 0 < output_dt <= t_final):
+        raise ConfigError(
+            f"output_dt = {output_dt!r} s must be a multiple of the sample period 1/{rate:g} s, at most "
+            f"t_final = {t_final:g} s (e.g. {10 / rate:g} s)"
+        )
     h = 1.0 / rate
     n_steps = round(t_final * rate)
     if abs(n_steps * h - t_final) > 1e-9 * max(1.0, t_final):

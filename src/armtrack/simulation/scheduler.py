@@ -24,7 +24,7 @@ import time
 from armtrack.errors import ConfigError
 
 #: seconds a scheduler has to accept a connection, and then to greet
-CONNECT_TIMEOUT = 5.0
+CONNECT_TIMEOUT = 3.0
 #: the protocols of distributed's comms that reach another machine and that armtrack checks
 PROTOCOLS = ("tcp", "tls")
 #: Dask's default scheduler port

@@ -139,6 +139,7 @@ def simulate(
     grid = None
     if mode == "sampled":  # rate and substeps were checked by check_arguments
         grid = sample_grid(t_final, rate, output_dt)  # checked before the (costlier) pre-check
+        _validate.check_stages(robot, t_final, rate, substeps=substeps, sensor=sensor, actuator=actuator)
     # the reference on the sampled run's own grid, evaluated once (checked there, used by the run)
     samples = _validate.check_start(
         robot, trajectory, controller, observer, x0.q, x0.q_hat, x0.v, checked, mode, check_limits, grid

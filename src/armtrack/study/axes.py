@@ -23,6 +23,7 @@ Points (one dict dotted key → value per run) are drawn by one of three methods
 from __future__ import annotations
 
 import itertools
+import math
 import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -35,6 +36,10 @@ from armtrack.errors import ConfigError
 
 METHODS = ("grid", "random", "lhs")
 SPACINGS = ("values", "linspace", "logspace")
+#: the most runs a study (and values an axis) may have: a study is held in memory whole, each
+#: run at least a kB of tables (its point and its experiment), within 4 GiB; the study's own
+#: estimate (:func:`armtrack.study.spec.check_study_size`) is finer
+MAX_RUNS = 4 * 2**30 // 1024
 
 
 @dataclass(frozen=True)
@@ -126,8 +131,13 @@ def _parse_axis(key: str, spec: object) -> Axis:
     a, b, n = float(arg[0]), float(arg[1]), arg[2]
     if not (np.isfinite(a) and np.isfinite(b)):
         raise ConfigError(f"{where}: {spacing} bounds must be finite, got {arg!r}")
-    if int(n) != n or n < 1:
+    if not np.isfinite(n) or int(n) != n or n < 1:
         raise ConfigError(f"{where}: {spacing} = [a, b, n] needs n a whole number ≥ 1, got n = {n!r}")
+    if n > MAX_RUNS:
+        raise ConfigError(
+            f"{where}: {spacing} n = {n:.4g} values; a study holds at most {MAX_RUNS} runs (each keeps its tables "
+            f"in memory): give n ≤ {MAX_RUNS}, or split the study"
+        )
     grid = np.linspace(a, b, int(n))
     values = 10.0**grid if spacing == "logspace" else grid
     return Axis(key, spacing, tuple(float(v) for v in values), (a, b))
@@ -147,9 +157,22 @@ def draw_points(axes: Sequence[Axis], method: str, *, n: int | None = None, seed
     if method == "grid":
         if n is not None:
             raise ConfigError('[sweep] n applies to method = "random" or "lhs"; a grid has the product of its axes')
+        size = math.prod(len(a.values) for a in axes)
+        if size > MAX_RUNS:
+            counts = " × ".join(str(len(a.values)) for a in axes)
+            raise ConfigError(
+                f"[sweep] the grid has {counts} = {size:.4g} runs; a study holds at most {MAX_RUNS} (each keeps its "
+                'tables in memory): use fewer values per axis, method = "random" or "lhs" with n ≤ '
+                f"{MAX_RUNS}, or split the study"
+            )
         return [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*(a.values for a in axes))]
     if n is None:
         raise ConfigError(f'[sweep] method = "{method}" needs n, the number of runs (e.g. n = 1000)')
+    if n > MAX_RUNS:
+        raise ConfigError(
+            f"[sweep] n = {n} runs; a study holds at most {MAX_RUNS} (each keeps its tables in memory): give "
+            f"n ≤ {MAX_RUNS}, or split the study"
+        )
     rng = np.random.default_rng(seed)
     if method == "random":
         u = rng.random((len(axes), n))

@@ -109,6 +109,9 @@ class Study:
         if dup is not None:
             raise ConfigError(f"[sweep.axes] '{dup}' is given twice; give each key once")
         object.__setattr__(self, "base_dir", Path(self.base_dir).resolve())
+        from armtrack.study.checks import check_study_size
+
+        check_study_size(self)  # before the points (and the runs' tables) are made
         object.__setattr__(self, "_points", draw_points(self.axes, self.method, n=self.n, seed=self.seed))
 
     @property
@@ -273,7 +276,7 @@ def _count(table: Mapping[str, Any], key: str, default: int | None, *, minimum: 
 def _positive(table: Mapping[str, Any], key: str) -> float | None:
     if key not in table:
         return None
-    return real(table[key], f"[sweep] {key}", "a positive number of seconds", minimum=0.0, allow_inf=True)
+    return real(table[key], f"[sweep] {key}", "a positive number of seconds", minimum=0.0)
 
 
 # ---------------------------------------------------------------------- validation
@@ -293,6 +296,12 @@ def validate_study(study: Study, *, validate_all_max: int = VALIDATE_ALL_MAX) ->
             tables = copy.deepcopy(study.experiment)
             set_dotted(tables, axis.key, value)
             _build(study, tables, f"axis '{axis.key}' = {value!r}")
+    from armtrack.study.checks import check_record_dt
+
+    try:  # every rate and duration is a valid number now
+        check_record_dt(study)
+    except ConfigError as exc:
+        raise with_context(exc, _name(study)) from None
     if study.n_runs <= validate_all_max:
         for run in study.runs():
             _build(study, run.tables, f"run {run.run_id} ({_describe(run.point)})")
