@@ -7,6 +7,11 @@ a copy).
 
 from __future__ import annotations
 
+import hashlib
+import os
+from collections.abc import Callable
+from pathlib import Path
+
 import pytest
 
 from armtrack import Robot
@@ -31,3 +36,23 @@ def panda() -> Robot:
 def kinova() -> Robot:
     """Kinova Jaco2: 3 continuous + 3 revolute joints (nq = 9, nv = 6)."""
     return Robot.from_example("kinova")
+
+
+def _snapshot(root: Path) -> dict[str, str]:
+    """Every entry under ``root``: a file's SHA-256, a link's target, ``"dir"`` for a folder."""
+    tree: dict[str, str] = {}
+    for path in sorted(root.rglob("*")):
+        if path.is_symlink():
+            tree[str(path)] = "-> " + os.readlink(path)
+        elif path.is_dir():
+            tree[str(path)] = "dir"
+        else:
+            tree[str(path)] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return tree
+
+
+@pytest.fixture
+def snapshot() -> Callable[[Path], dict[str, str]]:
+    """``snapshot(folder)``: names and bytes of everything under a folder, to show that a
+    refused command created, changed or removed nothing there (compare two snapshots)."""
+    return _snapshot

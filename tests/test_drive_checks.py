@@ -172,5 +172,5 @@ def test_drive_never_replaces_a_log_without_force(tmp_path, capsys):
     out.mkdir()
     (out / "trajectory.csv").write_text("keep me")
     assert main(["drive", str(EXAMPLE), "--franka", "127.0.0.77", "--out", str(out)]) == 2
-    assert "trajectory.csv already exist; pass --force" in capsys.readouterr().err
+    assert "trajectory.csv already exists; pass --force to replace" in capsys.readouterr().err
     assert (out / "trajectory.csv").read_text() == "keep me"

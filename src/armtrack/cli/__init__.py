@@ -14,11 +14,12 @@ from armtrack.cli._console import (
     EXIT_DIVERGED,
     EXIT_INTERRUPTED,
     EXIT_OK,
+    EXIT_WRITE_FAILED,
     command_output,
     exit_codes_text,
     for_cli,
 )
-from armtrack.errors import ArmtrackError, DivergenceError
+from armtrack.errors import ArmtrackError, DivergenceError, OutputError
 
 # sub-command name -> module in armtrack.cli
 COMMANDS = {
@@ -74,6 +75,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except DivergenceError as exc:
         print(f"armtrack {args.command}: error: {for_cli(str(exc))}", file=sys.stderr)
         return EXIT_DIVERGED
+    except OutputError as exc:
+        print(f"armtrack {args.command}: error: {for_cli(str(exc))}", file=sys.stderr)
+        return EXIT_WRITE_FAILED
     except ArmtrackError as exc:
         print(f"armtrack {args.command}: error: {for_cli(str(exc))}", file=sys.stderr)
         return EXIT_BAD_INPUT

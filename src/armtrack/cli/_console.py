@@ -25,6 +25,7 @@ EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
 EXIT_NOT_CERTIFIED = 4
+EXIT_WRITE_FAILED = 5
 EXIT_INTERRUPTED = 130
 EXIT_CODES = {
     EXIT_OK: "success (certify: the report was written, certified or not, unless --strict)",
@@ -32,6 +33,7 @@ EXIT_CODES = {
     EXIT_BAD_INPUT: "bad input: an option, file, setting or output path was refused before anything ran",
     EXIT_DIVERGED: "the simulated closed loop diverged (nothing was written)",
     EXIT_NOT_CERTIFIED: "certify --strict: the stability conditions do not hold",
+    EXIT_WRITE_FAILED: "an output could not be written (e.g. a full disk); no file was left half-written",
     EXIT_INTERRUPTED: "interrupted (Ctrl-C)",
 }
 
@@ -121,6 +123,7 @@ __all__ = [
     "EXIT_INTERRUPTED",
     "EXIT_NOT_CERTIFIED",
     "EXIT_OK",
+    "EXIT_WRITE_FAILED",
     "command_output",
     "configure_logging",
     "exit_codes_text",

@@ -26,6 +26,7 @@ from armtrack.experiment import (
     check_outputs,
     experiment_from_dict,
     load_experiment,
+    open_outputs,
     parse_gains,
     run_experiment,
 )
@@ -174,8 +175,9 @@ def _execute(exp: Experiment, args: argparse.Namespace) -> int:
     check_outputs(out, overwrite=args.force, extra=[args.html] if args.html is not None else [], fmt=exp.figure_format)
     if viz is not None:
         exp.robot.visual_model()  # so are missing meshes
-    _log.info("%s", _headline(exp))
-    result, summary = run_experiment(exp, out, overwrite=args.force, progress=args.progress)
+    with open_outputs(out, overwrite=args.force, fmt=exp.figure_format) as folder:  # locked while the run lasts
+        _log.info("%s", _headline(exp))
+        result, summary = run_experiment(exp, folder, progress=args.progress)
     print(format_summary(summary, out))
     if args.html is not None:
         path = viz.export_html(exp.robot, result, args.html, overwrite=args.force)

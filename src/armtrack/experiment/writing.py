@@ -5,6 +5,7 @@ file without ``overwrite``.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -60,10 +61,21 @@ def check_outputs(
     return out
 
 
+def open_outputs(out_dir: str | Path, *, overwrite: bool = False, fmt: str = "png") -> outputs.OutputFolder:
+    """The run's output folder checked (:func:`check_outputs`), opened and locked, for a caller
+    that holds it longer than :func:`run_experiment` (``with open_outputs(out) as folder:``)."""
+    return outputs.output_folder(out_dir, files=output_files(fmt), overwrite=overwrite)
+
+
 def run_experiment(
-    exp: Experiment, out_dir: str | Path | None = None, *, overwrite: bool = False, progress: bool = True
+    exp: Experiment,
+    out_dir: str | Path | outputs.OutputFolder | None = None,
+    *,
+    overwrite: bool = False,
+    progress: bool = True,
 ) -> tuple[SimulationResult, dict[str, Any]]:
-    """Simulate ``exp`` and write its outputs to ``out_dir`` (default ``exp.output_dir``).
+    """Simulate ``exp`` and write its outputs to ``out_dir`` (default ``exp.output_dir``; or an
+    :class:`~armtrack.io.folder.OutputFolder` the caller opened with :func:`open_outputs`).
 
     Files (nothing else in the folder is touched):
 
@@ -96,8 +108,12 @@ def run_experiment(
 
     fmt = exp.figure_format
     names = dict(zip(OUTPUT_FILES, output_files(fmt), strict=True))
-    out_dir = exp.output_dir if out_dir is None else out_dir
-    with outputs.output_folder(out_dir, files=list(names.values()), overwrite=overwrite) as folder:
+    if isinstance(out_dir, outputs.OutputFolder):  # the caller holds it (checked and locked)
+        folder = contextlib.nullcontext(out_dir)
+    else:
+        out = exp.output_dir if out_dir is None else out_dir
+        folder = outputs.output_folder(out, files=list(names.values()), overwrite=overwrite)
+    with folder as folder:
         tick = time.perf_counter()
         result = exp.simulate(progress=progress)
         wall = time.perf_counter() - tick
@@ -128,4 +144,12 @@ def run_experiment(
     return result, summary
 
 
-__all__ = ["FIGURE_STEMS", "OUTPUT_FILES", "check_outputs", "output_files", "output_paths", "run_experiment"]
+__all__ = [
+    "FIGURE_STEMS",
+    "OUTPUT_FILES",
+    "check_outputs",
+    "open_outputs",
+    "output_files",
+    "output_paths",
+    "run_experiment",
+]

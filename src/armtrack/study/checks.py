@@ -10,17 +10,16 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from typing import TYPE_CHECKING
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 from armtrack.errors import ConfigError
 from armtrack.experiment import Experiment
 from armtrack.simulation._validate import CONTINUOUS_OUTPUT_DT, MEMORY_LIMIT
-
-if TYPE_CHECKING:
-    from armtrack.study.spec import Study
+from armtrack.study.axes import Axis
 
 
-def check_study_size(study: Study) -> None:
+def check_study_size(experiment: Mapping[str, Any], axes: Sequence[Axis], method: str, n: object) -> None:
     """Refuse a study whose runs would not fit in memory, before any is made: each run keeps
     its point and a copy of the experiment's tables, about 4 × (its JSON size + 100 bytes per
     axis) (measured: 1.8 kB for the Panda example's 0.5 kB experiment), against the memory
@@ -29,13 +28,13 @@ def check_study_size(study: Study) -> None:
     Raises:
         ConfigError: with the number of runs, the estimate, the limit and how many would fit.
     """
-    if study.method == "grid":
-        runs = math.prod(len(a.values) for a in study.axes)
-    elif isinstance(study.n, int) and not isinstance(study.n, bool):
-        runs = study.n
+    if method == "grid":
+        runs = math.prod(len(a.values) for a in axes)
+    elif isinstance(n, int) and not isinstance(n, bool):
+        runs = n
     else:
         return  # draw_points refuses it
-    per_run = 4 * (len(json.dumps(study.experiment, default=str)) + 100 * len(study.axes))
+    per_run = 4 * (len(json.dumps(experiment, default=str)) + 100 * len(axes))
     if runs * per_run > MEMORY_LIMIT:
         fits = MEMORY_LIMIT // per_run
         raise ConfigError(
@@ -45,7 +44,9 @@ def check_study_size(study: Study) -> None:
         )
 
 
-def check_record_dt(study: Study) -> None:
+def check_record_dt(
+    record_dt: float | None, experiment: Mapping[str, Any], points: Sequence[Mapping[str, Any]]
+) -> None:
     """Refuse a ``[sweep] record_dt`` the runs cannot be recorded at, before any run: it must be
     finite, at most every run's ``t_final``, and a multiple of every sampled run's period 1/rate
     (of the 1 ms output spacing of a continuous run).
@@ -53,13 +54,13 @@ def check_record_dt(study: Study) -> None:
     Raises:
         ConfigError: naming the value, the run setting it does not fit and a value that does.
     """
-    dt = study.record_dt
+    dt = record_dt
     if dt is None:
         return
     fields = {f.name: f.default for f in dataclasses.fields(Experiment)}
-    sim = study.experiment.get("simulation", {}) if isinstance(study.experiment.get("simulation"), dict) else {}
+    sim = experiment.get("simulation", {}) if isinstance(experiment.get("simulation"), dict) else {}
     keys = ("mode", "rate", "t_final")
-    combos = {tuple(p.get(f"simulation.{k}", sim.get(k, fields[k])) for k in keys) for p in study.points}
+    combos = {tuple(p.get(f"simulation.{k}", sim.get(k, fields[k])) for k in keys) for p in points}
     steps = {(1.0 / float(rate) if mode == "sampled" else CONTINUOUS_OUTPUT_DT, mode, float(t_final))
              for mode, rate, t_final in combos}  # fmt: skip
     for step, mode, t_final in sorted(steps):

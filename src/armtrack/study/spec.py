@@ -42,6 +42,7 @@ from armtrack.errors import ArmtrackError, ConfigError, DivergenceError
 from armtrack.experiment import Experiment, experiment_from_dict
 from armtrack.io.toml import read_toml
 from armtrack.study.axes import METHODS, Axis, draw_points, parse_axes, run_seed
+from armtrack.study.checks import check_record_dt, check_study_size
 
 SWEEP_KEYS = ("method", "n", "seed", "chunk", "record_dt", "axes")
 #: every run is validated up front when the study has at most this many (about 15 ms each)
@@ -109,9 +110,7 @@ class Study:
         if dup is not None:
             raise ConfigError(f"[sweep.axes] '{dup}' is given twice; give each key once")
         object.__setattr__(self, "base_dir", Path(self.base_dir).resolve())
-        from armtrack.study.checks import check_study_size
-
-        check_study_size(self)  # before the points (and the runs' tables) are made
+        check_study_size(self.experiment, self.axes, self.method, self.n)  # before the points and the runs are made
         object.__setattr__(self, "_points", draw_points(self.axes, self.method, n=self.n, seed=self.seed))
 
     @property
@@ -296,10 +295,8 @@ def validate_study(study: Study, *, validate_all_max: int = VALIDATE_ALL_MAX) ->
             tables = copy.deepcopy(study.experiment)
             set_dotted(tables, axis.key, value)
             _build(study, tables, f"axis '{axis.key}' = {value!r}")
-    from armtrack.study.checks import check_record_dt
-
     try:  # every rate and duration is a valid number now
-        check_record_dt(study)
+        check_record_dt(study.record_dt, study.experiment, study.points)
     except ConfigError as exc:
         raise with_context(exc, _name(study)) from None
     if study.n_runs <= validate_all_max:

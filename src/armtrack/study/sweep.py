@@ -108,8 +108,11 @@ def run_study(
     """Validate and run ``study``, writing ``out_dir/results.parquet`` (see :mod:`armtrack.study.storage`).
 
     Raises:
-        ConfigError / the experiment's errors: a bad study (before anything runs).
+        ConfigError / the experiment's errors: a bad study, output folder, worker count or
+            scheduler (all before anything runs or any file is written).
         OverwriteError: ``out_dir`` holds results and neither ``resume`` nor ``force``.
+        FolderInUseError: another command writes to ``out_dir``.
+        OutputError: a file could not be written (a full disk); every chunk stored is kept.
         KeyboardInterrupt: after storing every chunk finished so far.
     """
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
@@ -119,9 +122,9 @@ def run_study(
     base = validate_study(study)
     chunks = store.chunks
     engine = make_executor(executor, workers=workers, scheduler=scheduler, tasks=len(chunks))
-    log(f"{Path(study.source).name}: " + estimate(study, chunks, base.robot.nv).text(engine.workers))
-    finished = store.open(resume=resume, force=force, session=engine.describe())
+    finished = store.open(resume=resume, force=force, session=engine.describe())  # locked from here on
     try:
+        log(f"{Path(study.source).name}: " + estimate(study, chunks, base.robot.nv).text(engine.workers))
         todo = [c for c in chunks if c.chunk_id not in finished]
         skipped = sum(len(c.runs) for c in chunks if c.chunk_id in finished)
         if resume:
