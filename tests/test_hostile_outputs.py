@@ -173,6 +173,7 @@ def test_sweep_force_never_deletes_through_a_linked_parts_folder(snapshot, tmp_p
     elsewhere.mkdir()
     (elsewhere / "chunk-000000.parquet").write_text("not armtrack's")
     assert main(_argv("sweep", tmp_path, out)) == 0
+    capsys.readouterr()
     shutil.rmtree(out / "parts")
     (out / "parts").symlink_to(elsewhere)
     before = snapshot(tmp_path)

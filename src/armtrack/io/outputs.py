@@ -97,19 +97,19 @@ def check_path(path: str | Path, what: str = "output folder", hint: str = _HINT)
         raise ConfigError(
             f"the {what} is a path of {len(encoded)} bytes; armtrack writes to paths of at most {PATH_MAX}; {hint}"
         )
-    for part in out.parts:
-        size = len(os.fsencode(part))
-        if size > _name_max(out):
-            raise ConfigError(
-                f"the {what} {str(out)[:60]}…: the name {part[:24]!r}… is {size} bytes long; the file system takes "
-                f"names of at most {_name_max(out)} bytes; {hint}"
-            )
+    longest = max(out.parts, key=lambda part: len(os.fsencode(part)), default="")
+    size, limit = len(os.fsencode(longest)), _name_max(out)
+    if size > limit:
+        raise ConfigError(
+            f"the {what} {str(out)[:60]}…: the name {longest[:24]!r}… is {size} bytes long; the file system takes "
+            f"names of at most {limit} bytes; {hint}"
+        )
     return out
 
 
 def _name_max(path: Path) -> int:
     existing = path
-    while not existing.exists() and existing != existing.parent:
+    while not os.path.lexists(existing) and existing != existing.parent:
         existing = existing.parent
     try:
         return min(int(os.pathconf(existing, "PC_NAME_MAX")), 4096)
