@@ -30,6 +30,8 @@ COMMANDS = {
     "compare": "compare",
     "sweep": "sweep",
     "drive": "drive",
+    "excite": "excite",
+    "identify": "identify",
 }
 
 

@@ -3,8 +3,9 @@
 * ``trajectory.csv`` — the drive in the same format as ``armtrack run`` (every 0.01 s: ``t``,
   then per joint ``q, q_ref, v, v_hat, tau``; ``v`` is the robot's measured q̇, a diagnostic);
 * ``drive.csv`` — every sample: ``t``, the robot-clock period (ms), the step latency of the
-  tracker and of the whole callback (µs), the torque-limit flag and the published command
-  u = τ − G(q) per joint (N·m);
+  tracker and of the whole callback (µs), the torque-limit flag, the published command
+  u = τ − G(q) per joint (N·m), the measured joint positions ``q[joint]`` (rad) and the joint
+  torque the robot reports ``tau_J[joint]`` (N·m): the log ``armtrack identify`` reads;
 * ``robot.urdf`` — the robot's URDF with its flange load, as armtrack modelled it;
 * ``experiment.toml`` — the same experiment on that URDF, for ``armtrack run``;
 * ``model/`` — that ``armtrack run`` (``trajectory.csv``, ``summary.json``, figures);
@@ -88,10 +89,10 @@ _NUMBER_BYTES = 17
 
 def drive_csv_bytes(joint_names: Sequence[str], rows: int) -> int:
     """An upper bound of the size of ``drive.csv`` (bytes) for ``rows`` samples of these joints:
-    the header, then per row 5 + nv numbers of at most :data:`_NUMBER_BYTES` characters, their
+    the header, then per row 5 + 3 nv numbers of at most :data:`_NUMBER_BYTES` characters, their
     commas and the line end."""
-    header = len(",".join([*_CSV_COLUMNS, *(f"u[{j}]" for j in joint_names)]).encode()) + 2
-    return header + rows * ((len(_CSV_COLUMNS) + len(joint_names)) * (_NUMBER_BYTES + 1) + 2)
+    header = len(",".join([*_CSV_COLUMNS, *_joint_columns(joint_names)]).encode()) + 2
+    return header + rows * ((len(_CSV_COLUMNS) + 3 * len(joint_names)) * (_NUMBER_BYTES + 1) + 2)
 
 
 def reserve_log(folder, sizes: Mapping[str, int]) -> None:
@@ -121,15 +122,20 @@ def drive_csv_text(log) -> str:
     """``drive.csv``: one row per sample of the torque loop (see the module docstring)."""
     res: SimulationResult | None = log.result
     names = log.joint_names if res is None else res.joint_names
-    header = [*_CSV_COLUMNS, *(f"u[{j}]" for j in names)]
+    header = [*_CSV_COLUMNS, *_joint_columns(names)]
     buffer = io.StringIO()
     w = csv.writer(buffer)
     w.writerow(header)
     for k in range(0 if res is None else len(res.t)):
         row = [res.t[k], log.period[k] * 1e3, log.step_latency[k] * 1e6, log.loop_latency[k] * 1e6,
-               int(log.at_limit[k])]  # fmt: skip
-        w.writerow([f"{x:.10g}" for x in row] + [f"{x:.10g}" for x in log.command[k]])
+               int(log.at_limit[k]), *log.command[k], *res.q[k], *log.joint_torque[k]]  # fmt: skip
+        w.writerow([f"{x:.10g}" for x in row])
     return buffer.getvalue()
+
+
+def _joint_columns(names: Sequence[str]) -> list[str]:
+    """Per joint: the command u, the measured q (joint coordinates, rad) and the robot's tau_J."""
+    return [*(f"u[{j}]" for j in names), *(f"q[{j}]" for j in names), *(f"tau_J[{j}]" for j in names)]
 
 
 def _toml_value(x: Any) -> str:
@@ -141,6 +147,8 @@ def _toml_value(x: Any) -> str:
         return json.dumps(x, ensure_ascii=False)
     if isinstance(x, (list, tuple)):
         return "[" + ", ".join(_toml_value(v) for v in x) + "]"
+    if isinstance(x, Mapping):  # an inline table, e.g. [robot] lock = {joint = 0.1}
+        return "{" + ", ".join(f"{json.dumps(str(k))} = {_toml_value(v)}" for k, v in x.items()) + "}"
     raise TypeError(f"cannot write {x!r} to TOML")
 
 
