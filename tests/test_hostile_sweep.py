@@ -303,7 +303,8 @@ def test_a_huge_base_file_is_refused_before_it_is_read(tmp_path):
 @pytest.mark.parametrize("text", [b'base = "exp.toml"\n[sweep]\n# caf\xe9\n', b"[sweep]\n" + b"a = " + b"[" * 100_000])
 def test_hostile_study_files_go_through_the_one_toml_reader(tmp_path, text):
     (tmp_path / "study.toml").write_bytes(text)
-    with pytest.raises(ConfigError, match=r"study\.toml: (not a text file in UTF-8 \(byte 31|.*nested more than 32 levels)"):
+    expected = r"study\.toml: (not a text file in UTF-8 \(byte 31|.*nested more than 32 levels)"
+    with pytest.raises(ConfigError, match=expected):
         load_study(tmp_path / "study.toml")
 
 

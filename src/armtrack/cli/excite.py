@@ -87,51 +87,44 @@ def _settings(args: argparse.Namespace, robot) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     """``armtrack excite``."""
-    from armtrack.drive.report import write_experiment_toml
-    from armtrack.drive.safety import SafetyLimits
     from armtrack.experiment.loading import load_robot
     from armtrack.identify.excitation import design_excitation
-    from armtrack.identify.figures import excitation_figure
-    from armtrack.io.formats import dumps
-    from armtrack.plotting import save_figure
+    from armtrack.io import outputs as _outputs
 
     table = robot_table(args)
     robot = load_robot(table)
     settings = _settings(args, robot)
-    out = _check(args.out, args.force)
-    series, report = design_excitation(robot, settings)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / FILES[0]).write_text(dumps({**series.to_dict(), "design": report}, indent=2) + "\n", encoding="utf-8")
-    if "urdf" in table:
-        table = {**table, "urdf": str(Path(table["urdf"]).resolve())}
+    with _outputs.output_folder(args.out, files=FILES, overwrite=args.force) as folder:  # locked for the command
+        series, report = design_excitation(robot, settings)
+        if "urdf" in table:
+            table = {**table, "urdf": str(Path(table["urdf"]).resolve())}
+        with folder.transaction():  # the four files take their names together, or none does
+            _write(folder, series, report, robot, table)
+    _print(report, robot, folder.path)
+    return 0
+
+
+def _write(folder, series, report: dict[str, Any], robot, table: dict[str, Any]) -> None:
+    """The excitation, the two experiment files that play it and its figure, through ``folder``."""
+    from armtrack.drive.report import experiment_toml_text
+    from armtrack.drive.safety import SafetyLimits
+    from armtrack.identify.figures import excitation_figure
+    from armtrack.io.formats import dumps
+    from armtrack.plotting import write_figure
+
+    folder.write_text(FILES[0], dumps({**series.to_dict(), "design": report}, indent=2) + "\n")
     tables = _tables(series.duration, table)
     header = f"written by armtrack excite: the excitation {FILES[0]} on the robot's model (armtrack run)"
-    write_experiment_toml(out / FILES[1], tables, header, overwrite=True)
+    folder.write_text(FILES[1], experiment_toml_text(tables, header))
     drive = {k: v for k, v in tables.items() if k not in ("robot", "output")}
     drive["drive"] = SafetyLimits().to_dict()
     drive["output"] = {"dir": "drive"}
     header = (f"written by armtrack excite: the excitation {FILES[0]} on a Franka arm (armtrack drive); the [drive]\n"
               "settings are the defaults: the tracking error of a fast excitation on a nominal model may need a "
               "larger max_tracking_error")  # fmt: skip
-    write_experiment_toml(out / FILES[2], drive, header, overwrite=True)
-    save_figure(excitation_figure(series, report, robot.joint_names), out / FILES[3], overwrite=True)
-    _print(report, robot, out)
-    return 0
-
-
-def _check(out: Path, force: bool) -> Path:
-    from armtrack.errors import OverwriteError
-    from armtrack.io import outputs as _outputs
-
-    folder = _outputs.check_folder(out)
-    paths = [folder / f for f in FILES]
-    _outputs.check_no_links(paths)
-    existing = [str(p) for p in paths if p.exists()]
-    if existing and not force:
-        raise OverwriteError(
-            f"{', '.join(existing)} already exist; pass --force to replace, or choose another --out DIR"
-        )
-    return folder
+    folder.write_text(FILES[2], experiment_toml_text(drive, header))
+    with folder.file(FILES[3]) as fh:
+        write_figure(excitation_figure(series, report, robot.joint_names), fh, "png")
 
 
 def _tables(duration: float, robot: dict[str, Any]) -> dict[str, Any]:

@@ -88,14 +88,14 @@ def run(args: argparse.Namespace) -> int:
     settings = IdentifySettings(method=args.method, terms=terms, cutoff=args.cutoff, derivatives=args.derivatives,
                                 torque_shift=args.torque_shift, min_velocity=args.min_velocity)  # fmt: skip
     require_urdf(robot)  # before any log is read
-    report.check_outputs(args.out, overwrite=args.force, fmt=args.format)
-    band = None if args.excitation is None else FourierSeries.from_file(args.excitation, robot.joint_names).band
-    given = args.derivatives == "given"
-    logs = [read_log(p, robot.joint_names, derivatives=given) for p in args.logs]
-    check = None if args.validate is None else read_log(args.validate, robot.joint_names, derivatives=given)
-    result = identify(logs, robot, settings, band=band)
-    validation = None if check is None else result.validate(check)
-    files = report.write(result, args.out, validation=validation, overwrite=args.force, fmt=args.format)
+    with report.open_outputs(args.out, overwrite=args.force, fmt=args.format) as folder:  # locked for the command
+        band = None if args.excitation is None else FourierSeries.from_file(args.excitation, robot.joint_names).band
+        given = args.derivatives == "given"
+        logs = [read_log(p, robot.joint_names, derivatives=given) for p in args.logs]
+        check = None if args.validate is None else read_log(args.validate, robot.joint_names, derivatives=given)
+        result = identify(logs, robot, settings, band=band)
+        validation = None if check is None else result.validate(check)
+        files = report.write(result, folder, validation=validation, fmt=args.format)
     for line in report.summary_lines(result, validation):
         print(line)
     print(f"wrote {', '.join(files)} to {args.out}", file=sys.stdout)

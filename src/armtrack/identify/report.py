@@ -24,7 +24,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from armtrack.errors import OverwriteError
 from armtrack.identify.result import Identification, Validation
 from armtrack.identify.urdf import write_identified_urdf
 from armtrack.io import outputs as _outputs
@@ -42,18 +41,21 @@ def output_files(fmt: str = "png", validated: bool = True) -> tuple[str, ...]:
     return (IDENTIFIED_URDF, IDENTIFICATION_JSON, f"{torque}.{fmt}", f"parameters.{fmt}")
 
 
+def _all_files(fmt: str) -> list[str]:
+    return sorted({*output_files(fmt, True), *output_files(fmt, False)})
+
+
 def check_outputs(out: str | Path, *, overwrite: bool, fmt: str = "png") -> Path:
-    """Refuse before any work: a folder that cannot be written, links, or existing files without ``overwrite``."""
-    folder = _outputs.check_folder(out)
-    paths = [folder / name for name in {*output_files(fmt, True), *output_files(fmt, False)}]
-    _outputs.check_no_links(paths)
-    existing = sorted(str(p) for p in paths if p.exists())
-    if existing and not overwrite:
-        raise OverwriteError(
-            f"{', '.join(existing)} already exist; pass --force (overwrite=True) to replace, or choose another "
-            "--out DIR"
-        )
-    return folder
+    """Refuse before any work (the checks of :func:`armtrack.io.outputs.check_output_folder`;
+    nothing is created): a folder that cannot be written, links, or existing files without
+    ``overwrite``."""
+    return _outputs.check_output_folder(out, files=_all_files(fmt), overwrite=overwrite)
+
+
+def open_outputs(out: str | Path, *, overwrite: bool, fmt: str = "png") -> _outputs.OutputFolder:
+    """The folder checked (:func:`check_outputs`), created, opened and locked for the caller's
+    life (``with open_outputs(out, overwrite=force) as folder:``); give it to :func:`write`."""
+    return _outputs.output_folder(out, files=_all_files(fmt), overwrite=overwrite)
 
 
 def to_dict(ident: Identification, validation: Validation | None = None) -> dict[str, Any]:
@@ -117,28 +119,35 @@ def to_dict(ident: Identification, validation: Validation | None = None) -> dict
     }
 
 
-def write(ident: Identification, out: str | Path, *, validation: Validation | None = None,
+def write(ident: Identification, out: str | Path | _outputs.OutputFolder, *, validation: Validation | None = None,
           overwrite: bool = False, fmt: str = "png", figures: bool = True) -> list[str]:  # fmt: skip
-    """Write the folder's files (see the module; ``figures=False``: the URDF and the JSON only);
-    returns their names."""
-    from armtrack.identify import figures as figures_module
-    from armtrack.plotting import save_figure
+    """Write the folder's files (see the module; ``figures=False``: the URDF and the JSON only)
+    through the output policy (atomic, never through a link, the folder locked; ``out`` a path
+    or a folder from :func:`open_outputs`); returns their names. The files take their names
+    together, or none does."""
+    import contextlib
 
-    folder = check_outputs(out, overwrite=overwrite, fmt=fmt)
+    from armtrack.identify import figures as figures_module
+    from armtrack.plotting import write_figure
+
     text = Path(ident.robot.urdf_path).read_text(encoding="utf-8-sig")
     terms = ident.joint_terms()
     links = {link: own for link, own in zip(ident.regressor.body_links, ident.own_links(), strict=True)}
     dynamics = {
         j: (float(terms["damping"][i]), float(terms["friction"][i])) for i, j in enumerate(ident.robot.joint_names)
     }
-    folder.mkdir(parents=True, exist_ok=True)
     names = list(output_files(fmt, validation is not None))
-    (folder / IDENTIFIED_URDF).write_text(write_identified_urdf(text, links, dynamics), encoding="utf-8")
-    (folder / IDENTIFICATION_JSON).write_text(dumps(to_dict(ident, validation), indent=2) + "\n", encoding="utf-8")
-    if not figures:
-        return names[:2]
-    save_figure(figures_module.torque_figure(ident, validation), folder / names[2], overwrite=True)
-    save_figure(figures_module.parameter_figure(ident), folder / names[3], overwrite=True)
+    held = isinstance(out, _outputs.OutputFolder)
+    opened = contextlib.nullcontext(out) if held else open_outputs(out, overwrite=overwrite, fmt=fmt)
+    with opened as folder, folder.transaction():
+        folder.write_text(IDENTIFIED_URDF, write_identified_urdf(text, links, dynamics))
+        folder.write_text(IDENTIFICATION_JSON, dumps(to_dict(ident, validation), indent=2) + "\n")
+        if not figures:
+            return names[:2]
+        for name, fig in ((names[2], figures_module.torque_figure(ident, validation)),
+                          (names[3], figures_module.parameter_figure(ident))):  # fmt: skip
+            with folder.file(name) as fh:
+                write_figure(fig, fh, fmt)
     return names
 
 
@@ -178,4 +187,4 @@ def summary_lines(ident: Identification, validation: Validation | None = None) -
     return lines
 
 
-__all__ = ["check_outputs", "output_files", "summary_lines", "to_dict", "write"]
+__all__ = ["check_outputs", "open_outputs", "output_files", "summary_lines", "to_dict", "write"]
