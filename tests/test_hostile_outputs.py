@@ -53,6 +53,7 @@ chunk = 1
 def _inputs(tmp_path: Path) -> None:
     (tmp_path / "exp.toml").write_text(EXPERIMENT)
     (tmp_path / "study.toml").write_text(STUDY)
+    (tmp_path / "log.csv").write_text("t,q[joint1],q[joint2],tau[joint1],tau[joint2]\n0,0,0,0,0\n")
 
 
 #: every command, as the command line that writes to OUT (a folder, or the file OUT/bench.json),
@@ -77,6 +78,16 @@ COMMANDS = {
         ["drive", str(ROOT / "examples" / "drive_fr3.toml"), "--franka", "127.0.0.77", "--out", "{out}"],
         "drive.csv",
         "franky",
+    ),
+    "excite": (
+        ["excite", "--robot", "paper_arm", "--duration", "20", "--out", "{out}"],
+        "excitation.json",
+        "excitation:",
+    ),
+    "identify": (
+        ["identify", "{tmp}/log.csv", "--robot", "paper_arm", "--method", "wls", "--out", "{out}"],
+        "identified.urdf",
+        "standard parameters",
     ),
 }
 

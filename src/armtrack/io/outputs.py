@@ -1,5 +1,6 @@
 """The one policy of the places armtrack writes to, for every command (``run``, ``track``,
-``paper``, ``certify``, ``sweep``, ``compare``, ``drive``, ``bench``) and the library's writers.
+``paper``, ``certify``, ``sweep``, ``compare``, ``drive``, ``bench``, ``excite``, ``identify``)
+and the library's writers.
 
 A command calls :func:`output_folder` (a folder of files) or :func:`output_file` (a single
 file) before any work, and writes every file through the
