@@ -26,6 +26,7 @@ EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
 EXIT_NOT_CERTIFIED = 4
 EXIT_WRITE_FAILED = 5
+EXIT_GROWING = 6
 EXIT_INTERRUPTED = 130
 EXIT_CODES = {
     EXIT_OK: "success (certify: the report was written, certified or not, unless --strict)",
@@ -34,6 +35,8 @@ EXIT_CODES = {
     EXIT_DIVERGED: "the simulated closed loop diverged (nothing was written)",
     EXIT_NOT_CERTIFIED: "certify --strict: the stability conditions do not hold",
     EXIT_WRITE_FAILED: "an output could not be written (e.g. a full disk); no file was left half-written",
+    EXIT_GROWING: "track/run: the sampled loop was predicted unstable (ρ ≥ 1) and the run's error grows; "
+    "the results were written and the verdict printed",
     EXIT_INTERRUPTED: "interrupted (Ctrl-C)",
 }
 
@@ -48,6 +51,10 @@ CLI_REMEDIES: tuple[tuple[str, str], ...] = (
     ("--force (overwrite=True)", "--force"),
     ("--allow-unstable (allow_unstable=True)", "--allow-unstable"),
     ("pass overwrite=True to replace it", "pass --force to replace it"),
+    (
+        "(simulate(..., substeps=N); [simulation] substeps = N in an experiment file)",
+        "(--substeps N, or [simulation] substeps = N in an experiment file)",
+    ),
 )
 
 _LOGGER = "armtrack"
@@ -119,6 +126,7 @@ __all__ = [
     "EXIT_BAD_INPUT",
     "EXIT_CODES",
     "EXIT_DIVERGED",
+    "EXIT_GROWING",
     "EXIT_INTERNAL",
     "EXIT_INTERRUPTED",
     "EXIT_NOT_CERTIFIED",

@@ -26,6 +26,9 @@ from typing import Any
 
 from armtrack.errors import ArmtrackError, ConfigError, DivergenceError
 
+#: the clocks of --franka-sim (armtrack.drive.sim.CLOCKS, without importing it)
+SIM_CLOCKS = ("lockstep", "realtime")
+
 #: exit codes of ``armtrack drive``; every code but 2 means that the robot moved
 EXIT_CODES = {
     0: "done: the reference was tracked to t_final; the log is written",
@@ -56,6 +59,17 @@ experiment file: as for armtrack run (see armtrack run --help), without [robot],
 A loop that armtrack's sampled-loop check predicts unstable (spectral radius ρ ≥ 1 on the
 robot's model) is refused before moving unless --allow-unstable.
 
+--franka-sim clocks (--sim-clock):
+  lockstep  (default) each 1 ms step of the simulated arm waits for the torque of the sample
+            before it, never faster than the wall clock: a busy computer slows the drive down
+            but never makes it miss, skip or delay a sample (late steps are counted, not
+            aborted on)
+  realtime  franky-sim's own 1 kHz wall clock, as a robot: a late torque is not waited for,
+            the previous one is held; a busy computer can then skip samples or end the motion
+            (franky's 50 ms torque watchdog, max_missed_deadlines)
+
+An abort's reason is printed on stderr (also with -q).
+
 exit status:
 """
     + "\n".join(f"  {code:>3}  {text}" for code, text in EXIT_CODES.items())
@@ -81,6 +95,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--franka", metavar="HOST", help="the robot's FCI address")
     where.add_argument("--franka-sim", action="store_true", help="start franky-sim on loopback and drive it")
+    p.add_argument(
+        "--sim-clock", choices=SIM_CLOCKS, help="with --franka-sim: the simulator's clock, see below (lockstep)"
+    )
     p.add_argument("--dry-run", action="store_true", help="connect and check everything, do not move")
     p.add_argument("--out", metavar="DIR", type=Path, help="output folder (default armtrack-out/drive)")
     p.add_argument("--force", action="store_true", help="replace existing output files")
@@ -116,6 +133,8 @@ def run(args: argparse.Namespace) -> int:
     from armtrack.drive.settings import DEFAULT_OUT, read_drive_file
 
     settings = _with_model(read_drive_file(args.experiment), args)
+    if args.sim_clock is not None and not args.franka_sim:
+        raise ConfigError("--sim-clock sets the clock of franky-sim: use it with --franka-sim")
     out = args.out or settings.out_dir or DEFAULT_OUT
     if not args.dry_run:
         out = report.check_drive_outputs(out, overwrite=args.force, fmt=settings.figure_format)
@@ -126,9 +145,9 @@ def run(args: argparse.Namespace) -> int:
             if args.franka_sim:
                 from armtrack.drive.sim import EmbeddedSim
 
-                sim = stack.enter_context(EmbeddedSim())
+                sim = stack.enter_context(EmbeddedSim(clock=_sim_clock(args)))
                 host, realtime = sim.host, False
-                print(f"franky-sim (MuJoCo) serving a simulated FR3 on {host}", file=sys.stderr)
+                print(f"franky-sim (MuJoCo) serving a simulated FR3 on {host}, {sim.clock} clock", file=sys.stderr)
             else:
                 host, realtime = args.franka, not args.no_realtime
             return _drive(args, settings, folder, host, realtime, stack)
@@ -205,8 +224,15 @@ def _drive(args, settings, folder, host: str, realtime: bool, stack: contextlib.
     report.reserve_log(
         folder, {"drive.csv": report.drive_csv_bytes(robot.joint_names, rows), "summary.json": report.SUMMARY_BYTES}
     )  # a refusal, or an error before the first motion command: the folder's close removes the space
-    outcome = franka.execute(handle, plan, log=log)  # from here on the robot moves; nothing is raised
+    lockstep = args.franka_sim and _sim_clock(args) == "lockstep"  # a late step is waited for, not missed
+    outcome = franka.execute(handle, plan, log=log, deadlines=not lockstep)  # the robot moves; nothing is raised
+    if args.franka_sim:
+        outcome.info["simulator"] = {"name": "franky-sim", "clock": _sim_clock(args)}
     return _finish(args, exp, tables, outcome, model_info, settings.limits, folder, model_dir)
+
+
+def _sim_clock(args: argparse.Namespace) -> str:
+    return args.sim_clock or "lockstep"
 
 
 @contextlib.contextmanager
@@ -374,9 +400,9 @@ def _print(summary: dict[str, Any], out: Path, failed: dict[str, str]) -> None:
         print(f"step latency p50/p99/max: {lat['p50_us']:.0f}/{lat['p99_us']:.0f}/{lat['max_us']:.0f} µs "
               f"(whole callback {loop['p50_us']:.0f}/{loop['p99_us']:.0f}/{loop['max_us']:.0f} µs), "
               f"{d['late_samples']} late samples")  # fmt: skip
-    if d["aborted"]:
-        print(d["aborted"])
     print(f"wrote {', '.join(summary['files'])} to {out}")
+    if d["aborted"]:  # on stderr, so that -q and a caller reading only stderr see why
+        print(f"armtrack drive: {d['aborted']}", file=sys.stderr)
     if failed:
         kept_in = next((f for f in ("drive.csv", "drive.rescue.csv") if f in summary["files"]), None)
         kept = f"{kept_in} holds all {d['samples']} samples recorded" if kept_in else "the samples could not be saved"
