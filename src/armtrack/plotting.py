@@ -25,7 +25,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from armtrack.errors import ConfigError, UnknownNameError
-from armtrack.io.figures import DPI, FORMATS, figure_name, save_figure, saved_by_armtrack
+from armtrack.io.figures import DPI, FORMATS, figure_name, save_figure, saved_by_armtrack, write_figure
 from armtrack.simulation.result import SimulationResult
 
 JointSelection = Sequence[str | int] | None
@@ -341,4 +341,5 @@ __all__ = [
     "plot_velocity_error",
     "save_figure",
     "saved_by_armtrack",
+    "write_figure",
 ]

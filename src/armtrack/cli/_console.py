@@ -25,7 +25,8 @@ EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
 EXIT_NOT_CERTIFIED = 4
-EXIT_GROWING = 6  # 5 is armtrack drive's "moved, but an output could not be written"
+EXIT_WRITE_FAILED = 5
+EXIT_GROWING = 6
 EXIT_INTERRUPTED = 130
 EXIT_CODES = {
     EXIT_OK: "success (certify: the report was written, certified or not, unless --strict)",
@@ -33,6 +34,7 @@ EXIT_CODES = {
     EXIT_BAD_INPUT: "bad input: an option, file, setting or output path was refused before anything ran",
     EXIT_DIVERGED: "the simulated closed loop diverged (nothing was written)",
     EXIT_NOT_CERTIFIED: "certify --strict: the stability conditions do not hold",
+    EXIT_WRITE_FAILED: "an output could not be written (e.g. a full disk); no file was left half-written",
     EXIT_GROWING: "track/run: the sampled loop was predicted unstable (ρ ≥ 1) and the run's error grows; "
     "the results were written and the verdict printed",
     EXIT_INTERRUPTED: "interrupted (Ctrl-C)",
@@ -129,6 +131,7 @@ __all__ = [
     "EXIT_INTERRUPTED",
     "EXIT_NOT_CERTIFIED",
     "EXIT_OK",
+    "EXIT_WRITE_FAILED",
     "command_output",
     "configure_logging",
     "exit_codes_text",

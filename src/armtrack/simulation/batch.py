@@ -46,6 +46,7 @@ from armtrack.parts.plants import PinocchioPlant, Plant
 from armtrack.parts.sensors.encoder import Encoder
 from armtrack.robot import Robot
 from armtrack.simulation import native
+from armtrack.simulation._validate import check_stage_sizes
 from armtrack.simulation.batch_result import BatchResult
 from armtrack.simulation.batch_runs import GainsArg, Runs
 from armtrack.simulation.lockstep import Lockstep, ThreadChooser
@@ -114,12 +115,18 @@ def simulate_batch(
             (the message names the run), or an unknown keyword.
     """
     s = BatchSettings.of(settings, **options)
+
+    def check_sizes(n_runs: int, n_references: int) -> None:  # before the N runs are built
+        _check_recording(robot, s, n_runs, n_references)
+        check_stage_sizes(robot, s.t_final, s.rate, substeps=s.substeps, sensor=sensor, actuator=actuator,
+                          n_runs=n_runs)  # fmt: skip
+
     runs = Runs.build(
-        robot, s.discretization, trajectory, trajectories, q0s, v0s, q_hat0s, gains, controllers, observers
-    )
+        robot, s.discretization, trajectory, trajectories, q0s, v0s, q_hat0s, gains, controllers, observers,
+        check_sizes,
+    )  # fmt: skip
     plant = PinocchioPlant.ideal(robot) if plant is None else plant
     plant.check_step(s.grid[0], s.substeps, runs.states[0].q)
-    _check_recording(robot, s, runs)
     return _run(robot, s, runs, plant, sensor, actuator, controllers, observers)
 
 
@@ -161,16 +168,18 @@ def _run(robot: Robot, s: BatchSettings, runs: Runs, plant, sensor, actuator, co
     return _finish_batch(engine, robot, info, controllers, observers, s.discretization, runs, wall)
 
 
-def _check_recording(robot: Robot, s: BatchSettings, runs: Runs) -> None:
-    """Refuse recording buffers above :data:`MAX_RECORD_BYTES`, naming an output_dt that fits."""
+def _check_recording(robot: Robot, s: BatchSettings, n_runs: int, n_references: int) -> None:
+    """Refuse recording buffers above :data:`MAX_RECORD_BYTES`, naming an output_dt and a number
+    of runs that fit."""
     h, n_steps, every = s.grid
     n_rec = n_steps // every + 1
-    need = runs.n * n_rec * robot.nv * 8 * (5 + (3 if len(runs.trajs) > 1 else 0))
+    need = n_runs * n_rec * robot.nv * 8 * (5 + (3 if n_references > 1 else 0))
     if need > MAX_RECORD_BYTES:
         raise ConfigError(
-            f"recording {runs.n} runs × {n_rec} samples × {robot.nv} joints needs {need / 2**30:.1f} GiB "
+            f"recording {n_runs} runs × {n_rec} samples × {robot.nv} joints needs {need / 2**30:.1f} GiB "
             f"(limit {MAX_RECORD_BYTES / 2**30:.0f} GiB); pass a coarser output_dt (e.g. "
-            f"{every * h * max(2, int(np.ceil(need / MAX_RECORD_BYTES))):g} s)"
+            f"{every * h * max(2, int(np.ceil(need / MAX_RECORD_BYTES))):g} s) or at most "
+            f"{max(1, int(MAX_RECORD_BYTES // (need / n_runs)))} runs"
         )
 
 

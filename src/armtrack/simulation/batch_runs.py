@@ -4,7 +4,7 @@ and the controller and observer of each run, every one checked with a message na
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,8 +34,10 @@ class Runs:
 
     @classmethod
     def build(cls, robot: Robot, discretization: str, trajectory, trajectories, q0s, v0s, q_hat0s, gains,
-              controllers, observers) -> Runs:  # fmt: skip
-        """The runs of these arguments (see :func:`~armtrack.simulation.simulate_batch`)."""
+              controllers, observers, check: Callable[[int, int], None] | None = None) -> Runs:  # fmt: skip
+        """The runs of these arguments (see :func:`~armtrack.simulation.simulate_batch`);
+        ``check(n_runs, n_references)``, when given, is called once the batch's size is known and
+        before its N runs are built (so a batch that cannot fit is refused by arithmetic)."""
         trajs = _trajectories(robot, trajectory, trajectories)
         if gains is not None and (controllers is not None or observers is not None):
             raise ConfigError("simulate_batch: give gains= or controllers=/observers=, not both")
@@ -43,6 +45,8 @@ class Runs:
             robot, q0s=q0s, v0s=v0s, q_hat0s=q_hat0s, gains=gains, trajectories=trajectories,
             controllers=_per_run(controllers), observers=_per_run(observers),
         )  # fmt: skip
+        if check is not None:
+            check(n, len(trajs))
         states = _initial_states(robot, n, q0s, v0s, q_hat0s)
         gain_sets = _gain_sets(robot, gains, n, [st.q for st in states])
         ctrls = _members(controllers, n, "controllers") or _controllers(robot, gain_sets, n)

@@ -120,6 +120,8 @@ def _start(robot, trajectory, controller, observer, plant, sensor, actuator, sta
     for part, what in ((controller, "controller"), (observer, "observer"), (plant, "plant")):
         _check_same_joints(robot, part, what)
     x0 = initial_state(robot, *state)
+    if s.mode == "sampled":  # delays and substeps that cannot fit, before the (costlier) pre-check
+        _validate.check_stage_sizes(robot, s.t_final, s.rate, substeps=s.substeps, sensor=sensor, actuator=actuator)
     # the reference on the sampled run's own grid, evaluated once (checked there, used by the run)
     samples = _validate.check_start(robot, trajectory, x0.q, s)
     _validate.check_stages(s.mode, sensor, actuator)
