@@ -373,10 +373,17 @@ def test_continuous_kinova_within_the_solvers_own_round_off_sensitivity(kinova: 
     assert err < 1e-6
 
 
+class _SlowerFilter(DirtyDerivativeObserver):
+    """A subclass that changes the rule: its compiled form would not be its rule."""
+
+    def velocity(self, t, q, ref, state):
+        return 0.5 * super().velocity(t, q, ref, state)
+
+
 def test_continuous_without_compiled_form_runs_in_python(paper: Robot) -> None:
-    res = _continuous(paper, paper_case(2), None, DirtyDerivativeObserver(paper, 200.0), t_final=0.1)
+    res = _continuous(paper, paper_case(2), None, _SlowerFilter(paper, 200.0), t_final=0.1)
     assert res.info["rhs"]["implementation"] == "python"
-    assert "observer DirtyDerivativeObserver has no compiled continuous form" in res.info["rhs"]["reason"]
+    assert "observer _SlowerFilter has no compiled continuous form" in res.info["rhs"]["reason"]
 
 
 def test_planar_chain_full_gains_substeps_and_stride(tmp_path) -> None:

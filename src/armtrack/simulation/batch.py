@@ -184,7 +184,7 @@ def simulate_batch(
     if plan is not None:
         if controllers is None:  # the default controllers run in the RNEA form, as their batch form does
             check_property3(robot, what="the batch form of BacksteppingController (the RNEA form of eq. 14)")
-            plan.spec.form = 1
+            plan.use_torque_form("rnea")
         t0 = time.perf_counter()
         reports, used = engine.run_compiled(plan, states, candidates)
         wall = time.perf_counter() - t0

@@ -4,20 +4,25 @@ The optional extension module ``_armtrack_native`` (built from ``src/native`` by
 ``pip install`` where a C++ compiler exists) runs whole sampled runs of the period of
 :mod:`armtrack.simulation.loop` on Pinocchio's C++ — the same arithmetic as the Python parts,
 term by term, so both paths agree to round-off. It is used when every part of a run offers a
-compiled form through its public ``native_form()`` method:
+compiled form through its public ``native_form()`` method, one of the frozen dataclasses of
+:mod:`armtrack.parts.compiled`, each the mirror of a struct the extension binds (the same name
+and fields; :func:`to_native` turns one into the other):
 
-* controller: :meth:`BacksteppingController.native_form` (matrix and RNEA forms of eq. 14);
-* observer: :meth:`LinearVelocityObserver.native_form` (eq. 15, Euler or exact rule),
-  :meth:`DirtyDerivativeObserver.native_form`;
+* controller: backstepping (eq. 14, matrix and RNEA forms), Slotine–Li, computed torque,
+  PD + gravity, any of them behind :class:`TorqueLimited`;
+* observer: linear (eq. 15, Euler or exact rule), dirty derivative, backward difference,
+  Kalman, high-gain, true velocity, model-based;
 * plant: :meth:`PinocchioPlant.native_form` (damping, smooth Coulomb friction, armature, a
   constant disturbance; RK4 hold);
 * sensor: :meth:`Encoder.native_form` (quantisation, delay; the noise is drawn here with the
   run's numpy generator, exactly as the Python path draws it, and passed in);
 * actuator: :meth:`Actuator.native_form` (saturation, rate limit, delay).
 
-Any part without one (``native_form()`` returning None: a callable disturbance, a custom
-observer, ...) makes the whole run take the Python path. The choice and its reason are
-recorded in ``result.info["sample_period"]``.
+The same forms give the continuous right-hand side (:func:`continuous_rhs`, observers with a
+continuous-time form) and the online step (:func:`online_step`). Any part without one
+(``native_form()`` returning None: a callable disturbance, a custom observer, a MuJoCo plant,
+...) makes the whole run take the Python path. The choice and its reason are recorded in
+``result.info["sample_period"]`` (``info["rhs"]`` in continuous mode).
 
 ``ARMTRACK_NO_NATIVE=1`` in the environment disables the compiled path at run time (and skips
 building it at ``pip install``). Where the module is missing, or was built against another
@@ -32,12 +37,21 @@ import logging
 import os
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 from types import ModuleType
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
+
+from armtrack.parts.compiled import (
+    ActuatorForm,
+    BacksteppingForm,
+    EncoderForm,
+    PinocchioPlantForm,
+    TorqueLimitedForm,
+    TrueVelocityForm,
+)
 
 #: environment variable that disables the compiled sample period (any value but "" and "0")
 ENV_DISABLE = "ARMTRACK_NO_NATIVE"
@@ -45,9 +59,6 @@ MODULE = "_armtrack_native"
 
 _log = logging.getLogger("armtrack")
 _loaded: dict[str, Any] = {}
-_FORMS = {"matrix": 0, "rnea": 1}
-_FORM_NAMES = {v: k for k, v in _FORMS.items()}
-_OBSERVERS = {("linear", "euler"): 0, ("linear", "exact"): 1, ("dirty_derivative", "euler"): 2}
 
 
 def disabled_by_env() -> bool:
@@ -103,25 +114,96 @@ def _load() -> tuple[ModuleType | None, str]:
     return mod, ""
 
 
+# ---------------------------------------------------------------------- the contract
+def to_native(mod: ModuleType, form: Any) -> Any:
+    """The extension's struct of the same name as the dataclass ``form``
+    (:mod:`armtrack.parts.compiled`), field by field: a model becomes the extension's
+    ``Model`` (loaded once), an enum name the C++ enumerator of that name, a nested form its
+    struct. The struct's constructor takes exactly its fields, so a field missing on either side
+    fails here, never silently defaulted."""
+    enums = {name: enum for name, enum, _ in form.ENUMS}
+    values = {}
+    for f in fields(form):
+        value = getattr(form, f.name)
+        if isinstance(value, pin.Model):
+            value = _native_model(mod, value)
+        elif f.name in enums:
+            value = getattr(getattr(mod, enums[f.name]), value)
+        elif is_dataclass(value):
+            value = to_native(mod, value)
+        values[f.name] = value
+    return getattr(mod, type(form).__name__)(**values)
+
+
+#: (a copy of a model, its C++ form), newest last
+_model_cache: list[tuple[pin.Model, Any]] = []
+
+
+def _native_model(mod: ModuleType, model: pin.Model) -> Any:
+    """``model`` in C++, through Pinocchio's own serialisation. Cached: a model equal
+    (``pin.Model.__eq__``, every field) to one already loaded reuses it — a plant's model is a
+    fresh copy at every run, and saving a model costs more than a short run."""
+    for known, native in reversed(_model_cache):
+        if known == model:
+            return native
+    native = mod.Model(model.saveToString())
+    if len(_model_cache) >= 16:
+        _model_cache.pop(0)
+    _model_cache.append((pin.Model(model), native))
+    return native
+
+
+def _model_of(form: Any) -> pin.Model:
+    return form.controller.model if isinstance(form, TorqueLimitedForm) else form.model
+
+
+def _torque_form(form: Any) -> str | None:
+    law = form.controller if isinstance(form, TorqueLimitedForm) else form
+    return law.form if isinstance(law, BacksteppingForm) else None
+
+
 # ---------------------------------------------------------------------- choosing the compiled path
 @dataclass
 class Plan:
-    """Everything the compiled loop needs besides the per-run data: models, spec and part forms."""
+    """Everything the compiled loop needs besides the per-run data: the parts' compiled forms
+    (:mod:`armtrack.parts.compiled`; controllers and observers one per run, or one for all) and
+    the loop's settings (``spec``, the extension's ``LoopSettings``)."""
 
     mod: ModuleType
-    models: Any
     spec: Any
-    controllers: list[dict]
-    observers: list[dict]
+    plant: PinocchioPlantForm
+    controllers: list
+    observers: list
     sensor: Any
     actuator: Any
+    sensor_form: EncoderForm | None
+    actuator_form: ActuatorForm | None
+    _native: dict = field(default_factory=dict, repr=False)
+
+    def use_torque_form(self, form: str) -> None:
+        """Evaluate eq. (14) in ``form`` ("matrix" or "rnea") in every backstepping controller."""
+        self.controllers = [replace(c, form=form) if isinstance(c, BacksteppingForm) else c for c in self.controllers]
+        self._native.clear()
+
+    def native(self) -> dict:
+        """The forms as the extension's structs (converted once)."""
+        if not self._native:
+            mod = self.mod
+            self._native.update(
+                plant=to_native(mod, self.plant),
+                controllers=[to_native(mod, c) for c in self.controllers],
+                observers=[to_native(mod, o) for o in self.observers],
+                sensor=None if self.sensor_form is None else to_native(mod, self.sensor_form),
+                actuator=None if self.actuator_form is None else to_native(mod, self.actuator_form),
+            )
+        return self._native
 
 
 def choose(robot, controllers, observers, plant, sensor, actuator, h, substeps, every, bound):
     """``(plan, reason)``: a :class:`Plan` when every part has a compiled form, else ``(None, why)``.
 
     ``controllers``/``observers`` are lists (one per run, or one for a single run); they must
-    share one model each and one form/rule (per-run gains may differ)."""
+    share one model each (per-run laws, rules and gains may differ)."""
     mod = module()
     if mod is None:
         return None, unavailable_reason()
@@ -134,86 +216,39 @@ def choose(robot, controllers, observers, plant, sensor, actuator, h, substeps, 
             return None, f"the {what} {type(missing[0]).__name__} has no compiled form"
     if pl is None:
         return None, f"the plant {type(plant).__name__} has no compiled form with these settings"
-    if len({f["form"] for f in ctrl}) > 1 or len({id(f["model"]) for f in ctrl}) > 1:
-        return None, "the runs' controllers differ in form or model"
-    if len({(f["kind"], f["rule"]) for f in obs}) > 1 or len({id(f["model"]) for f in obs}) > 1:
-        return None, "the runs' observers differ in kind, rule or model"
+    for what, forms in (("controllers", ctrl), ("observers", obs)):
+        if len({id(_model_of(f)) for f in forms}) > 1:
+            return None, f"the runs' {what} run on different models"
     sens = None if sensor is None else sensor.native_form(robot)
-    act = None if actuator is None or actuator.is_identity else actuator.native_form(robot, h)
-    spec = _spec(mod, ctrl[0], obs[0], pl)
-    if sens is not None:
-        spec.has_sensor = True
-        spec.resolution = sens["resolution"]
-        spec.sensor_delay = sens["delay"]
-    if act is not None:
-        if act["limits"] is not None:
-            spec.effort_limit = act["limits"]
-        if act["rate_step"] is not None:
-            spec.rate_step = act["rate_step"]
-        spec.actuator_delay = act["delay"]
-    spec.h, spec.substeps, spec.every, spec.velocity_bound = float(h), int(substeps), int(every), float(bound)
-    models = _models(mod, pl["model"], ctrl[0]["model"], obs[0]["model"])
-    return Plan(mod, models, spec, ctrl, obs, sensor, actuator), None
+    act = None if actuator is None or actuator.is_identity else actuator.native_form(robot)
+    spec = mod.LoopSettings(h=float(h), substeps=int(substeps), every=int(every), velocity_bound=float(bound))
+    return Plan(mod, spec, pl, ctrl, obs, sensor, actuator, sens, act), None
 
 
-def _spec(mod: ModuleType, ctrl: dict, obs: dict, plant: dict | None = None):
-    """A ``LoopSpec`` with the controller's form, the observer's kind and rule and, given the
-    plant's compiled form, its friction and constant disturbance."""
-    spec = mod.LoopSpec()
-    spec.form = _FORMS[ctrl["form"]]
-    spec.observer = _OBSERVERS[(obs["kind"], obs["rule"])]
-    if plant is not None:
-        spec.has_friction = plant["has_friction"]
-        spec.damping, spec.coulomb = plant["damping"], plant["friction"]
-        spec.friction_scale = plant["friction_velocity"]
-        if plant["disturbance"] is not None:
-            spec.disturbance = plant["disturbance"]
-    return spec
-
-
-#: (copies of the plant's, controller's and observer's models, their C++ form), newest last
-_model_cache: list[tuple[tuple[Any, Any, Any], Any]] = []
-
-
-def _models(mod: ModuleType, plant, ctrl, obs):
-    """The three models in C++, through Pinocchio's own serialisation. Cached: a model equal
-    (``pin.Model.__eq__``, every field) to one already loaded reuses it — a plant's model is a
-    fresh copy at every run, and saving three models costs more than a short run."""
-    for (p, c, o), models in reversed(_model_cache):
-        if p == plant and c == ctrl and o == obs:
-            return models
-    models = mod.Models(plant.saveToString(), ctrl.saveToString(), obs.saveToString())
-    if len(_model_cache) >= 8:
-        _model_cache.pop(0)
-    _model_cache.append(((pin.Model(plant), pin.Model(ctrl), pin.Model(obs)), models))
-    return models
-
-
-def continuous_rhs(controller, observer, plant, tau_max, q0, q_hat0):
+def continuous_rhs(controller, observer, plant, tau_max, q0, state0):
     """``(rhs, info)``: the continuous closed loop's right-hand side in C++ when the controller,
-    the observer (the linear one, eq. 15) and the plant have compiled forms, else ``(None, info)``.
+    the observer (in continuous time: ``native_form(None)``) and the plant have compiled forms,
+    else ``(None, info)``.
 
-    ``rhs(y, θ_d, q̇_d, q̈_d) -> ẏ`` ``(3 nv,)`` at y = (x, q̇, s) (q = q0 ⊕ x, q̂ = q̂0 ⊕ s) and
-    the reference at t, the numbers of the Python right-hand side of
+    ``rhs(y, θ_d, q̇_d, q̈_d) -> ẏ`` at y = (x, q̇, s) (q = q0 ⊕ x, the observer state =
+    ``state0`` ⊕ s) and the reference at t, the numbers of the Python right-hand side of
     :func:`armtrack.simulation.modes.continuous` to round-off; ``tau_max`` ``(nv,)`` or None
     clips the torque. ``info`` is ``result.info["rhs"]``: which implementation and why."""
     mod = module()
     if mod is None:
         return None, describe(None, unavailable_reason())
-    ctrl, obs, pl = controller.native_form(), observer.native_form(1.0), plant.native_form()
+    ctrl, obs, pl = controller.native_form(), observer.native_form(None), plant.native_form()
     if ctrl is None:
         return None, describe(None, f"the controller {type(controller).__name__} has no compiled form")
-    if obs is None or obs["kind"] != "linear":
+    if obs is None:
         return None, describe(None, f"the observer {type(observer).__name__} has no compiled continuous form")
     if pl is None:
         return None, describe(None, f"the plant {type(plant).__name__} has no compiled form with these settings")
-    spec = _spec(mod, ctrl, obs, pl)
-    if tau_max is not None:
-        spec.effort_limit = np.asarray(tau_max, dtype=float)
-    models = _models(mod, pl["model"], ctrl["model"], obs["model"])
-    gains = (np.array(g, dtype=float, order="C") for g in (ctrl["Lambda1"], ctrl["K1"], obs["gain"]))
-    rhs = mod.ContinuousRhs(models, spec, *gains, np.asarray(q0, dtype=float), np.asarray(q_hat0, dtype=float))
-    return rhs, _compiled(mod, spec)
+    limits = None if tau_max is None else np.asarray(tau_max, dtype=float)
+    q_hat0 = np.asarray(observer.position(state0), dtype=float)
+    c, o, p = (to_native(mod, f) for f in (ctrl, obs, pl))
+    rhs = mod.ContinuousRhs(p, c, o, limits, np.asarray(q0, dtype=float), q_hat0)
+    return rhs, _compiled(mod, ctrl)
 
 
 def online_step(controller, observer, h: float, q_ref: np.ndarray, v_ref: np.ndarray, a_ref: np.ndarray):
@@ -229,26 +264,27 @@ def online_step(controller, observer, h: float, q_ref: np.ndarray, v_ref: np.nda
     if ctrl is None or obs is None:
         part = controller if ctrl is None else observer
         return None, describe(None, f"{type(part).__name__} has no compiled form")
-    spec = _spec(mod, ctrl, obs)
-    spec.h = float(h)
-    models = _models(mod, ctrl["model"], ctrl["model"], obs["model"])
-    gains = [np.ascontiguousarray(g, dtype=float) for g in (ctrl["Lambda1"], ctrl["K1"], obs["gain"])]
-    G = np.empty(0) if obs["G_exact"] is None else np.ascontiguousarray(obs["G_exact"], dtype=float)
+    if isinstance(obs, TrueVelocityForm):
+        return None, describe(None, "a true-velocity observer needs the plant's velocity, which an online loop lacks")
     refs = [np.ascontiguousarray(r, dtype=float) for r in (q_ref, v_ref, a_ref)]
-    return mod.OnlineStep(models, spec, *gains, G, *refs), _compiled(mod, spec, plant=False)
+    step = mod.OnlineStep(to_native(mod, ctrl), to_native(mod, obs), float(h), *refs)
+    return step, _compiled(mod, ctrl, plant=False)
 
 
 def describe(plan: Plan | None, reason: str | None) -> dict:
     """``result.info["sample_period"]``: which implementation ran the periods, and why."""
     if plan is None:
         return {"implementation": "python", "reason": reason}
-    return _compiled(plan.mod, plan.spec)
+    return _compiled(plan.mod, plan.controllers[0])
 
 
-def _compiled(mod: ModuleType, spec, *, plant: bool = True) -> dict:
-    """The description of a compiled implementation running ``spec`` (with a plant: its ABA)."""
+def _compiled(mod: ModuleType, ctrl: Any, *, plant: bool = True) -> dict:
+    """The description of a compiled implementation with the controller form ``ctrl`` (its
+    torque form for eq. 14) and, with a plant, its ABA convention."""
     info = {"implementation": "compiled", "module": MODULE, "pinocchio": mod.PINOCCHIO_VERSION}
-    info["torque_form"] = _FORM_NAMES[spec.form]
+    form = _torque_form(ctrl)
+    if form is not None:
+        info["torque_form"] = form
     if plant:
         info["aba_convention"] = "world"
     return info
@@ -290,23 +326,19 @@ def run(
     n = q0.shape[0]
     rows = n_steps // plan.spec.every + 1
     q_d, v_d, a_d = (np.ascontiguousarray(r, dtype=float) for r in refs)
-    shared = q_d.ndim == 2
     noise = _noise(plan.sensor, robot, n_steps + 1)
+    forms = plan.native()
 
-    def stack(forms: list[dict], key: str) -> np.ndarray:
-        mats = [f[key] for f in (forms if len(forms) == 1 or runs is None else forms[runs])]
-        return np.array(np.broadcast_to(mats[0], (n, nv, nv)) if len(mats) == 1 else mats, dtype=float, order="C")
+    def per_run(items: list) -> list:
+        return items if len(items) == 1 or runs is None else items[runs]
 
-    L1, K1 = stack(plan.controllers, "Lambda1"), stack(plan.controllers, "K1")
-    L = stack(plan.observers, "gain")
-    G = stack(plan.observers, "G_exact") if plan.observers[0]["G_exact"] is not None else np.empty(0)
     if out is None:
         out = {k: np.empty((n, rows, nv)) for k in ("q", "v", "q_hat", "v_hat", "tau")}
-    x_end, v_end, state_end = np.empty((n, nv)), np.empty((n, nv)), np.empty((n, nq))
+    x_end, v_end, state_end = np.empty((n, nv)), np.empty((n, nv)), np.empty((n, nq + nv))
     counters = plan.mod.run(
-        plan.models, plan.spec, n, shared, n_steps, q_d, v_d, a_d, noise, q0, v0, q_hat0, theta0,
-        L1, K1, L, G, out["q"], out["v"], out["q_hat"], out["v_hat"], out["tau"], x_end, v_end, state_end,
-        int(threads),
+        forms["plant"], per_run(forms["controllers"]), per_run(forms["observers"]), forms["sensor"],
+        forms["actuator"], plan.spec, n, q_d.ndim == 2, n_steps, q_d, v_d, a_d, noise, q0, v0, q_hat0, theta0,
+        out["q"], out["v"], out["q_hat"], out["v_hat"], out["tau"], x_end, v_end, state_end, int(threads),
     )  # fmt: skip
     return Runs(**out, x_end=x_end, v_end=v_end, state_end=state_end, counters=counters)
 
@@ -349,9 +381,7 @@ def floor_seconds(robot, n: int = 2000) -> float | None:
     mod = module()
     if mod is None:
         return None
-    text = robot.model.saveToString()
-    models = mod.Models(text, text, text)
     rng = np.random.default_rng(0)
     q = robot.random_configuration(rng)
     v, tau = rng.normal(size=(2, robot.nv))
-    return float(mod.floor_seconds(models, q, v, tau, int(n)))
+    return float(mod.floor_seconds(_native_model(mod, robot.model), q, v, tau, int(n)))

@@ -1,19 +1,15 @@
-// The three Pinocchio models of a loop (plant, controller's, observer's), from Pinocchio's own
-// text serialisation. Kept apart from loop.hpp so that the serialisation unit, the costliest
-// to compile, does not depend on the loop.
+// A Pinocchio model from Pinocchio's own text serialisation. Kept apart from the loop so that
+// the serialisation unit, the costliest to compile, does not depend on it.
 #pragma once
 
+#include <memory>
 #include <string>
 
 #include <pinocchio/multibody.hpp>
 
 namespace armtrack {
 
-struct Models {
-  pinocchio::Model plant, ctrl, obs;
-};
-
-// Models from pin.Model.saveToString() texts.
-Models load_models(const std::string& plant, const std::string& ctrl, const std::string& obs);
+// The model of a pin.Model.saveToString() text.
+std::shared_ptr<const pinocchio::Model> load_model(const std::string& text);
 
 }  // namespace armtrack

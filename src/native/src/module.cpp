@@ -1,14 +1,20 @@
-// Python bindings of the compiled sample period (module _armtrack_native). All arrays are
-// float64, C-contiguous, allocated by the caller (armtrack.simulation.native); inputs are read
-// only (read-only views are fine), outputs are written in place.
+// Python bindings of the compiled sample period (module _armtrack_native): the parts' forms
+// (forms.hpp) bound one-to-one, with the same field names as armtrack.parts.compiled, every
+// field required at construction; the enums by name; the entry points of loop.hpp. All arrays
+// are float64, C-contiguous, allocated by the caller (armtrack.simulation.native); inputs are
+// read only (read-only views are fine), outputs are written in place.
 #include <nanobind/eigen/dense.h>
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
+#include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
+#include <nanobind/stl/variant.h>
+#include <nanobind/stl/vector.h>
 
 #include <pinocchio/config.hpp>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "loop.hpp"
@@ -21,24 +27,81 @@ namespace {
 using Array = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
 using InArray = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
 
-struct NativeModels {
-  Models models;
-};
+template <class T, class M>
+using Field = std::pair<const char*, M T::*>;
 
-struct NativeOnline {
-  std::unique_ptr<OnlineStep> step;
-  InArray q_ref, v_ref, a_ref;  // the reference the C++ side reads, kept alive here
-  size_t nq = 0, nv = 0, n = 0;
-};
+// A form bound with its fields: every field a required keyword of the constructor, readable
+// and writable by name; FIELDS lists the names in order (no other attribute can be set).
+template <class T, class... M>
+void bind_form(nb::module_& mod, const char* name, const char* doc, Field<T, M>... fields) {
+  nb::class_<T> cls(mod, name, doc);
+  cls.def(
+      "__init__", [](T* self, const M&... values) { new (self) T{values...}; }, nb::kw_only(),
+      nb::arg(fields.first)...);
+  (cls.def_rw(fields.first, fields.second), ...);
+  cls.attr("FIELDS") = nb::make_tuple(nb::str(fields.first)...);
+}
 
-struct NativeRhs {
-  std::unique_ptr<ContinuousRhs> rhs;
-  size_t nv = 0;
-};
+template <class T, class M>
+Field<T, M> f(const char* name, M T::*member) {
+  return {name, member};
+}
 
+void bind_forms(nb::module_& mod) {
+  nb::enum_<TorqueForm>(mod, "TorqueForm", "BacksteppingController's form of eq. (14)'s model part")
+      .value("matrix", TorqueForm::matrix)
+      .value("rnea", TorqueForm::rnea);
+  nb::enum_<Discretization>(mod, "Discretization", "LinearVelocityObserver's discrete-time rule")
+      .value("euler", Discretization::euler)
+      .value("exact", Discretization::exact);
+  nb::class_<Model>(mod, "Model", "A Pinocchio model in C++, from pin.Model.saveToString()")
+      .def(
+          "__init__", [](Model* self, const std::string& text) { new (self) Model{load_model(text)}; },
+          nb::arg("text"))
+      .def_prop_ro("nq", [](const Model& m) { return m.model->nq; })
+      .def_prop_ro("nv", [](const Model& m) { return m.model->nv; });
+  bind_form(mod, "BacksteppingForm", "eq. (14)", f("model", &BacksteppingForm::model),
+            f("form", &BacksteppingForm::form), f("Lambda1", &BacksteppingForm::Lambda1),
+            f("K1", &BacksteppingForm::K1));
+  bind_form(mod, "SlotineLiForm", "Slotine–Li", f("model", &SlotineLiForm::model),
+            f("Lambda", &SlotineLiForm::Lambda), f("K_D", &SlotineLiForm::K_D));
+  bind_form(mod, "ComputedTorqueForm", "computed torque", f("model", &ComputedTorqueForm::model),
+            f("K_p", &ComputedTorqueForm::K_p), f("K_d", &ComputedTorqueForm::K_d));
+  bind_form(mod, "PDGravityForm", "PD + gravity", f("model", &PDGravityForm::model),
+            f("K_p", &PDGravityForm::K_p), f("K_d", &PDGravityForm::K_d));
+  bind_form(mod, "TorqueLimitedForm", "a law behind effort limits", f("controller", &TorqueLimitedForm::controller),
+            f("limits", &TorqueLimitedForm::limits));
+  bind_form(mod, "LinearObserverForm", "eq. (15)", f("model", &LinearObserverForm::model),
+            f("L_d", &LinearObserverForm::L_d), f("discretization", &LinearObserverForm::discretization),
+            f("exact_gain", &LinearObserverForm::exact_gain));
+  bind_form(mod, "DirtyDerivativeForm", "filtered difference", f("model", &DirtyDerivativeForm::model),
+            f("bandwidth", &DirtyDerivativeForm::bandwidth));
+  bind_form(mod, "BackwardDifferenceForm", "backward difference", f("model", &BackwardDifferenceForm::model),
+            f("h", &BackwardDifferenceForm::h));
+  bind_form(mod, "KalmanForm", "steady-state Kalman filter", f("model", &KalmanForm::model), f("h", &KalmanForm::h),
+            f("K_q", &KalmanForm::K_q), f("K_v", &KalmanForm::K_v));
+  bind_form(mod, "HighGainForm", "high-gain observer", f("model", &HighGainForm::model),
+            f("epsilon", &HighGainForm::epsilon), f("alpha", &HighGainForm::alpha),
+            f("transition", &HighGainForm::transition));
+  bind_form(mod, "TrueVelocityForm", "the plant's velocity", f("model", &TrueVelocityForm::model));
+  bind_form(mod, "ModelBasedForm", "model-based observer", f("model", &ModelBasedForm::model),
+            f("L_p", &ModelBasedForm::L_p), f("L_v", &ModelBasedForm::L_v));
+  bind_form(mod, "PinocchioPlantForm", "RK4 hold of ABA with friction", f("model", &PinocchioPlantForm::model),
+            f("damping", &PinocchioPlantForm::damping), f("friction", &PinocchioPlantForm::friction),
+            f("friction_velocity", &PinocchioPlantForm::friction_velocity),
+            f("disturbance", &PinocchioPlantForm::disturbance));
+  bind_form(mod, "EncoderForm", "quantisation and delay", f("resolution", &EncoderForm::resolution),
+            f("delay", &EncoderForm::delay));
+  bind_form(mod, "ActuatorForm", "delay, rate limit, saturation", f("limits", &ActuatorForm::limits),
+            f("rate_limit", &ActuatorForm::rate_limit), f("delay", &ActuatorForm::delay));
+  bind_form(mod, "LoopSettings", "the loop's own settings", f("h", &LoopSettings::h),
+            f("substeps", &LoopSettings::substeps), f("every", &LoopSettings::every),
+            f("velocity_bound", &LoopSettings::velocity_bound));
+}
 
-// The data pointer of `a` after checking it holds `size` numbers (nullptr for an empty array if allowed).
-double* data(Array& a, size_t size, const char* name, bool optional = false) {
+// "what: expected n numbers, got m" unless `a` holds `size` numbers (or none, where allowed).
+template <class A>
+auto ptr(A& a, size_t size, const char* name, bool optional = false) -> decltype(a.data()) {
   if (optional && a.size() == 0) return nullptr;
   if (a.size() != size)
     throw std::invalid_argument(std::string(name) + ": expected " + std::to_string(size) + " numbers, got " +
@@ -46,75 +109,76 @@ double* data(Array& a, size_t size, const char* name, bool optional = false) {
   return a.data();
 }
 
-void check_models(const NativeModels& m) {
-  const auto& p = m.models.plant;
-  if (m.models.ctrl.nv != p.nv || m.models.obs.nv != p.nv || m.models.ctrl.nq != p.nq || m.models.obs.nq != p.nq)
-    throw std::invalid_argument("controller, observer and plant models have different joints");
+void check_vec(const char* what, const std::optional<Vec>& x, Eigen::Index nv) {
+  if (x && x->size() != nv)
+    throw std::invalid_argument(std::string(what) + ": expected " + std::to_string(nv) + " numbers, got " +
+                                std::to_string(x->size()));
 }
 
-void check_spec(const LoopSpec& s, Eigen::Index nv) {
-  auto sized = [nv](const Vec& x, bool optional) { return (optional && x.size() == 0) || x.size() == nv; };
-  if (!(s.h > 0 && s.substeps >= 1 && s.every >= 1 && s.sensor_delay >= 0 && s.actuator_delay >= 0))
-    throw std::invalid_argument("LoopSpec: h > 0, substeps ≥ 1, every ≥ 1 and delays ≥ 0 are required");
-  if (!(sized(s.damping, !s.has_friction) && sized(s.coulomb, !s.has_friction) && sized(s.disturbance, true) &&
-        sized(s.resolution, !s.has_sensor) && sized(s.effort_limit, true) && sized(s.rate_step, true)))
-    throw std::invalid_argument("LoopSpec: a per-joint vector has the wrong size");
+// The setup of a loop, its sizes and settings checked (what was received, what was expected).
+Setup make_setup(const Model& plant_model, const Model& ctrl, const Model& obs, const LoopSettings& settings) {
+  const auto& p = *plant_model.model;
+  for (const Model* m : {&ctrl, &obs})
+    if (m->model->nv != p.nv || m->model->nq != p.nq)
+      throw std::invalid_argument("controller, observer and plant models have different joints");
+  if (!(settings.h > 0 && settings.substeps >= 1 && settings.every >= 1))
+    throw std::invalid_argument("LoopSettings: h > 0, substeps ≥ 1 and every ≥ 1 are required");
+  return Setup{plant_model.model, ctrl.model, obs.model, settings, std::nullopt, std::nullopt, std::nullopt};
 }
 
-// A read-only input's data pointer after checking it holds `size` numbers (nullptr for an empty
-// array if allowed).
-const double* in_data(const InArray& a, size_t size, const char* name, bool optional = false) {
-  if (optional && a.size() == 0) return nullptr;
-  if (a.size() != size)
-    throw std::invalid_argument(std::string(name) + ": expected " + std::to_string(size) + " numbers, got " +
-                                std::to_string(a.size()));
-  return a.data();
+void add_stages(Setup& s, const std::optional<PinocchioPlantForm>& plant, const std::optional<EncoderForm>& sensor,
+                const std::optional<ActuatorForm>& actuator) {
+  const Eigen::Index nv = s.plant_model->nv;
+  if (plant) {
+    check_vec("PinocchioPlantForm.damping", plant->damping, nv);
+    check_vec("PinocchioPlantForm.friction", plant->friction, nv);
+    check_vec("PinocchioPlantForm.disturbance", plant->disturbance, nv);
+    if (!(plant->friction_velocity > 0)) throw std::invalid_argument("PinocchioPlantForm: friction_velocity > 0");
+  }
+  if (sensor) {
+    check_vec("EncoderForm.resolution", sensor->resolution, nv);
+    if (sensor->delay < 0) throw std::invalid_argument("EncoderForm: delay ≥ 0");
+  }
+  if (actuator) {
+    check_vec("ActuatorForm.limits", actuator->limits, nv);
+    check_vec("ActuatorForm.rate_limit", actuator->rate_limit, nv);
+    if (actuator->delay < 0) throw std::invalid_argument("ActuatorForm: delay ≥ 0");
+  }
+  s.plant = plant;
+  s.sensor = sensor;
+  s.actuator = actuator;
 }
 
-// One run's pointers into row i of the batch arrays (or the single run's arrays, i = 0).
+// The per-run inputs and outputs of a batch, as views into the caller's arrays.
 struct Arrays {
-  InArray q_ref, v_ref, a_ref, noise, q0, v0, q_hat0, theta0, Lambda1, K1, L, G;
+  InArray q_ref, v_ref, a_ref, noise, q0, v0, q_hat0, theta0;
   Array q, v, q_hat, v_hat, tau, x_end, v_end, state_end;
 };
 
-void bind(const NativeModels& m, const LoopSpec& spec, Arrays& a, long n_runs, bool shared_ref, long n_steps,
-          std::vector<RunIn>& in, std::vector<RunOut>& out) {
-  const size_t nq = m.models.plant.nq, nv = m.models.plant.nv, n = n_runs, s = n_steps + 1;
-  const size_t rows = n_steps / spec.every + 1, refs = shared_ref ? 1 : n;
-  const double* q_ref = in_data(a.q_ref, refs * s * nq, "q_ref");
-  const double* v_ref = in_data(a.v_ref, refs * s * nv, "v_ref");
-  const double* a_ref = in_data(a.a_ref, refs * s * nv, "a_ref");
-  const double* noise = in_data(a.noise, s * nv, "noise", true);
-  const double *q0 = in_data(a.q0, n * nq, "q0"), *v0 = in_data(a.v0, n * nv, "v0");
-  const double* qh0 = in_data(a.q_hat0, n * nq, "q_hat0");
-  const double* th0 = in_data(a.theta0, n * nv, "theta0");
-  const double *L1 = in_data(a.Lambda1, n * nv * nv, "Lambda1"), *K1 = in_data(a.K1, n * nv * nv, "K1");
-  const double *L = in_data(a.L, n * nv * nv, "L"), *G = in_data(a.G, n * nv * nv, "G_exact", true);
-  if (spec.observer == ObserverKind::LinearExact && G == nullptr)
-    throw std::invalid_argument("the exact observer rule needs G_exact");
-  double *oq = data(a.q, n * rows * nv, "q"), *ov = data(a.v, n * rows * nv, "v");
-  double *oqh = data(a.q_hat, n * rows * nv, "q_hat"), *ovh = data(a.v_hat, n * rows * nv, "v_hat");
-  double* otau = data(a.tau, n * rows * nv, "tau");
-  double *xe = data(a.x_end, n * nv, "x_end"), *ve = data(a.v_end, n * nv, "v_end");
-  double* se = data(a.state_end, n * nq, "state_end");
+void bind_runs(const Setup& setup, Arrays& a, long n_runs, bool shared_ref, long n_steps,
+               const std::vector<ControllerForm>& ctrls, const std::vector<ObserverForm>& obss,
+               std::vector<RunIn>& in, std::vector<RunOut>& out) {
+  const size_t nq = setup.plant_model->nq, nv = setup.plant_model->nv, n = n_runs, s = n_steps + 1;
+  const size_t rows = n_steps / setup.settings.every + 1, refs = shared_ref ? 1 : n;
+  if ((ctrls.size() != 1 && ctrls.size() != n) || (obss.size() != 1 && obss.size() != n))
+    throw std::invalid_argument("controllers and observers: one form for all runs or one per run");
+  const double *q_ref = ptr(a.q_ref, refs * s * nq, "q_ref"), *v_ref = ptr(a.v_ref, refs * s * nv, "v_ref");
+  const double *a_ref = ptr(a.a_ref, refs * s * nv, "a_ref"), *noise = ptr(a.noise, s * nv, "noise", true);
+  const double *q0 = ptr(a.q0, n * nq, "q0"), *v0 = ptr(a.v0, n * nv, "v0");
+  const double *qh0 = ptr(a.q_hat0, n * nq, "q_hat0"), *th0 = ptr(a.theta0, n * nv, "theta0");
+  double *oq = ptr(a.q, n * rows * nv, "q"), *ov = ptr(a.v, n * rows * nv, "v");
+  double *oqh = ptr(a.q_hat, n * rows * nv, "q_hat"), *ovh = ptr(a.v_hat, n * rows * nv, "v_hat");
+  double *otau = ptr(a.tau, n * rows * nv, "tau"), *se = ptr(a.state_end, n * (nq + nv), "state_end");
+  double *xe = ptr(a.x_end, n * nv, "x_end"), *ve = ptr(a.v_end, n * nv, "v_end");
   in.resize(n);
   out.resize(n);
   for (size_t i = 0; i < n; ++i) {
     const size_t r = shared_ref ? 0 : i;
-    RunIn& ri = in[i];
-    ri.n_steps = n_steps;
-    ri.q_ref = q_ref + r * s * nq;
-    ri.v_ref = v_ref + r * s * nv;
-    ri.a_ref = a_ref + r * s * nv;
-    ri.noise = noise;
-    ri.q0 = q0 + i * nq;
-    ri.v0 = v0 + i * nv;
-    ri.q_hat0 = qh0 + i * nq;
-    ri.theta0 = th0 + i * nv;
-    ri.Lambda1 = L1 + i * nv * nv;
-    ri.K1 = K1 + i * nv * nv;
-    ri.L = L + i * nv * nv;
-    ri.G_exact = G == nullptr ? nullptr : G + i * nv * nv;
+    const ControllerForm& c = ctrls[ctrls.size() == 1 ? 0 : i];
+    const ObserverForm& o = obss[obss.size() == 1 ? 0 : i];
+    check_forms(setup, c, o, true);
+    in[i] = RunIn{n_steps,       q_ref + r * s * nq, v_ref + r * s * nv, a_ref + r * s * nv, noise, q0 + i * nq,
+                  v0 + i * nv,   qh0 + i * nq,       th0 + i * nv,       &c,                 &o};
     RunOut& ro = out[i];
     ro.q = oq + i * rows * nv;
     ro.v = ov + i * rows * nv;
@@ -123,7 +187,7 @@ void bind(const NativeModels& m, const LoopSpec& spec, Arrays& a, long n_runs, b
     ro.tau = otau + i * rows * nv;
     ro.x_end = xe + i * nv;
     ro.v_end = ve + i * nv;
-    ro.state_end = se + i * nq;
+    ro.state_end = se + i * (nq + nv);
   }
 }
 
@@ -149,19 +213,111 @@ nb::dict counters(const std::vector<RunOut>& out) {
   return d;
 }
 
-nb::dict run(const NativeModels& m, const LoopSpec& spec, long n_runs, bool shared_ref, long n_steps, Arrays a,
-             int threads) {
-  check_models(m);
-  check_spec(spec, m.models.plant.nv);
-  if (n_runs < 1 || n_steps < 0) throw std::invalid_argument("n_runs ≥ 1 and n_steps ≥ 0 are required");
-  std::vector<RunIn> in;
-  std::vector<RunOut> out;
-  bind(m, spec, a, n_runs, shared_ref, n_steps, in, out);
-  {
-    nb::gil_scoped_release release;
-    run_batch(m.models, spec, in.data(), out.data(), n_runs, threads);
-  }
-  return counters(out);
+struct NativeOnline {
+  std::unique_ptr<OnlineStep> step;
+  InArray q_ref, v_ref, a_ref;  // the reference the C++ side reads, kept alive here
+  size_t nq = 0, nv = 0, n = 0;
+};
+
+struct NativeRhs {
+  std::unique_ptr<ContinuousRhs> rhs;
+  size_t nv = 0, size = 0;
+};
+
+void bind_entry_points(nb::module_& mod) {
+  mod.def(
+      "run",
+      [](const PinocchioPlantForm& plant, const std::vector<ControllerForm>& controllers,
+         const std::vector<ObserverForm>& observers, const std::optional<EncoderForm>& sensor,
+         const std::optional<ActuatorForm>& actuator, const LoopSettings& settings, long n_runs, bool shared_ref,
+         long n_steps, InArray q_ref, InArray v_ref, InArray a_ref, InArray noise, InArray q0, InArray v0,
+         InArray q_hat0, InArray theta0, Array q, Array v, Array q_hat, Array v_hat, Array tau, Array x_end,
+         Array v_end, Array state_end, int threads) {
+        if (n_runs < 1 || n_steps < 0) throw std::invalid_argument("n_runs ≥ 1 and n_steps ≥ 0 are required");
+        if (controllers.empty() || observers.empty()) throw std::invalid_argument("no controller or observer form");
+        Setup setup = make_setup(plant.model, model_of(controllers[0]), model_of(observers[0]), settings);
+        add_stages(setup, plant, sensor, actuator);
+        Arrays a{q_ref, v_ref, a_ref, noise, q0, v0, q_hat0, theta0, q, v, q_hat, v_hat, tau, x_end, v_end, state_end};
+        std::vector<RunIn> in;
+        std::vector<RunOut> out;
+        bind_runs(setup, a, n_runs, shared_ref, n_steps, controllers, observers, in, out);
+        {
+          nb::gil_scoped_release release;
+          run_batch(setup, in.data(), out.data(), n_runs, threads);
+        }
+        return counters(out);
+      },
+      nb::arg("plant"), nb::arg("controllers"), nb::arg("observers"), nb::arg("sensor").none(),
+      nb::arg("actuator").none(), nb::arg("settings"), nb::arg("n_runs"), nb::arg("shared_ref"), nb::arg("n_steps"),
+      nb::arg("q_ref"), nb::arg("v_ref"), nb::arg("a_ref"), nb::arg("noise"), nb::arg("q0"), nb::arg("v0"),
+      nb::arg("q_hat0"), nb::arg("theta0"), nb::arg("q"), nb::arg("v"), nb::arg("q_hat"), nb::arg("v_hat"),
+      nb::arg("tau"), nb::arg("x_end"), nb::arg("v_end"), nb::arg("state_end"), nb::arg("threads"),
+      "Runs n_runs sampled loops (one per thread at a time; one controller and observer form for all runs or "
+      "one per run) and writes the recorded rows into q, v, q_hat, v_hat, tau ((n_runs, rows, nv)); returns "
+      "the per-run counters.");
+  nb::class_<NativeOnline>(mod, "OnlineStep")
+      .def(
+          "__init__",
+          [](NativeOnline* self, const ControllerForm& ctrl, const ObserverForm& obs, double h, InArray q_ref,
+             InArray v_ref, InArray a_ref) {
+            const Setup setup = make_setup(model_of(ctrl), model_of(ctrl), model_of(obs), LoopSettings{h, 1, 1, 0.0});
+            check_forms(setup, ctrl, obs, true);
+            const size_t nq = setup.ctrl_model->nq, nv = setup.ctrl_model->nv;
+            const size_t n = v_ref.ndim() > 0 ? v_ref.shape(0) : 0;
+            if (n == 0) throw std::invalid_argument("OnlineStep: an empty reference grid");
+            auto* st = new OnlineStep(setup, ctrl, obs, static_cast<long>(n), ptr(q_ref, n * nq, "q_ref"),
+                                      ptr(v_ref, n * nv, "v_ref"), ptr(a_ref, n * nv, "a_ref"));
+            new (self) NativeOnline{std::unique_ptr<OnlineStep>(st), q_ref, v_ref, a_ref, nq, nv, n};
+          },
+          nb::arg("controller"), nb::arg("observer"), nb::arg("h"), nb::arg("q_ref"), nb::arg("v_ref"),
+          nb::arg("a_ref"))
+      .def(
+          "start", [](NativeOnline& o, InArray q_hat0) { o.step->start(ptr(q_hat0, o.nq, "q_hat0")); },
+          nb::arg("q_hat0"), "Sets q̂(t0) and forgets the previous samples.")
+      .def(
+          "step",
+          [](NativeOnline& o, long k, InArray q, Array tau, Array v_hat, Array q_hat) {
+            o.step->step(k, ptr(q, o.nq, "q"), ptr(tau, o.nv, "tau"), ptr(v_hat, o.nv, "v_hat"),
+                         ptr(q_hat, o.nq, "q_hat"));
+          },
+          nb::arg("k"), nb::arg("q"), nb::arg("tau"), nb::arg("v_hat"), nb::arg("q_hat"),
+          "Sample k: writes u_k into tau, q̂̇_k into v_hat and the observer's q̂ into q_hat.");
+  nb::class_<NativeRhs>(mod, "ContinuousRhs")
+      .def(
+          "__init__",
+          [](NativeRhs* self, const PinocchioPlantForm& plant, const ControllerForm& ctrl, const ObserverForm& obs,
+             const std::optional<Vec>& limits, const Vec& q0, const Vec& q_hat0) {
+            Setup setup = make_setup(plant.model, model_of(ctrl), model_of(obs), LoopSettings{1.0, 1, 1, 0.0});
+            add_stages(setup, plant, std::nullopt, ActuatorForm{limits, std::nullopt, 0});
+            check_forms(setup, ctrl, obs, false);
+            const Eigen::Index nv = setup.plant_model->nv, nq = setup.plant_model->nq;
+            if (q0.size() != nq || q_hat0.size() != nq)
+              throw std::invalid_argument("q0 and q_hat0: expected " + std::to_string(nq) + " numbers");
+            auto rhs = std::make_unique<ContinuousRhs>(setup, ctrl, obs, q0, q_hat0);
+            const size_t size = static_cast<size_t>(2 * nv + rhs->tangent_size());
+            new (self) NativeRhs{std::move(rhs), static_cast<size_t>(nv), size};
+          },
+          nb::arg("plant"), nb::arg("controller"), nb::arg("observer"), nb::arg("limits").none(), nb::arg("q0"),
+          nb::arg("q_hat0"))
+      .def_prop_ro("size", [](const NativeRhs& r) { return r.size; }, "the size of y: 2 nv + the observer's")
+      .def(
+          "__call__",
+          [](NativeRhs& r, InArray y, InArray th_d, InArray v_d, InArray a_d) {
+            Vec out(r.size);
+            r.rhs->eval(ptr(y, r.size, "y"), ptr(th_d, r.nv, "theta_d"), ptr(v_d, r.nv, "v_d"),
+                        ptr(a_d, r.nv, "a_d"), out.data());
+            return out;
+          },
+          nb::arg("y"), nb::arg("theta_d"), nb::arg("v_d"), nb::arg("a_d"),
+          "ẏ of the continuous closed loop at y = (x, q̇, s) and the reference at t.");
+  mod.def(
+      "floor_seconds",
+      [](const Model& m, const Vec& q, const Vec& v, const Vec& tau, long n) {
+        nb::gil_scoped_release release;
+        return floor_seconds(*m.model, q, v, tau, n);
+      },
+      nb::arg("model"), nb::arg("q"), nb::arg("v"), nb::arg("tau"), nb::arg("n"),
+      "Seconds per step of 4 ABA + 2 RNEA on the model (the floor of a sampled step).");
 }
 
 }  // namespace
@@ -172,121 +328,6 @@ NB_MODULE(_armtrack_native, mod) {
   // Trackers (and their models) held by a driver's callback may still be alive when the
   // interpreter exits; that is not a leak worth a message on every exit.
   nb::set_leak_warnings(false);
-  nb::class_<NativeModels>(mod, "Models")
-      .def("__init__",
-           [](NativeModels* self, const std::string& plant, const std::string& ctrl, const std::string& obs) {
-             new (self) NativeModels{load_models(plant, ctrl, obs)};
-           },
-           nb::arg("plant"), nb::arg("controller"), nb::arg("observer"))
-      .def_prop_ro("nq", [](const NativeModels& m) { return m.models.plant.nq; })
-      .def_prop_ro("nv", [](const NativeModels& m) { return m.models.plant.nv; });
-  nb::class_<LoopSpec>(mod, "LoopSpec")
-      .def(nb::init<>())
-      .def_prop_rw("form", [](const LoopSpec& s) { return static_cast<int>(s.form); },
-                   [](LoopSpec& s, int f) {
-                     if (f < 0 || f > 1) throw std::invalid_argument("form: 0 (matrix) or 1 (rnea)");
-                     s.form = static_cast<Form>(f);
-                   })
-      .def_prop_rw("observer", [](const LoopSpec& s) { return static_cast<int>(s.observer); },
-                   [](LoopSpec& s, int f) {
-                     if (f < 0 || f > 2) throw std::invalid_argument("observer: 0 (euler), 1 (exact), 2 (dirty)");
-                     s.observer = static_cast<ObserverKind>(f);
-                   })
-      .def_rw("has_friction", &LoopSpec::has_friction)
-      .def_rw("damping", &LoopSpec::damping)
-      .def_rw("coulomb", &LoopSpec::coulomb)
-      .def_rw("friction_scale", &LoopSpec::friction_scale)
-      .def_rw("disturbance", &LoopSpec::disturbance)
-      .def_rw("has_sensor", &LoopSpec::has_sensor)
-      .def_rw("resolution", &LoopSpec::resolution)
-      .def_rw("sensor_delay", &LoopSpec::sensor_delay)
-      .def_rw("effort_limit", &LoopSpec::effort_limit)
-      .def_rw("rate_step", &LoopSpec::rate_step)
-      .def_rw("actuator_delay", &LoopSpec::actuator_delay)
-      .def_rw("h", &LoopSpec::h)
-      .def_rw("substeps", &LoopSpec::substeps)
-      .def_rw("every", &LoopSpec::every)
-      .def_rw("velocity_bound", &LoopSpec::velocity_bound);
-  mod.def(
-      "run",
-      [](const NativeModels& m, const LoopSpec& spec, long n_runs, bool shared_ref, long n_steps, InArray q_ref,
-         InArray v_ref, InArray a_ref, InArray noise, InArray q0, InArray v0, InArray q_hat0, InArray theta0,
-         InArray Lambda1, InArray K1, InArray L, InArray G, Array q, Array v, Array q_hat, Array v_hat, Array tau, Array x_end,
-         Array v_end, Array state_end, int threads) {
-        Arrays a{q_ref, v_ref, a_ref, noise, q0,    v0,     q_hat0, theta0, Lambda1,  K1,        L,
-                 G,     q,     v,     q_hat, v_hat, tau, x_end,  v_end,  state_end};
-        return run(m, spec, n_runs, shared_ref, n_steps, a, threads);
-      },
-      nb::arg("models"), nb::arg("spec"), nb::arg("n_runs"), nb::arg("shared_ref"), nb::arg("n_steps"),
-      nb::arg("q_ref"), nb::arg("v_ref"), nb::arg("a_ref"), nb::arg("noise"), nb::arg("q0"), nb::arg("v0"),
-      nb::arg("q_hat0"), nb::arg("theta0"), nb::arg("Lambda1"), nb::arg("K1"), nb::arg("L"), nb::arg("G_exact"),
-      nb::arg("q"), nb::arg("v"), nb::arg("q_hat"), nb::arg("v_hat"), nb::arg("tau"), nb::arg("x_end"),
-      nb::arg("v_end"), nb::arg("state_end"), nb::arg("threads"),
-      "Runs n_runs sampled loops (one per thread at a time) and writes the recorded rows into q, v, q_hat, "
-      "v_hat, tau ((n_runs, rows, nv)); returns the per-run counters.");
-  nb::class_<NativeOnline>(mod, "OnlineStep")
-      .def("__init__",
-           [](NativeOnline* self, const NativeModels& m, const LoopSpec& spec, InArray Lambda1, InArray K1, InArray L,
-              InArray G, InArray q_ref, InArray v_ref, InArray a_ref) {
-             check_models(m);
-             check_spec(spec, m.models.plant.nv);
-             const size_t nq = m.models.plant.nq, nv = m.models.plant.nv;
-             const size_t n = v_ref.ndim() > 0 ? v_ref.shape(0) : 0;
-             if (n == 0) throw std::invalid_argument("OnlineStep: an empty reference grid");
-             if (spec.observer == ObserverKind::LinearExact && G.size() == 0)
-               throw std::invalid_argument("the exact observer rule needs G_exact");
-             auto* st = new OnlineStep(m.models, spec, in_data(Lambda1, nv * nv, "Lambda1"), in_data(K1, nv * nv, "K1"),
-                                       in_data(L, nv * nv, "L"), in_data(G, nv * nv, "G_exact", true),
-                                       static_cast<long>(n), in_data(q_ref, n * nq, "q_ref"),
-                                       in_data(v_ref, n * nv, "v_ref"), in_data(a_ref, n * nv, "a_ref"));
-             new (self) NativeOnline{std::unique_ptr<OnlineStep>(st), q_ref, v_ref, a_ref, nq, nv, n};
-           },
-           nb::keep_alive<1, 2>(), nb::arg("models"), nb::arg("spec"), nb::arg("Lambda1"), nb::arg("K1"),
-           nb::arg("L"), nb::arg("G_exact"), nb::arg("q_ref"), nb::arg("v_ref"), nb::arg("a_ref"))
-      .def(
-          "start", [](NativeOnline& o, InArray q_hat0) { o.step->start(in_data(q_hat0, o.nq, "q_hat0")); },
-          nb::arg("q_hat0"), "Sets q̂(t0) and forgets the previous samples.")
-      .def(
-          "step",
-          [](NativeOnline& o, long k, InArray q, Array tau, Array v_hat, Array q_hat) {
-            o.step->step(k, in_data(q, o.nq, "q"), data(tau, o.nv, "tau"), data(v_hat, o.nv, "v_hat"),
-                         data(q_hat, o.nq, "q_hat"));
-          },
-          nb::arg("k"), nb::arg("q"), nb::arg("tau"), nb::arg("v_hat"), nb::arg("q_hat"),
-          "Sample k: writes u_k into tau, q̂̇_k into v_hat and the observer's q̂ into q_hat.");
-  nb::class_<NativeRhs>(mod, "ContinuousRhs")
-      .def("__init__",
-           [](NativeRhs* self, const NativeModels& m, const LoopSpec& spec, InArray Lambda1, InArray K1, InArray L,
-              const Vec& q0, const Vec& q_hat0) {
-             check_models(m);
-             check_spec(spec, m.models.plant.nv);
-             const size_t nv = m.models.plant.nv, nq = m.models.plant.nq;
-             if (static_cast<size_t>(q0.size()) != nq || static_cast<size_t>(q_hat0.size()) != nq)
-               throw std::invalid_argument("q0 and q_hat0: expected " + std::to_string(nq) + " numbers");
-             new (self) NativeRhs{std::make_unique<ContinuousRhs>(m.models, spec, in_data(Lambda1, nv * nv, "Lambda1"),
-                                                                  in_data(K1, nv * nv, "K1"), in_data(L, nv * nv, "L"),
-                                                                  q0, q_hat0),
-                                  nv};
-           },
-           nb::keep_alive<1, 2>(), nb::arg("models"), nb::arg("spec"), nb::arg("Lambda1"), nb::arg("K1"),
-           nb::arg("L"), nb::arg("q0"), nb::arg("q_hat0"))
-      .def(
-          "__call__",
-          [](NativeRhs& r, InArray y, InArray th_d, InArray v_d, InArray a_d) {
-            const size_t nv = r.nv;
-            Vec out(3 * nv);
-            r.rhs->eval(in_data(y, 3 * nv, "y"), in_data(th_d, nv, "theta_d"), in_data(v_d, nv, "v_d"),
-                        in_data(a_d, nv, "a_d"), out.data());
-            return out;
-          },
-          nb::arg("y"), nb::arg("theta_d"), nb::arg("v_d"), nb::arg("a_d"),
-          "ẏ (3 nv) of the continuous closed loop at y = (x, q̇, s) and the reference at t.");
-  mod.def(
-      "floor_seconds",
-      [](const NativeModels& m, const Vec& q, const Vec& v, const Vec& tau, long n) {
-        nb::gil_scoped_release release;
-        return floor_seconds(m.models, q, v, tau, n);
-      },
-      nb::arg("models"), nb::arg("q"), nb::arg("v"), nb::arg("tau"), nb::arg("n"),
-      "Seconds per step of 4 ABA + 2 RNEA on the plant model (the floor of a sampled step).");
+  bind_forms(mod);
+  bind_entry_points(mod);
 }

@@ -6,12 +6,10 @@
 
 namespace armtrack {
 
-Models load_models(const std::string& plant, const std::string& ctrl, const std::string& obs) {
-  Models m;
-  m.plant.loadFromString(plant);
-  m.ctrl.loadFromString(ctrl);
-  m.obs.loadFromString(obs);
-  return m;
+std::shared_ptr<const pinocchio::Model> load_model(const std::string& text) {
+  auto model = std::make_shared<pinocchio::Model>();
+  model->loadFromString(text);
+  return model;
 }
 
 }  // namespace armtrack

@@ -25,6 +25,7 @@ import numpy as np
 
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
+from armtrack.parts.compiled import ActuatorForm
 from armtrack.robot import Robot
 
 #: ``limits="urdf"``: the robot's URDF effort limits
@@ -85,11 +86,11 @@ class Actuator:
         """N runs at once: the same arithmetic on ``(N, nv)`` arrays."""
         return ActuatorRun(self, robot, h)
 
-    def native_form(self, robot: Robot, h: float) -> dict:
-        """The drives for the compiled sample period: τ_max ``(nv,)`` or None, ρ h ``(nv,)`` or
-        None, and the delay."""
-        rate = None if self.rate_limit is None else _per_joint(self.rate_limit, robot, "rate_limit") * h
-        return {"limits": self.torque_limits(robot), "rate_step": rate, "delay": int(self.delay)}
+    def native_form(self, robot: Robot) -> ActuatorForm:
+        """The drives for the compiled sample period: τ_max ``(nv,)`` (N·m) or None, the rate
+        limit ρ ``(nv,)`` (N·m/s) or None, and the delay (samples)."""
+        rate = None if self.rate_limit is None else _per_joint(self.rate_limit, robot, "rate_limit")
+        return ActuatorForm(limits=self.torque_limits(robot), rate_limit=rate, delay=int(self.delay))
 
     @property
     def is_identity(self) -> bool:

@@ -13,6 +13,7 @@ import pinocchio as pin
 from armtrack.errors import ConditionError, ConfigError
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, Gain, GainLike
 from armtrack.parts.chart import JointChart
+from armtrack.parts.compiled import BacksteppingForm, changes_rule
 from armtrack.parts.controllers.base import Controller, ControllerBatch, ControllerRun
 from armtrack.parts.gain_ops import GainBatch, gain_product
 from armtrack.reference import Reference
@@ -145,15 +146,14 @@ class BacksteppingController(Controller):
             d["coriolis"] = getattr(self.coriolis, "__name__", type(self.coriolis).__name__)
         return d
 
-    def native_form(self) -> dict | None:
+    def native_form(self) -> BacksteppingForm | None:
         """Eq. (14) for the compiled sample period: form (``"auto"`` gives the RNEA form, the
         cheaper one in C++), Λ1 and K1 ``(nv, nv)`` and the model; None with a user-supplied
         ``coriolis`` (or in a subclass that changes the law)."""
-        own = BacksteppingController
-        if self.coriolis is not None or type(self).torque is not own.torque or type(self).start is not own.start:
+        if self.coriolis is not None or changes_rule(self, BacksteppingController, "torque", "start"):
             return None
         form = "matrix" if self.form == "matrix" else "rnea"
-        return {"kind": "backstepping", "form": form, "Lambda1": self._L1, "K1": self._K, "model": self._model}
+        return BacksteppingForm(model=self._model, form=form, Lambda1=self._L1, K1=self._K)
 
     def start(self, h: float) -> ControllerRun:
         """Per-run form: for nq == nv, eq. (14) with plain differences (z1 = q − q_d) and the

@@ -18,6 +18,7 @@ from typing import Protocol
 
 import numpy as np
 
+from armtrack.parts.compiled import ControllerForm
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 
@@ -44,10 +45,10 @@ class Controller(ABC):
         """This controller over one sampled run of period h (s). Default: the controller itself."""
         return self
 
-    def native_form(self) -> dict | None:
-        """The parameters of this controller's compiled form for the C++ sample period
-        (:mod:`armtrack.simulation.native`), or None when it has none (the default): the loop
-        then runs this controller in Python."""
+    def native_form(self) -> ControllerForm | None:
+        """This controller's compiled form for the C++ sample period (one of the dataclasses of
+        :mod:`armtrack.parts.compiled`, run by :mod:`armtrack.simulation.native`), or None when
+        it has none (the default): the loop then runs this controller in Python."""
         return None
 
     def start_batch(self, members: Sequence[Controller], robot: Robot, h: float) -> ControllerBatch:

@@ -6,6 +6,7 @@ import numpy as np
 import pinocchio as pin
 
 from armtrack.gains import Gain, GainLike
+from armtrack.parts.compiled import ComputedTorqueForm, PDGravityForm, changes_rule
 from armtrack.parts.controllers.base import Controller
 from armtrack.reference import Reference
 from armtrack.robot import Robot
@@ -40,6 +41,12 @@ class ComputedTorqueController(_PDController):
         a_cmd = ref.a - self.K_d.matrix @ (v_hat - ref.v) - self.K_p.matrix @ z1
         return pin.rnea(self._model, self._data, q, v_hat, a_cmd).copy()
 
+    def native_form(self) -> ComputedTorqueForm | None:
+        """The law for the compiled sample period: K_p, K_d ``(nv, nv)`` and the model."""
+        if changes_rule(self, ComputedTorqueController, "torque", "start"):
+            return None
+        return ComputedTorqueForm(model=self._model, K_p=self.K_p.matrix, K_d=self.K_d.matrix)
+
 
 class PDGravityController(_PDController):
     r"""PD control with gravity compensation and velocity feed-forward:
@@ -55,3 +62,9 @@ class PDGravityController(_PDController):
         z1 = pin.difference(self._model, ref.q, q)
         G = pin.computeGeneralizedGravity(self._model, self._data, q)
         return G - self.K_p.matrix @ z1 - self.K_d.matrix @ (v_hat - ref.v)
+
+    def native_form(self) -> PDGravityForm | None:
+        """The law for the compiled sample period: K_p, K_d ``(nv, nv)`` and the model."""
+        if changes_rule(self, PDGravityController, "torque", "start"):
+            return None
+        return PDGravityForm(model=self._model, K_p=self.K_p.matrix, K_d=self.K_d.matrix)

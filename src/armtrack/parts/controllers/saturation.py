@@ -8,6 +8,7 @@ import numpy as np
 
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
+from armtrack.parts.compiled import TorqueLimitedForm, changes_rule
 from armtrack.parts.controllers.base import Controller
 from armtrack.reference import Reference
 
@@ -42,6 +43,15 @@ class TorqueLimited(Controller):
 
     def torque(self, t: float, q: np.ndarray, v_hat: np.ndarray, ref: Reference) -> np.ndarray:
         return np.clip(self.controller.torque(t, q, v_hat, ref), -self.limits, self.limits)
+
+    def native_form(self) -> TorqueLimitedForm | None:
+        """The wrapped law's compiled form behind the limits, or None when it has none."""
+        inner = self.controller.native_form()
+        if inner is None or isinstance(inner, TorqueLimitedForm):
+            return None
+        if changes_rule(self, TorqueLimited, "torque", "start"):
+            return None
+        return TorqueLimitedForm(controller=inner, limits=self.limits)
 
     def describe(self) -> dict:
         return {**self.controller.describe(), "torque_limits": self.limits.tolist()}

@@ -6,6 +6,7 @@ import numpy as np
 import pinocchio as pin
 
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, Gain, GainLike
+from armtrack.parts.compiled import SlotineLiForm, changes_rule
 from armtrack.parts.controllers.base import Controller
 from armtrack.reference import Reference
 from armtrack.robot import Robot
@@ -45,6 +46,12 @@ class SlotineLiController(Controller):
         C = pin.computeCoriolisMatrix(model, data, q, v_hat)
         G = pin.computeGeneralizedGravity(model, data, q)
         return M @ a_r + C @ v_r + G - self._K @ s
+
+    def native_form(self) -> SlotineLiForm | None:
+        """The law for the compiled sample period: Λ, K_D ``(nv, nv)`` and the model."""
+        if changes_rule(self, SlotineLiController, "torque", "start"):
+            return None
+        return SlotineLiForm(model=self._model, Lambda=self._L, K_D=self._K)
 
     def describe(self) -> dict:
         return {"controller": "SlotineLiController", "Lambda": self.Lambda.to_list(), "K_D": self.K_D.to_list()}

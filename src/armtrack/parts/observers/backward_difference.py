@@ -7,6 +7,7 @@ import pinocchio as pin
 
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
+from armtrack.parts.compiled import BackwardDifferenceForm, changes_rule
 from armtrack.parts.observers.base import Observer, ObserverRun
 from armtrack.reference import Reference
 from armtrack.robot import Robot
@@ -73,6 +74,14 @@ class BackwardDifferenceObserver(Observer):
         if self.robot.nq == self.robot.nv:
             return _FlatBackwardDifferenceRun(self, self.initial_state(q_hat0))
         return super().start(q_hat0, h, v_hat0=v_hat0)
+
+    def native_form(self, h: float | None) -> BackwardDifferenceForm | None:
+        """The difference for the compiled period h (its own; another h is refused as
+        :meth:`start` refuses it); None in continuous time, where it has no form."""
+        if h is None or changes_rule(self, BackwardDifferenceObserver, "velocity", "step", "start"):
+            return None
+        check_period(self.h, h, "BackwardDifferenceObserver")
+        return BackwardDifferenceForm(model=self._model, h=self.h)
 
     def describe(self) -> dict:
         return {"observer": "BackwardDifferenceObserver", "rate": self.rate}

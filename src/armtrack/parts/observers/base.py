@@ -33,6 +33,7 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 
+from armtrack.parts.compiled import ObserverForm
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 
@@ -107,9 +108,10 @@ class Observer(ABC):
         ``(nq,)``. Default: :class:`ObserverRun` through :meth:`velocity` and :meth:`step`."""
         return ObserverRun(self, self.initial_state(q_hat0, v_hat0), h)
 
-    def native_form(self, h: float) -> dict | None:
-        """The parameters of this observer's compiled form for a sampled loop of period h (s)
-        (:mod:`armtrack.simulation.native`), or None when it has none (the default)."""
+    def native_form(self, h: float | None) -> ObserverForm | None:
+        """This observer's compiled form (one of the dataclasses of :mod:`armtrack.parts.compiled`,
+        run by :mod:`armtrack.simulation.native`) for a sampled loop of period h (s), or for
+        continuous time when h is None; None when it has none there (the default)."""
         return None
 
     def start_batch(

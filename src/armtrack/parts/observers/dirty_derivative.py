@@ -6,6 +6,7 @@ import numpy as np
 import pinocchio as pin
 
 from armtrack.gains import Gain, GainLike
+from armtrack.parts.compiled import DirtyDerivativeForm, changes_rule
 from armtrack.parts.observers.base import Observer
 from armtrack.reference import Reference
 from armtrack.robot import Robot
@@ -47,11 +48,11 @@ class DirtyDerivativeObserver(Observer):
     def step(self, t, q, ref, state, tau, dt, ref_next, *, v_hat=None):
         return pin.integrate(self._model, state, dt * self.derivative(t, q, ref, state, tau, v_hat=v_hat))
 
-    def native_form(self, h: float) -> dict | None:
-        """The filter for the compiled sample period: bandwidth B ``(nv, nv)`` and the model."""
-        if type(self).step is not DirtyDerivativeObserver.step:
+    def native_form(self, h: float | None) -> DirtyDerivativeForm | None:
+        """The filter for the compiled period (or continuous time): bandwidth B ``(nv, nv)``."""
+        if changes_rule(self, DirtyDerivativeObserver, "velocity", "step", "derivative", "retract", "start"):
             return None
-        return {"kind": "dirty_derivative", "rule": "euler", "gain": self._B, "G_exact": None, "model": self._model}
+        return DirtyDerivativeForm(model=self._model, bandwidth=self._B)
 
     def describe(self) -> dict:
         return {"observer": "DirtyDerivativeObserver", "bandwidth": self.bandwidth.to_list()}

@@ -8,6 +8,7 @@ from scipy.linalg import expm
 
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
+from armtrack.parts.compiled import HighGainForm, changes_rule
 from armtrack.parts.observers.base import Observer, ObserverRun
 from armtrack.reference import Reference
 from armtrack.robot import Robot
@@ -91,6 +92,13 @@ class HighGainObserver(Observer):
         if self.robot.nq == self.robot.nv:
             return _FlatHighGainRun(self, self.initial_state(q_hat0, v_hat0), h)
         return super().start(q_hat0, h, v_hat0=v_hat0)
+
+    def native_form(self, h: float | None) -> HighGainForm | None:
+        """The observer for the compiled period h (its :meth:`transition`) or continuous time (ε, α)."""
+        if changes_rule(self, HighGainObserver, "velocity", "step", "derivative", "retract", "start", "transition"):
+            return None
+        phi = None if h is None else self.transition(h)
+        return HighGainForm(model=self._model, epsilon=self.epsilon, alpha=np.array(self.alpha), transition=phi)
 
     def describe(self) -> dict:
         return {"observer": "HighGainObserver", "epsilon": self.epsilon, "alpha": list(self.alpha)}

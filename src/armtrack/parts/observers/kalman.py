@@ -10,6 +10,7 @@ from scipy.linalg import solve_discrete_are
 
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
+from armtrack.parts.compiled import KalmanForm, changes_rule
 from armtrack.parts.observers.backward_difference import check_period, sample_period
 from armtrack.parts.observers.base import Observer, ObserverRun
 from armtrack.reference import Reference
@@ -124,6 +125,14 @@ class KalmanVelocityObserver(Observer):
         if self.robot.nq == self.robot.nv:
             return _FlatKalmanRun(self, self.initial_state(q_hat0, v_hat0))
         return super().start(q_hat0, h, v_hat0=v_hat0)
+
+    def native_form(self, h: float | None) -> KalmanForm | None:
+        """The filter for the compiled period h (its own; another h is refused as :meth:`start`
+        refuses it): K_q, K_v ``(nv,)``; None in continuous time, where it has no form."""
+        if h is None or changes_rule(self, KalmanVelocityObserver, "velocity", "step", "retract", "start"):
+            return None
+        check_period(self.h, h, "KalmanVelocityObserver")
+        return KalmanForm(model=self._model, h=self.h, K_q=self.K_q, K_v=self.K_v)
 
     def describe(self) -> dict:
         return {

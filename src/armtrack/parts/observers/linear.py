@@ -8,12 +8,15 @@ from scipy.linalg import expm
 
 from armtrack.errors import ConfigError
 from armtrack.gains import PAPER_LD, Gain, GainLike
+from armtrack.parts.compiled import LinearObserverForm, changes_rule
 from armtrack.parts.gain_ops import gain_product
 from armtrack.parts.observers.base import Observer, ObserverBatch, ObserverRun
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 
 DISCRETIZATIONS = ("euler", "exact")
+#: the methods whose replacement in a subclass changes the observer's rule (no compiled form then)
+_RULE = ("velocity", "step", "derivative", "retract", "start", "start_batch")
 
 
 class LinearVelocityObserver(Observer):
@@ -77,18 +80,18 @@ class LinearVelocityObserver(Observer):
     def describe(self) -> dict:
         return {"observer": "LinearVelocityObserver", "L_d": self.L_d.to_list(), "discretization": self.discretization}
 
-    def native_form(self, h: float) -> dict | None:
-        """Eq. (15) for the compiled sample period: rule, L_d and, for the exact rule,
-        I − e^{−L_d h} ``(nv, nv)``; None in a subclass that changes the rule."""
-        own = LinearVelocityObserver
-        if any(getattr(type(self), f) is not getattr(own, f) for f in ("step", "velocity", "derivative", "retract")):
+    def native_form(self, h: float | None) -> LinearObserverForm | None:
+        """Eq. (15) for the compiled period h (s; None: continuous time): L_d, the rule and,
+        for the exact rule at a period, I − e^{−L_d h} ``(nv, nv)``; None in a subclass that
+        changes the rule."""
+        if changes_rule(self, LinearVelocityObserver, *_RULE):
             return None
         exact = None
-        if self.discretization == "exact":
+        if self.discretization == "exact" and h is not None:
             exact = self._expm_cache.get(h)
             if exact is None:
                 exact = self._expm_cache.setdefault(h, np.eye(self.robot.nv) - expm(-self._L * h))
-        return {"kind": "linear", "rule": self.discretization, "gain": self._L, "G_exact": exact, "model": self._model}
+        return LinearObserverForm(model=self._model, L_d=self._L, discretization=self.discretization, exact_gain=exact)
 
     def start(self, q_hat0, h, *, v_hat0=None) -> ObserverRun:
         """Per-run form: for nq == nv, plain sums instead of Lie-group calls (same numbers)."""

@@ -6,6 +6,7 @@ import numpy as np
 import pinocchio as pin
 
 from armtrack.gains import Gain, GainLike
+from armtrack.parts.compiled import ModelBasedForm, changes_rule
 from armtrack.parts.observers.base import Observer
 from armtrack.reference import Reference
 from armtrack.robot import Robot
@@ -59,6 +60,12 @@ class ModelBasedObserver(Observer):
 
     def step(self, t, q, ref, state, tau, dt, ref_next, *, v_hat=None):
         return self.retract(state, dt * self.derivative(t, q, ref, state, tau))
+
+    def native_form(self, h: float | None) -> ModelBasedForm | None:
+        """The observer for the compiled period (or continuous time): L_p, L_v ``(nv, nv)``."""
+        if changes_rule(self, ModelBasedObserver, "velocity", "step", "derivative", "retract", "start"):
+            return None
+        return ModelBasedForm(model=self._model, L_p=self.L_p.matrix, L_v=self.L_v.matrix)
 
     def describe(self) -> dict:
         return {"observer": "ModelBasedObserver", "L_p": self.L_p.to_list(), "L_v": self.L_v.to_list()}

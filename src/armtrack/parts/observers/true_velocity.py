@@ -6,6 +6,7 @@ import numpy as np
 import pinocchio as pin
 
 from armtrack.errors import ConfigError
+from armtrack.parts.compiled import TrueVelocityForm, changes_rule
 from armtrack.parts.observers.base import Observer
 from armtrack.reference import Reference
 from armtrack.robot import Robot
@@ -53,6 +54,12 @@ class TrueVelocity(Observer):
 
     def step(self, t, q, ref, state, tau, dt, ref_next, *, v_hat=None):
         return pin.integrate(self._model, state, dt * self.derivative(t, q, ref, state, tau, v_hat=v_hat))
+
+    def native_form(self, h: float | None) -> TrueVelocityForm | None:
+        """The plant's q̇ for the compiled period (or continuous time)."""
+        if changes_rule(self, TrueVelocity, "velocity", "step", "derivative", "retract", "start"):
+            return None
+        return TrueVelocityForm(model=self._model)
 
     def describe(self) -> dict:
         return {"observer": "TrueVelocity"}

@@ -23,6 +23,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
+from armtrack.parts.compiled import PinocchioPlantForm
 from armtrack.robot import Robot
 
 
@@ -83,9 +84,9 @@ class Plant(ABC):
         model). Default: nothing to check."""
         return None
 
-    def native_form(self) -> dict | None:
-        """The parameters of this plant's compiled form (:mod:`armtrack.simulation.native`), or
-        None when it has none (the default)."""
+    def native_form(self) -> PinocchioPlantForm | None:
+        """This plant's compiled form (:mod:`armtrack.parts.compiled`, run by
+        :mod:`armtrack.simulation.native`), or None when it has none (the default)."""
         return None
 
     def describe(self) -> dict:

@@ -41,6 +41,7 @@ import pinocchio as pin
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
 from armtrack.parts.chart import JointChart
+from armtrack.parts.compiled import PinocchioPlantForm, changes_rule
 from armtrack.parts.plants.base import Plant, PlantBatch, PlantRun
 from armtrack.robot import Robot
 
@@ -166,24 +167,19 @@ class PinocchioPlant(Plant):
                 f"or friction_velocity ≥ {v_s:.3g} rad/s"
             )
 
-    def native_form(self) -> dict | None:
+    def native_form(self) -> PinocchioPlantForm | None:
         """The RK4 hold for the compiled sample period: the model (armature included), b, f_c,
         v_s and a constant τ_ext; None for a disturbance given as a function of time."""
-        own = PinocchioPlant
-        if (
-            self._tau_ext is not None
-            or type(self).step is not own.step
-            or type(self).forward_dynamics is not own.forward_dynamics
-        ):
+        methods = ("step", "start", "start_batch", "forward_dynamics", "joint_torque", "friction_torque")
+        if self._tau_ext is not None or changes_rule(self, PinocchioPlant, *methods):
             return None
-        return {
-            "model": self.model,
-            "has_friction": self.has_friction,
-            "damping": self.damping,
-            "friction": self.friction,
-            "friction_velocity": self.friction_velocity,
-            "disturbance": self._tau_ext_const,
-        }
+        return PinocchioPlantForm(
+            model=self.model,
+            damping=self.damping,
+            friction=self.friction,
+            friction_velocity=self.friction_velocity,
+            disturbance=self._tau_ext_const,
+        )
 
     def describe(self) -> dict:
         d: dict = {"type": "pinocchio", "ideal": self.is_ideal}

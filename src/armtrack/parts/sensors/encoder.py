@@ -19,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from armtrack.errors import ConfigError, ShapeError
+from armtrack.parts.compiled import EncoderForm
 from armtrack.robot import Robot
 
 
@@ -122,10 +123,10 @@ class Encoder:
             return None
         return std * self.generator().standard_normal((n_samples, robot.nv))
 
-    def native_form(self, robot: Robot) -> dict:
+    def native_form(self, robot: Robot) -> EncoderForm:
         """The encoder for the compiled sample period: resolution ``(nv,)`` and delay (the noise
         comes from :meth:`noise`)."""
-        return {"resolution": np.array(self._per_joint("resolution", robot), dtype=float), "delay": int(self.delay)}
+        return EncoderForm(resolution=self._per_joint("resolution", robot), delay=int(self.delay))
 
     def start(self, robot: Robot) -> SensorRun:
         """A per-run encoder (fresh noise generator, empty delay line)."""

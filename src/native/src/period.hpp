@@ -1,0 +1,131 @@
+// The sample period (internal to the extension): one object that runs the parts of forms.hpp
+// over one run, one sample or one right-hand-side evaluation. Equations in loop.hpp and
+// forms.hpp; the arithmetic follows the Python parts term by term (same operations in the same
+// order), so both paths agree to round-off.
+#pragma once
+
+#include <Eigen/Dense>
+
+#include "loop.hpp"
+
+namespace armtrack::detail {
+
+// A ring of the last d + 1 vectors: push x_k, read x_{max(k−d, 0)} (a delay line of d samples).
+struct Delay {
+  Mat buf;  // (nv, d + 1), column k mod (d + 1)
+  int d = 0;
+  void reset(Eigen::Index nv, int delay) {
+    d = delay;
+    buf.setZero(nv, d + 1);
+  }
+  // Stores x as sample k and returns sample max(k − d, 0).
+  auto push(long k, const Vec& x) {
+    buf.col(k % (d + 1)) = x;
+    return buf.col(std::max(k - d, 0L) % (d + 1));
+  }
+};
+
+// A gain matrix (nv, nv) and, when it is diagonal, its diagonal: G x is then the elementwise
+// product, the same numbers as the dense product (the zero terms are exact).
+struct Gain {
+  Mat m;
+  Vec d;
+  bool diag = false;
+  void set(const Mat& g) {
+    m = g;
+    d = m.diagonal();
+    Mat off = m;
+    off.diagonal().setZero();
+    diag = off.size() == 0 || off.cwiseAbs().maxCoeff() == 0.0;
+  }
+  template <class X>
+  void apply(const X& x, Vec& out) const {
+    if (diag) {
+      out = d.cwiseProduct(x);
+    } else {
+      out.noalias() = m * x;
+    }
+  }
+};
+
+// Pinocchio's algorithms are called with the argument types its library instantiates
+// (Eigen::Ref<const VectorXd> for the dynamics, VectorXd for the configuration operations), so
+// this unit links to them instead of instantiating them again (build time and memory).
+using CRef = Eigen::Ref<const Vec>;
+
+// The laws and observers of forms.hpp, as the period dispatches on them.
+enum class Law { backstepping, slotine_li, computed_torque, pd_gravity };
+enum class Obs { linear, dirty_derivative, backward_difference, kalman, high_gain, true_velocity, model_based };
+
+class Period {
+ public:
+  explicit Period(const Setup& setup);
+
+  // The controller's and observer's laws and gains for what follows (one run, a tracker, ...).
+  void configure(const ControllerForm& ctrl, const ObserverForm& obs);
+
+  // One sampled run of in.n_steps periods (configure first).
+  void run(const RunIn& in, RunOut& out);
+
+  // The measurement half of one period for an outside clock (OnlineStep): the observer
+  // advances from the last sample k_prev to k (the last measurement and torque held), then
+  // q̂̇_k and u_k from q_k. Writes u_k, q̂̇_k and the observer's q̂ after the advance.
+  void online_start(const Vec& q_hat0);
+  void online_step(long k, const Eigen::Map<const Vec>& q, const ConstRowMap& q_ref, const ConstRowMap& v_ref,
+                   const ConstRowMap& a_ref, double* tau, double* v_hat, double* q_hat);
+
+  // The continuous right-hand side (ContinuousRhs) at y = (x, q̇, s), from q0 and q̂0.
+  Eigen::Index tangent_size() const { return has_velocity_part() ? 2 * nv_ : nv_; }
+  bool has_continuous_form() const { return obs_ != Obs::kalman && obs_ != Obs::backward_difference; }
+  void continuous_rhs(const Vec& q0, const Vec& q_hat0, const double* y, const double* th_d, const double* v_d,
+                      const double* a_d, double* ydot);
+
+ private:
+  bool has_velocity_part() const { return obs_ == Obs::kalman || obs_ == Obs::high_gain || obs_ == Obs::model_based; }
+  void start_state(const Eigen::Ref<const Vec>& q_hat0);
+  const Vec& measure(const Vec& q, const double* noise, long k, RunOut& out);
+  const Vec& estimate(const Vec& y, const CRef& v_d, const Vec& v_plant);
+  const Vec& torque(const Vec& y, const Vec& q_d, const CRef& v_d, const CRef& a_d);
+  void model_torque(const Vec& y, const CRef& a_d);
+  void other_torque(const Vec& y, const CRef& v_d, const CRef& a_d);
+  const Vec& actuate(long k, RunOut& out);
+  // The observer's rule over one period: y and τ held, q_d and q_next the reference's q at
+  // both ends (the exact rule's), e = y ⊖ q̂ from the last estimate().
+  void advance(const Vec& y, const Vec& q_d, const Vec& q_next, const Vec& tau);
+  void advance_second_order(const Vec& y, const Vec& tau);
+  void joint_torque(const Vec& v, const Vec& tau);
+  void rk4(const Vec& tau, double dt);
+  bool inside() const;
+  void record(const RunOut& out, long r, const Eigen::Map<const Vec>& theta0, const Vec& tau);
+
+  const Setup& setup_;
+  const pinocchio::Model &pm_, &cm_, &om_;
+  const LoopSettings settings_;
+  pinocchio::Data pdata_, cdata_, odata_;
+  Eigen::Index nv_, nq_;
+  Vec neutral_;
+  bool flat_p_, flat_c_, flat_o_;
+  // plant, sensor, actuator (from the setup)
+  bool has_friction_ = false;
+  Vec rate_step_;  // ρ h (nv), empty = no rate limit
+  // controller
+  Law law_ = Law::backstepping;
+  TorqueForm form_ = TorqueForm::rnea;
+  Gain g1_, g2_;  // Λ1, K1 | Λ, K_D | K_p, K_d
+  Vec clip_;      // the controller's own limits (TorqueLimited), empty = none
+  // observer
+  Obs obs_ = Obs::linear;
+  bool exact_ = false;
+  Gain o1_, o2_;  // L_d, exact gain | B | L_p, L_v
+  Vec k_q_, k_v_;
+  double oh_ = 0.0, hg1_ = 0.0, hg2_ = 0.0;
+  Eigen::Matrix2d phi_ = Eigen::Matrix2d::Zero();
+  double c_u_;
+  Delay sensor_line_, actuator_line_;
+  Vec theta_, meas_, e_, v_hat_, z1_, v_r_, s_, u_, w_, tau_, last_, arg1_, arg2_, dx_, step_, total_;
+  Vec a1_, a2_, a3_, a4_, v2_, v3_, v4_, tau_net_, zero_, tmp_, x_, v_, delta_, theta_rec_, sv_, sv_next_, acc_;
+  Vec q_meas_, q_stage_, q_, state_, next_, q_d_, q_next_, th_, s_tan_, delayed_, y_prev_;
+  long k_prev_ = -1;
+};
+
+}  // namespace armtrack::detail
