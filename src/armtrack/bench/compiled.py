@@ -8,7 +8,10 @@
   tolerance and output; key ``ratio_vs_bare``;
 * ``mujoco`` — the single sampled run against MuJoCo stepping the same arm (its RK4, the torque
   held over the period) with the same controller and observer written in Python
-  (:func:`mujoco_loop`); only when ``mujoco`` is installed.
+  (:func:`mujoco_loop`); only when ``mujoco`` is installed;
+* ``parts`` — a sampled run of every other scheme whose parts have compiled forms (the
+  controllers and observers of a comparison, :data:`PART_SCHEMES`), compiled against the same
+  run on the Python sample period, interleaved; key ``ratio_vs_python``.
 """
 
 from __future__ import annotations
@@ -21,6 +24,16 @@ import pinocchio as pin
 from scipy.integrate import solve_ivp
 
 from armtrack.bench.timing import interleaved, stats
+from armtrack.parts.controllers import ComputedTorqueController, PDGravityController, SlotineLiController, TorqueLimited
+from armtrack.parts.observers import (
+    BackwardDifferenceObserver,
+    DirtyDerivativeObserver,
+    HighGainObserver,
+    KalmanVelocityObserver,
+    LinearVelocityObserver,
+    ModelBasedObserver,
+    TrueVelocity,
+)
 from armtrack.simulation import native, simulate
 from armtrack.trajectories import Trajectory
 
@@ -188,4 +201,55 @@ def floor(setups, *, steps: int = 20000) -> list[dict[str, Any]]:
         sec = native.floor_seconds(s.robot, steps)
         if sec is not None:
             rows.append({"robot": s.name, "floor_us": sec * 1e6})
+    return rows
+
+
+#: the other schemes with compiled parts (a comparison's, at ω = 30 rad/s): name → (controller, observer)
+PART_SCHEMES = {
+    "slotine_li": lambda s: (SlotineLiController(s.robot, s.Lambda1, s.K1), LinearVelocityObserver(s.robot, 30.0)),
+    "computed_torque": lambda s: (
+        ComputedTorqueController(s.robot, 60.0, 32.0),
+        DirtyDerivativeObserver(s.robot, 30.0),
+    ),
+    "pd_gravity": lambda s: (
+        PDGravityController(s.robot, np.asarray(s.K1) * s.Lambda1, s.K1),
+        DirtyDerivativeObserver(s.robot, 30.0),
+    ),
+    "kalman": lambda s: (s.controller(), KalmanVelocityObserver.with_bandwidth(s.robot, 1000.0, 300.0, 1e-8)),
+    "backward_difference": lambda s: (s.controller(), BackwardDifferenceObserver(s.robot, 1000.0)),
+    "high_gain": lambda s: (TorqueLimited(s.controller(), s.robot.effort_limits), HighGainObserver(s.robot, 1 / 30)),
+    "true_velocity": lambda s: (s.controller(), TrueVelocity(s.robot)),
+    "model_based": lambda s: (s.controller(), ModelBasedObserver(s.robot, 60.0, 900.0)),
+}
+
+
+def parts_run(setup, *, t_final: float, repeats: int) -> list[dict[str, Any]]:
+    """Per scheme of :data:`PART_SCHEMES`: the sampled ``simulate`` run (1 kHz) on the compiled
+    sample period against the same run on the Python one, interleaved."""
+    rows = []
+    for name, build in PART_SCHEMES.items():
+
+        def run(t: float = t_final, build=build):
+            ctrl, obs = build(setup)
+            return simulate(
+                setup.robot, setup.trajectory, ctrl, obs, mode="sampled", t_final=t, q0=setup.q0,
+                check_stability=False,
+            )  # fmt: skip
+
+        def python_run(t: float = t_final, run=run):
+            with native.disabled():
+                return run(t)
+
+        run(0.1), python_run(0.1)
+        t_c, t_p, ratios, res, ref = interleaved(run, python_run, repeats)
+        rows.append({
+            "robot": setup.name,
+            "scheme": name,
+            "t_final": t_final,
+            "implementation": res.info["sample_period"]["implementation"],
+            **stats(t_c, "compiled_s"),
+            **stats(t_p, "python_s"),
+            **stats(ratios, "ratio_vs_python"),
+            "max_difference": float(np.max(np.abs(res.q - ref.q))),
+        })  # fmt: skip
     return rows

@@ -333,6 +333,10 @@ def compiled_sections(out: dict[str, Any], setups: list[Setup], *, t_single: flo
     out["mujoco"] = [r for r in rows if r is not None]
     for r in out["mujoco"]:
         log(f"  mujoco {r['robot']}: ratio_vs_mujoco = {r['ratio_vs_mujoco']:.3f}")
+    log(f"[+] the other schemes' compiled parts, {t_single / 5:g} s sampled runs vs the Python sample period")
+    out["parts"] = [row for s in setups for row in bc.parts_run(s, t_final=t_single / 5, repeats=max(1, reps // 2))]
+    for r in out["parts"]:
+        log(f"  {r['robot']} {r['scheme']}: ratio_vs_python = {r['ratio_vs_python']:.3f}")
     out["floor"] = bc.floor(setups)
     floor = {r["robot"]: r["floor_us"] for r in out["floor"]}
     for r in out["single_run"] + out["mujoco"]:

@@ -92,6 +92,12 @@ def _compiled_table(results: dict[str, Any]) -> list[str]:
             f"{r['armtrack_s']:.3f} s, bare solve_ivp {r['bare_s']:.3f} s, ratio_vs_bare {r['ratio_vs_bare']:.3f} "
             f"[{r['ratio_vs_bare_min']:.2f}–{r['ratio_vs_bare_max']:.2f}]"
         )
+    for r in results.get("parts", []):
+        lines.append(
+            f"  parts {r['robot']:<10} {r['scheme']:<20} {r['implementation']:<9} {r['compiled_s']:.3f} s, python path "
+            f"{r['python_s']:.3f} s, ratio_vs_python {r['ratio_vs_python']:.3f} "
+            f"[{r['ratio_vs_python_min']:.2f}–{r['ratio_vs_python_max']:.2f}]"
+        )
     for r in results.get("mujoco", []):
         frac = f"{r['floor_fraction']:.2f}" if "floor_fraction" in r else "-"
         lines.append(

@@ -6,7 +6,9 @@ recorded samples are then computed in one pass by the batch forms of the observe
 controller (:meth:`~armtrack.parts.observers.Observer.start_batch`,
 :meth:`~armtrack.parts.controllers.Controller.start_batch`), the recorded samples taking the place of
 runs and their times passed as ``t`` ``(m,)``. The numbers are those of evaluating the parts one
-sample at a time, to round-off.
+sample at a time, to round-off. Where one of those batch forms would evaluate its part one sample
+at a time in Python (the default batch forms) and the right-hand side ran compiled, the compiled
+forms record instead, in one call (``ContinuousRhs.record``; the same numbers to round-off).
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from armtrack.parts.controllers.base import Controller
+from armtrack.parts.observers.base import Observer
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 from armtrack.simulation.result import SimulationResult
@@ -36,8 +40,10 @@ class DenseRecorder:
     the controller (:meth:`Observer.start_batch`, :meth:`Controller.start_batch`), with the
     recorded samples as the runs and their times as ``t``."""
 
-    def __init__(self, loop, s0: np.ndarray, tau_max: np.ndarray | None, output_dt: float) -> None:
+    def __init__(self, loop, s0: np.ndarray, tau_max: np.ndarray | None, output_dt: float, compiled=None) -> None:
         self.loop, self.s0, self.tau_max, self.dt = loop, s0, tau_max, output_dt
+        #: the compiled right-hand side, when the run used one (its ``record`` evaluates the parts)
+        self.compiled = compiled
         self.ts: list[np.ndarray] = []
         self.ys: list[np.ndarray] = []
         self.saturated = 0
@@ -58,8 +64,13 @@ class DenseRecorder:
         theta = loop.theta0 + x
         th_d, v_d, a_d = loop.traj.evaluate_many(t)
         ref = Reference(np.asarray(th_d, dtype=float), v_d, a_d)
-        v_hat, q_hat = self._observer(robot, t, x, v, s, theta, ref)
-        tau = ctrl.start_batch([ctrl] * len(t), robot, self.dt).torque(t, theta, v_hat, ref)
+        if self.compiled is not None and self._one_at_a_time(robot):
+            v_hat, tau, q_hat = np.empty((3, len(t), nv))
+            th_d, v_d, a_d = (np.ascontiguousarray(r, dtype=float) for r in (th_d, v_d, a_d))
+            self.compiled.record(np.ascontiguousarray(Y), th_d, v_d, a_d, loop.theta0, v_hat, tau, q_hat)
+        else:
+            v_hat, q_hat = self._observer(robot, t, x, v, s, theta, ref)
+            tau = ctrl.start_batch([ctrl] * len(t), robot, self.dt).torque(t, theta, v_hat, ref)
         if self.tau_max is not None:
             tau = np.clip(tau, -self.tau_max, self.tau_max)
             self.saturated = int(np.count_nonzero(np.any(np.abs(tau) >= self.tau_max, axis=1)))
@@ -69,6 +80,16 @@ class DenseRecorder:
             q_ref=ref.q, v_ref=v_d, a_ref=a_d, tau=tau, joint_names=robot.joint_names, info=info,
             continuous_joints=cont,
         )  # fmt: skip
+
+    def _one_at_a_time(self, robot: Robot) -> bool:
+        """Whether the observer's or the controller's batch form is the default one (one sample at
+        a time in Python), or the observer's state is larger than q̂ (recorded sample by sample)."""
+        obs, ctrl = self.loop.obs, self.loop.ctrl
+        return (
+            obs.tangent_size != robot.nv
+            or type(obs).start_batch is Observer.start_batch
+            or type(ctrl).start_batch is Controller.start_batch
+        )
 
     def _observer(self, robot: Robot, t, x, v, s, theta, ref) -> tuple[np.ndarray, np.ndarray]:
         """q̂̇ and q̂ (unwrapped) ``(m, nv)`` at the recorded samples."""

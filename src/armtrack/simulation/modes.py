@@ -139,7 +139,7 @@ def continuous(loop: Loop, t_final, output_dt, rtol, atol, info, report, actuato
     n_out = round(t_final / output_dt)
     t_out = np.arange(n_out + 1) * output_dt
     t_out[-1] = min(t_out[-1], t_final)
-    rec = DenseRecorder(loop, s0, tau_max, output_dt)
+    rec = DenseRecorder(loop, s0, tau_max, output_dt, compiled)
     hint = "Try smaller gains, a smoother reference, or check the initial state."
 
     solver = DOP853(rhs, 0.0, y0, t_final, rtol=rtol, atol=atol)

@@ -150,6 +150,11 @@ void ContinuousRhs::eval(const double* y, const double* th_d, const double* v_d,
   impl_->period.continuous_rhs(impl_->q0, impl_->q_hat0, y, th_d, v_d, a_d, ydot);
 }
 
+void ContinuousRhs::record(const double* y, const double* th_d, const double* v_d, const double* a_d,
+                           const Vec& theta0, double* v_hat, double* tau, double* q_hat) {
+  impl_->period.continuous_record(impl_->q0, impl_->q_hat0, theta0, y, th_d, v_d, a_d, v_hat, tau, q_hat);
+}
+
 struct OnlineStep::Impl {
   Impl(const Setup& s, long n_, const double* q, const double* v, const double* a)
       : setup(s), period(setup), q_ref(q, n_, s.ctrl_model->nq), v_ref(v, n_, s.ctrl_model->nv),

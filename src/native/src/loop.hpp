@@ -88,6 +88,9 @@ class ContinuousRhs {
   Eigen::Index tangent_size() const;
   // ẏ (2 nv + tangent_size) at y and the reference θ_d (nv), q̇_d (nv), q̈_d (nv).
   void eval(const double* y, const double* th_d, const double* v_d, const double* a_d, double* ydot);
+  // What continuous mode records at y: q̂̇ (nv), τ (nv) and q̂ (nv) as θ0 + x − (q ⊖ q̂).
+  void record(const double* y, const double* th_d, const double* v_d, const double* a_d, const Vec& theta0,
+              double* v_hat, double* tau, double* q_hat);
 
  private:
   struct Impl;

@@ -309,7 +309,24 @@ void bind_entry_points(nb::module_& mod) {
             return out;
           },
           nb::arg("y"), nb::arg("theta_d"), nb::arg("v_d"), nb::arg("a_d"),
-          "ẏ of the continuous closed loop at y = (x, q̇, s) and the reference at t.");
+          "ẏ of the continuous closed loop at y = (x, q̇, s) and the reference at t.")
+      .def(
+          "record",
+          [](NativeRhs& r, InArray Y, InArray th_d, InArray v_d, InArray a_d, const Vec& theta0, Array v_hat,
+             Array tau, Array q_hat) {
+            const size_t nv = r.nv, m = Y.ndim() > 0 ? Y.shape(0) : 0;
+            if (static_cast<size_t>(theta0.size()) != nv) throw std::invalid_argument("theta0: expected nv numbers");
+            const double *y = ptr(Y, m * r.size, "Y"), *th = ptr(th_d, m * nv, "theta_d");
+            const double *vd = ptr(v_d, m * nv, "v_d"), *ad = ptr(a_d, m * nv, "a_d");
+            double *vh = ptr(v_hat, m * nv, "v_hat"), *t = ptr(tau, m * nv, "tau"), *qh = ptr(q_hat, m * nv, "q_hat");
+            for (size_t i = 0; i < m; ++i)
+              r.rhs->record(y + i * r.size, th + i * nv, vd + i * nv, ad + i * nv, theta0, vh + i * nv, t + i * nv,
+                            qh + i * nv);
+          },
+          nb::arg("Y"), nb::arg("theta_d"), nb::arg("v_d"), nb::arg("a_d"), nb::arg("theta0"), nb::arg("v_hat"),
+          nb::arg("tau"), nb::arg("q_hat"),
+          "At m recorded states Y (m, size) and the reference there: q̂̇, τ (clipped) and q̂ (unwrapped, "
+          "θ0 + x − (q ⊖ q̂)) into v_hat, tau, q_hat (m, nv).");
   mod.def(
       "floor_seconds",
       [](const Model& m, const Vec& q, const Vec& v, const Vec& tau, long n) {

@@ -460,11 +460,12 @@ void Period::online_step(long k, const Eigen::Map<const Vec>& q, const ConstRowM
   Eigen::Map<Vec>(q_hat, nq_) = state_;
 }
 
-void Period::continuous_rhs(const Vec& q0, const Vec& q_hat0, const double* y, const double* th_d, const double* v_d,
-                            const double* a_d, double* ydot) {
-  const Eigen::Map<const Vec> x(y, nv_), v(y + nv_, nv_), s(y + 2 * nv_, nv_), vd(v_d, nv_), ad(a_d, nv_);
-  x_ = x;
-  s_tan_ = s;
+void Period::continuous_state(const Vec& q0, const Vec& q_hat0, const double* y, const double* th_d, const double* v_d,
+                              const double* a_d) {
+  const Eigen::Map<const Vec> vd(v_d, nv_), ad(a_d, nv_);
+  x_ = Eigen::Map<const Vec>(y, nv_);
+  v_ = Eigen::Map<const Vec>(y + nv_, nv_);
+  s_tan_ = Eigen::Map<const Vec>(y + 2 * nv_, nv_);
   th_ = Eigen::Map<const Vec>(th_d, nv_);
   integ(pm_, flat_p_, q0, x_, q_);
   integ(om_, flat_o_, q_hat0, s_tan_, state_);
@@ -473,13 +474,28 @@ void Period::continuous_rhs(const Vec& q0, const Vec& q_hat0, const double* y, c
     sv_ += Eigen::Map<const Vec>(y + 3 * nv_, nv_);
   }
   integ(cm_, flat_c_, neutral_, th_, q_d_);
-  v_ = v;
   estimate(q_, vd, v_);
   torque(q_, q_d_, vd, ad);
   if (setup_.actuator && setup_.actuator->limits) clip(u_, *setup_.actuator->limits);
+}
+
+void Period::continuous_record(const Vec& q0, const Vec& q_hat0, const Vec& theta0, const double* y,
+                               const double* th_d, const double* v_d, const double* a_d, double* v_hat, double* tau,
+                               double* q_hat) {
+  continuous_state(q0, q_hat0, y, th_d, v_d, a_d);
+  Eigen::Map<Vec>(v_hat, nv_) = v_hat_;
+  Eigen::Map<Vec>(tau, nv_) = u_;
+  diff(om_, flat_o_, state_, q_, delta_);  // q̂ in unwrapped coordinates: θ − (q ⊖ q̂)
+  theta_rec_ = theta0 + x_;
+  Eigen::Map<Vec>(q_hat, nv_) = theta_rec_ - delta_;
+}
+
+void Period::continuous_rhs(const Vec& q0, const Vec& q_hat0, const double* y, const double* th_d, const double* v_d,
+                            const double* a_d, double* ydot) {
+  continuous_state(q0, q_hat0, y, th_d, v_d, a_d);
   joint_torque(v_, u_);
   Eigen::Map<Vec> out(ydot, 2 * nv_ + tangent_size());
-  out.head(nv_) = v;
+  out.head(nv_) = v_;
   out.segment(nv_, nv_) = pinocchio::aba(pm_, pdata_, CRef(q_), CRef(v_), CRef(tau_net_), kWorld);
   out.segment(2 * nv_, nv_) = v_hat_;  // d/dt of the position part: q̂̇ (and x̂₂ + (α₁/ε) e, high-gain)
   if (obs_ == Obs::high_gain) {

@@ -79,9 +79,15 @@ class Period {
   bool has_continuous_form() const { return obs_ != Obs::kalman && obs_ != Obs::backward_difference; }
   void continuous_rhs(const Vec& q0, const Vec& q_hat0, const double* y, const double* th_d, const double* v_d,
                       const double* a_d, double* ydot);
+  // What continuous mode records at y (ContinuousRhs::record): q̂̇, τ and q̂ as θ0 + x − (q ⊖ q̂).
+  void continuous_record(const Vec& q0, const Vec& q_hat0, const Vec& theta0, const double* y, const double* th_d,
+                         const double* v_d, const double* a_d, double* v_hat, double* tau, double* q_hat);
 
  private:
   bool has_velocity_part() const { return obs_ == Obs::kalman || obs_ == Obs::high_gain || obs_ == Obs::model_based; }
+  // The loop at y = (x, q̇, s) and the reference at t: q, the observer state, q_d, q̂̇ and τ (clipped).
+  void continuous_state(const Vec& q0, const Vec& q_hat0, const double* y, const double* th_d, const double* v_d,
+                        const double* a_d);
   void start_state(const Eigen::Ref<const Vec>& q_hat0);
   const Vec& measure(const Vec& q, const double* noise, long k, RunOut& out);
   const Vec& estimate(const Vec& y, const CRef& v_d, const Vec& v_plant);
