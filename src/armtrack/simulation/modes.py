@@ -79,11 +79,11 @@ def continuous(loop: Loop, t_final, output_dt, rtol, atol, info, report, actuato
     robot, nv, obs = loop.robot, loop.robot.nv, loop.obs
     s0 = obs.initial_state(loop.x0.q_hat)
     tau_max = None if actuator is None else actuator.torque_limits(robot)
-    rhs = _continuous_rhs(loop, s0, tau_max, output_dt, info)
+    rhs, compiled = _continuous_rhs(loop, s0, tau_max, output_dt, info)
     y0 = np.concatenate([np.zeros(nv), loop.x0.v, np.zeros(obs.tangent_size)])
     # the loop's own right-hand side (plant, saturation and all) linearised at the start
     _validate.warn_if_stiff(lambda y: rhs(0.0, y), y0, t_final, stacklevel=3)
-    rec = DenseRecorder(loop, s0, tau_max, output_dt)
+    rec = DenseRecorder(loop, s0, tau_max, output_dt, compiled)
     solver = DOP853(rhs, 0.0, y0, t_final, rtol=rtol, atol=atol)
     rec.add(np.zeros(1), y0[:, None])
     _integrate(loop, solver, rec, t_final, output_dt, info, report)
@@ -100,8 +100,8 @@ def continuous(loop: Loop, t_final, output_dt, rtol, atol, info, report, actuato
 def _continuous_rhs(loop: Loop, s0: np.ndarray, tau_max, output_dt: float, info: dict):
     """``rhs(t, y)`` of the state y = [x, q̇, s] (q = q0 ⊕ x, observer state s0 ⊕ s): the parts'
     :class:`~armtrack.simulation.period.ContinuousRhs`, or the same right-hand side in C++ when
-    they have compiled forms (the reference is evaluated here either way); ``info["rhs"]`` says
-    which."""
+    they have compiled forms (the reference is evaluated here either way), and the compiled
+    right-hand side (or None) for the recorder; ``info["rhs"]`` says which."""
     model, obs, nv = loop.model, loop.obs, loop.robot.nv
     q0, flat, reference, retract = loop.x0.q, loop.flat, loop.reference, obs.retract
     compiled, info["rhs"] = native.continuous_rhs(loop.ctrl, obs, loop.plant, tau_max, q0, s0)
@@ -112,7 +112,7 @@ def _continuous_rhs(loop: Loop, s0: np.ndarray, tau_max, output_dt: float, info:
             th, v_d, a_d = evaluate(t)
             return compiled(y, th, v_d, a_d)
 
-        return compiled_rhs
+        return compiled_rhs, compiled
     # the controller's per-run form: the same numbers as ctrl.torque, leaner for nq == nv
     flow = ContinuousRhs(obs, loop.ctrl.start(output_dt), loop.plant, tau_max).rhs
 
@@ -121,7 +121,7 @@ def _continuous_rhs(loop: Loop, s0: np.ndarray, tau_max, output_dt: float, info:
         q = q0 + x if flat else pin.integrate(model, q0, x)
         return flow(t, q, v, retract(s0, s), reference(t)[0])
 
-    return python_rhs
+    return python_rhs, None
 
 
 def _integrate(loop: Loop, solver, rec: DenseRecorder, t_final: float, output_dt: float, info: dict, report) -> None:
