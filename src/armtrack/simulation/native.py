@@ -389,7 +389,7 @@ def sensor_report(plan: Plan, counters: dict, i: int) -> dict | None:
         return None
     return {
         **plan.sensor.describe(),
-        "resolution_per_joint": np.asarray(plan.spec.resolution, dtype=float).tolist(),
+        "resolution_per_joint": np.asarray(plan.sensor_form.resolution, dtype=float).tolist(),
         "samples": counters["samples"][i],
         "max_quantisation_noise_error": counters["sensor_max_error"][i],
     }
