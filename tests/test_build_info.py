@@ -48,15 +48,19 @@ def test_a_skipped_build_says_so_in_one_line_and_records_why(tmp_path: Path, env
 
 
 def _version(tmp_path: Path, note: str | None, block_native: bool, **env: str) -> str:
-    """``armtrack --version`` in a fresh interpreter, with a build note of our own first on the
-    path (or none) and, when asked, the compiled module made unimportable."""
-    folder = tmp_path / "site"
-    folder.mkdir(exist_ok=True)
-    if note is not None:
-        (folder / "_armtrack_build.py").write_text(note)
+    """``armtrack --version`` in a fresh interpreter, with a build note of our own (or the
+    installed one) and, when asked, the compiled module made unimportable. Our note is placed
+    in ``sys.modules``: an editable install's import finder would serve the installed note ahead
+    of any folder on ``sys.path``."""
+    own_note = (
+        "import types\n"
+        "note = types.ModuleType('_armtrack_build')\n"
+        f"exec({note!r}, note.__dict__)\n"
+        "sys.modules['_armtrack_build'] = note\n"
+    )
     code = (
         "import sys\n"
-        f"sys.path.insert(0, {str(folder)!r})\n"
+        + (own_note if note is not None else "")
         + ("sys.modules['_armtrack_native'] = None\n" if block_native else "")
         + "from armtrack.cli import main\nsys.exit(main(['--version']))\n"
     )

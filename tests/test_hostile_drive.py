@@ -268,13 +268,12 @@ FILL_DISK = textwrap.dedent(
         lines.append(line)
         if "torque control on" in line:
             break
-    with open(mnt + "/filler", "wb") as fh:  # the disk fills while the robot moves
-        try:
+    try:  # the disk fills while the robot moves (unbuffered: nothing is left to flush at close)
+        with open(mnt + "/filler", "wb", buffering=0) as fh:
             while True:
                 fh.write(bytes(1 << 16))
-                fh.flush()
-        except OSError:
-            pass
+    except OSError:
+        pass
     out, err = proc.communicate(timeout=600)
     shutil.copytree(mnt + "/out", report + "/out")
     with open(report + "/result.json", "w") as fh:

@@ -217,8 +217,8 @@ def test_a_session_that_stores_nothing_leaves_nothing_so_the_rerun_needs_no_flag
     ("record_dt", "message"),
     [
         (
-            "0.003",
-            r"record_dt = 0\.003 s is not a multiple of the sample period 1/500 Hz = 0\.002 s.*record_dt = 0\.004",
+            "0.0004",
+            r"record_dt = 0\.0004 s is shorter than the sample period 1/1000 Hz = 0\.001 s.*record_dt = 0\.002",
         ),
         ("1e300", r"record_dt = 1e\+300 s is longer than a run \(t_final = 0\.2 s\)"),
         ("inf", r"record_dt must be a positive number of seconds, a finite number; got inf"),
@@ -234,8 +234,9 @@ def test_record_dt_no_run_can_be_recorded_at_is_refused_before_any_run(snapshot,
     assert snapshot(tmp_path) == before and not (tmp_path / "out").exists()
 
 
-def test_a_record_dt_of_every_rates_period_runs(tmp_path):
-    path = _study(tmp_path, sweep="record_dt = 0.004", axes='"simulation.rate" = [500, 1000]')
+@pytest.mark.parametrize("record_dt", ["0.004", "0.003"])  # 0.003 s: on the nearest sample grid at 500 Hz
+def test_a_record_dt_of_every_rates_period_runs(tmp_path, record_dt):
+    path = _study(tmp_path, sweep=f"record_dt = {record_dt}", axes='"simulation.rate" = [500, 1000]')
     done = run_study(load_study(path), tmp_path / "out", **QUIET)
     assert done.status_counts == {"ok": 2}
 

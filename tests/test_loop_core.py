@@ -91,13 +91,15 @@ def test_plant_velocity_reaches_only_an_observer_that_asks(paper: Robot) -> None
 
 
 def test_components_without_batch_forms_run_in_a_batch_one_at_a_time(paper: Robot) -> None:
+    """On the Python path (these parts also have compiled forms, held equal elsewhere)."""
     q0s = np.array([[0.1, -0.1], [0.05, 0.1]])
     pairs = [
         (ComputedTorqueController(paper), DirtyDerivativeObserver(paper, 80.0)),
         (BacksteppingController(paper), ModelBasedObserver(paper)),
     ]
     for ctrl, obs in pairs:
-        batch = simulate_batch(paper, paper_case(2), q0s=q0s, t_final=0.5, controllers=ctrl, observers=obs)
+        with native.disabled():
+            batch = simulate_batch(paper, paper_case(2), q0s=q0s, t_final=0.5, controllers=ctrl, observers=obs)
         for i, q0 in enumerate(q0s):
             one = simulate(paper, paper_case(2), ctrl, obs, mode="sampled", t_final=0.5, q0=q0)
             assert np.abs(batch.run(i).q - one.q).max() < 1e-10

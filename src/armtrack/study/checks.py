@@ -48,8 +48,10 @@ def check_record_dt(
     record_dt: float | None, experiment: Mapping[str, Any], points: Sequence[Mapping[str, Any]]
 ) -> None:
     """Refuse a ``[sweep] record_dt`` the runs cannot be recorded at, before any run: it must be
-    finite, at most every run's ``t_final``, and a multiple of every sampled run's period 1/rate
-    (of the 1 ms output spacing of a continuous run).
+    finite, at most every run's ``t_final``, and at least half of every sampled run's period
+    1/rate (of the 1 ms output spacing of a continuous run). A run records on its own sample
+    grid, every round(record_dt · rate) periods, so record_dt need not divide the period (any
+    sample rate: 125, 250, 1236 Hz).
 
     Raises:
         ConfigError: naming the value, the run setting it does not fit and a value that does.
@@ -66,24 +68,14 @@ def check_record_dt(
     for step, mode, t_final in sorted(steps):
         if dt > t_final:
             raise ConfigError(f"[sweep] record_dt = {dt:g} s is longer than a run (t_final = {t_final:g} s)")
-        k = dt / step
-        if abs(k - round(k)) > 1e-9 * max(1.0, k) or round(k) < 1:
+        if round(dt / step) < 1:
             what = (f"the sample period 1/{1 / step:g} Hz = {step:g} s" if mode == "sampled"
                     else f"the {step:g} s spacing of a continuous run's samples")  # fmt: skip
-            fits = _common_period([1.0 / s for s, _, _ in steps], dt)
+            longest = max(s for s, _, _ in steps)
             raise ConfigError(
-                f"[sweep] record_dt = {dt:g} s is not a multiple of {what}; the metrics are computed on samples "
-                f"every record_dt, so give a multiple of every run's period (e.g. record_dt = {fits:g})"
+                f"[sweep] record_dt = {dt:g} s is shorter than {what}: a run records on its sample grid, "
+                f"so give at least one period of every run (e.g. record_dt = {longest:g})"
             )
-
-
-def _common_period(rates: list[float], dt: float) -> float:
-    """A record spacing that is a multiple of every period 1/rate, at least ``dt`` (integer rates)."""
-    whole = [round(r) for r in rates if abs(r - round(r)) < 1e-9 and r >= 1]
-    if len(whole) != len(rates):
-        return 1.0 / min(rates)
-    base = 1.0 / math.gcd(*whole)
-    return base * max(1, math.ceil(dt / base - 1e-9))
 
 
 __all__ = ["check_record_dt", "check_study_size"]
