@@ -15,8 +15,8 @@ COMPONENT_HELP = f"""\
 loop parts (each as TYPE[:key=value,...]; a value 'a;b;...' is one per joint):
   --controller  {" | ".join(CONTROLLERS.names)}   (default backstepping, the gains of --gains)
   --observer    {" | ".join(OBSERVERS.names)}   (default linear)
-  --plant       {" | ".join(PLANTS.names)}   (default: the ideal rigid body; a --plant or a
-                plant effect reads the URDF's <dynamics damping friction> unless given)
+  --plant       {" | ".join(PLANTS.names)}   (default pinocchio: the arm the URDF describes,
+                its <dynamics damping friction> simulated unless given; ideal: the rigid body alone)
   e.g. --controller computed_torque:K_p=100,K_d=20 --observer dirty_derivative:bandwidth=50
        --plant mujoco --friction 0.5 --encoder-bits 14 --delay 1 --torque-limits urdf
 sensor and actuator act in the sampled loop (--mode sampled). Units are those of a revolute

@@ -181,6 +181,9 @@ def _execute(exp: Experiment, args: argparse.Namespace) -> int:
     if viz is not None:
         exp.robot.visual_model()  # so are missing meshes
     _log.info("%s", _headline(exp))
+    note = exp.components.urdf_effects_note(exp.robot)
+    if note is not None:
+        _log.info("%s", note)
     result, summary = run_experiment(exp, out, overwrite=args.force, progress=args.progress)
     for line in debug_lines(exp, result.info):
         _log.debug("%s", line)

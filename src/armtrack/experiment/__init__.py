@@ -30,8 +30,10 @@ Experiment files are TOML (paths inside are relative to the file)::
 
 Optional sections name the parts of the loop (see :mod:`armtrack.parts.build`): ``[controller]``,
 ``[observer]``, ``[plant]``, ``[sensor]``, ``[actuator]`` and ``[model]`` (the controller's
-model of the arm). Without them the run is the paper's: backstepping controller, linear
-observer, ideal plant, exact measurements, no actuator limits.
+model of the arm). Without them the run is the paper's controller and observer (backstepping,
+linear observer) on the arm the URDF describes (the Pinocchio plant with its ``<dynamics damping
+friction>``; ``[plant] type = "ideal"`` for the rigid body alone), exact measurements, no
+actuator limits.
 
 :func:`run_experiment` simulates and writes ``trajectory.csv``, ``summary.json``,
 ``tracking.png`` and ``errors.png``.

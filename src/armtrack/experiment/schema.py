@@ -220,7 +220,8 @@ class Experiment:
         return self.robot if self.model is None else self.model
 
     def parts(self) -> dict[str, Any]:
-        """The built components: ``controller``, ``observer``, ``plant`` (None: the ideal plant),
+        """The built components: ``controller``, ``observer``, ``plant`` (without a ``[plant]``
+        table the URDF's: damping and friction from its ``<dynamics>``, as ``type = "pinocchio"``),
         ``sensor`` and ``actuator`` (None when absent)."""
         comps, model = self.components, self.controller_model
         q0 = self.initial_state().q
@@ -245,7 +246,7 @@ class Experiment:
         return {
             "controller": controller,
             "observer": comps.build_observer(model, self.gains, gain, run),
-            "plant": comps.build_plant(self.robot, gain) if comps.plant else None,
+            "plant": comps.build_plant(self.robot, gain),
             "sensor": sensor,
             "actuator": actuator,
         }

@@ -1,12 +1,15 @@
 """The parts of a closed-loop run described by an experiment file, and how they are built.
 
-Sections (all optional; without them a run is the paper's: backstepping + linear observer on
-the ideal Pinocchio plant, exact measurements, no actuator limits)::
+Sections (all optional; without them a run is the paper's controller and observer,
+backstepping + linear observer, on the arm the URDF describes: the Pinocchio plant with the
+damping and friction of its ``<dynamics>`` tags (none on the paper's arm, so its runs are the
+paper's), exact measurements, no actuator limits)::
 
     [controller]    type = "backstepping" | "computed_torque" | "pd_gravity" | …  (armtrack.parts.registry)
                     and that controller's parameters, e.g. Lambda1 = 2.0, K1 = "mdiag:30"
     [observer]      type = "linear" | "dirty_derivative" | "model_based" | …, and its parameters
-    [plant]         type = "pinocchio" (default) | "mujoco"; damping (N·m·s/rad; N·s/m), friction (N·m; N),
+    [plant]         type = "pinocchio" (default) | "ideal" | "mujoco"; ideal: the rigid body of
+                    eq. (1) alone, no key; pinocchio and mujoco: damping (N·m·s/rad; N·s/m), friction (N·m; N),
                     armature (kg·m²; kg): one number or one per joint (the second unit: a prismatic
                     joint); pinocchio: friction_velocity (rad/s), disturbance (constant N·m);
                     mujoco: integrator, contacts, …
@@ -33,6 +36,7 @@ from typing import Any
 
 from armtrack._validation import did_you_mean, integer, number
 from armtrack.errors import ArmtrackError, ConfigError
+from armtrack.models.units import JointUnits
 from armtrack.parts.registry import CONTROLLERS, OBSERVERS, PLANTS, Registry
 from armtrack.robot import Robot
 
@@ -44,6 +48,8 @@ MODEL_KEYS = ("inertia_scale", "identified", "example", "urdf", "srdf", "package
 #: the [gains] entries each default component takes
 LEGACY_GAINS = {"controller": ("backstepping", ("Lambda1", "K1")), "observer": ("linear", ("L_d",))}
 DEFAULT_TYPES = {"controller": "backstepping", "observer": "linear", "plant": "pinocchio"}
+#: the plants that read damping and friction from the URDF's <dynamics> unless given
+URDF_DYNAMICS_PLANTS = ("pinocchio", "mujoco")
 
 GainResolver = Callable[[str, Any, bool], Any]
 
@@ -152,6 +158,29 @@ class Components:
         """The plant (default :class:`~armtrack.parts.plants.PinocchioPlant` with the URDF's effects)."""
         return PLANTS.build(self.type_of("plant"), robot, self.params("plant"), gain=gain)
 
+    def urdf_effects_note(self, robot: Robot) -> str | None:
+        """One line naming the damping and Coulomb friction the plant takes from the URDF's
+        ``<dynamics damping friction>`` (``model.damping``, ``model.friction``, ``(nv,)``), or
+        None when they are zero, given in ``[plant]``, or not read (``type = "ideal"``)."""
+        if self.type_of("plant") not in URDF_DYNAMICS_PLANTS:
+            return None
+        given = self.params("plant")
+        units = JointUnits.of(robot)
+        read = []
+        for key, quantity in (("damping", "damping"), ("friction", "effort")):
+            values = getattr(robot.model, key)
+            if key in given or not any(values):
+                continue
+            per_joint = ", ".join(f"{name} {units.value(float(x), j, quantity, '.3g')}"
+                                  for j, (name, x) in enumerate(zip(robot.joint_names, values)) if x)
+            read.append(f"{key} {per_joint}")
+        if not read:
+            return None
+        return (
+            f"plant: the URDF's <dynamics> gives {'; '.join(read)} (simulated, as in MuJoCo or Gazebo); "
+            '--plant ideal ([plant] type = "ideal") for the rigid body alone'
+        )
+
     def build_sensor(self) -> Any:
         """An :class:`~armtrack.parts.sensors.encoder.Encoder`, or None without a [sensor] section."""
         from armtrack.parts.sensors.encoder import Encoder
@@ -242,4 +271,4 @@ def _per_joint_value(value: object, where: str) -> float | tuple[float, ...]:
     return x
 
 
-__all__ = ["DEFAULT_TYPES", "SECTION_NAMES", "Components"]
+__all__ = ["DEFAULT_TYPES", "SECTION_NAMES", "URDF_DYNAMICS_PLANTS", "Components"]

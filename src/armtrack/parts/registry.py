@@ -223,6 +223,7 @@ PLANTS = Registry(
     "plant",
     {
         "pinocchio": "armtrack.parts.plants.pinocchio:PinocchioPlant",
+        "ideal": "armtrack.parts.plants.pinocchio:IdealPlant",
         "mujoco": "armtrack.parts.plants.mujoco:MujocoPlant",
     },
 )

@@ -146,6 +146,7 @@ def _batched(built, chunk: Chunk, record_dt, save_series: bool, rows: dict, out:
         output_dt=None if record_dt is None else spacing(record_dt, exp0.rate),  # a whole number of periods
         discretization=exp0.discretization,
         substeps=exp0.substeps,
+        plant=exp0.parts()["plant"],  # the plant the file describes, as a serial run's (the URDF's by default)
         num_threads=1,
     )
     wall = (time.perf_counter() - tick) / len(built)

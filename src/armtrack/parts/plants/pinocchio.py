@@ -103,8 +103,8 @@ class PinocchioPlant(Plant):
 
     @classmethod
     def ideal(cls, robot: Robot) -> PinocchioPlant:
-        """The rigid-body arm of eq. (1) only: b = f_c = I_a = 0, no disturbance."""
-        return cls(robot, damping=0.0, friction=0.0, armature=0.0)
+        """The rigid-body arm of eq. (1) only: b = f_c = I_a = 0, no disturbance (an :class:`IdealPlant`)."""
+        return IdealPlant(robot)
 
     # ------------------------------------------------------------------ dynamics
     def tau_ext(self, t: float) -> np.ndarray | None:
@@ -203,6 +203,18 @@ class PinocchioPlant(Plant):
                     else self._tau_ext_const.tolist()  # type: ignore[union-attr]
                 )
         return d
+
+
+class IdealPlant(PinocchioPlant):
+    """The rigid-body arm of eq. (1) alone: b = f_c = I_a = 0 and no disturbance, whatever the
+    URDF's ``<dynamics>`` says (``[plant] type = "ideal"``, ``--plant ideal``; the paper's plant).
+
+    Args:
+        robot: the plant's model; only its inertias are used.
+    """
+
+    def __init__(self, robot: Robot) -> None:
+        super().__init__(robot, damping=0.0, friction=0.0, armature=0.0)
 
 
 def _nonneg(x: object, n: int, name: str, names) -> np.ndarray:
