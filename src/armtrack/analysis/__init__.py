@@ -26,7 +26,8 @@ from armtrack.analysis.conditions import (
 )
 from armtrack.analysis.constants import Extremum, Region, RobotConstants, resolve_region, robot_constants
 from armtrack.analysis.design import GainDesign, design_gains
-from armtrack.analysis.empirical import EmpiricalRegion, empirical_region, initial_state_from_errors, plot_region
+from armtrack.analysis.empirical import EmpiricalRegion, empirical_region, initial_state_from_errors
+from armtrack.analysis.region_plot import plot_region
 from armtrack.analysis.sampled import (
     SampledCheck,
     SampledLoopWarning,

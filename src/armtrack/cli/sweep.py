@@ -10,10 +10,13 @@ draws the heat map (two axes) or line plot (one axis) of a finished or running s
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from pathlib import Path
 
 from armtrack.errors import ConfigError, OverwriteError
+
+_log = logging.getLogger(__name__)
 
 DEFAULT_OUT_ROOT = Path("armtrack-out")
 DEFAULT_METRIC = "rms_tracking_error"
@@ -106,10 +109,24 @@ def _plot(args: argparse.Namespace) -> int:
     path = args.plot_out if args.plot_out is not None else args.plot / f"{_safe(name)}.png"
     if path.exists() and not args.force:
         raise OverwriteError(f"{path} already exists; pass --force to replace it, or choose another with --plot-out")
-    ax = line_plot(frame, args.x, args.metric) if args.y is None else heat_map(frame, args.x, args.y, args.metric)
+    if args.y is None:
+        ax = line_plot(frame, args.x, args.metric)
+    else:
+        ax = heat_map(frame, args.x, args.y, args.metric, boundary=_boundary(args))
     save_figure(ax.figure, path, overwrite=True)
     print(f"wrote {path}", file=sys.stderr)
     return 0
+
+
+def _boundary(args: argparse.Namespace) -> dict | None:
+    """The predicted stability boundary when one axis of the heat map is the sampling rate."""
+    from armtrack.study.boundary import RATE_KEY, predicted_rates
+
+    if RATE_KEY not in (args.x, args.y):
+        return None
+    other = args.y if args.x == RATE_KEY else args.x
+    _log.info("predicted stability boundary: the sampled-loop check at each value of %s", other)
+    return predicted_rates(args.plot, other)
 
 
 def _safe(name: str) -> str:

@@ -1,10 +1,12 @@
 """The comparison's figures (drawn from the rows, nothing computed anew):
 
-* ``errors_<robot>.png``: ‖q − q_d‖ against time, log scale, one panel per scenario, a line
-  per scheme (tuned column);
-* ``rms_map.png``: scheme × scenario map of the RMS error (log colour), one panel per robot
-  and column, the best realisable scheme per scenario outlined, diverged cells marked ×,
-  cells without a run left grey with their status.
+* ``errors_<robot>.png``: ‖q − q_d‖ against time, log scale, a row of panels per scenario,
+  the same-bandwidth column left and the tuned one right, a line per scheme (colour and dash
+  pattern both differ), each trace from its first nonzero sample (no log 0);
+* ``rms_map.png``: scheme × scenario map of the RMS error (log colour, the value written in
+  each cell as in ``comparison.md``), one panel per robot and column, the best realisable
+  scheme per scenario outlined, diverged cells marked × with the time, cells without a run
+  left grey with their status.
 """
 
 from __future__ import annotations
@@ -16,56 +18,81 @@ from pathlib import Path
 import numpy as np
 from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 
-from armtrack.compare.report import best_per_scenario
+from armtrack.compare.report import best_per_scenario, cell
 
-_STYLE = {"paper": ("k", "-", 2.0), "true_velocity": ("0.5", "--", 1.5)}
+#: the paper's scheme and the yardstick: drawn on top, black and grey
+_STYLE = {"paper": ("k", "-", 2.0), "true_velocity": ("0.45", "--", 1.5)}
+#: the other schemes cycle through these colours and line styles together (ten readable schemes)
+_COLOURS = ("C0", "C1", "C2", "C3", "C4", "C5", "C6", "C8", "C9", "C7")
+_DASHES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1, 1, 1)))
+#: the two columns of the figure, as the rows call them
+TUNINGS = ("same_bandwidth", "tuned")
 
 
-def error_figure(rows: Sequence[dict], robot: str, tuning: str = "tuned") -> Figure:
-    rows = [r for r in rows if r["robot"] == robot and r["tuning"] == tuning]
+def scheme_styles(schemes: Sequence[str]) -> dict[str, tuple[str, object, float]]:
+    """(colour, line style, width) per scheme: colour and dash pattern both change from one
+    scheme to the next, so no two of up to ten schemes look alike in colour or in grey."""
+    styles, k = {}, 0
+    for name in schemes:
+        if name in _STYLE:
+            styles[name] = _STYLE[name]
+            continue
+        styles[name] = (_COLOURS[k % len(_COLOURS)], _DASHES[k % len(_DASHES)], 1.2)
+        k += 1
+    return styles
+
+
+def positive_trace(t: Sequence[float], error: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """The samples of an error trace a log axis can show: from the first nonzero sample on,
+    finite and positive ones only (a run started on the reference has ‖z1(0)‖ = 0: log 0 = −∞)."""
+    t, e = np.asarray(t, dtype=float), np.asarray(error, dtype=float)
+    keep = np.isfinite(e) & (e > 0)
+    return t[keep], e[keep]
+
+
+def error_figure(rows: Sequence[dict], robot: str) -> Figure:
+    """‖q − q_d‖ (rad) against t (s) on a log axis: a row of panels per scenario, the
+    same-bandwidth column on the left and the tuned one on the right, a line per scheme."""
+    rows = [r for r in rows if r["robot"] == robot]
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
     schemes = list(dict.fromkeys(r["scheme"] for r in rows))
-    ncol = min(4, len(scenarios))
-    nrow = math.ceil(len(scenarios) / ncol)
-    fig = Figure(figsize=(3.4 * ncol + 2.2, 2.6 * nrow), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(nrow, ncol, sharex=True, sharey=True, squeeze=False)).ravel()
-    colours = dict(zip(schemes, [f"C{i}" for i in range(len(schemes))], strict=True))
-    for ax, scen in zip(axes, scenarios, strict=False):
-        for r in rows:
-            if r["scenario"] != scen or not r.get("trace", {}).get("t"):
-                continue
-            c, ls, lw = _STYLE.get(r["scheme"], (colours[r["scheme"]], "-", 1.0))
-            err = np.maximum(np.asarray(r["trace"]["error"]), 1e-12)
-            z = 3 if r["scheme"] in _STYLE else 2  # the paper's scheme and the yardstick on top
-            ax.semilogy(r["trace"]["t"], err, color=c, ls=ls, lw=lw, label=r["scheme"], zorder=z)
-            if r["status"] == "diverged":
-                ax.plot(r["trace"]["t"][-1], err[-1], "x", color=c, ms=7)
-        ax.set_title(scen, fontsize=10)
-        ax.grid(True, which="major", alpha=0.3)
-        missing = {r["status"] for r in rows if r["scenario"] == scen and r["status"] in ("n/a", "refused")}
-        if not ax.lines:
-            ax.text(0.5, 0.5, "no run: " + ", ".join(sorted(missing)), transform=ax.transAxes, ha="center")
-    for ax in axes[len(scenarios) :]:
-        ax.set_visible(False)
-    later = [e for r in rows for t, e in zip(r.get("trace", {}).get("t", []), r.get("trace", {}).get("error", []),
-             strict=True) if t >= 0.1 and e > 0]  # fmt: skip
-    if later:  # the runs may start on the reference (‖z1(0)‖ = 0): show from the smallest later error
-        axes[0].set_ylim(bottom=0.5 * min(later))
-    for ax in axes[::ncol]:
-        ax.set_ylabel("‖q − q_d‖ (rad)")
-    for ax in axes[-ncol:]:
+    styles = scheme_styles(schemes)
+    fig = Figure(figsize=(11.0, 1.9 * len(scenarios) + 1.6), layout="constrained")
+    axes = fig.subplots(len(scenarios), len(TUNINGS), sharex=True, sharey=True, squeeze=False)
+    for i, scen in enumerate(scenarios):
+        for j, tuning in enumerate(TUNINGS):
+            _error_panel(axes[i, j], [r for r in rows if r["scenario"] == scen and r["tuning"] == tuning], styles)
+            axes[i, j].set_title(f"{scen}, {tuning.replace('_', ' ')}", fontsize=9)
+        axes[i, 0].set_ylabel("‖q − q_d‖ (rad)", fontsize=8)
+    for ax in axes[-1]:
         ax.set_xlabel("t (s)")
-    handles, labels = [], []
-    for ax in axes:
-        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
-            if lab not in labels:
-                handles.append(h)
-                labels.append(lab)
-    fig.legend(handles, labels, loc="outside right center", fontsize=8)
-    fig.suptitle(f"{robot}: tracking error per scenario ({tuning.replace('_', ' ')}; × = diverged)")
+    handles = [Line2D([], [], color=c, ls=ls, lw=lw) for c, ls, lw in styles.values()]
+    fig.legend(handles, list(styles), loc="outside lower center", ncol=min(5, len(styles)), fontsize=8)
+    fig.suptitle(
+        f"{robot}: tracking error per scenario; left every velocity source at the same bandwidth, right tuned\n"
+        "(log axis from each run's first nonzero sample; × = diverged, the line ends there)",
+        fontsize=10,
+    )
     return fig
+
+
+def _error_panel(ax, rows: Sequence[dict], styles: dict) -> None:
+    for r in rows:
+        t, err = positive_trace(r.get("trace", {}).get("t", []), r.get("trace", {}).get("error", []))
+        if not t.size:
+            continue
+        c, ls, lw = styles[r["scheme"]]
+        z = 3 if r["scheme"] in _STYLE else 2  # the paper's scheme and the yardstick on top
+        ax.semilogy(t, err, color=c, ls=ls, lw=lw, label=r["scheme"], zorder=z)
+        if r["status"] == "diverged":
+            ax.plot(t[-1], err[-1], "x", color=c, ms=8, mew=2, zorder=4)
+    ax.grid(True, which="major", alpha=0.3)
+    if not ax.lines:
+        missing = sorted({r["status"] for r in rows if r["status"] in ("n/a", "refused")})
+        ax.text(0.5, 0.5, "no run: " + (", ".join(missing) or "none"), transform=ax.transAxes, ha="center")
 
 
 def rms_map(rows: Sequence[dict]) -> Figure:
@@ -75,7 +102,7 @@ def rms_map(rows: Sequence[dict]) -> Figure:
     tunings = ("same_bandwidth", "tuned")
     ok = [r["rms_error"] for r in rows if r["status"] == "ok" and r["rms_error"] > 0]
     norm = LogNorm(vmin=min(ok), vmax=max(ok)) if ok else None
-    fig = Figure(figsize=(1.0 * len(scenarios) * len(tunings) + 4, 0.42 * len(schemes) * len(robots) + 2.0),
+    fig = Figure(figsize=(1.15 * len(scenarios) * len(tunings) + 4, 0.42 * len(schemes) * len(robots) + 2.0),
                  layout="constrained")  # fmt: skip
     axes = fig.subplots(len(robots), len(tunings), squeeze=False, sharex=True, sharey=True)
     image = None
@@ -91,15 +118,7 @@ def rms_map(rows: Sequence[dict]) -> Figure:
                         grid[a, b] = max(r["rms_error"], 1e-12)
             ax.set_facecolor("0.85")
             image = ax.imshow(grid, norm=norm, cmap="viridis", aspect="auto")
-            for a, name in enumerate(schemes):
-                for b, scen in enumerate(scenarios):
-                    r = by.get((name, scen))
-                    if r is None:
-                        continue
-                    if r["status"] == "diverged":
-                        ax.text(b, a, "×", ha="center", va="center", color="red", fontsize=13, fontweight="bold")
-                    elif r["status"] != "ok":
-                        ax.text(b, a, r["status"], ha="center", va="center", fontsize=6, color="0.3")
+            _cell_texts(ax, by, schemes, scenarios, norm)
             best = best_per_scenario(rows, robot, tuning)
             for b, scen in enumerate(scenarios):
                 if scen in best:  # the best realisable scheme of the column, outlined
@@ -110,8 +129,27 @@ def rms_map(rows: Sequence[dict]) -> Figure:
             ax.set_yticks(range(len(schemes)), schemes, fontsize=8)
     if image is not None and norm is not None:
         fig.colorbar(image, ax=axes, label="RMS ‖q − q_d‖ (rad)", shrink=0.8)
-    fig.suptitle("RMS tracking error (white box: best realisable scheme; × diverged; grey: no run)")
+    fig.suptitle("RMS tracking error ‖q − q_d‖ (rad), as in comparison.md (white box: best realisable scheme; "
+                 "× diverged at t; grey: no run)")  # fmt: skip
     return fig
+
+
+def _cell_texts(ax, by: dict, schemes: Sequence[str], scenarios: Sequence[str], norm) -> None:
+    """Each cell's entry of the comparison table (:func:`~armtrack.compare.report.cell`: the RMS
+    error in rad to three digits, ``div. t s`` or the status), so that ties within 10 % can be
+    read; white on the dark end of the colour map, black on the light end."""
+    for a, name in enumerate(schemes):
+        for b, scen in enumerate(scenarios):
+            r = by.get((name, scen))
+            if r is None:
+                continue
+            text, colour = cell(r), "0.2"
+            if r["status"] == "ok" and norm is not None:
+                colour = "white" if norm(max(r["rms_error"], 1e-12)) < 0.55 else "black"
+            elif r["status"] == "diverged":
+                text, colour = "× " + text, "red"
+            ax.text(b, a, text, ha="center", va="center", fontsize=6.5, color=colour,
+                    fontweight="bold" if r["status"] == "diverged" else "normal")  # fmt: skip
 
 
 def write_figures(rows: Sequence[dict], out: Path, fmt: str = "png") -> list[Path]:

@@ -6,7 +6,10 @@
   runs marked × on the bottom edge.
 
 Values of an axis are placed at equal spacing with their values as tick labels, so a
-logspace axis reads like a log axis. Metrics that are positive are coloured on a log scale.
+logspace axis reads like a log axis; axes are labelled in words and units (:data:`AXIS_LABELS`).
+Metrics that are positive are coloured on a log scale. With the sampling rate as one axis of
+a heat map, the stability boundary predicted by the sampled-loop check can be drawn over it
+(:mod:`armtrack.study.boundary`).
 """
 
 from __future__ import annotations
@@ -26,8 +29,12 @@ def _check_column(frame: Any, name: str, what: str) -> None:
                                f"columns: {', '.join(valid)}")  # fmt: skip
 
 
-def heat_map(frame: Any, x: str, y: str, metric: str, *, title: str = "", ax=None):
-    """A heat map of ``metric`` over axes ``x`` and ``y``; returns the Axes."""
+def heat_map(frame: Any, x: str, y: str, metric: str, *, title: str = "", ax=None, boundary=None):
+    """A heat map of ``metric`` over axes ``x`` and ``y``; returns the Axes.
+
+    ``boundary``: ``{value of the other axis: smallest stable rate (Hz)}`` when one axis is the
+    sampling rate (:func:`armtrack.study.boundary.predicted_rates`), drawn as a line over the
+    cells: the stability boundary the sampled-loop check predicts."""
     from matplotlib.colors import LogNorm
     from matplotlib.figure import Figure
 
@@ -60,10 +67,31 @@ def heat_map(frame: Any, x: str, y: str, metric: str, *, title: str = "", ax=Non
             ax.text(j, i, "×" if s == "diverged" else "E", ha="center", va="center", fontsize=11, color="black")
     ax.set_xticks(range(len(xs)), [_label(v) for v in xs], rotation=45 if len(xs) > 6 else 0)
     ax.set_yticks(range(len(ys)), [_label(v) for v in ys])
-    ax.set_xlabel(x)
-    ax.set_ylabel(y)
-    ax.set_title(title or f"{_metric_label(metric)}; grey ×: diverged, E: error")
+    ax.set_xlabel(axis_label(x))
+    ax.set_ylabel(axis_label(y))
+    if boundary:
+        _draw_boundary(ax, xs, ys, x, boundary)
+    ax.set_title(title or f"{_metric_label(metric)}; grey ×: diverged, E: error", fontsize=10)
     return ax
+
+
+def _draw_boundary(ax, xs: list, ys: list, x: str, boundary: dict) -> None:
+    """The predicted boundary over the cells: at each level of the other axis, the position
+    of its smallest stable rate on the rate axis (log-interpolated between the ticks)."""
+    from armtrack.study.boundary import RATE_KEY, boundary_positions
+
+    rate_on_x = x == RATE_KEY
+    others, rates_axis = (ys, xs) if rate_on_x else (xs, ys)
+    rates = [boundary.get(v, np.nan) for v in others]
+    pos = boundary_positions(rates_axis, rates)
+    along = np.arange(len(others), dtype=float)
+    px, py = (pos, along) if rate_on_x else (along, pos)
+    label = "predicted stability boundary (sampled-loop check, ρ = 1); stable at higher rates"
+    ax.plot(px, py, color="white", lw=2.5, zorder=3)
+    ax.plot(px, py, color="crimson", lw=1.4, ls="--", marker="o", ms=4, zorder=4, label=label)
+    ax.set_xlim(-0.5, len(xs) - 0.5)
+    ax.set_ylim(-0.5, len(ys) - 0.5)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16 if rate_on_x else -0.12), fontsize=8, frameon=False)
 
 
 def line_plot(frame: Any, x: str, metric: str, *, title: str = "", ax=None):
@@ -91,7 +119,7 @@ def line_plot(frame: Any, x: str, metric: str, *, title: str = "", ax=None):
     if log:
         ax.set_yscale("log")
     ax.set_xticks(range(len(xs)), [_label(v) for v in xs])
-    ax.set_xlabel(x)
+    ax.set_xlabel(axis_label(x))
     ax.set_ylabel(_metric_label(metric))
     ax.set_title(title or f"{metric} against {x}; red ×: diverged")
     if others:
@@ -112,6 +140,34 @@ def _label(v: Any) -> str:
     if isinstance(v, float):
         return str(int(v)) if v.is_integer() and abs(v) < 1e6 else f"{v:.3g}"
     return str(v)
+
+
+#: a study axis (its dotted key) in words and units, for the figures' axes
+AXIS_LABELS = {
+    "simulation.rate": "sampling rate (Hz)",
+    "simulation.t_final": "duration (s)",
+    "simulation.substeps": "RK4 substeps per sample",
+    "simulation.settle_time": "settle time (s)",
+    "gains.K1": "K1 (N·m·s/rad; × I, or × diag M(q0) for mdiag)",
+    "gains.Lambda1": "Λ1 (1/s)",
+    "gains.L_d": "observer gain L_d (1/s)",
+    "plant.damping": "plant damping (N·m·s/rad)",
+    "plant.friction": "plant Coulomb friction (N·m)",
+    "plant.armature": "plant rotor inertia (kg·m²)",
+    "sensor.bits": "encoder resolution (bits)",
+    "sensor.noise": "encoder noise (rad, standard deviation)",
+    "sensor.delay": "measurement delay (samples)",
+    "actuator.delay": "command delay (samples)",
+    "trajectory.amplitude": "reference amplitude (rad)",
+    "trajectory.frequency": "reference frequency (Hz)",
+}
+
+
+def axis_label(key: str) -> str:
+    """``key`` in words and units (:data:`AXIS_LABELS`), with the key in brackets; the key
+    alone when armtrack has no words for it."""
+    words = AXIS_LABELS.get(key)
+    return f"{words}  [{key}]" if words else key
 
 
 #: units of the metric columns, for the colour bar and axis labels
