@@ -113,7 +113,8 @@ def test_controller_and_observer_by_name() -> None:
     assert isinstance(ctrl, ComputedTorqueController) and isinstance(obs, ModelBasedObserver)
     np.testing.assert_array_equal(ctrl.K_p.matrix, 100.0 * np.eye(2))
     np.testing.assert_array_equal(ctrl.K_d.matrix, np.diag([20.0, 25.0]))
-    assert parts["plant"] is None and parts["sensor"] is None and parts["actuator"] is None  # the paper's loop
+    assert parts["plant"].is_ideal and parts["sensor"] is None and parts["actuator"] is None  # the paper's loop
+    assert type(parts["plant"]).__name__ == "PinocchioPlant"  # the URDF's plant; the paper arm's has no <dynamics>
     assert isinstance(_exp(controller={"type": "pd_gravity"}).parts()["controller"], PDGravityController)
 
 

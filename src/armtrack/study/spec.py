@@ -50,7 +50,9 @@ DEFAULT_CHUNK = 50
 #: runs per task when they cannot share a batch (continuous mode, components without a batch form)
 SERIAL_CHUNK = 1
 #: sections the batch engine knows; a run with any other section is simulated on its own
-BATCH_SECTIONS = frozenset({"description", "robot", "trajectory", "gains", "initial_state", "simulation", "output"})
+BATCH_SECTIONS = frozenset(
+    {"description", "robot", "trajectory", "gains", "initial_state", "simulation", "plant", "output"}
+)
 #: the keys runs of one batch may differ in (sections gains and initial_state)
 PER_RUN_SECTIONS = ("gains", "initial_state")
 
