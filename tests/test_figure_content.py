@@ -99,8 +99,8 @@ def test_the_sweep_heat_map_labels_its_axes_and_draws_the_predicted_boundary() -
     pytest.importorskip("pandas")
     boundary = {1.0: 100.0, 10.0: np.sqrt(1000.0 * 10000.0)}  # on a tick, and halfway in log
     ax = heat_map(_frame(), "simulation.rate", "gains.K1", "rms_tracking_error", boundary=boundary)
-    assert ax.get_xlabel() == "sampling rate (Hz)  [simulation.rate]"
-    assert ax.get_ylabel().startswith("K1 (N·m·s/rad")
+    assert ax.get_xlabel() == "sampling rate (Hz)\n[simulation.rate]"
+    assert ax.get_ylabel() == "K1 (N·m·s/rad)\n[gains.K1]"
     line = next(line for line in ax.get_lines() if "predicted stability boundary" in line.get_label())
     np.testing.assert_allclose(line.get_xdata(), [0.0, 1.5])
     np.testing.assert_allclose(line.get_ydata(), [0.0, 1.0])

@@ -91,7 +91,7 @@ def _draw_boundary(ax, xs: list, ys: list, x: str, boundary: dict) -> None:
     ax.plot(px, py, color="crimson", lw=1.4, ls="--", marker="o", ms=4, zorder=4, label=label)
     ax.set_xlim(-0.5, len(xs) - 0.5)
     ax.set_ylim(-0.5, len(ys) - 0.5)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16 if rate_on_x else -0.12), fontsize=8, frameon=False)
+    ax.figure.legend(loc="outside lower center", fontsize=8, frameon=False)
 
 
 def line_plot(frame: Any, x: str, metric: str, *, title: str = "", ax=None):
@@ -148,7 +148,7 @@ AXIS_LABELS = {
     "simulation.t_final": "duration (s)",
     "simulation.substeps": "RK4 substeps per sample",
     "simulation.settle_time": "settle time (s)",
-    "gains.K1": "K1 (N·m·s/rad; × I, or × diag M(q0) for mdiag)",
+    "gains.K1": "K1 (N·m·s/rad)",
     "gains.Lambda1": "Λ1 (1/s)",
     "gains.L_d": "observer gain L_d (1/s)",
     "plant.damping": "plant damping (N·m·s/rad)",
@@ -164,10 +164,10 @@ AXIS_LABELS = {
 
 
 def axis_label(key: str) -> str:
-    """``key`` in words and units (:data:`AXIS_LABELS`), with the key in brackets; the key
-    alone when armtrack has no words for it."""
+    """``key`` in words and units (:data:`AXIS_LABELS`), the key in brackets on a second line;
+    the key alone when armtrack has no words for it."""
     words = AXIS_LABELS.get(key)
-    return f"{words}  [{key}]" if words else key
+    return f"{words}\n[{key}]" if words else key
 
 
 #: units of the metric columns, for the colour bar and axis labels
