@@ -52,6 +52,17 @@ def test_every_section_key_and_family_is_on_the_toml_page(site):
         assert f"[{section}]" in html
         for key in keys:
             assert f'<span class="pre">{key}</span>' in html, (section, key)
+    # the components' defaults are values with units, not the Python names of constants
+    for name in ("PAPER_K1", "PAPER_LAMBDA1", "PAPER_LD", "DEFAULT_FRICTION_VELOCITY", "&lt;class"):
+        assert name not in html, name
+    for text in (
+        "0.01 rad/s",
+        "30 N·m·s/rad",
+        "2 1/s",
+        "the URDF&#39;s &lt;dynamics damping&gt;",
+        "type = &quot;ideal&quot;",
+    ):
+        assert text in html, text
     for family in FAMILIES.values():
         assert f"family = &quot;{family.name}&quot;" in html or f'family = "{family.name}"' in html
         for key in family.keys:

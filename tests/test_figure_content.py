@@ -90,8 +90,9 @@ def _frame():
     import pandas as pd
 
     rates, gains = [100.0, 1000.0, 10000.0], [1.0, 10.0]
+    points = [(r, k) for k in gains for r in rates]
     rows = [{"run_id": i, "simulation.rate": r, "gains.K1": k, "seed": 0, "status": "ok",
-             "rms_tracking_error": 1e-3 * k / r} for i, (r, k) in enumerate((r, k) for k in gains for r in rates)]  # fmt: skip
+             "rms_tracking_error": 1e-3 * k / r} for i, (r, k) in enumerate(points)]  # fmt: skip
     return pd.DataFrame(rows)
 
 
@@ -111,10 +112,9 @@ def test_the_sweep_heat_map_labels_its_axes_and_draws_the_predicted_boundary() -
 
 def test_the_empirical_region_plot_labels_its_second_axis() -> None:
     from armtrack.analysis import empirical_region, plot_region
+    from armtrack.gains import GainSet
     from armtrack.robot import Robot
     from armtrack.trajectories import paper_case
-
-    from armtrack.gains import GainSet
 
     robot = Robot.paper_arm()
     gains = GainSet.of(2, Lambda1=2.0, K1=30.0, L_d=30.0)

@@ -84,6 +84,77 @@ TOML_KEYS: dict[str, dict[str, tuple[str, str, str]]] = {
     },
 }
 
+#: the parameters of each registered controller, observer and plant: (role, type) -> key ->
+#: (unit, meaning). The second unit in parentheses is a prismatic joint's. A registered
+#: parameter without an entry, or an entry for a parameter no constructor has, fails the build
+#: (so the page follows the registry); the kinds and defaults are read from the constructors.
+PER_JOINT = "one number or one per joint"
+COMPONENT_KEYS: dict[tuple[str, str], dict[str, tuple[str, str]]] = {
+    ("controller", "backstepping"): {
+        "Lambda1": ("1/s", "Λ1 of eq. (11), q̇_r = q̇_d − Λ1 z1"),
+        "K1": ("N·m·s/rad (N·s/m)", "K1 of eq. (14); 'mdiag:S' = S·diag M(q0)"),
+        "form": ("—", "how eq. (14) is computed: 'auto', 'matrix' (CRBA + Coriolis matrix + gravity) or 'rnea' (two RNEA calls)"),
+    },
+    ("controller", "computed_torque"): {
+        "K_p": ("1/s²", "position gain of M(q)(q̈_d − K_d ė − K_p z1) + C q̂̇ + G"),
+        "K_d": ("1/s", "velocity gain; K_p = ω², K_d = 2ω: critically damped at −ω"),
+    },
+    ("controller", "pd_gravity"): {
+        "K_p": ("N·m/rad (N/m)", "position gain of −K_p z1 − K_d (q̂̇ − q̇_d) + G(q)"),
+        "K_d": ("N·m·s/rad (N·s/m)", "velocity gain"),
+    },
+    ("controller", "slotine_li"): {
+        "Lambda": ("1/s", "Λ of the sliding variable s = q̂̇ − q̇_d + Λ z1"),
+        "K_D": ("N·m·s/rad (N·s/m)", "the damping K_D of M q̈_r + C q̇_r + G − K_D s"),
+    },
+    ("observer", "linear"): {
+        "L_d": ("1/s", "L_d of eq. (15)"),
+        "discretization": ("—", "the sampled rule: 'euler' or 'exact' (default: [simulation] discretization)"),
+    },
+    ("observer", "dirty_derivative"): {"bandwidth": ("1/s", "B of the filter B/(s + B)")},
+    ("observer", "model_based"): {
+        "L_p": ("1/s", "position-error injection; L_p = 2ω with L_v = ω² puts both poles at −ω"),
+        "L_v": ("1/s²", "velocity-error injection"),
+    },
+    ("observer", "backward_difference"): {"rate": ("Hz", "the sampling rate (default: the run's rate)")},
+    ("observer", "kalman"): {
+        "rate": ("Hz", "the sampling rate (default: the run's rate)"),
+        "accel_density": ("rad²/s³ (m²/s³)", f"q_a of the white-noise-acceleration model, {PER_JOINT}"),
+        "measurement_variance": ("rad² (m²)", f"R, the variance of a measured position, {PER_JOINT}"),
+    },
+    ("observer", "high_gain"): {
+        "epsilon": ("s", "ε: the bandwidth is 1/ε"),
+        "alpha": ("—", "(α1, α2) > 0 of s² + α1 s + α2 (Hurwitz)"),
+    },
+    ("plant", "pinocchio"): {
+        "damping": ("N·m·s/rad (N·s/m)", f"viscous damping b, {PER_JOINT}"),
+        "friction": ("N·m (N)", f"Coulomb friction f_c of f_c tanh(q̇/v_s), {PER_JOINT}"),
+        "friction_velocity": ("rad/s (m/s)", "v_s of the smooth Coulomb law"),
+        "armature": ("kg·m² (kg)", f"rotor inertia added to the diagonal of M, {PER_JOINT}"),
+        "disturbance": ("N·m (N)", f"a constant external torque τ_ext, {PER_JOINT}"),
+    },
+    ("plant", "ideal"): {},
+    ("plant", "mujoco"): {
+        "damping": ("N·m·s/rad (N·s/m)", f"MuJoCo's joint damping, {PER_JOINT}"),
+        "friction": ("N·m (N)", f"MuJoCo's frictionloss (dry friction), {PER_JOINT}"),
+        "armature": ("kg·m² (kg)", f"MuJoCo's joint armature, {PER_JOINT}"),
+        "disturbance": ("N·m (N)", f"a constant external torque, {PER_JOINT}"),
+        "integrator": ("—", "MuJoCo's integrator: 'rk4', 'euler', 'implicit' or 'implicitfast'"),
+        "contacts": ("—", "simulate contacts (off: the arm moves through itself, as in the Pinocchio plant)"),
+        "joint_limits": ("—", "MuJoCo's joint-limit constraints"),
+        "check_states": ("states", "random states at which M, the bias forces and damping are compared with Pinocchio's"),
+        "seed": ("—", "seed of those states"),
+        "tolerance": ("—", "largest relative difference accepted in that comparison"),
+    },
+}
+#: what a default of None means, per parameter name
+NONE_DEFAULTS = {
+    "damping": "the URDF's <dynamics damping>",
+    "friction": "the URDF's <dynamics friction>",
+    "armature": "0",
+    "disturbance": "none",
+}
+
 #: captions of the gallery's figures, by file name
 CAPTIONS = {
     "fig1": "Case 1 (q_d = 1.25 − 1.25 e^(−t)): joint trajectories, one panel per joint, desired dotted.",
@@ -197,17 +268,67 @@ class TomlDirective(Directive):
                                     "the other keys are the chosen type's parameters:")  # fmt: skip
             for name in reg[section].names:
                 sub = _section(f'[{section}] type = "{name}"', f"toml-{section}-{name}", self.state.document)
-                rows = [
-                    [key, par.kind, "required" if par.required else repr(par.default)]
-                    for key, par in reg[section].parameters(name).items()
-                ]
-                sub += _table(["key", "kind", "default"], rows) if rows else nodes.paragraph(text="No keys.")
+                sub += nodes.paragraph(text=_first_line(reg[section].load(name)))
+                rows = _component_rows(section, name, reg[section])
+                head = ["key", "kind", "default", "unit", "meaning"]
+                sub += _table(head, rows) if rows else nodes.paragraph(text="No keys.")
                 node += sub
         else:
             keys = {"sensor": build.SENSOR_KEYS, "actuator": build.ACTUATOR_KEYS,
                     "model": build.MODEL_KEYS}[section]  # fmt: skip
             node += nodes.paragraph(text=f"Keys: {', '.join(keys)} (see armtrack.parts.build).")
         return node
+
+
+def _component_rows(role: str, name: str, registry) -> list[list[str]]:
+    """key, kind, default (a value, with its unit), unit, meaning of each parameter of ``name``;
+    the build fails when :data:`COMPONENT_KEYS` and the constructor disagree."""
+    params = registry.parameters(name)
+    documented = COMPONENT_KEYS.get((role, name))
+    if documented is None or set(documented) != set(params):
+        raise ExtensionError(
+            f"[{role}] type = {name!r}: the constructor takes {sorted(params)}, docs/_ext/armtrack_docs.py's "
+            f"COMPONENT_KEYS describes {sorted(documented or ())}; update COMPONENT_KEYS"
+        )
+    values = _real_defaults(registry.load(name))
+    rows = []
+    for key, par in params.items():
+        unit, meaning = documented[key]
+        rows.append([key, par.kind, _default_text(key, par, values, unit), unit, meaning])
+    return rows
+
+
+def _real_defaults(cls: type) -> dict[str, object]:
+    """The constructor's default values as objects (not the source text that autodoc's
+    preserved defaults put into the signature, e.g. ``PAPER_K1``)."""
+    init = cls.__init__
+    code = init.__code__
+    names = code.co_varnames[: code.co_argcount]
+    out = dict(zip(names[len(names) - len(init.__defaults__ or ()) :], init.__defaults__ or (), strict=True))
+    out.update(init.__kwdefaults__ or {})
+    return out
+
+
+def _default_text(key: str, par, values: dict[str, object], unit: str) -> str:
+    if par.required:
+        return "required" if key != "rate" else "the run's rate"
+    value = values.get(key, par.default)
+    if value is None:
+        return NONE_DEFAULTS.get(key, "none")
+    if isinstance(value, bool) or isinstance(value, str):
+        return repr(value) if isinstance(value, str) else str(value).lower()
+    if isinstance(value, tuple):
+        return "(" + ", ".join(f"{v:g}" for v in value) + ")"
+    text = f"{float(value):.6g}"
+    first = unit.split(" (")[0]
+    return text if first in ("—", "states") else f"{text} {first}"
+
+
+def _first_line(cls: type) -> str:
+    import inspect
+
+    doc = inspect.getdoc(cls) or cls.__name__
+    return f"{cls.__name__}: " + doc.split("\n\n")[0].replace("\n", " ")
 
 
 def _check_documented(schema: dict[str, tuple[str, ...]]) -> None:

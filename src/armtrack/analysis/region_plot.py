@@ -51,7 +51,9 @@ def plot_region(cert: object, empirical: EmpiricalRegion, ax=None):
     ax.set_ylabel("outcome of each sample at T")
     ax.grid(True, alpha=0.3)
     ax.figure.suptitle(f"{empirical.robot}: observed vs certified region (horizon T = {empirical.t_final:.3g} s)")
-    handles, labels = (a + b for a, b in zip(ax.get_legend_handles_labels(), share.get_legend_handles_labels(), strict=True))
+    handles, labels = (
+        a + b for a, b in zip(ax.get_legend_handles_labels(), share.get_legend_handles_labels(), strict=True)
+    )
     ax.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.16), fontsize=8, ncol=2, frameon=False)
     return ax
 

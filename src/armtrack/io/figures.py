@@ -26,8 +26,8 @@ _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 def save_figure(fig: Any, path: str | Path, *, overwrite: bool = False) -> Path:
     """Save ``fig`` at ``path`` as PNG (150 dpi, Agg renderer), PDF or SVG, chosen by its suffix.
 
-    The file's metadata name armtrack (a PNG's ``Software`` text chunk, a PDF's or SVG's
-    ``Creator``), see :func:`saved_by_armtrack`.
+    Missing parent folders are created. The file's metadata name armtrack (a PNG's
+    ``Software`` text chunk, a PDF's or SVG's ``Creator``), see :func:`saved_by_armtrack`.
 
     Raises:
         OverwriteError: ``path`` exists and ``overwrite`` is false.
@@ -43,6 +43,7 @@ def save_figure(fig: Any, path: str | Path, *, overwrite: bool = False) -> Path:
             f"{', '.join('.' + f for f in FORMATS)}, got {str(path)!r}"
         )
     path = replaceable(path, overwrite=overwrite)
+    path.parent.mkdir(parents=True, exist_ok=True)  # e.g. armtrack-out/ on a fresh clone
     stamp = f"{SOFTWARE} {__version__}"
     metadata = {"Software": stamp} if fmt == "png" else {"Creator": stamp}
     backend = "agg" if fmt == "png" else None

@@ -171,8 +171,11 @@ class Components:
             values = getattr(robot.model, key)
             if key in given or not any(values):
                 continue
-            per_joint = ", ".join(f"{name} {units.value(float(x), j, quantity, '.3g')}"
-                                  for j, (name, x) in enumerate(zip(robot.joint_names, values)) if x)
+            per_joint = ", ".join(
+                f"{name} {units.value(float(x), j, quantity, '.3g')}"
+                for j, (name, x) in enumerate(zip(robot.joint_names, values, strict=True))
+                if x
+            )
             read.append(f"{key} {per_joint}")
         if not read:
             return None

@@ -12,4 +12,9 @@ from armtrack.parts.plants.pinocchio import DEFAULT_FRICTION_VELOCITY, IdealPlan
 __all__ = [
     "DEFAULT_FRICTION_VELOCITY",
     "IdealPlant",
-    "LoopedPlantBatch", "PinocchioPlant", "Plant", "PlantBatch", "PlantRun"]
+    "LoopedPlantBatch",
+    "PinocchioPlant",
+    "Plant",
+    "PlantBatch",
+    "PlantRun",
+]
