@@ -122,6 +122,7 @@ COMPONENT_KEYS: dict[tuple[str, str], dict[str, tuple[str, str]]] = {
         "accel_density": ("rad²/s³ (m²/s³)", f"q_a of the white-noise-acceleration model, {PER_JOINT}"),
         "measurement_variance": ("rad² (m²)", f"R, the variance of a measured position, {PER_JOINT}"),
     },
+    ("observer", "true_velocity"): {},
     ("observer", "high_gain"): {
         "epsilon": ("s", "ε: the bandwidth is 1/ε"),
         "alpha": ("—", "(α1, α2) > 0 of s² + α1 s + α2 (Hurwitz)"),

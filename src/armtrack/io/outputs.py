@@ -194,8 +194,8 @@ def output_folder(
     for the command's life: use it as ``with output_folder(out, files=[...]) as folder:``.
 
     Raises:
-        FolderInUseError: another armtrack command writes to it now.
-        and those of :func:`check_output_folder`.
+        FolderInUseError: another armtrack command writes to it now; and those of
+            :func:`check_output_folder`.
     """
     out = check_output_folder(folder, files=files, folders=folders, overwrite=overwrite, what=what, hint=hint)
     return OutputFolder.open(out)
