@@ -59,7 +59,7 @@ def test_every_section_key_and_family_is_on_the_toml_page(site):
         "0.01 rad/s",
         "30 N·m·s/rad",
         "2 1/s",
-        "the URDF&#39;s &lt;dynamics damping&gt;",
+        "the URDF's &lt;dynamics damping&gt;",
         "type = &quot;ideal&quot;",
     ):
         assert text in html, text
