@@ -197,7 +197,7 @@ def _run_compiled(engine: Lockstep, plan, robot: Robot, runs: Runs, controllers,
     """The batch on the compiled sample period: ``(reports, batch_forms, thread info, wall time)``."""
     if controllers is None:  # the default controllers run in the RNEA form, as their batch form does
         check_property3(robot, what="the batch form of BacksteppingController (the RNEA form of eq. 14)")
-        plan.spec.form = 1
+        plan.use_torque_form("rnea")
     t0 = time.perf_counter()
     reports, used = engine.run_compiled(plan, runs.states, candidates)
     wall = time.perf_counter() - t0
