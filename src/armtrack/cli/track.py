@@ -183,6 +183,9 @@ def _execute(exp: Experiment, args: argparse.Namespace) -> int:
         exp.robot.visual_model()  # so are missing meshes
     with open_outputs(out, overwrite=args.force, fmt=exp.figure_format) as folder:  # locked while the run lasts
         _log.info("%s", _headline(exp))
+        note = exp.components.urdf_effects_note(exp.robot)
+        if note is not None:
+            _log.info("%s", note)
         result, summary = run_experiment(exp, folder, progress=args.progress)
         for line in debug_lines(exp, result.info):
             _log.debug("%s", line)

@@ -28,8 +28,8 @@ def save_figure(fig: Any, path: str | Path, *, overwrite: bool = False) -> Path:
     """Save ``fig`` at ``path`` as PNG (150 dpi, Agg renderer), PDF or SVG, chosen by its suffix,
     atomically (a temporary file renamed once whole, see :func:`armtrack.io.outputs.atomic_file`).
 
-    The file's metadata name armtrack (a PNG's ``Software`` text chunk, a PDF's or SVG's
-    ``Creator``), see :func:`saved_by_armtrack`.
+    Missing parent folders are created. The file's metadata name armtrack (a PNG's
+    ``Software`` text chunk, a PDF's or SVG's ``Creator``), see :func:`saved_by_armtrack`.
 
     Raises:
         OverwriteError: ``path`` exists and ``overwrite`` is false, or is a symbolic link.
@@ -42,6 +42,7 @@ def save_figure(fig: Any, path: str | Path, *, overwrite: bool = False) -> Path:
             f"save_figure writes {', '.join(FORMATS)} files; give a path ending in "
             f"{', '.join('.' + f for f in FORMATS)}, got {str(path)!r}"
         )
+    path.parent.mkdir(parents=True, exist_ok=True)  # e.g. armtrack-out/ on a fresh clone
     with atomic_file(path, overwrite=overwrite) as fh:
         write_figure(fig, fh, fmt)
     return path

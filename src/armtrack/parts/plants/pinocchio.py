@@ -104,8 +104,8 @@ class PinocchioPlant(Plant):
 
     @classmethod
     def ideal(cls, robot: Robot) -> PinocchioPlant:
-        """The rigid-body arm of eq. (1) only: b = f_c = I_a = 0, no disturbance."""
-        return cls(robot, damping=0.0, friction=0.0, armature=0.0)
+        """The rigid-body arm of eq. (1) only: b = f_c = I_a = 0, no disturbance (an :class:`IdealPlant`)."""
+        return IdealPlant(robot)
 
     # ------------------------------------------------------------------ dynamics
     def tau_ext(self, t: float) -> np.ndarray | None:
@@ -157,15 +157,18 @@ class PinocchioPlant(Plant):
         dt = h / substeps
         if lam * dt > RK4_STIFFNESS_LIMIT:
             need = int(np.ceil(lam * h / RK4_STIFFNESS_LIMIT))
-            v_s = float(np.max(self.friction)) / max(
-                RK4_STIFFNESS_LIMIT * m_min / dt - float(np.max(self.damping)), 1e-300
+            room = RK4_STIFFNESS_LIMIT * m_min / dt - float(np.max(self.damping))
+            v_s = float(np.max(self.friction)) / room if room > 0 else None
+            slower = (
+                f"or friction_velocity ≥ {v_s:.3g} rad/s (a key of the plant: [plant] friction_velocity)"
+                if v_s is not None
+                else "(the damping alone is too stiff for this step: a larger friction_velocity cannot help)"
             )
             raise ConfigError(
                 f"PinocchioPlant: the friction model is too stiff for RK4 at dt = {dt:g} s: its rate "
                 f"λ = (f_c/v_s + b)/m_min = {lam:.4g} 1/s gives λ·dt = {lam * dt:.3g} > {RK4_STIFFNESS_LIMIT} "
                 f"(m_min = {m_min:.4g} kg·m² at the start). Use substeps ≥ {need} "
-                "(simulate(..., substeps=N); [simulation] substeps = N in an experiment file), "
-                f"or friction_velocity ≥ {v_s:.3g} rad/s (a key of the plant: [plant] friction_velocity)"
+                "(simulate(..., substeps=N); [simulation] substeps = N in an experiment file), " + slower
             )
 
     def native_form(self) -> PinocchioPlantForm | None:
@@ -199,6 +202,18 @@ class PinocchioPlant(Plant):
                     else self._tau_ext_const.tolist()  # type: ignore[union-attr]
                 )
         return d
+
+
+class IdealPlant(PinocchioPlant):
+    """The rigid-body arm of eq. (1) alone: b = f_c = I_a = 0 and no disturbance, whatever the
+    URDF's ``<dynamics>`` says (``[plant] type = "ideal"``, ``--plant ideal``; the paper's plant).
+
+    Args:
+        robot: the plant's model; only its inertias are used.
+    """
+
+    def __init__(self, robot: Robot) -> None:
+        super().__init__(robot, damping=0.0, friction=0.0, armature=0.0)
 
 
 def _nonneg(x: object, n: int, name: str, names) -> np.ndarray:
