@@ -304,10 +304,14 @@ def _outputs_after(args, exp, tables, outcome, folder, attempt) -> dict[str, Any
     # the gains as the drive resolved them (K1 = "mdiag:..." would otherwise use the new q0)
     model_tables["gains"] = {name: gain.to_list() for name, gain in exp.controller_gains().items()}
     model_tables["trajectory"] = _absolute_paths(tables["trajectory"], args.experiment.parent)
+    # "its model" is the rigid body the controller's eq. (14) assumes: without a [plant] table the
+    # model run is ideal (the URDF's own <dynamics> friction would be stiff for RK4 at the drive's dt)
+    model_tables.setdefault("plant", {"type": "ideal"})
     if len(res.t):  # the model starts where the robot did after the move to the start
         model_tables["initial_state"] = {"q0": [float(x) for x in res.q[0]]}
     header = (
-        f"written by armtrack drive from {args.experiment.name}: the same experiment on the robot's model,\n"
+        f"written by armtrack drive from {args.experiment.name}: the same experiment on the robot's model\n"
+        "(the rigid body of eq. (1) unless the drive's file names a [plant]),\n"
         "from the posture the robot had when torque control began"
     )
     attempt(
