@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -68,6 +69,24 @@ def panda() -> Robot:
 def kinova() -> Robot:
     """Kinova Jaco2: 3 continuous + 3 revolute joints (nq = 9, nv = 6)."""
     return Robot.from_example("kinova")
+
+
+@pytest.fixture(autouse=True)
+def _scheduling_restored():
+    """Every test leaves the worker's scheduling policy as it found it.
+
+    libfranka raises the thread that runs its control loop to ``SCHED_FIFO`` priority 99 where it
+    is allowed to (as root, even with ``RealtimeConfig.Ignore``), and an in-process
+    ``armtrack drive --franka-sim`` runs that loop in the calling thread: without this, every later
+    test of that worker, and every process it starts (a study's pool, a CLI subprocess), would run
+    at real-time priority and starve the other worker and the machine."""
+    if not sys.platform.startswith("linux"):
+        yield
+        return
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    yield
+    if (os.sched_getscheduler(0), os.sched_getparam(0)) != (policy, param):
+        os.sched_setscheduler(0, policy, param)
 
 
 def _snapshot(root: Path) -> dict[str, str]:
