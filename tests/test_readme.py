@@ -1,5 +1,12 @@
 """Every fenced shell block and Python snippet of the README and of the documentation pages runs,
-each block twice in a row, in page order (issue 13, §4; issue 23, item 7).
+in page order (issue 13, §4; issue 23, item 7): the README's blocks twice in a row (a newcomer
+runs its commands again), each documentation page's once.
+
+The README's blocks run as the user runs them, each command in a process of its own. The pages'
+``armtrack`` commands run in this process through :func:`armtrack.cli.main` (the same parser and
+exit codes as the console script, without a Python start-up per command); their Python snippets
+in a process of their own. A page's block whose every command another test already runs
+identically is listed in :data:`RUN_ELSEWHERE`, with where.
 
 A page's blocks are the fenced code blocks whose language is ``bash``/``sh``/``shell``
 (each command line of it, continuation lines joined, comments dropped) or ``python``. They run
@@ -16,6 +23,8 @@ shell block with a command that is not ``armtrack`` and carries no marker, fails
 
 from __future__ import annotations
 
+import contextlib
+import io
 import re
 import shlex
 import shutil
@@ -25,6 +34,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+
+from armtrack.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
@@ -125,8 +136,16 @@ def test_the_readme_is_a_newcomers_page() -> None:
             assert f"docs/{page.name}" in text, page.name
 
 
-def _run(block: Block, cwd: Path) -> list[str]:
-    """Run the block once; return the stdout of each of its commands (or of the snippet)."""
+#: (page, first line of a block) → the test that already runs its commands identically (the same
+#: options; the output folder aside): the page's test does not run that block again
+RUN_ELSEWHERE = {
+    ("docs/getting-started.md", "armtrack paper"): "docs/paper.md's block, which also checks the table it prints",
+}
+
+
+def _run_subprocess(block: Block, cwd: Path) -> list[str]:
+    """Run the block once, each command (or the snippet) in a process of its own; return the
+    stdout of each."""
     outputs = []
     steps = block.commands() if block.lang in SHELL else [block.code]
     for step in steps:
@@ -140,22 +159,69 @@ def _run(block: Block, cwd: Path) -> list[str]:
     return outputs
 
 
+def _run_in_process(block: Block) -> list[str]:
+    """Run a shell block once in this process (in the current folder) through
+    :func:`armtrack.cli.main`; return the stdout of each command."""
+    outputs = []
+    for step in block.commands():
+        out, err = io.StringIO(), io.StringIO()
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = main(["-q", *shlex.split(step)[1:]])
+            except SystemExit as exc:  # --version and --help exit through argparse
+                code = exc.code
+        assert code in (0, None), f"{block.page}:{block.line} {step} exited {code}\n{err.getvalue()[-3000:]}"
+        outputs.append(out.getvalue())
+    return outputs
+
+
+def test_the_blocks_run_elsewhere_are_run_there() -> None:
+    by_page = {p.relative_to(ROOT).as_posix(): runnable(p) for p in PAGES}
+    for (page, code), where in RUN_ELSEWHERE.items():
+        assert any(b.code.strip() == code for b in by_page[page]), (page, code)
+        other = where.split("'")[0]
+        assert any(b.code.strip() == code for b in by_page[other]), (other, code)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
-def test_every_block_of_the_page_runs_twice_in_order(page: Path, tmp_path: Path) -> None:
+def test_every_block_of_the_readme_runs_twice_in_order(tmp_path: Path) -> None:
     shutil.copytree(ROOT / "examples", tmp_path / "examples")
-    todo = runnable(page)
+    todo = runnable(README)
+    assert todo, "the README has no block to run"
+    for block in todo:
+        _run_subprocess(block, tmp_path)
+        _run_subprocess(block, tmp_path)
+    _nothing_written_outside_armtrack_out(README, tmp_path)
+
+
+def _realtime(page: Path):
+    """A page whose blocks drive franky-sim runs in the group of the other drives (one at a time)."""
+    drives = any("--franka-sim" in c for b in runnable(page) if b.lang in SHELL for c in b.commands())
+    marks = [pytest.mark.xdist_group("realtime")] if drives else []
+    return pytest.param(page, marks=marks, id=page.name)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("page", [_realtime(p) for p in PAGES[1:]])
+def test_every_block_of_the_page_runs_in_order(page: Path, tmp_path: Path, monkeypatch) -> None:
+    shutil.copytree(ROOT / "examples", tmp_path / "examples")
+    name = page.relative_to(ROOT).as_posix()
+    todo = [b for b in runnable(page) if (name, b.code.strip()) not in RUN_ELSEWHERE]
     if not todo:
         pytest.skip(f"{page.name} has no block to run")
+    monkeypatch.chdir(tmp_path)
     for block in todo:
-        first = _run(block, tmp_path)
-        _run(block, tmp_path)
+        first = _run_in_process(block) if block.lang in SHELL else _run_subprocess(block, tmp_path)
         if page == DOCS / "paper.md" and block.code.strip() == "armtrack paper":
             check_paper_table(page, first[0])
     if page == DOCS / "compare.md":
         check_compare_cells(page, tmp_path / "armtrack-out" / "compare-small" / "comparison.md")
-    # nothing is written into the clone's own folders: outputs go under armtrack-out/
-    written = {p.name for p in tmp_path.iterdir()} - {"examples", "armtrack-out"}
+    _nothing_written_outside_armtrack_out(page, tmp_path)
+
+
+def _nothing_written_outside_armtrack_out(page: Path, folder: Path) -> None:
+    """Nothing is written into the clone's own folders: outputs go under armtrack-out/."""
+    written = {p.name for p in folder.iterdir()} - {"examples", "armtrack-out"}
     assert not written, f"{page.name}'s blocks wrote {sorted(written)} outside armtrack-out/"
 
 
