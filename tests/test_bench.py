@@ -15,6 +15,10 @@ import pytest
 
 from armtrack.cli import main
 
+# on one worker (`make test` distributes with --dist loadgroup, one test at a time otherwise):
+# `armtrack bench --quick` runs once (its module fixture), not once per worker
+pytestmark = pytest.mark.xdist_group("bench")
+
 
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[subprocess.CompletedProcess, Path]:

@@ -28,6 +28,10 @@ from armtrack.errors import ConfigError, OverwriteError, UnknownNameError
 from armtrack.models import closed_form as cf
 from armtrack.simulation import SimulationResult
 
+# on one worker (`make test` distributes with --dist loadgroup, one test at a time otherwise):
+# `armtrack paper` runs once (its module fixture), not once per worker
+pytestmark = pytest.mark.xdist_group("cli_paper")
+
 T_FINAL = 6.0
 HEADER = [
     "t",

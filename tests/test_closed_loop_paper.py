@@ -19,6 +19,10 @@ from armtrack.errors import ConfigError, DivergenceError, GainError, ShapeError,
 from armtrack.models import closed_form as cf
 from armtrack.trajectories import Sinusoid, paper_case
 
+# on one worker (`make test` distributes with --dist loadgroup, one test at a time otherwise):
+# the two closed loops run once (their module fixtures), not once per worker
+pytestmark = pytest.mark.xdist_group("closed_loop_paper")
+
 T_FINAL = 10.0
 SETTLE = 5.0
 # the paper's Section 5 gains, written out

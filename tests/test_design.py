@@ -27,6 +27,10 @@ from armtrack.models import closed_form as cf
 from armtrack.robot import Robot
 from armtrack.trajectories import paper_case
 
+# on one worker (`make test` distributes with --dist loadgroup, one test at a time otherwise):
+# the design is computed once (its module fixtures), not once per worker
+pytestmark = pytest.mark.xdist_group("design")
+
 T_FINAL = 3.0
 TOL = dict(rtol=1e-9, atol=1e-9)
 

@@ -13,6 +13,10 @@ from armtrack.cli import build_parser
 from armtrack.experiment import SECTIONS
 from armtrack.trajectories.spec import FAMILIES
 
+# on one worker (`make test` distributes with --dist loadgroup, one test at a time otherwise):
+# the site is built once (its module fixture), not once per worker
+pytestmark = pytest.mark.xdist_group("docs")
+
 ROOT = Path(__file__).resolve().parent.parent
 
 

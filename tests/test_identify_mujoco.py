@@ -17,6 +17,10 @@ from armtrack.trajectories import FourierSeries, Sinusoid
 pytest.importorskip("mujoco")
 from armtrack.parts.plants.mujoco import MujocoPlant
 
+# on one worker (`make test` distributes with --dist loadgroup, one test at a time otherwise):
+# the MuJoCo identification cycle runs once (its module fixture), not once per worker
+pytestmark = pytest.mark.xdist_group("identify_mujoco")
+
 H = 1e-3
 BITS, TORQUE_NOISE = 18, 0.02
 DAMPING, FRICTION, ARMATURE = [0.4, 0.25], [0.8, 0.4], [0.06, 0.03]

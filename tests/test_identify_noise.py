@@ -19,6 +19,10 @@ from armtrack.identify.consistent import pseudo_inertia
 from armtrack.parts.plants import PinocchioPlant
 from armtrack.trajectories import FourierSeries
 
+# on one worker (`make test` distributes with --dist loadgroup, one test at a time otherwise):
+# the noisy identification runs once (its module fixtures), not once per worker
+pytestmark = pytest.mark.xdist_group("identify_noise")
+
 DAMPING, COULOMB, ARMATURE = np.array([0.3, 0.2]), np.array([1.0, 0.5]), np.array([0.05, 0.02])
 H = 1e-3  # s
 TORQUE_NOISE = 0.05  # N·m

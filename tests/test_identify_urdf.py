@@ -23,6 +23,10 @@ from armtrack.parts.controllers import BacksteppingController, FrictionCompensat
 from armtrack.reference import Reference
 from armtrack.trajectories import FourierSeries
 
+# on one worker (`make test` distributes with --dist loadgroup, one test at a time otherwise):
+# the identification folder is written once (its module fixture), not once per worker
+pytestmark = pytest.mark.xdist_group("identify_urdf")
+
 V_S = 0.01
 
 

@@ -20,6 +20,10 @@ import pytest
 
 from armtrack.experiment import load_experiment, run_experiment
 
+# on one worker (`make test` distributes with --dist loadgroup, one test at a time otherwise):
+# the experiment runs once (its module fixture), not once per worker
+pytestmark = pytest.mark.xdist_group("realistic_panda")
+
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "realistic_panda.toml"
 
 

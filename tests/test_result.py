@@ -14,6 +14,10 @@ import pytest
 from armtrack import SimulationResult
 from armtrack.errors import ConfigError, OverwriteError
 
+# on one worker (`make test` distributes with --dist loadgroup, one test at a time otherwise):
+# the run is simulated once (its module fixture), not once per worker
+pytestmark = pytest.mark.xdist_group("result")
+
 DT = 0.01
 T_END = 10.0
 RATE = 3.0  # 1/s, the decay of the synthetic tracking error

@@ -13,6 +13,10 @@ from armtrack.io.tables import TABLE_SERIES
 from armtrack.simulation import simulate_batch
 from armtrack.trajectories import paper_case
 
+# on one worker (`make test` distributes with --dist loadgroup, one test at a time otherwise):
+# the sweep runs once (its module fixtures), not once per worker
+pytestmark = pytest.mark.xdist_group("sweep_tables")
+
 
 @pytest.fixture(scope="module")
 def arm() -> Robot:
