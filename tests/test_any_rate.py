@@ -82,11 +82,26 @@ def test_run_reads_a_file_at_125_hz(tmp_path: Path) -> None:
     assert len(rows) == 251 and rows[-1, 0] == pytest.approx(2.0)
 
 
-def test_a_duration_that_is_not_whole_periods_is_still_refused(tmp_path: Path, capsys) -> None:
-    code = main(["track", "--robot", "paper_arm", "--trajectory", "paper2", "--mode", "sampled", "--rate", "125",
-                 "--t-final", "1.003", "--out", str(tmp_path / "x")])  # fmt: skip
+def test_a_duration_that_is_not_whole_periods_ends_on_the_nearest_sample(tmp_path: Path, capsys) -> None:
+    # 0.2 s at 1236 Hz is 247.2 periods: the run ends at 247/1236 s (the sampled-loop check's rate)
+    out = tmp_path / "x"
+    code = main(["track", "--robot", "paper_arm", "--trajectory", "paper2", "--mode", "sampled",
+                 "--rate", "1236", "--t-final", "0.2", "--out", str(out)])  # fmt: skip
+    assert code == 0
+    printed = capsys.readouterr()
+    assert "t_final = 0.2 s ends on the nearest sample, 0.199838188" in printed.out + printed.err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["settings"]["simulation"]["t_final"] == pytest.approx(247 / 1236, rel=1e-12)
+    _, rows = _csv(out / "trajectory.csv")  # every 12th sample (12/1236 s, nearest to 0.01 s) up to the end
+    assert np.allclose(np.diff(rows[:, 0]), 12 / 1236) and rows[-1, 0] == pytest.approx(240 / 1236, rel=1e-9)
+
+
+def test_a_duration_far_from_whole_periods_is_refused(tmp_path: Path, capsys) -> None:
+    code = main(["track", "--robot", "paper_arm", "--trajectory", "paper2", "--mode", "sampled", "--rate", "10",
+                 "--t-final", "0.25", "--out", str(tmp_path / "x")])  # fmt: skip
     assert code == 2
-    assert "t_final = 1.003 s is not a whole number of sample periods 1/125 s" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "t_final = 0.25 s is not a whole number of sample periods 1/10 s" in err and "choose t_final = k/10 s" in err
 
 
 def test_sweep_over_rates_that_do_not_divide_record_dt(tmp_path: Path) -> None:

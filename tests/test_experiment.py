@@ -383,7 +383,10 @@ def test_initial_state_outside_the_limits(tmp_path: Path) -> None:
     ("sim", "match"),
     [
         ("mode = 'hybrid'", r"mode must be one of continuous, sampled, got 'hybrid'"),
-        ("mode = 'sampled'\nrate = 0.75", r"t_final = 2 s is not a whole number of sample periods 1/0.75 s"),
+        (
+            "mode = 'sampled'\nrate = 0.75",
+            r"t_final = 2 s is not a whole number of sample periods 1/0.75 s and the nearest \(2\.6666",
+        ),
         ("t_final = -1.0", r"t_final must be a positive duration"),
         ("settle_time = 3.0", r"settle_time must lie in \[0, t_final = 2\] s, got 3"),
         ("discretization = 'tustin'", r"discretization must be one of euler, exact"),

@@ -64,7 +64,7 @@ TOML_KEYS: dict[str, dict[str, tuple[str, str, str]]] = {
         "rate": (
             "number",
             "1000",
-            "sampling rate in sampled mode, Hz (any; t_final must be a whole number of periods). trajectory.csv "
+            "sampling rate in sampled mode, Hz (any; t_final ends on the nearest sample period). trajectory.csv "
             "is written every 0.01 s, or, when the period does not divide 0.01 s (125, 250, 1236 Hz), every m-th "
             "sample with m periods nearest to 0.01 s; summary.json's settings.simulation.csv_dt gives the spacing",
         ),

@@ -5,6 +5,7 @@ gains' notation (``mdiag:s``, per-joint text).
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -81,7 +82,7 @@ class Experiment:
         v0: initial velocity: ``"zero"`` (default), ``"reference"`` (q̇_d(0)) or values (rad/s).
         q_hat0: initial observer estimate: ``"q0"`` (default), ``"offset:X"`` (q0 + X), or as q0.
         mode: ``"continuous"`` or ``"sampled"`` (see :func:`armtrack.simulate`).
-        rate: sampling rate in sampled mode (Hz); t_final must be a whole number of periods. The
+        rate: sampling rate in sampled mode (Hz); t_final ends on the nearest sample period. The
             CSV rows are 0.01 s apart when the period divides 0.01 s, else every m-th sample
             (m periods nearest to 0.01 s; :func:`armtrack.io.formats.stride`).
         t_final: duration (s).
@@ -159,7 +160,7 @@ class Experiment:
         if rate <= 0:
             raise ConfigError(f"rate must be a positive frequency in Hz, got {rate:g}")
         if self.mode == "sampled" and not _whole(t_final * rate):
-            raise ConfigError(f"t_final = {t_final:g} s is not a whole number of sample periods 1/{rate:g} s")
+            t_final = _nearest_sample(t_final, rate)
         substeps = integer(self.substeps, "[simulation] substeps (CLI: --substeps)", minimum=1, whole_floats=False,
                            expected="a whole number of RK4 steps per sample ≥ 1")  # fmt: skip
         object.__setattr__(self, "t_final", t_final)
@@ -385,6 +386,19 @@ def _coordinates(
             forms = [*map(repr, named), *(["'offset:X'"] if base is not None else []), "joint values 'a;b;…'"]
             raise ConfigError(f"{name}: unknown value {value!r}; valid: {', '.join(forms)}")
     return per_joint(value, robot, name)
+
+
+def _nearest_sample(t_final: float, rate: float) -> float:
+    """t_final on the nearest sample period (s), noted in the log; refused when that moves it by
+    more than 1 % (fewer than about 50 periods: the user should choose the duration)."""
+    n = round(t_final * rate)
+    if n < 1 or abs(n / rate - t_final) > 0.01 * t_final:
+        raise ConfigError(
+            f"t_final = {t_final:g} s is not a whole number of sample periods 1/{rate:g} s and the nearest "
+            f"({max(n, 1) / rate:.6g} s) is more than 1 % away: choose t_final = k/{rate:g} s"
+        )
+    logging.getLogger(__name__).info("t_final = %g s ends on the nearest sample, %.9g s", t_final, n / rate)
+    return n / rate
 
 
 def _whole(x: float) -> bool:
