@@ -127,3 +127,16 @@ def test_track_notes_the_urdfs_damping_in_one_line(tmp_path, capsys, extra, note
     assert lines[0].startswith("note: plant: the URDF's <dynamics> gives damping panda_joint1 0.003 N·m·s/rad")
     assert "--plant ideal" in lines[0] and "panda_joint7 0.003 N·m·s/rad" in lines[0]
     assert ("friction" in lines[0].split("gives", 1)[1]) is False  # the Panda's friction is 0, or given
+
+
+def test_a_urdf_whose_damping_is_too_stiff_for_rk4_names_every_way_out(tmp_path, capsys) -> None:
+    # The Z1's URDF damps a wrist of ~7.6e-4 kg·m² (smallest eigenvalue of M at the start): b/m_min
+    # makes λ·dt ≫ 2.5 at 1 kHz, so the default (URDF) plant is refused before any step, with the
+    # substeps that would do, and the plants that need none.
+    argv = ["track", "--robot", "z1", "--trajectory", "quintic:delta=0.1", "--mode", "sampled", "--t-final", "0.1",
+            "--out", str(tmp_path / "z1")]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "too stiff for RK4 at dt = 0.001 s" in err and "Use substeps ≥ " in err and "(--substeps N," in err
+    assert "(--plant mujoco)" in err and "(--plant ideal)" in err and "[plant] type" not in err
+    assert not (tmp_path / "z1").exists()

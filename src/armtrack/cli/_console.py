@@ -55,6 +55,8 @@ CLI_REMEDIES: tuple[tuple[str, str], ...] = (
         "(simulate(..., substeps=N); [simulation] substeps = N in an experiment file)",
         "(--substeps N, or [simulation] substeps = N in an experiment file)",
     ),
+    ('([plant] type = "mujoco")', "(--plant mujoco)"),
+    ('([plant] type = "ideal")', "(--plant ideal)"),
 )
 
 _LOGGER = "armtrack"

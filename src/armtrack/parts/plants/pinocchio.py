@@ -160,15 +160,17 @@ class PinocchioPlant(Plant):
             room = RK4_STIFFNESS_LIMIT * m_min / dt - float(np.max(self.damping))
             v_s = float(np.max(self.friction)) / room if room > 0 else None
             slower = (
-                f"or friction_velocity ≥ {v_s:.3g} rad/s (a key of the plant: [plant] friction_velocity)"
+                f", or friction_velocity ≥ {v_s:.3g} rad/s (a key of the plant: [plant] friction_velocity)"
                 if v_s is not None
-                else "(the damping alone is too stiff for this step: a larger friction_velocity cannot help)"
+                else " (the damping alone is too stiff for this step: a larger friction_velocity cannot help)"
             )
             raise ConfigError(
                 f"PinocchioPlant: the friction model is too stiff for RK4 at dt = {dt:g} s: its rate "
                 f"λ = (f_c/v_s + b)/m_min = {lam:.4g} 1/s gives λ·dt = {lam * dt:.3g} > {RK4_STIFFNESS_LIMIT} "
                 f"(m_min = {m_min:.4g} kg·m² at the start). Use substeps ≥ {need} "
-                "(simulate(..., substeps=N); [simulation] substeps = N in an experiment file), " + slower
+                "(simulate(..., substeps=N); [simulation] substeps = N in an experiment file)" + slower + "; or "
+                'the MuJoCo plant, which integrates damping implicitly ([plant] type = "mujoco"), or the rigid '
+                'body without the URDF\'s <dynamics> ([plant] type = "ideal")'
             )
 
     def native_form(self) -> PinocchioPlantForm | None:
