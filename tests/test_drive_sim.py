@@ -72,7 +72,10 @@ def _errors(path: Path) -> tuple[np.ndarray, np.ndarray]:
 def test_drive_tracks_the_example_on_the_simulated_fr3(tmp_path, capsys):
     exp = _experiment(tmp_path, "track", simulation={"t_final": 3.0, "settle_time": 1.5},
                       drive={"max_tracking_error": 0.1, "max_missed_deadlines": 100})  # fmt: skip
+    scheduling = (os.sched_getscheduler(0), os.sched_getparam(0))
     assert main(["drive", str(exp), "--franka-sim"]) == 0
+    # libfranka raised this thread to SCHED_FIFO 99 for its loop; the drive gives the caller its policy back
+    assert (os.sched_getscheduler(0), os.sched_getparam(0)) == scheduling
     out = tmp_path / "out_track"
     summary = json.loads((out / "summary.json").read_text())
     drive = summary["drive"]

@@ -128,7 +128,14 @@ def _sigterm_raises() -> Iterator[None]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """``armtrack drive``."""
+    """``armtrack drive`` (the caller's scheduling policy kept: see :func:`armtrack.drive.franka.scheduling_kept`)."""
+    from armtrack.drive.franka import scheduling_kept
+
+    with scheduling_kept():
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     from armtrack.drive import report
     from armtrack.drive.settings import DEFAULT_OUT, read_drive_file
 

@@ -24,9 +24,13 @@ the loop runs with one sample of transport delay that ``simulate`` does not have
 
 from __future__ import annotations
 
+import contextlib
+import os
 import signal
+import sys
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -194,8 +198,9 @@ def drive(
     Raises:
         SafetyError, ConfigError: a check of :func:`prepare` failed (nothing moved).
     """
-    plan = prepare(handle, exp, robot, limits, friction=friction, allow_unstable=allow_unstable, log=log)
-    return None if dry_run else execute(handle, plan, log=log, deadlines=deadlines)
+    with scheduling_kept():
+        plan = prepare(handle, exp, robot, limits, friction=friction, allow_unstable=allow_unstable, log=log)
+        return None if dry_run else execute(handle, plan, log=log, deadlines=deadlines)
 
 
 #: the signals a drive stops on, and how its log names them
@@ -229,6 +234,21 @@ def execute(handle, plan: DrivePlan, *, log=print, deadlines: bool = True) -> Dr
     log_.info["signal"] = signal.Signals(received[0]).name if received else None
     log_.info["sampled_loop"] = plan.stability
     return log_
+
+
+@contextlib.contextmanager
+def scheduling_kept() -> Iterator[None]:
+    """Give the calling thread its scheduling policy back when the block ends (Linux).
+
+    libfranka raises the threads it runs on to SCHED_FIFO 99 where it may (as root, even with
+    RealtimeConfig.Ignore); an in-process drive runs on the caller's thread, which would then
+    keep that priority, and so would every process it starts, starving the machine."""
+    saved = (os.sched_getscheduler(0), os.sched_getparam(0)) if sys.platform.startswith("linux") else None
+    try:
+        yield
+    finally:
+        if saved is not None and (os.sched_getscheduler(0), os.sched_getparam(0)) != saved:
+            os.sched_setscheduler(0, *saved)
 
 
 def _move_to_start(handle, franky, plan: DrivePlan, received: list[int], log) -> str | None:
