@@ -11,12 +11,21 @@ import pytest
 
 from armtrack._validation import with_context
 from armtrack.cli._component_args import add_component_arguments, component_tables, typed
-from armtrack.errors import ArmtrackError, ConfigError, DivergenceError, GainError, ShapeError, UnknownNameError
+from armtrack.errors import (
+    ArmtrackError,
+    ConfigError,
+    DivergenceError,
+    GainError,
+    PartDeclarationError,
+    ShapeError,
+    UnknownNameError,
+)
 from armtrack.experiment import experiment_from_dict
 from armtrack.parts.build import Components
 from armtrack.parts.controllers import ComputedTorqueController, PDGravityController
 from armtrack.parts.observers import DirtyDerivativeObserver, LinearVelocityObserver, ModelBasedObserver
-from armtrack.parts.registry import CONTROLLERS, OBSERVERS, PLANTS, Registry
+from armtrack.parts.parameters import Kind, declare
+from armtrack.parts.registry import ACTUATORS, CONTROLLERS, OBSERVERS, PLANTS, REGISTRIES, SENSORS, Registry
 
 BASE = {
     "robot": {"example": "paper_arm"},
@@ -30,21 +39,95 @@ def _exp(**sections):
 
 
 # ---------------------------------------------------------------------- the registry
-@pytest.mark.parametrize("registry", [CONTROLLERS, OBSERVERS, PLANTS], ids=lambda r: r.role)
-def test_every_registered_component_loads_and_lists_its_parameters(registry: Registry) -> None:
+@pytest.mark.parametrize("registry", list(REGISTRIES.values()), ids=lambda r: r.role)
+def test_every_registered_part_declares_its_parameters_and_kinds(registry: Registry) -> None:
+    """``PARAMETERS`` is declared on the class itself (not inherited from the role's base) and
+    names every keyword of the constructor (or ``from_parameters``) after ``robot``."""
+    import inspect
+
     for name in registry.names:
         cls = registry.load(name)
         assert isinstance(cls, type)
-        assert all(p.kind != "python" for p in registry.parameters(name).values())
+        assert any("PARAMETERS" in vars(k) for k in cls.__mro__[:-1]), f"{name} declares no PARAMETERS"
+        build = getattr(cls, "from_parameters", None)
+        target = cls.__init__ if build is None else build
+        skip = 2 if build is None else 1  # (self,) robot
+        keywords = [p for p in list(inspect.signature(target).parameters)[skip:]]
+        assert list(registry.declared(name)) == keywords
+        assert all(isinstance(p.kind, Kind) for p in registry.declared(name).values())
+        assert all(p.kind is not Kind.PYTHON for p in registry.parameters(name).values())
 
 
-def test_parameters_come_from_the_constructor() -> None:
+def test_the_kinds_are_the_declared_ones() -> None:
     assert list(CONTROLLERS.parameters("backstepping")) == ["Lambda1", "K1", "form"]  # not `coriolis`
-    assert {p.kind for p in CONTROLLERS.parameters("backstepping").values()} == {"gain", "str"}
+    assert CONTROLLERS.declared("backstepping")["coriolis"].kind is Kind.PYTHON
+    kinds = {k: p.kind for k, p in CONTROLLERS.parameters("backstepping").items()}
+    assert kinds == {"Lambda1": Kind.GAIN, "K1": Kind.MASS_GAIN, "form": Kind.STR}  # only K1 takes "mdiag:s"
     assert list(OBSERVERS.parameters("linear")) == ["L_d", "discretization"]
     mujoco = PLANTS.parameters("mujoco")
-    assert mujoco["contacts"].kind == "bool" and mujoco["check_states"].kind == "int"
-    assert mujoco["damping"].kind == "numeric" and mujoco["tolerance"].kind == "number"
+    assert mujoco["contacts"].kind is Kind.BOOL and mujoco["check_states"].kind is Kind.INT
+    assert mujoco["damping"].kind is Kind.PER_JOINT and mujoco["tolerance"].kind is Kind.NUMBER
+    assert OBSERVERS.parameters("high_gain")["alpha"].kind is Kind.NUMBERS
+    assert SENSORS.parameters("encoder")["bits"].kind is Kind.INT
+    assert ACTUATORS.parameters("actuator")["limits"].kind is Kind.PER_JOINT_OR_NAME
+
+
+class _Undeclared(DirtyDerivativeObserver):
+    """A subclass with its own constructor that forgot to declare it."""
+
+    def __init__(self, robot, bandwidth: float = 50.0, gain_scale: float = 1.0) -> None:
+        super().__init__(robot, bandwidth * gain_scale)
+
+
+class _NoDeclaration:
+    def __init__(self, robot, bandwidth: float = 50.0) -> None:
+        self.robot = robot
+
+
+class _WrongKind(DirtyDerivativeObserver):
+    PARAMETERS = {"bandwidth": "Gain"}  # noqa: RUF012 - a text, not a Kind: what the registry refuses
+
+
+@pytest.mark.parametrize(
+    ("cls", "match"),
+    [
+        ("_NoDeclaration", r"_NoDeclaration declares no PARAMETERS; .*declare\(bandwidth=Kind.GAIN\)"),
+        ("_Undeclared", r"must name exactly the constructor's parameters after robot \['bandwidth', 'gain_scale'\]; "
+                        r"undeclared: \['gain_scale'\]"),
+        ("_WrongKind", r"_WrongKind.PARAMETERS has kinds that are not a Kind: \{'bandwidth': 'Gain'\}"),
+    ],
+)  # fmt: skip
+def test_the_registry_refuses_a_part_that_does_not_declare_its_parameters(cls: str, match: str) -> None:
+    registry = Registry("observer", {"mine": f"{__name__}:{cls}"})
+    with pytest.raises(PartDeclarationError, match=match):
+        registry.parameters("mine")
+    with pytest.raises(TypeError):  # a programming error of the part, also a built-in TypeError
+        registry.build("mine", _exp().robot, {}, gain=lambda n, v, m: v)
+
+
+def test_a_kind_is_read_from_the_declaration_not_from_the_annotation() -> None:
+    """An annotation that mentions no Gain (``object``) still reads as the declared gain kind."""
+
+    class Plain(DirtyDerivativeObserver):
+        PARAMETERS = declare(bandwidth=Kind.GAIN)
+
+        def __init__(self, robot, bandwidth: object = 50.0) -> None:
+            super().__init__(robot, bandwidth)
+
+    import sys
+
+    module = sys.modules[__name__]
+    module.Plain = Plain  # type: ignore[attr-defined]
+    try:
+        registry = Registry("observer", {"plain": f"{__name__}:Plain"})
+        seen = []
+        obs = registry.build(
+            "plain", _exp().robot, {"bandwidth": [40.0, 60.0]}, gain=lambda n, v, m: seen.append((n, m)) or v
+        )
+        assert seen == [("bandwidth", False)]  # handed to the gain reader, not mass-scalable
+        np.testing.assert_array_equal(obs.bandwidth.matrix, np.diag([40.0, 60.0]))
+    finally:
+        del module.Plain  # type: ignore[attr-defined]
 
 
 def test_a_new_component_is_one_line() -> None:
@@ -66,6 +149,8 @@ class _LimitError(ArmtrackError, ValueError):
 
 
 class _StrictDerivative(DirtyDerivativeObserver):
+    PARAMETERS = declare(bandwidth=Kind.GAIN)
+
     def __init__(self, robot, bandwidth: float = 50.0) -> None:
         if bandwidth > 60.0:
             raise _LimitError(f"bandwidth {bandwidth:g} rad/s is above 60 rad/s", limit=60.0)
@@ -197,13 +282,15 @@ def test_mujoco_plant_from_a_file() -> None:
         ({"plant": {"damping": [0.1, 0.2, 0.3]}}, ShapeError, r"\[plant\] \(pinocchio\)"),
         ({"plant": {"dampin": 0.1}}, ConfigError, r"unknown key 'dampin' \(did you mean 'damping'\?\)"),
         ({"plant": {"disturbance": "big"}}, ConfigError, "cannot read 'big' as a number"),
-        ({"sensor": {"bits": 0}}, ConfigError, r"\[sensor\] bits must be a whole number ≥ 1"),
+        ({"sensor": {"bits": 0}}, ConfigError, r"\[sensor\] \(encoder\): bits must be a whole number ≥ 1"),
         ({"sensor": {"bits": 14, "resolution": 1e-3}}, ConfigError, "give one of bits, counts_per_rev or resolution"),
-        ({"sensor": {"delay": 1.5}}, ConfigError, r"\[sensor\] delay must be a whole number ≥ 0 samples"),
+        ({"sensor": {"delay": 1.5}}, ConfigError, r"\[sensor\] \(encoder\) delay: expected a whole number, got float"),
         ({"sensor": {"bitz": 14}}, ConfigError, r"unknown key 'bitz' \(did you mean 'bits'\?\)"),
-        ({"sensor": {"type": "camera"}}, ConfigError, "unknown sensor 'camera'; valid types: encoder"),
+        ({"sensor": {"type": "camera"}}, UnknownNameError, "unknown sensor 'camera'; valid types: encoder"),
         ({"actuator": {"limits": "max"}}, ConfigError, "limits: expected 'urdf', 'none' or torques"),
-        ({"actuator": {"delay": -1}}, ConfigError, r"\[actuator\] delay must be a whole number ≥ 0"),
+        ({"actuator": {"delay": -1}}, ConfigError, r"\[actuator\] \(actuator\): delay must be a whole number ≥ 0"),
+        ({"actuator": {"limits": [1.0, 2.0, 3.0]}}, ShapeError, r"\[actuator\] \(actuator\): Actuator limits"),
+        ({"sensor": {"noise": [1e-4, 1e-4, 1e-4]}}, ShapeError, r"\[sensor\] \(encoder\): Encoder: noise_std has 3"),
         ({"model": {"inertia_scale": 0.0}}, ConfigError, r"\[model\] inertia_scale: .*> 0"),
         ({"model": {"scale": 1.2}}, ConfigError, r"unknown key 'scale'"),
         ({"controller": "backstepping"}, ConfigError, r"\[controller\] must be a table"),
@@ -290,7 +377,9 @@ def test_a_part_gets_the_runs_rate_and_is_told_its_required_keys(tmp_path) -> No
     module = tmp_path / "my_parts.py"
     module.write_text(
         "from armtrack.parts.observers.dirty_derivative import DirtyDerivativeObserver\n"
+        "from armtrack.parts.parameters import Kind, declare\n"
         "class RateObserver(DirtyDerivativeObserver):\n"
+        "    PARAMETERS = declare(variance=Kind.NUMBER, rate=Kind.NUMBER)\n"
         "    def __init__(self, robot, variance: float, rate: float = 0.0) -> None:\n"
         "        super().__init__(robot)\n"
         "        self.variance, self.rate = variance, rate\n"

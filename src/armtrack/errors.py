@@ -75,6 +75,10 @@ class ConfigError(ArmtrackError, ValueError):
     """An experiment file or command-line specification is invalid."""
 
 
+class PartDeclarationError(ArmtrackError, TypeError):
+    """A part offered to the registry does not declare its parameters and their kinds."""
+
+
 class OverwriteError(ArmtrackError, FileExistsError):
     """A file that armtrack did not write would be overwritten."""
 
@@ -116,6 +120,7 @@ __all__ = [
     "ModelMismatchError",
     "NonFiniteError",
     "OverwriteError",
+    "PartDeclarationError",
     "PlantMismatchError",
     "ShapeError",
     "TrajectoryError",

@@ -239,7 +239,7 @@ class Experiment:
             return resolve_gain(name, value, model, q0, mass_scaled=mass_scaled)
 
         run = {"rate": self.rate, "discretization": self.discretization}  # for the parts that take them
-        sensor, actuator = comps.build_sensor(), comps.build_actuator()
+        sensor, actuator = comps.build_sensor(self.robot), comps.build_actuator(self.robot)
         if self.mode == "continuous" and sensor is not None:
             raise ConfigError('[sensor] encoders are sampled: set [simulation] mode = "sampled"')
         if self.mode == "continuous" and actuator is not None and (actuator.delay or actuator.rate_limit is not None):
@@ -343,8 +343,8 @@ def resolve_gain(name: str, value: GainValue, robot: Robot, q0: np.ndarray, *, m
 
     * a number s → s·I; a per-joint list or text ``"a;b;…"`` → diag(a, b, …);
     * a list of lists → that matrix;
-    * ``"mdiag:s"`` (K1, or the gains a component lists in ``MASS_SCALED_GAINS``;
-      ``mass_scaled`` overrides) → K1 = s·diag(M_11(q0), …, M_nn(q0)), s a number or per joint.
+    * ``"mdiag:s"`` (K1, or a part's gain declared ``Kind.MASS_GAIN``; ``mass_scaled``
+      overrides) → K1 = s·diag(M_11(q0), …, M_nn(q0)), s a number or per joint.
       The product K1_jj / M_jj = s is then the same on every joint, which keeps light wrists
       (e.g. the Panda's, M_77 ≈ 0.007 kg·m²) stable in a sampled loop.
 

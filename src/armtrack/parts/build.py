@@ -1,7 +1,8 @@
 """The parts of a closed-loop run described by an experiment file, and how they are built.
 
 Sections (all optional; without them a run is the paper's: backstepping + linear observer on
-the ideal Pinocchio plant, exact measurements, no actuator limits)::
+the ideal Pinocchio plant, exact measurements, no actuator limits). Every part is built by its
+registry (:mod:`armtrack.parts.registry`), its keys read by the kinds the part declares::
 
     [controller]    type = "backstepping" | "computed_torque" | "pd_gravity" | …  (armtrack.parts.registry)
                     and that controller's parameters, e.g. Lambda1 = 2.0, K1 = "mdiag:30"
@@ -9,9 +10,10 @@ the ideal Pinocchio plant, exact measurements, no actuator limits)::
     [plant]         type = "pinocchio" (default) | "mujoco"; damping (N·m·s/rad), friction (N·m),
                     armature (kg·m²): one number or one per joint; pinocchio: friction_velocity
                     (rad/s), disturbance (constant N·m); mujoco: integrator, contacts, …
-    [sensor]        bits | counts_per_rev | resolution (rad); noise (rad, standard deviation);
-                    delay (samples); seed
-    [actuator]      limits = "urdf" | "none" | N·m (one or per joint); rate_limit (N·m/s); delay (samples)
+    [sensor]        type = "encoder" (default); bits | counts_per_rev | resolution (rad); noise
+                    (rad, standard deviation); delay (samples); seed
+    [actuator]      type = "actuator" (default); limits = "urdf" | "none" | N·m (one or per joint);
+                    rate_limit (N·m/s); delay (samples)
     [model]         the controller's and observer's model of the arm: inertia_scale (one number
                     or per joint, e.g. 1.2 for a 20 % heavier model), or a second robot
                     (example = … | urdf = …, with lock, package_dirs, srdf as in [robot])
@@ -28,19 +30,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from armtrack._validation import did_you_mean, integer, number
+from armtrack._validation import did_you_mean, number
 from armtrack.errors import ArmtrackError, ConfigError
-from armtrack.parts.registry import CONTROLLERS, OBSERVERS, PLANTS, Registry
+from armtrack.parts.registry import ACTUATORS, CONTROLLERS, OBSERVERS, PLANTS, REGISTRIES, SENSORS, Registry
 from armtrack.robot import Robot
 
 #: the sections this module reads, and the keys of the fixed ones
 SECTION_NAMES = ("controller", "observer", "plant", "sensor", "actuator", "model")
-SENSOR_KEYS = ("type", "bits", "counts_per_rev", "resolution", "noise", "delay", "seed")
-ACTUATOR_KEYS = ("type", "limits", "rate_limit", "delay")
 MODEL_KEYS = ("inertia_scale", "example", "urdf", "srdf", "package_dirs", "lock", "name")
 #: the [gains] entries each default component takes
 LEGACY_GAINS = {"controller": ("backstepping", ("Lambda1", "K1")), "observer": ("linear", ("L_d",))}
-DEFAULT_TYPES = {"controller": "backstepping", "observer": "linear", "plant": "pinocchio"}
+DEFAULT_TYPES = {
+    "controller": "backstepping",
+    "observer": "linear",
+    "plant": "pinocchio",
+    "sensor": "encoder",
+    "actuator": "actuator",
+}
 
 GainResolver = Callable[[str, Any, bool], Any]
 
@@ -62,19 +68,13 @@ class Components:
             if not isinstance(table, Mapping):
                 raise ConfigError(f"[{name}] must be a table, got {type(table).__name__} {table!r}")
             object.__setattr__(self, name, dict(table))
-        _check_keys(self.sensor, SENSOR_KEYS, "[sensor]")
-        _check_keys(self.actuator, ACTUATOR_KEYS, "[actuator]")
         _check_keys(self.model, MODEL_KEYS, "[model]")
-        for role, registry in (("controller", CONTROLLERS), ("observer", OBSERVERS), ("plant", PLANTS)):
+        for role, registry in REGISTRIES.items():
             registry.check_name(self.type_of(role))
-        for role in ("sensor", "actuator"):
-            kind = getattr(self, role).get("type", "encoder" if role == "sensor" else "actuator")
-            expected = "encoder" if role == "sensor" else "actuator"
-            if kind != expected:
-                raise ConfigError(f"[{role}] type: unknown {role} {kind!r}; valid types: {expected}")
 
     def type_of(self, role: str) -> str:
-        """The ``type`` of ``[controller]``, ``[observer]`` or ``[plant]`` (or its default)."""
+        """The ``type`` of ``[controller]``, ``[observer]``, ``[plant]``, ``[sensor]`` or
+        ``[actuator]`` (or its default)."""
         value = getattr(self, role).get("type", DEFAULT_TYPES[role])
         if not isinstance(value, str):
             raise ConfigError(f"[{role}] type: expected a string, got {type(value).__name__} {value!r}")
@@ -124,48 +124,31 @@ class Components:
         """The plant (default :class:`~armtrack.parts.plants.PinocchioPlant` with the URDF's effects)."""
         return PLANTS.build(self.type_of("plant"), robot, self.params("plant"), gain=gain)
 
-    def build_sensor(self) -> Any:
-        """An :class:`~armtrack.parts.sensors.encoder.Encoder`, or None without a [sensor] section."""
-        from armtrack.parts.sensors.encoder import Encoder
+    def build_sensor(self, robot: Robot) -> Any:
+        """The sensor stage (default :class:`~armtrack.parts.sensors.encoder.Encoder`) for
+        ``robot``'s joints, or None without a [sensor] section."""
+        return self._stage("sensor", SENSORS, robot)
 
-        t = self.sensor
-        if not t:
+    def build_actuator(self, robot: Robot) -> Any:
+        """The actuator stage (default :class:`~armtrack.parts.actuators.actuator.Actuator`) for
+        ``robot``'s joints, or None without an [actuator] section."""
+        return self._stage("actuator", ACTUATORS, robot)
+
+    def _stage(self, role: str, registry: Registry, robot: Robot) -> Any:
+        if not getattr(self, role):
             return None
-        given = [k for k in ("bits", "counts_per_rev", "resolution") if k in t]
-        if len(given) > 1:
-            raise ConfigError(f"[sensor] give one of bits, counts_per_rev or resolution, not {given}")
-        noise = _per_joint_value(t.get("noise", 0.0), "[sensor] noise")
-        delay = _whole(t.get("delay", 0), "[sensor] delay", "samples")
-        seed = _whole(t.get("seed", 0), "[sensor] seed", "")
-        common = {"noise_std": noise, "seed": seed, "delay": delay}
-        if "bits" in t:
-            return Encoder.bits(_whole(t["bits"], "[sensor] bits", "bits", 1), **common)
-        if "counts_per_rev" in t:
-            return Encoder.counts(_whole(t["counts_per_rev"], "[sensor] counts_per_rev", "counts", 1), **common)
-        return Encoder(resolution=_per_joint_value(t.get("resolution", 0.0), "[sensor] resolution"), **common)
+        return registry.build(self.type_of(role), robot, self.params(role), gain=_no_gain(role))
 
-    def build_actuator(self) -> Any:
-        """An :class:`~armtrack.parts.actuators.actuator.Actuator`, or None without an [actuator] section."""
-        from armtrack.parts.actuators.actuator import URDF_LIMITS, Actuator
+    def check(self) -> None:
+        """Check every table's keys against its part's declared parameters (nothing is built).
 
-        t = self.actuator
-        if not t:
-            return None
-        limits = t.get("limits", URDF_LIMITS)
-        if isinstance(limits, str):
-            if limits not in (URDF_LIMITS, "none"):
-                raise ConfigError(
-                    f"[actuator] limits: expected 'urdf', 'none' or torques in N·m (one or per joint), got {limits!r}"
-                )
-            limits = None if limits == "none" else limits
-        else:
-            limits = _per_joint_value(limits, "[actuator] limits")
-        rate = t.get("rate_limit")
-        return Actuator(
-            limits=limits,
-            rate_limit=None if rate is None else _per_joint_value(rate, "[actuator] rate_limit"),
-            delay=_whole(t.get("delay", 0), "[actuator] delay", "samples"),
-        )
+        Raises:
+            ConfigError: an unknown key, with the closest name and the valid ones.
+        """
+        for role, registry in REGISTRIES.items():
+            if role in ("sensor", "actuator") and not getattr(self, role):
+                continue
+            registry.check(self.type_of(role), self.params(role), required=False)
 
     def _build(self, role: str, registry: Registry, model: Robot, gains: Mapping, gain: GainResolver, extra=None):
         kind, values = self.type_of(role), self.params(role)
@@ -181,7 +164,6 @@ class Components:
             if name in values:
                 raise ConfigError(f"gain {name} is given twice, in [gains] and in [{role}]; keep one")
             values[name] = gains[name]
-        extra = {k: v for k, v in (extra or {}).items() if k in registry.parameters(kind) and k not in values}
         return registry.build(kind, model, values, gain=gain, extra=extra)
 
     def describe(self) -> dict[str, Any]:
@@ -199,18 +181,11 @@ def _check_keys(table: Mapping[str, Any], valid: tuple[str, ...], where: str) ->
             raise ConfigError(f"{where}: unknown key '{key}'{did_you_mean(key, valid)}; valid keys: {', '.join(valid)}")
 
 
-def _whole(value: object, where: str, unit: str, minimum: int = 0) -> int:
-    expected = f"a whole number ≥ {minimum}{' ' + unit if unit else ''}"
-    return integer(value, where, minimum=minimum, expected=expected, whole_floats=False)
+def _no_gain(role: str) -> GainResolver:
+    def gain(name: str, value: Any, mass_scaled: bool) -> Any:
+        raise ConfigError(f"[{role}] {name}: a {role} stage takes no gains")
 
-
-def _per_joint_value(value: object, where: str) -> float | tuple[float, ...]:
-    if isinstance(value, list):
-        return tuple(number(x, where) for x in value)
-    x = number(value, where)
-    if x < 0:
-        raise ConfigError(f"{where}: must be ≥ 0, got {x:g}")
-    return x
+    return gain
 
 
 __all__ = ["DEFAULT_TYPES", "SECTION_NAMES", "Components"]

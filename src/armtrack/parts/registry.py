@@ -1,69 +1,38 @@
-"""Named components: what ``[controller] type = "…"``, ``[observer] type = "…"`` and
-``[plant] type = "…"`` of an experiment file (and ``armtrack track --controller/--observer/
---plant``) may name.
+"""Named parts: what ``[controller] type = "…"``, ``[observer]``, ``[plant]``, ``[sensor]`` and
+``[actuator]`` of an experiment file (and ``armtrack track --controller/--observer/--plant/
+--sensor/--actuator``, a compare file's schemes and scenarios, a sweep's axes) may name.
 
 Each entry is one line, ``"name": "module:Class"``; the class is imported only when used (an
 optional extra such as ``armtrack[mujoco]`` is needed only by the runs that name it). The
-parameters a file may give are the keyword parameters of the class's constructor after
-``robot``; their annotations say how a value is read and checked before the constructor sees
-it:
+parameters a file may give are those the class declares in ``PARAMETERS`` with their kinds
+(:mod:`armtrack.parts.parameters`): exactly the keyword parameters of its constructor after
+``robot`` (or of its ``from_parameters`` when it has one), with the constructor's defaults. A
+class that declares none is refused. Values are read and checked by kind before the
+constructor sees them; ranges (positive gains, ≥ 0 damping, known discretisations, …) are the
+constructor's own checks, and their errors are re-raised with the file's section in front.
 
-=====================================  ==============================================
-annotation mentions                    accepted value
-=====================================  ==============================================
-``Gain``                               a gain: number (× I), per-joint list or ``"a;b"``
-                                       text, matrix (list of lists), ``"mdiag:s"`` for
-                                       the gains in ``MASS_SCALED_GAINS`` (K1 by default)
-``bool`` / ``int`` / ``str``           that type (an ``int`` never a boolean)
-``float``                              a number
-anything else numeric (``object``,     a number or one number per joint
-``Sequence[float]``, …)
-only ``Callable``                      not settable from a file (Python only)
-=====================================  ==============================================
-
-Ranges (positive gains, ≥ 0 damping, known discretisations, …) are the constructor's own
-checks; their errors are re-raised with the file's section in front.
-
-Adding a component: write its module (a :class:`~armtrack.parts.controllers.Controller`,
-:class:`~armtrack.parts.observers.Observer` or :class:`~armtrack.parts.plants.Plant` whose constructor takes
-``robot`` first and keyword parameters after it), then add one line to the table here.
+Adding a part: write its module (a :class:`~armtrack.parts.controllers.Controller`,
+:class:`~armtrack.parts.observers.Observer`, :class:`~armtrack.parts.plants.Plant`, or a sensor
+or actuator stage) with its ``PARAMETERS``, then add one line to the table here.
 """
 
 from __future__ import annotations
 
 import importlib
-import inspect
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from collections.abc import Mapping
 from typing import Any
 
-import numpy as np
-
-from armtrack._validation import did_you_mean, number, with_context
+from armtrack._validation import did_you_mean, with_context
 from armtrack.errors import ArmtrackError, ConfigError, UnknownNameError
-
-#: value kinds of a constructor parameter, read from its annotation (see the module docstring)
-KINDS = ("gain", "bool", "int", "str", "number", "numeric", "python")
-
-
-@dataclass(frozen=True)
-class Parameter:
-    """One settable parameter of a component: its name, kind (:data:`KINDS`) and default."""
-
-    name: str
-    kind: str
-    default: Any
-
-    @property
-    def required(self) -> bool:
-        return self.default is inspect.Parameter.empty
+from armtrack.parts.parameters import GainReader, Kind, Parameter, builder, declared, read
 
 
 class Registry:
-    """Components of one role (controller, observer, plant), by name.
+    """Parts of one role (controller, observer, plant, sensor, actuator), by name.
 
     Args:
-        role: ``"controller"``, ``"observer"`` or ``"plant"``: the section name in messages.
+        role: ``"controller"``, ``"observer"``, ``"plant"``, ``"sensor"`` or ``"actuator"``:
+            the section name in messages.
         entries: name → ``"module:Class"``.
     """
 
@@ -98,18 +67,38 @@ class Registry:
                 f"install the matching extra, e.g. pip install 'armtrack[{name}]'"
             ) from exc
 
+    def declared(self, name: str) -> dict[str, Parameter]:
+        """Every parameter ``name``'s class declares (Python-only ones included), in constructor order.
+
+        Raises:
+            PartDeclarationError: the class declares no ``PARAMETERS`` or not its constructor's.
+        """
+        return declared(self.load(name), f"[{self.role}] type = {name!r}")
+
     def parameters(self, name: str) -> dict[str, Parameter]:
-        """The parameters a file may set for ``name``, in constructor order."""
-        signature = inspect.signature(self.load(name).__init__)
-        params = list(signature.parameters.values())[2:]  # self, robot
-        out = {}
-        for p in params:
-            if p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
-                continue
-            kind = _kind(p.annotation)
-            if kind != "python":
-                out[p.name] = Parameter(p.name, kind, p.default)
-        return out
+        """The parameters a file may set for ``name`` (the declared ones but Python-only)."""
+        return {k: p for k, p in self.declared(name).items() if p.kind is not Kind.PYTHON}
+
+    def check(self, name: str, values: Mapping[str, Any], *, required: bool = True) -> dict[str, Parameter]:
+        """Check the keys of a table for ``name`` (no part is built): every key known, and the
+        parameters without a default given (unless ``required`` is False). Returns the parameters.
+
+        Raises:
+            ConfigError: an unknown key (with the closest name and the valid ones) or a missing one.
+        """
+        params = self.parameters(name)
+        where = f"[{self.role}] ({name})"
+        for key in values:
+            if key not in params:
+                valid = ", ".join(params) or "none"
+                raise ConfigError(f"{where}: unknown key '{key}'{did_you_mean(key, params)}; valid keys: {valid}")
+        missing = [p for p in params.values() if p.required and p.name not in values]
+        if required and missing:
+            raise ConfigError(
+                f"{where}: needs {', '.join(repr(p.name) for p in missing)} (no default); "
+                f"valid keys: {', '.join(params)}"
+            )
+        return params
 
     def build(
         self,
@@ -117,83 +106,35 @@ class Registry:
         robot: Any,
         values: Mapping[str, Any],
         *,
-        gain: Callable[[str, Any, bool], Any],
+        gain: GainReader,
         extra: Mapping[str, Any] | None = None,
     ) -> Any:
-        """``Class(robot, **values)`` with every value checked against its parameter first.
+        """``Class(robot, **values)`` with every value checked against its declared kind first.
 
         Args:
             name: a registered name.
-            robot: the robot the component is built on (the controller's model or the plant).
+            robot: the robot the part is built on (the controller's model or the plant).
             values: the file's keys (without ``type``).
             gain: ``gain(param name, value, mass_scaled_allowed)`` → a validated gain.
-            extra: keyword arguments set by armtrack itself when the constructor takes them and
-                the file does not give them (e.g. the loop's ``rate``), passed as they are.
+            extra: keyword arguments set by armtrack itself, passed as they are to a part that
+                declares them when the file does not give them (e.g. the loop's ``rate``).
 
         Raises:
             ConfigError: an unknown key (with the closest name and the valid ones), a value of
                 the wrong type, or the constructor's own refusal (prefixed with the section).
         """
-        cls = self.load(name)
-        params = self.parameters(name)
+        known = self.parameters(name)
+        extra = {k: v for k, v in (extra or {}).items() if k in known and k not in values}
+        params = self.check(name, {**values, **extra})
         where = f"[{self.role}] ({name})"
-        for key in values:
-            if key not in params:
-                valid = ", ".join(params) or "none"
-                raise ConfigError(f"{where}: unknown key '{key}'{did_you_mean(key, params)}; valid keys: {valid}")
-        missing = [p for p in params.values() if p.required and p.name not in values and p.name not in (extra or {})]
-        if missing:
-            raise ConfigError(
-                f"{where}: needs {', '.join(repr(p.name) for p in missing)} (no default); "
-                f"valid keys: {', '.join(params)}"
-            )
-        mass_scaled = getattr(cls, "MASS_SCALED_GAINS", ("K1",))
-        kwargs = {k: _read(params[k], v, where, gain, k in mass_scaled) for k, v in values.items()}
-        kwargs.update(extra or {})
+        kwargs = {k: read(params[k], v, where, gain) for k, v in values.items()}
+        kwargs.update(extra)
         try:
-            return cls(robot, **kwargs)
+            return builder(self.load(name))(robot, **kwargs)
         except ArmtrackError as exc:
             raise with_context(exc, where) from exc
         except (TypeError, ValueError) as exc:  # a constructor that validates with a built-in
             raise ConfigError(f"{where}: {exc}") from exc
-
-
-def _kind(annotation: object) -> str:
-    text = annotation if isinstance(annotation, str) else getattr(annotation, "__name__", str(annotation))
-    if annotation is inspect.Parameter.empty:
-        return "numeric"
-    parts = {s.strip() for s in str(text).replace("|", ",").split(",")}
-    if "Gain" in text:
-        return "gain"
-    for simple in ("bool", "int", "str", "float"):
-        if parts <= {simple, "None"}:
-            return "number" if simple == "float" else simple
-    if "Callable" in text or "Fn" in text:
-        return "python"
-    return "numeric"
-
-
-def _read(param: Parameter, value: Any, where: str, gain: Callable, mass_scaled: bool) -> Any:
-    key = f"{where} {param.name}"
-    if param.kind == "gain":
-        return gain(param.name, value, mass_scaled)
-    if param.kind == "bool":
-        if not isinstance(value, bool):
-            raise ConfigError(f"{key}: expected true or false, got {type(value).__name__} {value!r}")
-        return value
-    if param.kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{key}: expected a whole number, got {type(value).__name__} {value!r}")
-        return value
-    if param.kind == "str":
-        if not isinstance(value, str):
-            raise ConfigError(f"{key}: expected a string, got {type(value).__name__} {value!r}")
-        return value
-    if param.kind == "number":
-        return number(value, key)
-    if isinstance(value, list):
-        return np.array([number(x, key) for x in value])
-    return number(value, key)
 
 
 CONTROLLERS = Registry(
@@ -227,4 +168,11 @@ PLANTS = Registry(
     },
 )
 
-__all__ = ["CONTROLLERS", "KINDS", "OBSERVERS", "PLANTS", "Parameter", "Registry"]
+SENSORS = Registry("sensor", {"encoder": "armtrack.parts.sensors.encoder:Encoder"})
+
+ACTUATORS = Registry("actuator", {"actuator": "armtrack.parts.actuators.actuator:Actuator"})
+
+#: every registry, by the section it fills
+REGISTRIES: dict[str, Registry] = {r.role: r for r in (CONTROLLERS, OBSERVERS, PLANTS, SENSORS, ACTUATORS)}
+
+__all__ = ["ACTUATORS", "CONTROLLERS", "OBSERVERS", "PLANTS", "REGISTRIES", "SENSORS", "Kind", "Parameter", "Registry"]

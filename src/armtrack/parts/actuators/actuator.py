@@ -25,6 +25,7 @@ import numpy as np
 
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
+from armtrack.parts.parameters import Kind, declare
 from armtrack.robot import Robot
 
 #: ``limits="urdf"``: the robot's URDF effort limits
@@ -47,6 +48,9 @@ class Actuator:
     rate_limit: object = None
     delay: int = 0
 
+    #: the keys of an ``[actuator]`` table (:meth:`from_parameters`) and how a file writes them
+    PARAMETERS = declare(limits=Kind.PER_JOINT_OR_NAME, rate_limit=Kind.PER_JOINT, delay=Kind.INT)
+
     def __post_init__(self) -> None:
         if isinstance(self.delay, bool) or not isinstance(self.delay, (int, np.integer)) or self.delay < 0:
             raise ConfigError(f"Actuator: delay must be a whole number of samples ≥ 0, got {self.delay!r}")
@@ -62,6 +66,31 @@ class Actuator:
                 raise ConfigError(
                     f"Actuator: limits must be 'urdf', None or positive torques (N·m), got {self.limits!r}"
                 )
+
+    @classmethod
+    def from_parameters(
+        cls, robot: Robot, *, limits: object = URDF_LIMITS, rate_limit: object = None, delay: int = 0
+    ) -> Actuator:
+        """The drives of an ``[actuator]`` table: ``limits`` = ``"urdf"`` (default), ``"none"`` or
+        τ_max in N·m (one or per joint), ``rate_limit`` ρ (N·m/s, one or per joint), ``delay``
+        (samples); checked against ``robot``'s joints."""
+        if isinstance(limits, str):
+            if limits not in (URDF_LIMITS, "none"):
+                raise ConfigError(
+                    f"limits: expected 'urdf', 'none' or torques in N·m (one or per joint), got {limits!r}"
+                )
+            limits = None if limits == "none" else limits
+        else:
+            limits = _as_field(limits)
+        act = cls(
+            limits=limits,
+            rate_limit=None if rate_limit is None else _as_field(rate_limit),
+            delay=_validation.integer(
+                delay, "delay", minimum=0, expected="a whole number ≥ 0 samples", whole_floats=False
+            ),
+        )
+        act.torque_limits(robot)  # per-joint values sized for the robot's joints
+        return act
 
     def torque_limits(self, robot: Robot) -> np.ndarray | None:
         """τ_max ``(nv,)`` (N·m) for ``robot``, or None without saturation."""
@@ -103,6 +132,12 @@ class Actuator:
             "rate_limit": None if self.rate_limit is None else np.asarray(self.rate_limit).tolist(),
             "delay": self.delay,
         }
+
+
+def _as_field(value: object) -> float | tuple[float, ...]:
+    """A per-joint value as a frozen field: one float, or a tuple of floats."""
+    arr = np.asarray(value, dtype=float)
+    return float(arr) if arr.ndim == 0 else tuple(float(x) for x in arr)
 
 
 def _per_joint(x: object, robot: Robot, name: str) -> np.ndarray:

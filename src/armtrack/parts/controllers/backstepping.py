@@ -15,6 +15,7 @@ from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, Gain, GainLike
 from armtrack.parts.chart import JointChart
 from armtrack.parts.controllers.base import Controller, ControllerBatch, ControllerRun
 from armtrack.parts.gain_ops import GainBatch, gain_product
+from armtrack.parts.parameters import Kind, declare
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 
@@ -72,6 +73,9 @@ class BacksteppingController(Controller):
             only reproduce a C that satisfies Property 3 and C(q, q̇) q̇ = RNEA's velocity
             term, and is refused otherwise.
     """
+
+    #: constructor parameters and how a file writes them (armtrack.parts.parameters)
+    PARAMETERS = declare(Lambda1=Kind.GAIN, K1=Kind.MASS_GAIN, form=Kind.STR, coriolis=Kind.PYTHON)
 
     def __init__(
         self,

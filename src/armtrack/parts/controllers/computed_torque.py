@@ -7,12 +7,16 @@ import pinocchio as pin
 
 from armtrack.gains import Gain, GainLike
 from armtrack.parts.controllers.base import Controller
+from armtrack.parts.parameters import Kind, declare
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 
 
 class _PDController(Controller):
     """Shared by the two PD laws: gains K_p, K_d (SPD ``(nv, nv)``), the model and its data."""
+
+    #: constructor parameters and how a file writes them (armtrack.parts.parameters)
+    PARAMETERS = declare(K_p=Kind.GAIN, K_d=Kind.GAIN)
 
     def __init__(self, robot: Robot, K_p: GainLike | Gain = 100.0, K_d: GainLike | Gain = 20.0) -> None:
         self.robot = robot

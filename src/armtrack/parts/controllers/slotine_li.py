@@ -7,6 +7,7 @@ import pinocchio as pin
 
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, Gain, GainLike
 from armtrack.parts.controllers.base import Controller
+from armtrack.parts.parameters import Kind, declare
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 
@@ -25,6 +26,9 @@ class SlotineLiController(Controller):
     Pinocchio's Christoffel C, generalised gravity). Compare eq. (14): the same q̇_r, but the
     feed-forward acts on q̈_r instead of q̈_d, and there is no −z1 term.
     """
+
+    #: constructor parameters and how a file writes them (armtrack.parts.parameters)
+    PARAMETERS = declare(Lambda=Kind.GAIN, K_D=Kind.GAIN)
 
     def __init__(self, robot: Robot, Lambda: GainLike | Gain = PAPER_LAMBDA1, K_D: GainLike | Gain = PAPER_K1) -> None:
         self.robot = robot

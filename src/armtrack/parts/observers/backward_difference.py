@@ -8,6 +8,7 @@ import pinocchio as pin
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
 from armtrack.parts.observers.base import Observer, ObserverRun
+from armtrack.parts.parameters import Kind, declare
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 
@@ -37,6 +38,10 @@ class BackwardDifferenceObserver(Observer):
     an encoder step δ becomes a velocity spike δ/h. Sampled mode only: in continuous time
     there is no previous sample (``derivative`` refuses).
     """
+
+    sampled_only = True
+    #: constructor parameters and how a file writes them (armtrack.parts.parameters)
+    PARAMETERS = declare(rate=Kind.NUMBER)
 
     def __init__(self, robot: Robot, rate: float) -> None:
         self.robot = robot

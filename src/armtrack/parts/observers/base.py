@@ -46,6 +46,8 @@ class Observer(ABC):
     #: ``velocity(t, q, ref, state, plant_velocity=v)`` (a true-velocity source; a real
     #: position-only observer leaves it False and never receives q̇)
     needs_plant_velocity: bool = False
+    #: True for a discrete-time rule with no continuous-time form (it refuses ``mode="continuous"``)
+    sampled_only: bool = False
 
     @abstractmethod
     def initial_state(self, q_hat0: np.ndarray, v_hat0: np.ndarray | None = None) -> np.ndarray:

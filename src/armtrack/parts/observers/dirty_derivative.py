@@ -7,6 +7,7 @@ import pinocchio as pin
 
 from armtrack.gains import Gain, GainLike
 from armtrack.parts.observers.base import Observer
+from armtrack.parts.parameters import Kind, declare
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 
@@ -21,6 +22,9 @@ class DirtyDerivativeObserver(Observer):
     it needs no reference and no model, and lags the true velocity by about 1/B.
     Sampled rule: forward Euler, wₖ₊₁ = wₖ ⊕ h q̂̇ₖ.
     """
+
+    #: constructor parameters and how a file writes them (armtrack.parts.parameters)
+    PARAMETERS = declare(bandwidth=Kind.GAIN)
 
     def __init__(self, robot: Robot, bandwidth: GainLike | Gain = 50.0) -> None:
         self.robot = robot

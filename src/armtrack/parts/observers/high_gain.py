@@ -9,6 +9,7 @@ from scipy.linalg import expm
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
 from armtrack.parts.observers.base import Observer, ObserverRun
+from armtrack.parts.parameters import Kind, declare
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 
@@ -32,6 +33,9 @@ class HighGainObserver(Observer):
     held (zero-order hold), [x̂₁ ⊖ qₖ, x̂₂]ₖ₊₁ = e^{A h} [x̂₁ ⊖ qₖ, x̂₂]ₖ with
     A = [[−α₁/ε, 1], [−α₂/ε², 0]] per joint: stable at any period.
     """
+
+    #: constructor parameters and how a file writes them (armtrack.parts.parameters)
+    PARAMETERS = declare(epsilon=Kind.NUMBER, alpha=Kind.NUMBERS)
 
     def __init__(self, robot: Robot, epsilon: float = 1.0 / 30.0, alpha: tuple[float, float] = (2.0, 1.0)) -> None:
         _validation.real(epsilon, "HighGainObserver: epsilon", "a positive time in s", minimum=0.0)

@@ -12,6 +12,7 @@ import armtrack._validation as _validation
 from armtrack.errors import ConfigError
 from armtrack.parts.observers.backward_difference import check_period, sample_period
 from armtrack.parts.observers.base import Observer, ObserverRun
+from armtrack.parts.parameters import Kind, declare
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 
@@ -60,16 +61,39 @@ class KalmanVelocityObserver(Observer):
     ``measurement_variance`` R (rad², e.g. :func:`encoder_variance`) are one number or one
     per joint. As h → 0 it tends to the Kalman–Bucy filter, whose error poles are
     ω (−1 ± j)/√2 with ω = (q_a / (R h))^¼ (R h: the measurement noise density); use
-    :meth:`with_bandwidth` to place ω. A discrete-time filter: sampled mode only.
+    ``bandwidth`` (rad/s) instead of ``accel_density`` places ω: q_a = ω⁴ R h (as
+    :meth:`with_bandwidth`). A discrete-time filter: sampled mode only.
     """
 
-    def __init__(self, robot: Robot, rate: float, accel_density: object, measurement_variance: object) -> None:
+    sampled_only = True
+    #: constructor parameters and how a file writes them (armtrack.parts.parameters)
+    PARAMETERS = declare(
+        rate=Kind.NUMBER, accel_density=Kind.PER_JOINT, measurement_variance=Kind.PER_JOINT, bandwidth=Kind.NUMBER
+    )
+
+    def __init__(
+        self,
+        robot: Robot,
+        rate: float,
+        accel_density: object = None,
+        measurement_variance: object = 1e-8,
+        *,
+        bandwidth: float | None = None,
+    ) -> None:
         self.robot = robot
         self.h = sample_period(rate, "KalmanVelocityObserver")
         self.rate = 1.0 / self.h
         nv = robot.nv
-        self.accel_density = _per_joint(accel_density, nv, "accel_density")
         self.measurement_variance = _per_joint(measurement_variance, nv, "measurement_variance")
+        if (accel_density is None) == (bandwidth is None):
+            raise ConfigError(
+                "KalmanVelocityObserver: give accel_density q_a (rad²/s³) or bandwidth ω (rad/s, q_a = ω⁴ R h), "
+                + ("not both" if bandwidth is not None else "got neither")
+            )
+        if bandwidth is not None:
+            _validation.real(bandwidth, "KalmanVelocityObserver: bandwidth", "> 0 rad/s", minimum=0.0)
+            accel_density = float(bandwidth) ** 4 * self.measurement_variance * self.h
+        self.accel_density = _per_joint(accel_density, nv, "accel_density")
         for name, value in (("accel_density", self.accel_density), ("measurement_variance", self.measurement_variance)):
             if np.any(value <= 0):
                 raise ConfigError(f"KalmanVelocityObserver: {name} must be > 0 on every joint, got {value.tolist()}")
@@ -86,10 +110,7 @@ class KalmanVelocityObserver(Observer):
     ) -> KalmanVelocityObserver:
         """The filter whose continuous-time limit has its error poles at |s| = ``bandwidth`` (rad/s):
         q_a = ω⁴ R h. The gain does not depend on R, only the reported q_a does."""
-        _validation.real(bandwidth, "KalmanVelocityObserver.with_bandwidth: bandwidth", "> 0 rad/s", minimum=0.0)
-        h = sample_period(rate, "KalmanVelocityObserver")
-        r = _per_joint(measurement_variance, robot.nv, "measurement_variance")
-        return cls(robot, rate, float(bandwidth) ** 4 * r * h, r)
+        return cls(robot, rate, measurement_variance=measurement_variance, bandwidth=bandwidth)
 
     def initial_state(self, q_hat0: np.ndarray, v_hat0: np.ndarray | None = None) -> np.ndarray:
         v = np.zeros(self.robot.nv) if v_hat0 is None else self.robot.check_v(v_hat0, "v_hat0")

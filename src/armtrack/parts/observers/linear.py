@@ -10,6 +10,7 @@ from armtrack.errors import ConfigError
 from armtrack.gains import PAPER_LD, Gain, GainLike
 from armtrack.parts.gain_ops import gain_product
 from armtrack.parts.observers.base import Observer, ObserverBatch, ObserverRun
+from armtrack.parts.parameters import Kind, declare
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 
@@ -34,6 +35,9 @@ class LinearVelocityObserver(Observer):
       solution of (15) with the tracking error q − q_d held over the period, i.e. the
       measurement moving with the reference between samples (stable for any h).
     """
+
+    #: constructor parameters and how a file writes them (armtrack.parts.parameters)
+    PARAMETERS = declare(L_d=Kind.GAIN, discretization=Kind.STR)
 
     def __init__(self, robot: Robot, L_d: GainLike | Gain = PAPER_LD, *, discretization: str = "euler") -> None:
         if discretization not in DISCRETIZATIONS:

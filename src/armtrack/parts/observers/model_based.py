@@ -7,6 +7,7 @@ import pinocchio as pin
 
 from armtrack.gains import Gain, GainLike
 from armtrack.parts.observers.base import Observer
+from armtrack.parts.parameters import Kind, declare
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 
@@ -25,6 +26,9 @@ class ModelBasedObserver(Observer):
     L_v = ω² I places both poles at −ω. Unlike eq. (15) it needs the applied torque τ and the
     model, not the reference. Sampled rule: forward Euler of both equations.
     """
+
+    #: constructor parameters and how a file writes them (armtrack.parts.parameters)
+    PARAMETERS = declare(L_p=Kind.GAIN, L_v=Kind.GAIN)
 
     def __init__(self, robot: Robot, L_p: GainLike | Gain = 60.0, L_v: GainLike | Gain = 900.0) -> None:
         self.robot = robot

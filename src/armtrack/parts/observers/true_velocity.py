@@ -7,6 +7,7 @@ import pinocchio as pin
 
 from armtrack.errors import ConfigError
 from armtrack.parts.observers.base import Observer
+from armtrack.parts.parameters import declare
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 
@@ -23,6 +24,9 @@ class TrueVelocity(Observer):
     """
 
     needs_plant_velocity = True
+
+    #: constructor parameters and how a file writes them (armtrack.parts.parameters)
+    PARAMETERS = declare()
 
     def __init__(self, robot: Robot) -> None:
         self.robot = robot

@@ -63,6 +63,7 @@ from armtrack.errors import (
     UnknownNameError,
     URDFParseError,
 )
+from armtrack.parts.parameters import Kind, declare
 from armtrack.parts.plants.base import Plant, PlantRun
 from armtrack.parts.plants.mujoco_model import COMPILER, compile_urdf, joint_addresses
 from armtrack.robot import Robot
@@ -114,6 +115,20 @@ class MujocoPlant(Plant):
         URDFParseError: MuJoCo refuses the URDF (its message is quoted).
         PlantMismatchError: MuJoCo's M(q), bias or passive forces differ from Pinocchio's.
     """
+
+    #: constructor parameters and how a file writes them (armtrack.parts.parameters)
+    PARAMETERS = declare(
+        damping=Kind.PER_JOINT,
+        friction=Kind.PER_JOINT,
+        armature=Kind.PER_JOINT,
+        disturbance=Kind.PER_JOINT,
+        integrator=Kind.STR,
+        contacts=Kind.BOOL,
+        joint_limits=Kind.BOOL,
+        check_states=Kind.INT,
+        seed=Kind.INT,
+        tolerance=Kind.NUMBER,
+    )
 
     def __init__(
         self,

@@ -41,6 +41,7 @@ import pinocchio as pin
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
 from armtrack.parts.chart import JointChart
+from armtrack.parts.parameters import Kind, declare
 from armtrack.parts.plants.base import Plant, PlantBatch, PlantRun
 from armtrack.robot import Robot
 
@@ -65,6 +66,15 @@ class PinocchioPlant(Plant):
 
     Use :meth:`ideal` for the rigid-body arm alone (all effects zero, whatever the URDF says).
     """
+
+    #: constructor parameters and how a file writes them (armtrack.parts.parameters)
+    PARAMETERS = declare(
+        damping=Kind.PER_JOINT,
+        friction=Kind.PER_JOINT,
+        friction_velocity=Kind.NUMBER,
+        armature=Kind.PER_JOINT,
+        disturbance=Kind.PER_JOINT,
+    )
 
     def __init__(
         self,

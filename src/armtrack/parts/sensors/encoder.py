@@ -18,7 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+import armtrack._validation as _validation
 from armtrack.errors import ConfigError, ShapeError
+from armtrack.parts.parameters import Kind, declare
 from armtrack.robot import Robot
 
 
@@ -44,6 +46,16 @@ class Encoder:
     noise_std: float | tuple[float, ...] = 0.0
     seed: int = 0
     delay: int = 0
+
+    #: the keys of a ``[sensor]`` table (:meth:`from_parameters`) and how a file writes them
+    PARAMETERS = declare(
+        bits=Kind.INT,
+        counts_per_rev=Kind.INT,
+        resolution=Kind.PER_JOINT,
+        noise=Kind.PER_JOINT,
+        delay=Kind.INT,
+        seed=Kind.INT,
+    )
 
     def __post_init__(self) -> None:
         for name in ("resolution", "noise_std"):
@@ -80,6 +92,46 @@ class Encoder:
         if not whole:
             raise ConfigError(f"Encoder.counts: counts_per_rev must be a positive integer, got {counts_per_rev!r}")
         return cls(resolution=2 * np.pi / int(counts_per_rev), noise_std=noise_std, seed=seed, delay=delay)
+
+    @classmethod
+    def from_parameters(
+        cls,
+        robot: Robot,
+        *,
+        bits: int | None = None,
+        counts_per_rev: int | None = None,
+        resolution: object = None,
+        noise: object = 0.0,
+        delay: int = 0,
+        seed: int = 0,
+    ) -> Encoder:
+        """The encoder of a ``[sensor]`` table: one of ``bits`` (per revolution),
+        ``counts_per_rev`` or ``resolution`` (rad, one or per joint; none: exact), ``noise`` σ
+        (rad, one or per joint), ``delay`` (samples) and ``seed``; sized for ``robot``'s joints."""
+        given = [k for k, v in (("bits", bits), ("counts_per_rev", counts_per_rev), ("resolution", resolution))
+                 if v is not None]  # fmt: skip
+        if len(given) > 1:
+            raise ConfigError(f"give one of bits, counts_per_rev or resolution, not {given}")
+        common = {
+            "noise_std": _as_field(noise),
+            "seed": _validation.integer(seed, "seed", minimum=0, expected="a whole number ≥ 0", whole_floats=False),
+            "delay": _validation.integer(
+                delay, "delay", minimum=0, expected="a whole number ≥ 0 samples", whole_floats=False
+            ),
+        }
+        if bits is not None:
+            enc = cls.bits(_validation.integer(bits, "bits", minimum=1, expected="a whole number ≥ 1 bits"), **common)
+        elif counts_per_rev is not None:
+            counts = _validation.integer(counts_per_rev, "counts_per_rev", minimum=1, expected="a whole number ≥ 1")
+            enc = cls.counts(counts, **common)
+        else:
+            enc = cls(resolution=0.0 if resolution is None else _as_field(resolution), **common)
+        enc.start(robot)  # per-joint values sized for the robot's joints
+        return enc
+
+    def error_variance(self, robot: Robot) -> np.ndarray:
+        """Variance of the reading error per joint ``(nv,)`` (rad²): quantisation Δ²/12 plus noise σ²."""
+        return self._per_joint("resolution", robot) ** 2 / 12.0 + self._per_joint("noise_std", robot) ** 2
 
     def generator(self) -> np.random.Generator:
         """A fresh noise generator seeded with ``seed`` (one per run)."""
@@ -146,6 +198,12 @@ class Encoder:
             "seed": self.seed,
             "delay": self.delay,
         }
+
+
+def _as_field(value: object) -> float | tuple[float, ...]:
+    """A per-joint value as a frozen field: one float, or a tuple of floats."""
+    arr = np.asarray(value, dtype=float)
+    return float(arr) if arr.ndim == 0 else tuple(float(x) for x in arr)
 
 
 class SensorRun:
