@@ -1,6 +1,7 @@
 """``armtrack compare``: scenario presets and files, figures of merit against plain numpy, the
 tuned column chosen on the tuning reference and scored on the evaluation one, every scheme
-converging on the ideal paper arm, and the command's files and errors."""
+converging on the ideal paper arm, and the command's files and errors. (Schemes and scenarios
+as registry tables, and the runs on the executors: tests/test_compare_tables.py.)"""
 
 from __future__ import annotations
 
@@ -13,9 +14,19 @@ import pytest
 
 from armtrack import simulate
 from armtrack.cli import main
-from armtrack.compare import PRESETS, SCHEMES, Scenario, Study, Task, load_scenarios, robot_case, run_study, run_task
-from armtrack.compare.config import load_study
-from armtrack.compare.runner import controller_model
+from armtrack.compare import (
+    PRESETS,
+    SCHEMES,
+    Comparison,
+    Scenario,
+    Task,
+    load_scenarios,
+    robot_case,
+    run_comparison,
+    run_task,
+)
+from armtrack.compare import parts as compare_parts
+from armtrack.compare.config import load_comparison
 from armtrack.errors import ConfigError, UnknownNameError
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -28,39 +39,47 @@ def test_presets_are_the_issue_list_and_realistic_is_all_of_them() -> None:
     ]  # fmt: skip
     real = PRESETS["realistic"]
     assert PRESETS["ideal"].mode == "continuous" and real.mode == "sampled" and real.rate == 1000.0
-    assert (real.encoder_bits, real.noise_std) == (PRESETS["encoder"].encoder_bits, PRESETS["encoder"].noise_std)
-    assert (real.sensor_delay, real.actuator_delay) == (1, 1)
-    assert (real.friction, real.damping, real.mass_scale, real.torque_limits) == (0.02, 0.01, (1.2, 0.8), True)
-    assert 2 * np.pi / 2 ** PRESETS["encoder"].encoder_bits == pytest.approx(3.835e-4, rel=1e-3)
+    assert real.sensor == {**PRESETS["encoder"].sensor, **PRESETS["delay"].sensor}
+    assert real.actuator == {**PRESETS["delay"].actuator, **PRESETS["torque_limits"].actuator}
+    assert (real.plant, real.model) == (PRESETS["friction"].plant, PRESETS["mismatch"].model)
+    assert 2 * np.pi / 2 ** PRESETS["encoder"].sensor["bits"] == pytest.approx(3.835e-4, rel=1e-3)
 
 
 def test_mass_mismatch_alternates_plus_and_minus_twenty_percent() -> None:
     case = robot_case("paper_arm")
-    model = controller_model(case, PRESETS["mismatch"])
-    masses = [model.model.inertias[i].mass / case.robot.model.inertias[i].mass for i in (1, 2)]
+    built = compare_parts.build(case, SCHEMES["paper"], PRESETS["mismatch"], 30.0, case.q0_evaluation)
+    masses = [built.model.model.inertias[i].mass / case.robot.model.inertias[i].mass for i in (1, 2)]
     np.testing.assert_allclose(masses, [1.2, 0.8])
+    assert built.controller.robot is built.model and built.observer.robot is built.model
 
 
 def test_scenario_files_and_their_errors(tmp_path: Path) -> None:
     f = tmp_path / "s.toml"
-    f.write_text('[scenarios.coarse]\ndescription = "10-bit"\nencoder_bits = 10\nsensor_delay = 2\n')
+    f.write_text('[scenarios.coarse]\ndescription = "10-bit"\nsensor = { bits = 10, delay = 2 }\n')
     (s,) = load_scenarios(f).values()
-    assert (s.name, s.encoder_bits, s.sensor_delay, s.mode) == ("coarse", 10, 2, "sampled")
-    f.write_text("[scenarios.coarse]\nencoder_bit = 10\n")
-    with pytest.raises(ConfigError, match="unknown key 'encoder_bit' \\(did you mean 'encoder_bits'\\?\\)"):
+    assert (s.name, s.sensor, s.mode) == ("coarse", {"bits": 10, "delay": 2}, "sampled")
+    f.write_text("[scenarios.coarse]\nsensor = { bit = 10 }\n")
+    with pytest.raises(
+        ConfigError, match=r"scenario 'coarse': \[sensor\] \(encoder\): unknown key 'bit' \(did you mean 'bits'\?\)"
+    ):
         load_scenarios(f)
-    with pytest.raises(ConfigError, match=r"sensor_delay must be a whole number ≥ 0, got 1\.5"):
-        Scenario("x", sensor_delay=1.5)  # type: ignore[arg-type]
+    f.write_text("[scenarios.coarse]\nencoder_bits = 10\n")
+    with pytest.raises(ConfigError, match=r"'encoder_bits' is now written in the part tables: sensor = \{ bits = … \}"):
+        load_scenarios(f)
+    with pytest.raises(ConfigError, match=r"\[sensor\] \(encoder\) delay: expected a whole number, got float 1\.5"):
+        Scenario("x", sensor={"delay": 1.5})
     with pytest.raises(ConfigError, match='sampled-loop effects; use mode = "sampled"'):
-        Scenario("x", mode="continuous", encoder_bits=14)
+        Scenario("x", mode="continuous", sensor={"bits": 14})
 
 
 # ------------------------------------------------------------------ one run and its figures of merit
 def test_figures_of_merit_match_plain_numpy_on_the_same_run() -> None:
+    from armtrack.parts.controllers import BacksteppingController
+    from armtrack.parts.observers import LinearVelocityObserver
+
     case = robot_case("paper_arm")
     row = run_task(Task("paper_arm", "paper", PRESETS["sampled"], 30.0))
-    scheme = SCHEMES["paper"]
-    ctrl, obs = scheme.build(case, case.robot, PRESETS["sampled"], 30.0)
+    ctrl, obs = BacksteppingController(case.robot, case.Lambda1, case.K1), LinearVelocityObserver(case.robot, 30.0)
     res = simulate(case.robot, case.evaluation, ctrl, obs, mode="sampled", rate=1000.0, t_final=case.t_final,
                    q0=case.q0_evaluation, check_stability=False)  # fmt: skip
     win = res.t >= case.settle_time
@@ -109,10 +128,12 @@ def test_every_scheme_converges_on_the_ideal_paper_arm(name: str) -> None:
     case = robot_case("paper_arm")
     scheme = SCHEMES[name]
     w = CONVERGING.get(name, 30.0)
-    ctrl, obs = scheme.build(case, case.robot, PRESETS["sampled"], w)
+    built = compare_parts.build(case, scheme, PRESETS["sampled"], w, np.array([0.2, 0.2]))
+    ctrl, obs = built.controller, built.observer
+    stages = {} if built.actuator is None else {"actuator": built.actuator}  # high_gain: saturated at the limits
     sampled = {"mode": "sampled", "rate": 1000.0, "check_stability": False}
     kw = sampled if scheme.sampled_only else {"rtol": 1e-8, "atol": 1e-8}
-    res = simulate(case.robot, case.evaluation, ctrl, obs, t_final=6.0, q0=[0.2, 0.2], **kw)
+    res = simulate(case.robot, case.evaluation, ctrl, obs, t_final=6.0, q0=[0.2, 0.2], **kw, **stages)
     z = np.linalg.norm(res.tracking_error, axis=1)
     late = z[res.t >= 4.0].max()
     if name == "pd_gravity":
@@ -128,9 +149,9 @@ def test_every_scheme_converges_on_the_ideal_paper_arm(name: str) -> None:
 # ------------------------------------------------------------------ the tuned column
 @pytest.mark.slow
 def test_tuned_column_is_chosen_on_the_tuning_reference_and_scored_on_the_evaluation_one() -> None:
-    study = Study(robots=("paper_arm",), schemes=("dirty_derivative", "backward_difference"),
-                  scenarios=(PRESETS["sampled"],), grid=(30.0, 300.0), workers=1)  # fmt: skip
-    rows = run_study(study)
+    comparison = Comparison(robots=("paper_arm",), schemes=("dirty_derivative", "backward_difference"),
+                            scenarios=(PRESETS["sampled"],), grid=(30.0, 300.0), workers=1)  # fmt: skip
+    rows = run_comparison(comparison)
     tuned = next(r for r in rows if r["scheme"] == "dirty_derivative" and r["tuning"] == "tuned")
     scores = {t["bandwidth"]: t["rms_error"] for t in tuned["tuning_runs"]}
     assert tuned["bandwidth"] == min(scores, key=scores.get)
@@ -175,19 +196,19 @@ def test_compare_command_refuses_unknown_names(capsys) -> None:
 
 
 def test_example_compare_file_loads_and_bad_files_are_refused(tmp_path: Path) -> None:
-    study, out = load_study(EXAMPLES / "compare_paper_arm.toml")
-    assert study.robots == ("paper_arm",) and out is not None
-    assert {s.name for s in study.scenarios} >= {"ideal", "realistic"}
+    comparison, out = load_comparison(EXAMPLES / "compare_paper_arm.toml")
+    assert comparison.robots == ("paper_arm",) and out is not None
+    assert {s.name for s in comparison.scenarios} >= {"ideal", "realistic"}
     bad = tmp_path / "bad.toml"
     bad.write_text("[compare]\nschemes = ['kalmn']\n")
     with pytest.raises(UnknownNameError, match="unknown scheme 'kalmn' \\(did you mean 'kalman'\\?\\)"):
-        load_study(bad)
+        load_comparison(bad)
     bad.write_text("[compare]\ngrids = [30.0]\n")
     with pytest.raises(ConfigError, match="unknown key 'grids' \\(did you mean 'grid'\\?\\)"):
-        load_study(bad)
+        load_comparison(bad)
     bad.write_text("[compare]\ngrid = [30.0, -1.0]\n")
     with pytest.raises(ConfigError, match=r"grid must be a positive number, got -1\.0"):
-        load_study(bad)
+        load_comparison(bad)
 
 
 # ------------------------------------------------------------------ the verdict
@@ -216,12 +237,18 @@ def test_verdict_is_written_from_the_numbers() -> None:
     assert "| kalman | **1.00e-04 (ω=30)** |" in md and "| true_velocity | 1.00e-05 (ω=30) |" in md
 
 
-def test_a_study_is_checked_when_built() -> None:
+def test_a_comparison_is_checked_when_built() -> None:
     with pytest.raises(UnknownNameError, match="unknown scheme 'kalmn' \\(did you mean 'kalman'\\?\\)"):
-        Study(schemes=("kalmn",))
+        Comparison(schemes=("kalmn",))
     with pytest.raises(UnknownNameError, match="unknown robot 'pnda'"):
-        Study(robots=("pnda",))
+        Comparison(robots=("pnda",))
     with pytest.raises(ConfigError, match="grid must be positive bandwidths"):
-        Study(grid=(30.0, 0.0))
+        Comparison(grid=(30.0, 0.0))
     with pytest.raises(ConfigError, match="Scenario objects"):
-        Study(scenarios=("sampled",))  # type: ignore[arg-type]
+        Comparison(scenarios=("sampled",))  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match=r"schemes \['paper'\] are given twice"):
+        Comparison(schemes=("paper", "paper"))
+    with pytest.raises(ConfigError, match="executor must be one of local, dask"):
+        Comparison(executor="ray")
+    with pytest.raises(ConfigError, match=r"--plant: \[plant\] \(mujoco\): unknown key 'integrater'"):
+        Comparison(plant={"type": "mujoco", "integrater": "euler"})

@@ -169,12 +169,13 @@ class TomlDirective(Directive):
 
 
     def _component(self, section: str) -> nodes.section:
-        """``[controller]``, ``[observer]``, ``[plant]``: one table per ``type``, from the registry;
-        ``[sensor]``, ``[actuator]``, ``[model]``: their keys, from :mod:`armtrack.parts.build`."""
+        """``[controller]``, ``[observer]``, ``[plant]``, ``[sensor]``, ``[actuator]``: one table per
+        ``type``, from the registry (the kinds the parts declare); ``[model]``: its keys, from
+        :mod:`armtrack.parts.build`."""
         from armtrack.parts import build, registry
 
         node = _section(f"[{section}]", f"toml-{section}", self.state.document)
-        reg = {"controller": registry.CONTROLLERS, "observer": registry.OBSERVERS, "plant": registry.PLANTS}
+        reg = registry.REGISTRIES
         if section in reg:
             default = build.DEFAULT_TYPES.get(section)
             node += nodes.paragraph(text=f"type = one of {', '.join(reg[section].names)} (default {default}); "
@@ -182,15 +183,13 @@ class TomlDirective(Directive):
             for name in reg[section].names:
                 sub = _section(f'[{section}] type = "{name}"', f"toml-{section}-{name}", self.state.document)
                 rows = [
-                    [key, par.kind, "required" if par.required else repr(par.default)]
+                    [key, par.kind.value, "required" if par.required else repr(par.default)]
                     for key, par in reg[section].parameters(name).items()
                 ]
                 sub += _table(["key", "kind", "default"], rows) if rows else nodes.paragraph(text="No keys.")
                 node += sub
         else:
-            keys = {"sensor": build.SENSOR_KEYS, "actuator": build.ACTUATOR_KEYS,
-                    "model": build.MODEL_KEYS}[section]  # fmt: skip
-            node += nodes.paragraph(text=f"Keys: {', '.join(keys)} (see armtrack.parts.build).")
+            node += nodes.paragraph(text=f"Keys: {', '.join(build.MODEL_KEYS)} (see armtrack.parts.build).")
         return node
 
 

@@ -8,7 +8,7 @@ import argparse
 from typing import Any
 
 from armtrack.errors import ConfigError
-from armtrack.parts.registry import CONTROLLERS, OBSERVERS, PLANTS
+from armtrack.parts.registry import ACTUATORS, CONTROLLERS, OBSERVERS, PLANTS, SENSORS
 from armtrack.trajectories.spec import split_spec
 
 COMPONENT_HELP = f"""\
@@ -17,6 +17,8 @@ loop parts (each as TYPE[:key=value,...]; a value 'a;b;...' is one per joint):
   --observer    {" | ".join(OBSERVERS.names)}   (default linear)
   --plant       {" | ".join(PLANTS.names)}   (default: the ideal rigid body; a --plant or a
                 plant effect reads the URDF's <dynamics damping friction> unless given)
+  --sensor      {" | ".join(SENSORS.names)}   (default; its keys also as --encoder-bits, --delay, …)
+  --actuator    {" | ".join(ACTUATORS.names)}   (default; its keys also as --torque-limits, …)
   e.g. --controller computed_torque:K_p=100,K_d=20 --observer dirty_derivative:bandwidth=50
        --plant mujoco --friction 0.5 --encoder-bits 14 --delay 1 --torque-limits urdf
 sensor and actuator act in the sampled loop (--mode sampled)."""
@@ -45,6 +47,8 @@ def add_component_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--controller", metavar="SPEC", help="controller TYPE[:key=value,...]")
     group.add_argument("--observer", metavar="SPEC", help="velocity observer TYPE[:key=value,...]")
     group.add_argument("--plant", metavar="SPEC", help="plant TYPE[:key=value,...]")
+    group.add_argument("--sensor", metavar="SPEC", help="sensor stage TYPE[:key=value,...] (default encoder)")
+    group.add_argument("--actuator", metavar="SPEC", help="actuator stage TYPE[:key=value,...] (default actuator)")
     for dest, (_, _, metavar, text) in FLAGS.items():
         group.add_argument("--" + dest.replace("_", "-"), dest=dest, metavar=metavar, help=text)
 
@@ -52,11 +56,10 @@ def add_component_arguments(parser: argparse.ArgumentParser) -> None:
 def component_tables(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     """The experiment-file sections the options describe (only those given)."""
     tables: dict[str, dict[str, Any]] = {}
-    for role in ("controller", "observer", "plant"):
+    for role in ("controller", "observer", "plant", "sensor", "actuator"):
         spec = getattr(args, role, None)
         if spec is not None:
-            kind, params = split_spec(spec)
-            tables[role] = {"type": kind, **{k: typed(v) for k, v in params.items()}}
+            tables[role] = part_table(spec)
     for dest, (section, key, _, _) in FLAGS.items():
         value = getattr(args, dest, None)
         if value is None:
@@ -66,6 +69,19 @@ def component_tables(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
             raise ConfigError(f"--{dest.replace('_', '-')}: [{section}] {key} is also given in --{section}; keep one")
         table[key] = typed(value)
     return tables
+
+
+def part_table(spec: str) -> dict[str, Any]:
+    """A part's table from ``TYPE[:key=value,...]`` (values as :func:`typed` reads them)."""
+    kind, params = split_spec(spec)
+    return {"type": kind, **{k: typed(v) for k, v in params.items()}}
+
+
+def plant_table(spec: str) -> dict[str, Any]:
+    """``--plant TYPE[:key=value,...]`` as a ``[plant]`` table, its type and keys checked."""
+    table = part_table(spec)
+    PLANTS.check(PLANTS.check_name(table["type"]), {k: v for k, v in table.items() if k != "type"}, required=False)
+    return table
 
 
 def typed(text: str) -> Any:

@@ -1,5 +1,6 @@
-"""``armtrack compare [FILE.toml] [--robot …] [--schemes …] [--scenarios …] [--out DIR]``: the
-paper's scheme against the position-only alternatives, on ideal and realistic loops.
+"""``armtrack compare [FILE.toml] [--robot …] [--schemes …] [--scenarios …] [--plant SPEC]
+[--executor local|dask] [--workers N] [--scheduler ADDRESS] [--out DIR]``: the paper's scheme
+against the position-only alternatives, on ideal and realistic loops.
 
 Writes ``comparison.csv``, ``comparison.json``, ``comparison.md``, ``traces.json``, ``errors_<robot>.png`` and
 ``rms_map.png`` into ``--out`` (default ``armtrack-out/compare``); files there are replaced
@@ -35,7 +36,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--robot", nargs="+", metavar="NAME", help=f"robots ({', '.join(CASES)}; default both)")
     p.add_argument("--schemes", nargs="+", metavar="NAME", help=f"schemes (default all: {', '.join(SCHEMES)})")
     p.add_argument("--scenarios", nargs="+", metavar="NAME", help=f"scenarios (default all: {', '.join(PRESETS)})")
-    p.add_argument("--workers", type=int, metavar="N", help="processes (default: all cores)")
+    p.add_argument("--plant", metavar="SPEC", help="the plant of every scenario, TYPE[:key=value,...] (e.g. mujoco)")
+    p.add_argument("--executor", choices=("local", "dask"), help="where the runs go (default local)")
+    p.add_argument("--workers", type=int, metavar="N", help="processes (default: all cores; 1: this process)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--out", type=Path, metavar="DIR", help=f"output folder (default {DEFAULT_OUT})")
     p.add_argument("--force", action="store_true", help="replace earlier comparison files in --out")
     p.add_argument("--format", choices=FORMATS, default="png", help="file format of the figures (png)")
@@ -43,49 +47,49 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run)
 
 
-def _study(args: argparse.Namespace):
-    from armtrack._validation import did_you_mean
-    from armtrack.compare import Study, load_scenarios, resolve_scenarios, resolve_schemes
-    from armtrack.compare.config import load_study
-    from armtrack.compare.robots import CASES
-    from armtrack.errors import UnknownNameError
+def _comparison(args: argparse.Namespace):
+    from armtrack.cli._component_args import plant_table
+    from armtrack.compare import Comparison, resolve_scenarios, resolve_schemes
+    from armtrack.compare.comparison import robot_case_name
+    from armtrack.compare.config import load_comparison, read_file
+    from armtrack.compare.scenarios import scenario_from_table
+    from armtrack.compare.schemes import scheme_from_table
 
-    study, out = (Study(), None) if args.file is None else load_study(args.file)
+    comparison, out = (Comparison(), None) if args.file is None else load_comparison(args.file)
+    data = {} if args.file is None else read_file(args.file)
     changes: dict = {}
     if args.robot:
-        for r in args.robot:
-            if r not in CASES:
-                raise UnknownNameError(
-                    f"unknown robot '{r}'{did_you_mean(r, CASES)}; compare knows: {', '.join(CASES)}"
-                )
-        changes["robots"] = tuple(args.robot)
+        changes["robots"] = tuple(robot_case_name(r) for r in args.robot)
     if args.schemes:
-        changes["schemes"] = tuple(s.name for s in resolve_schemes(args.schemes))
+        own = {n: scheme_from_table(n, t) for n, t in data.get("schemes", {}).items()}
+        changes["schemes"] = tuple(resolve_schemes(args.schemes, own))
     if args.scenarios:
-        own = load_scenarios(args.file) if args.file is not None and _has_scenarios(args.file) else {}
+        own = {n: scenario_from_table(n, t) for n, t in data.get("scenarios", {}).items()}
         changes["scenarios"] = tuple(resolve_scenarios(args.scenarios, own))
+    if args.plant is not None:
+        changes["plant"] = plant_table(args.plant)
     if args.workers is not None:
         if args.workers < 1:
             raise ConfigError(f"--workers must be ≥ 1, got {args.workers}")
         changes["workers"] = args.workers
-    return dataclasses.replace(study, **changes), args.out or out or DEFAULT_OUT
-
-
-def _has_scenarios(path: Path) -> bool:
-    import tomllib
-
-    return "scenarios" in tomllib.loads(path.read_text())
+    for key in ("executor", "scheduler"):
+        if getattr(args, key) is not None:
+            changes[key] = getattr(args, key)
+    if args.scheduler is not None and args.workers is None:
+        changes["workers"] = None
+    return dataclasses.replace(comparison, **changes), args.out or out or DEFAULT_OUT
 
 
 def run(args: argparse.Namespace) -> int:
     """``armtrack compare``."""
-    from armtrack.compare import report, run_study
+    from armtrack.compare import report, run_comparison
     from armtrack.compare.figures import write_figures
     from armtrack.io.progress import ProgressLine
+    from armtrack.simulation.executors import available_cores
 
-    study, out = _study(args)
+    comparison, out = _comparison(args)
     out = Path(out)
-    figures = ["rms_map", *(f"errors_{r}" for r in study.robots)]
+    figures = ["rms_map", *(f"errors_{r}" for r in comparison.robots)]
     names = [*report.FILES, *(figure_name(stem, args.format) for stem in figures)]
     taken = [n for n in names if (out / n).exists()]
     if taken and not args.force:
@@ -96,27 +100,31 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--out {out}: cannot create the folder ({exc.strerror}); choose another") from exc
     if not os.access(out, os.W_OK):
         raise ConfigError(f"--out {out}: the folder is not writable; choose another")
-    workers = study.workers or os.cpu_count() or 1
-    n_cells = len(study.robots) * len(study.schemes) * len(study.scenarios)
-    print(f"armtrack compare: {len(study.robots)} robot(s) × {len(study.schemes)} schemes × "
-          f"{len(study.scenarios)} scenarios = {n_cells} cells, on {workers} process(es)", file=sys.stderr)  # fmt: skip
+    c = comparison
+    where = _where(c, available_cores())
+    n_cells = len(c.robots) * len(c.schemes) * len(c.scenarios)
+    print(f"armtrack compare: {len(c.robots)} robot(s) × {len(c.schemes)} schemes × "
+          f"{len(c.scenarios)} scenarios = {n_cells} cells, on {where}", file=sys.stderr)  # fmt: skip
     progress = None if args.no_progress else ProgressLine("compare")
     t0 = time.perf_counter()
-    rows = run_study(study, progress=progress)
+    rows = run_comparison(c, progress=progress)
     elapsed = time.perf_counter() - t0
     meta = {
-        **study.meta,
-        "robots": list(study.robots),
-        "schemes": list(study.schemes),
-        "scenarios": [s.to_dict() for s in study.scenarios],
-        "same_bandwidth": study.same_bandwidth,
-        "grid": list(study.grid),
-        "workers": workers,
+        **c.meta,
+        **c.describe(),
+        "workers": c.workers,
         "elapsed_s": round(elapsed, 1),
-        provenance.KEY: provenance.provenance(seed=study.meta.get("seed")),
+        provenance.KEY: provenance.provenance(seed=c.meta.get("seed")),
     }
     paths = report.write_all(rows, meta, out) + write_figures(rows, out, args.format)
     print((out / "comparison.md").read_text())
-    print(f"{n_cells} cells in {elapsed:.1f} s on {workers} process(es); wrote "
-          + ", ".join(str(p) for p in paths), file=sys.stderr)  # fmt: skip
+    print(f"{n_cells} cells in {elapsed:.1f} s on {where}; wrote " + ", ".join(str(p) for p in paths),
+          file=sys.stderr)  # fmt: skip
     return 0
+
+
+def _where(c, cores: int) -> str:
+    """Where the runs go, in words."""
+    if c.executor == "dask":
+        return f"the Dask cluster at {c.scheduler}" if c.scheduler else f"a local Dask cluster of {c.workers or cores}"
+    return "this process" if c.workers == 1 else f"{c.workers or cores} process(es)"

@@ -69,6 +69,12 @@ def read_table(path: Path) -> dict[str, Any]:
         raise ConfigError(
             f"{path.name}: remove [robot]: armtrack drive builds its model from the URDF the robot reports"
         )
+    simulated = [f"[{k}]" for k in ("plant", "sensor", "actuator") if k in data]
+    if simulated:
+        raise ConfigError(
+            f"{path.name}: remove {', '.join(simulated)}: on a robot the arm, its encoders and its drives are real "
+            "(the drive's own limits are the [drive] table's)"
+        )
     mode = data.get("simulation", {}).get("mode", "sampled")
     if mode != "sampled":
         raise ConfigError(f"{path.name}: [simulation] mode = {mode!r}; a drive is a sampled loop, use 'sampled'")
@@ -150,8 +156,7 @@ def _write(args, exp, tables, outcome, model_info, limits, out: Path) -> dict[st
     report.write_drive_csv(out / "drive.csv", outcome, overwrite=force)
     model_tables = {k: v for k, v in tables.items() if k != "robot"}
     model_tables = {"description": tables.get("description", ""), "robot": {"urdf": "robot.urdf"}, **model_tables}
-    # the gains as the drive resolved them (K1 = "mdiag:..." would otherwise use the new q0)
-    model_tables["gains"] = {name: gain.to_list() for name, gain in exp.controller_gains().items()}
+    _resolved_gains(exp, model_tables)
     if len(res.t):  # the model starts where the robot did after the move to the start
         model_tables["initial_state"] = {"q0": [float(x) for x in res.q[0]]}
     header = (
@@ -183,6 +188,21 @@ def _write(args, exp, tables, outcome, model_info, limits, out: Path) -> dict[st
     }
     (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
     return summary
+
+
+def _resolved_gains(exp, tables: dict[str, Any]) -> None:
+    """Λ1, K1 and L_d as the drive resolved them (K1 = "mdiag:..." would otherwise use the model
+    run's new q0), in ``[gains]`` for the backstepping controller and the linear observer that
+    take them (and out of their own tables); other parts keep their tables as written."""
+    comps, gains = exp.components, exp.controller_gains()
+    resolved: dict[str, Any] = {}
+    for role, kind, names in (("controller", "backstepping", ("Lambda1", "K1")), ("observer", "linear", ("L_d",))):
+        if comps.type_of(role) != kind:
+            continue
+        resolved.update({n: gains[n].to_list() for n in names})
+        if role in tables:
+            tables[role] = {k: v for k, v in tables[role].items() if k not in names}
+    tables["gains"] = resolved
 
 
 def _jsonable(x: Any) -> Any:

@@ -147,7 +147,9 @@ def markdown(rows: Sequence[dict], meta: dict) -> str:
         for tuning in ("same_bandwidth", "tuned"):
             parts += [f"## {robot}, {tuning.replace('_', ' ')}", "", table(rows, robot, tuning, schemes, scenarios), ""]
             parts += ["Verdict:", "", *verdict(rows, robot, tuning, scenarios), ""]
-    parts += ["## Schemes", ""] + [f"- `{n}`: {SCHEMES[n].label}" for n in schemes if n in SCHEMES]
+    labels = {t["name"]: t["label"] for t in meta.get("scheme_tables", ())}
+    labels = {**{n: s.label for n, s in SCHEMES.items()}, **labels}
+    parts += ["## Schemes", ""] + [f"- `{n}`: {labels[n]}" for n in schemes if n in labels]
     return "\n".join(parts) + "\n"
 
 

@@ -108,6 +108,8 @@ def _panda() -> RobotCase:
 
 
 CASES: dict[str, Callable[[], RobotCase]] = {"paper_arm": _paper_arm, "panda": _panda}
+#: the moving joints of each case, known without loading it (to order the runs by cost)
+SIZE: dict[str, int] = {"paper_arm": 2, "panda": 7}
 
 
 @cache

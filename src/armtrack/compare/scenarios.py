@@ -1,4 +1,6 @@
-"""The plants, sensors and actuators a comparison runs every scheme on: named, documented presets.
+"""The loops a comparison runs every scheme on: named, documented presets, each a partial
+experiment (the simulation mode and rate, and ``[plant]``, ``[sensor]``, ``[actuator]``,
+``[model]`` tables built by the registry, :mod:`armtrack.parts.build`).
 
 A :class:`Scenario` says how the loop differs from the paper's idealisation. Presets
 (:data:`PRESETS`), from the paper's setting to a realistic drive:
@@ -17,26 +19,42 @@ torque_limits      1 kHz, torques saturated at the robot's effort limits
 realistic          all of the above at once (1 kHz)
 =================  =====================================================================
 
-A scenario file is TOML with one table per scenario, each key as in :class:`Scenario`::
+A scenario file (or a compare file) is TOML with one table per scenario: ``description``,
+``mode`` (``"continuous"`` | ``"sampled"``, default sampled), ``rate`` (Hz, default 1000) and
+the part tables, whose values may be written relative to the arm
+(:mod:`armtrack.compare.notation`: ``"effort:0.02"``, ``"cycle:1.2;0.8"``)::
 
     [scenarios.my_drive]
-    description = "12-bit encoders, 2 samples of delay"
+    description = "12-bit encoders, 2 samples of delay, MuJoCo's plant"
     rate = 1000.0
-    encoder_bits = 12
-    sensor_delay = 2
+    sensor = { bits = 12, noise = 2e-4, delay = 2 }
+    plant = { type = "mujoco" }
+    actuator = { limits = "effort", delay = 1 }
+
+``armtrack compare --plant TYPE[:key=value,…]`` sets the plant of every scenario (that table over
+each scenario's own ``[plant]``; a cell whose scenario sets a key that plant does not take is
+``refused``, with the reason in its note).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import tomllib
 
-from armtrack._validation import did_you_mean, integer, real
+from armtrack._validation import did_you_mean, real, with_context
+from armtrack.compare import notation
 from armtrack.errors import ArmtrackFileNotFoundError, ConfigError, UnknownNameError
+from armtrack.parts.build import Components
+from armtrack.parts.parameters import Kind, read
+from armtrack.parts.registry import REGISTRIES
 
 MODES = ("continuous", "sampled")
+#: the part tables of a scenario, in the order a sample flows through them
+TABLES = ("sensor", "actuator", "plant", "model")
 
 
 @dataclass(frozen=True)
@@ -48,89 +66,82 @@ class Scenario:
         description: one line for tables.
         mode: ``"continuous"`` or ``"sampled"``.
         rate: sampling rate (Hz) in sampled mode.
-        encoder_bits: encoder resolution in bits per revolution (0: exact).
-        noise_std: encoder noise σ (rad).
-        sensor_delay, actuator_delay: delays in whole samples.
-        friction: Coulomb level f_c,j as a fraction of joint j's effort limit (N·m per N·m).
-        damping: viscous b_j as a fraction of joint j's effort limit, per rad/s.
-        friction_velocity: v_s (rad/s) of the plant's smooth Coulomb law f_c tanh(q̇/v_s).
-        mass_scale: the factors of the controller's model, cycled over the links
-            (``(1.2, 0.8)``: +20 %, −20 %, +20 % …); ``(1.0,)``: the exact model.
-        torque_limits: saturate the torque at the robot's effort limits.
-        seed: seed of the encoder noise.
+        plant, sensor, actuator, model: the ``[plant]``, ``[sensor]``, ``[actuator]`` and
+            ``[model]`` tables of an experiment file (empty: the ideal plant, exact q, no
+            drive limits, the exact model), values possibly relative to the arm.
     """
 
     name: str
     description: str = ""
     mode: str = "sampled"
     rate: float = 1000.0
-    encoder_bits: int = 0
-    noise_std: float = 0.0
-    sensor_delay: int = 0
-    actuator_delay: int = 0
-    friction: float = 0.0
-    damping: float = 0.0
-    friction_velocity: float = 0.05
-    mass_scale: tuple[float, ...] = (1.0,)
-    torque_limits: bool = False
-    seed: int = 0
+    plant: Mapping[str, Any] = field(default_factory=dict)
+    sensor: Mapping[str, Any] = field(default_factory=dict)
+    actuator: Mapping[str, Any] = field(default_factory=dict)
+    model: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         where = f"scenario '{self.name}'"
         if not (isinstance(self.name, str) and self.name.replace("_", "").isalnum()):
             raise ConfigError(f"{where}: a name is letters, digits and '_', got {self.name!r}")
+        if not isinstance(self.description, str):
+            raise ConfigError(f"{where}: description must be a string, got {self.description!r}")
         if self.mode not in MODES:
             raise ConfigError(f"{where}: mode must be one of {MODES}, got {self.mode!r}")
-        _number(where, "rate", self.rate, minimum=0.0, strict=True)
-        for key in ("encoder_bits", "sensor_delay", "actuator_delay", "seed"):
-            integer(getattr(self, key), f"{where}: {key}", expected="a whole number ≥ 0", whole_floats=False)
-        if self.encoder_bits > 32:
-            raise ConfigError(f"{where}: encoder_bits must be ≤ 32, got {self.encoder_bits}")
-        for key in ("noise_std", "friction", "damping"):
-            _number(where, key, getattr(self, key), minimum=0.0)
-        _number(where, "friction_velocity", self.friction_velocity, minimum=0.0, strict=True)
-        scale = tuple(self.mass_scale) if isinstance(self.mass_scale, (list, tuple)) else (self.mass_scale,)
-        if not scale:
-            raise ConfigError(f"{where}: mass_scale needs at least one factor")
-        for s in scale:
-            _number(where, "mass_scale", s, minimum=0.0, strict=True)
-        object.__setattr__(self, "mass_scale", tuple(float(s) for s in scale))
-        if not isinstance(self.torque_limits, bool):
-            raise ConfigError(f"{where}: torque_limits must be true or false, got {self.torque_limits!r}")
-        if self.mode == "continuous" and (
-            self.encoder_bits or self.noise_std or self.sensor_delay or self.actuator_delay
-        ):
+        real(self.rate, f"{where}: rate", "a positive frequency in Hz", minimum=0.0)
+        for key in TABLES:
+            table = getattr(self, key)
+            if not isinstance(table, Mapping):
+                raise ConfigError(f"{where}: {key} must be a table of keys, got {table!r}")
+            object.__setattr__(self, key, dict(table))
+        check_tables(self.tables(), where)
+        if self.mode == "continuous" and (self.sensor or self.actuator.get("delay") or "rate_limit" in self.actuator):
             raise ConfigError(f'{where}: encoders, noise and delays are sampled-loop effects; use mode = "sampled"')
 
     @property
     def sampled(self) -> bool:
         return self.mode == "sampled"
 
-    @property
-    def needs_plant_effects(self) -> bool:
-        """Whether the plant differs from the rigid body (friction or damping)."""
-        return bool(self.friction or self.damping)
+    def tables(self) -> dict[str, dict[str, Any]]:
+        """The part tables as written."""
+        return {key: dict(getattr(self, key)) for key in TABLES}
 
-    @property
-    def needs_stages(self) -> bool:
-        """Whether the loop needs the sensor/actuator stages beyond a plain encoder."""
-        return bool(self.sensor_delay or self.actuator_delay or self.torque_limits)
-
-    def to_dict(self) -> dict:
-        d = {f.name: getattr(self, f.name) for f in fields(self)}
-        d["mass_scale"] = list(self.mass_scale)
-        return d
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "description": self.description, "mode": self.mode, "rate": self.rate,
+                **self.tables()}  # fmt: skip
 
 
-def _number(where: str, key: str, value: object, *, minimum: float, strict: bool = False) -> None:
-    real(value, f"{where}: {key}", minimum=minimum, strict=strict)
+def check_tables(tables: Mapping[str, Mapping[str, Any]], where: str) -> None:
+    """The tables' keys against the parts they name, and every literal value against its
+    declared kind (values relative to the arm are checked for their form only); no part is built.
+
+    Raises:
+        ConfigError / UnknownNameError: naming ``where``, the table and the key.
+    """
+    try:
+        comps = Components(**tables)
+        comps.check()
+        for role, registry in REGISTRIES.items():
+            if role not in tables or not tables[role]:
+                continue
+            params = registry.parameters(comps.type_of(role))
+            for key, value in comps.params(role).items():
+                if notation.is_notation(value):
+                    notation.check(value, f"[{role}] {key}")
+                elif not params[key].kind.is_gain and params[key].kind is not Kind.PYTHON:
+                    read(params[key], value, f"[{role}] ({comps.type_of(role)})", _no_gain)
+    except (ConfigError, UnknownNameError) as exc:
+        raise with_context(exc, where) from exc
+
+
+def _no_gain(name: str, value: Any, mass_scaled: bool) -> Any:
+    return value
 
 
 _SAMPLED = Scenario("sampled", "digital loop at 1 kHz, zero-order hold")
-_FRICTION = dict(friction=0.02, damping=0.01)
-_MISMATCH = dict(mass_scale=(1.2, 0.8))
-_ENCODER = dict(encoder_bits=14, noise_std=1e-4)
-_DELAY = dict(sensor_delay=1, actuator_delay=1)
+_ENCODER = {"bits": 14, "noise": 1e-4}
+_FRICTION = {"type": "pinocchio", "damping": "effort:0.01", "friction": "effort:0.02", "friction_velocity": 0.05}
+_MISMATCH = {"inertia_scale": "cycle:1.2;0.8"}
 
 #: the named presets, in the order of tables and figures
 PRESETS: dict[str, Scenario] = {
@@ -138,37 +149,62 @@ PRESETS: dict[str, Scenario] = {
     for s in (
         Scenario("ideal", "continuous time, exact q, rigid-body plant (the paper)", mode="continuous"),
         _SAMPLED,
-        replace(_SAMPLED, name="encoder", description="1 kHz, 14-bit encoders + noise 1e-4 rad", **_ENCODER),
-        replace(_SAMPLED, name="delay", description="1 kHz, 1 sample sensor + 1 sample actuator delay", **_DELAY),
-        replace(_SAMPLED, name="friction", description="1 kHz, unmodelled viscous + Coulomb friction", **_FRICTION),
-        replace(_SAMPLED, name="mismatch", description="1 kHz, model masses ±20 % (alternating per link)", **_MISMATCH),
+        replace(_SAMPLED, name="encoder", description="1 kHz, 14-bit encoders + noise 1e-4 rad", sensor=_ENCODER),
+        replace(
+            _SAMPLED,
+            name="delay",
+            description="1 kHz, 1 sample sensor + 1 sample actuator delay",
+            sensor={"delay": 1},
+            actuator={"limits": "none", "delay": 1},
+        ),
+        replace(_SAMPLED, name="friction", description="1 kHz, unmodelled viscous + Coulomb friction", plant=_FRICTION),
+        replace(
+            _SAMPLED, name="mismatch", description="1 kHz, model masses ±20 % (alternating per link)", model=_MISMATCH
+        ),
         replace(
             _SAMPLED,
             name="torque_limits",
             description="1 kHz, torque saturated at the effort limits",
-            torque_limits=True,
+            actuator={"limits": "effort"},
         ),
         replace(
             _SAMPLED,
             name="realistic",
             description="1 kHz, all of the above",
-            torque_limits=True,
-            **_ENCODER,
-            **_DELAY,
-            **_FRICTION,
-            **_MISMATCH,
+            sensor={**_ENCODER, "delay": 1},
+            actuator={"limits": "effort", "delay": 1},
+            plant=_FRICTION,
+            model=_MISMATCH,
         ),
     )
 }
 
-KEYS = tuple(f.name for f in fields(Scenario) if f.name != "name")
+KEYS = ("description", "mode", "rate", *TABLES)
+#: keys of the flat scenario tables of earlier releases, and where they are written now
+_MOVED = {
+    "encoder_bits": "sensor = { bits = … }",
+    "noise_std": "sensor = { noise = … }",
+    "sensor_delay": "sensor = { delay = … }",
+    "seed": "sensor = { seed = … }",
+    "actuator_delay": 'actuator = { limits = "none", delay = … }',
+    "torque_limits": 'actuator = { limits = "effort" }',
+    "friction": 'plant = { friction = "effort:0.02", friction_velocity = 0.05 }',
+    "damping": 'plant = { damping = "effort:0.01" }',
+    "friction_velocity": "plant = { friction_velocity = … }",
+    "mass_scale": 'model = { inertia_scale = "cycle:1.2;0.8" }',
+}
 
 
 def scenario_from_table(name: str, table: object, where: str = "") -> Scenario:
-    """A :class:`Scenario` from a TOML table (keys as the dataclass fields)."""
+    """A :class:`Scenario` from a TOML table (``description``, ``mode``, ``rate`` and the part tables)."""
     if not isinstance(table, dict):
         raise ConfigError(f"{where}scenario '{name}' must be a table of keys, got {table!r}")
     for key in table:
+        if key in _MOVED:
+            raise ConfigError(
+                f"{where}scenario '{name}': '{key}' is now written in the part tables: {_MOVED[key]} "
+                "(see armtrack.compare.scenarios)"
+            )
         if key not in KEYS:
             raise ConfigError(
                 f"{where}scenario '{name}': unknown key '{key}'{did_you_mean(key, KEYS)}; valid keys: {', '.join(KEYS)}"

@@ -1,9 +1,13 @@
-"""The schemes compared: a controller and a velocity source, built at one observer bandwidth ω.
+"""The schemes compared: a controller and a velocity source, as registry tables, tuned by one
+observer bandwidth ω.
 
-Every scheme is one entry of :data:`SCHEMES`. Its ``build(case, model, scenario, ω)`` returns
-``(controller, observer)`` on ``model`` (the controller's model of the arm). Same-bandwidth
-rules (ω = 30 rad/s, the paper's L_d, unless stated): the paper's Λ1, K1 wherever a controller
-has them; every observer or filter with its error poles at ω:
+A :class:`Scheme` is a ``[controller]`` and an ``[observer]`` table (what an experiment file
+writes; built by :mod:`armtrack.parts.registry`), the parameters ω sets and the rule of each
+(``tuned``), and optionally an ``[actuator]`` table of its own (the saturation the high-gain
+observer needs; it acts together with the scenario's drives). Values may be written relative
+to the arm (:mod:`armtrack.compare.notation`, e.g. ``"case:K1"``, the robot case's K1).
+Same-bandwidth rules (ω = 30 rad/s, the paper's L_d, unless stated): the paper's Λ1, K1
+wherever a controller has them; every observer or filter with its error poles at ω:
 
 ==================== ============================================= ==========================
 scheme               controller + velocity source                  ω sets
@@ -23,152 +27,264 @@ pd_gravity           PD + gravity + dirty derivative               B = ω; K_p =
 
 The Kalman filter's measurement variance is the scenario's encoder error, Δ²/12 + σ² (a
 floor of 1e-12 rad² for exact measurements); its gain depends on q_a/R only, so ω fixes it.
+
+A compare file defines its own schemes as tables of the same keys::
+
+    [schemes.kalman_slotine]
+    label = "Slotine–Li + Kalman filter"
+    controller = { type = "slotine_li", Lambda = "case:Lambda1", K_D = "case:K1" }
+    observer = { type = "kalman", measurement_variance = "encoder_variance" }
+    tuned = { observer.bandwidth = "w" }      # rules: "w", "c*w", "w^p", "c*w^p", "c/w"
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
 
-import numpy as np
-
-from armtrack._validation import did_you_mean
-from armtrack.compare.robots import RobotCase
-from armtrack.compare.scenarios import Scenario
-from armtrack.errors import UnknownNameError
-from armtrack.parts.controllers import (
-    BacksteppingController,
-    ComputedTorqueController,
-    Controller,
-    PDGravityController,
-    SlotineLiController,
-    TorqueLimited,
-)
-from armtrack.parts.observers import (
-    BackwardDifferenceObserver,
-    DirtyDerivativeObserver,
-    HighGainObserver,
-    KalmanVelocityObserver,
-    LinearVelocityObserver,
-    ModelBasedObserver,
-    Observer,
-    TrueVelocity,
-)
-from armtrack.parts.observers.kalman import encoder_variance
-from armtrack.robot import Robot
+from armtrack._validation import did_you_mean, with_context
+from armtrack.compare import notation
+from armtrack.errors import ConfigError, UnknownNameError
+from armtrack.parts.build import Components
+from armtrack.parts.parameters import read
+from armtrack.parts.registry import CONTROLLERS, OBSERVERS
 
 #: the same-bandwidth column's ω (rad/s): the paper's L_d
 SAME_BANDWIDTH = 30.0
 #: the tuned column's grid over ω (rad/s), for every scheme with an ω
 BANDWIDTH_GRID = (30.0, 100.0, 300.0, 1000.0)
+#: the tables of a scheme, and the ones ω may tune
+TABLES = ("controller", "observer", "actuator")
+TUNABLE_TABLES = ("controller", "observer")
+_NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
+_RULE = re.compile(rf"(?:(?P<c>{_NUMBER})\s*\*\s*)?w(?:\s*\^\s*(?P<p>[+-]?\d+))?|(?P<d>{_NUMBER})\s*/\s*w")
 
-Builder = Callable[[RobotCase, Robot, Scenario, float], tuple[Controller, Observer]]
+
+def rule_value(rule: str, w: float) -> float:
+    """The value a rule gives at ω = ``w`` (rad/s): ``"w"``, ``"c*w"``, ``"w^p"``, ``"c*w^p"``
+    (c·ω^p) or ``"c/w"`` (c/ω); ``ω`` may be written for ``w``.
+
+    Raises:
+        ConfigError: any other text.
+    """
+    m = _RULE.fullmatch(str(rule).replace("ω", "w").replace(" ", ""))
+    if m is None:
+        raise ConfigError(f"tuning rule {rule!r}: write 'w', 'c*w', 'w^p', 'c*w^p' or 'c/w' (w: the bandwidth ω)")
+    if m["d"] is not None:
+        return float(m["d"]) / w
+    p = int(m["p"] or 1)
+    base = w if p == 1 else w * w if p == 2 else w**p
+    return base if m["c"] is None else float(m["c"]) * base
 
 
 @dataclass(frozen=True)
 class Scheme:
-    """A compared scheme: ``build`` gives (controller, observer); ``tunable``: ω matters;
-    ``sampled_only``: the velocity source exists only at a sample rate."""
+    """A compared scheme (see the module table).
+
+    Attributes:
+        name: identifier.
+        label: one line for the report.
+        controller, observer: the ``[controller]`` and ``[observer]`` tables (``type`` and keys).
+        tuned: ``"controller.KEY"`` / ``"observer.KEY"`` → the rule ω sets it by (empty: ω has
+            no effect, one run serves both columns).
+        actuator: an ``[actuator]`` table the scheme itself needs (limits act with the
+            scenario's: the lower limit per joint; other keys fill the scenario's).
+    """
 
     name: str
     label: str
-    build: Builder
-    tunable: bool = True
-    sampled_only: bool = False
+    controller: Mapping[str, Any] = field(default_factory=lambda: {"type": "backstepping"})
+    observer: Mapping[str, Any] = field(default_factory=lambda: {"type": "linear"})
+    tuned: Mapping[str, str] = field(default_factory=dict)
+    actuator: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        where = f"scheme '{self.name}'"
+        if not (isinstance(self.name, str) and self.name.replace("_", "").isalnum()):
+            raise ConfigError(f"{where}: a name is letters, digits and '_', got {self.name!r}")
+        if not isinstance(self.label, str):
+            raise ConfigError(f"{where}: label must be a string, got {self.label!r}")
+        for key in (*TABLES, "tuned"):
+            table = getattr(self, key)
+            if not isinstance(table, Mapping):
+                raise ConfigError(f"{where}: {key} must be a table, got {table!r}")
+            object.__setattr__(self, key, dict(table))
+        object.__setattr__(self, "tuned", _flat(self.tuned, where))
+        self._check(where)
+
+    def _check(self, where: str) -> None:
+        from armtrack.compare.scenarios import check_tables
+
+        check_tables({"controller": self.controller, "observer": self.observer, "actuator": self.actuator}, where)
+        comps = Components(controller=self.controller, observer=self.observer)
+        for name, rule in self.tuned.items():
+            table, _, key = name.partition(".")
+            if table not in TUNABLE_TABLES or not key:
+                raise ConfigError(
+                    f"{where}: tuned '{name}': name a key of the controller or observer, e.g. observer.L_d"
+                )
+            registry = CONTROLLERS if table == "controller" else OBSERVERS
+            params = registry.parameters(comps.type_of(table))
+            if key not in params:
+                raise ConfigError(
+                    f"{where}: tuned '{name}': the {table} {comps.type_of(table)!r} has no parameter '{key}'"
+                    f"{did_you_mean(key, params)}; its parameters: {', '.join(params) or 'none'}"
+                )
+            if key in getattr(self, table):
+                raise ConfigError(f"{where}: tuned '{name}' is also given in the {table} table; keep one")
+            try:
+                value = rule_value(rule, SAME_BANDWIDTH)
+                if not params[key].kind.is_gain:
+                    read(params[key], value, f"[{table}]", lambda *a: a[1])
+            except ConfigError as exc:
+                raise with_context(exc, f"{where}: tuned '{name}'") from exc
+
+    @property
+    def tunable(self) -> bool:
+        """Whether ω matters (the tuned column then has its own runs)."""
+        return bool(self.tuned)
+
+    @property
+    def sampled_only(self) -> bool:
+        """Whether the velocity source exists only at a sample rate (no continuous-time cell)."""
+        return bool(OBSERVERS.load(Components(observer=self.observer).type_of("observer")).sampled_only)
+
+    def tables(self, w: float) -> dict[str, dict[str, Any]]:
+        """The controller and observer tables at bandwidth ``w`` (rad/s), and the actuator's."""
+        out = {key: dict(getattr(self, key)) for key in TABLES}
+        for name, rule in self.tuned.items():
+            table, _, key = name.partition(".")
+            out[table][key] = rule_value(rule, w)
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "label": self.label,
+            **{k: dict(getattr(self, k)) for k in TABLES},
+            "tuned": dict(self.tuned),
+        }
 
 
-def _backstepping(case: RobotCase, model: Robot) -> BacksteppingController:
-    return BacksteppingController(model, case.Lambda1, case.K1)
+def _flat(tuned: Mapping[str, Any], where: str, prefix: str = "") -> dict[str, str]:
+    """``{"observer": {"L_d": "w"}}`` (TOML's dotted keys) or ``{"observer.L_d": "w"}`` → the latter."""
+    out: dict[str, str] = {}
+    for key, value in tuned.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(_flat(value, where, f"{name}."))
+        elif isinstance(value, str):
+            out[name] = value
+        else:
+            raise ConfigError(f'{where}: tuned \'{name}\' must be a rule such as "w" or "2*w", got {value!r}')
+    return out
 
 
-def _measurement_variance(scenario: Scenario) -> float:
-    step = 2 * np.pi / 2**scenario.encoder_bits if scenario.encoder_bits else 0.0
-    return max(encoder_variance(step, scenario.noise_std), 1e-12)
-
-
-def _pd_gains(case: RobotCase, w: float) -> tuple[np.ndarray, np.ndarray]:
-    """Computed-torque K_p = w Λ1, K_d = Λ1 + w I: error poles at −Λ1 and −w."""
-    lam = case.Lambda1.matrix
-    return lam * w, lam + w * np.eye(lam.shape[0])
-
+_BACKSTEPPING = {"type": "backstepping", "Lambda1": "case:Lambda1", "K1": "case:K1"}
 
 SCHEMES: dict[str, Scheme] = {
     s.name: s
     for s in (
         Scheme(
-            "paper",
-            "paper: backstepping + linear observer",
-            lambda c, m, s, w: (_backstepping(c, m), LinearVelocityObserver(m, w)),
+            "paper", "paper: backstepping + linear observer", _BACKSTEPPING, {"type": "linear"}, {"observer.L_d": "w"}
         ),
+        Scheme("true_velocity", "backstepping + true q̇ (yardstick)", _BACKSTEPPING, {"type": "true_velocity"}),
         Scheme(
-            "true_velocity",
-            "backstepping + true q̇ (yardstick)",
-            lambda c, m, s, w: (_backstepping(c, m), TrueVelocity(m)),
-            tunable=False,
-        ),
-        Scheme(
-            "backward_difference",
-            "backstepping + backward difference",
-            lambda c, m, s, w: (_backstepping(c, m), BackwardDifferenceObserver(m, s.rate)),
-            tunable=False,
-            sampled_only=True,
+            "backward_difference", "backstepping + backward difference", _BACKSTEPPING, {"type": "backward_difference"}
         ),
         Scheme(
             "dirty_derivative",
             "backstepping + dirty derivative",
-            lambda c, m, s, w: (_backstepping(c, m), DirtyDerivativeObserver(m, w)),
+            _BACKSTEPPING,
+            {"type": "dirty_derivative"},
+            {"observer.bandwidth": "w"},
         ),
         Scheme(
             "kalman",
             "backstepping + Kalman filter",
-            lambda c, m, s, w: (
-                _backstepping(c, m),
-                KalmanVelocityObserver.with_bandwidth(m, s.rate, w, _measurement_variance(s)),
-            ),
-            sampled_only=True,
+            _BACKSTEPPING,
+            {"type": "kalman", "measurement_variance": notation.ENCODER_VARIANCE},
+            {"observer.bandwidth": "w"},
         ),
         Scheme(
             "high_gain",
             "saturated backstepping + high-gain observer",
-            lambda c, m, s, w: (TorqueLimited(_backstepping(c, m), c.effort_limits), HighGainObserver(m, 1.0 / w)),
+            _BACKSTEPPING,
+            {"type": "high_gain"},
+            {"observer.epsilon": "1/w"},
+            actuator={"limits": "effort"},
         ),
         Scheme(
             "model_based",
             "backstepping + model-based observer",
-            lambda c, m, s, w: (_backstepping(c, m), ModelBasedObserver(m, 2 * w, w * w)),
+            _BACKSTEPPING,
+            {"type": "model_based"},
+            {"observer.L_p": "2*w", "observer.L_v": "w^2"},
         ),
         Scheme(
             "slotine_li",
             "Slotine–Li + linear observer",
-            lambda c, m, s, w: (SlotineLiController(m, c.Lambda1, c.K1), LinearVelocityObserver(m, w)),
+            {"type": "slotine_li", "Lambda": "case:Lambda1", "K_D": "case:K1"},
+            {"type": "linear"},
+            {"observer.L_d": "w"},
         ),
         Scheme(
             "computed_torque",
             "computed torque + dirty derivative",
-            lambda c, m, s, w: (
-                ComputedTorqueController(m, *_pd_gains(c, SAME_BANDWIDTH)),
-                DirtyDerivativeObserver(m, w),
-            ),
+            {
+                "type": "computed_torque",
+                "K_p": f"case:{SAME_BANDWIDTH:g}*Lambda1",
+                "K_d": f"case:Lambda1 + {SAME_BANDWIDTH:g}",
+            },
+            {"type": "dirty_derivative"},
+            {"observer.bandwidth": "w"},
         ),
         Scheme(
             "pd_gravity",
             "PD + gravity + dirty derivative",
-            lambda c, m, s, w: (
-                PDGravityController(m, c.K1.matrix @ c.Lambda1.matrix, c.K1.matrix),
-                DirtyDerivativeObserver(m, w),
-            ),
+            {"type": "pd_gravity", "K_p": "case:K1*Lambda1", "K_d": "case:K1"},
+            {"type": "dirty_derivative"},
+            {"observer.bandwidth": "w"},
         ),
     )
 }
 
+KEYS = ("label", *TABLES, "tuned")
 
-def resolve_schemes(names: object) -> list[Scheme]:
-    """Schemes by name (all of :data:`SCHEMES` for ``None``)."""
+
+def scheme_from_table(name: str, table: object, where: str = "") -> Scheme:
+    """A :class:`Scheme` from a TOML table (``label``, ``controller``, ``observer``, ``tuned``, ``actuator``)."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}scheme '{name}' must be a table of keys, got {table!r}")
+    for key in table:
+        if key not in KEYS:
+            raise ConfigError(
+                f"{where}scheme '{name}': unknown key '{key}'{did_you_mean(key, KEYS)}; valid keys: {', '.join(KEYS)}"
+            )
+    return Scheme(name=name, **{"label": name, **table})
+
+
+def resolve_schemes(names: object, extra: Mapping[str, Scheme] | None = None) -> list[Scheme]:
+    """Schemes by name, from :data:`SCHEMES` and ``extra`` (e.g. a file's); all of them for ``None``."""
+    known = {**SCHEMES, **(extra or {})}
     if names is None:
-        return list(SCHEMES.values())
+        return list(known.values())
     out = []
     for name in names:  # type: ignore[union-attr]
-        if name not in SCHEMES:
-            raise UnknownNameError(f"unknown scheme '{name}'{did_you_mean(name, SCHEMES)}; known: {', '.join(SCHEMES)}")
-        out.append(SCHEMES[name])
+        if name not in known:
+            raise UnknownNameError(f"unknown scheme '{name}'{did_you_mean(name, known)}; known: {', '.join(known)}")
+        out.append(known[name])
     return out
+
+
+__all__ = [
+    "BANDWIDTH_GRID",
+    "SAME_BANDWIDTH",
+    "SCHEMES",
+    "Scheme",
+    "resolve_schemes",
+    "rule_value",
+    "scheme_from_table",
+]

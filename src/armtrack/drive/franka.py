@@ -239,13 +239,9 @@ def drive(
     )
     if dry_run:
         return None
-    gains = exp.controller_gains()
-    from armtrack.parts.controllers import BacksteppingController
-    from armtrack.parts.observers import LinearVelocityObserver
-
-    ctrl = BacksteppingController(robot, gains["Lambda1"], gains["K1"])
-    obs = LinearVelocityObserver(robot, gains["L_d"], discretization=exp.discretization)
-    tracker = Tracker(robot, exp.trajectory, ctrl, obs, FRANKA_RATE, duration=exp.t_final + TAIL)
+    parts = exp.parts()  # the experiment's [controller] and [observer], built by the registry
+    tracker = Tracker(robot, exp.trajectory, parts["controller"], parts["observer"], FRANKA_RATE,
+                      duration=exp.t_final + TAIL)  # fmt: skip
     try:
         handle.recover_from_errors()
         handle.move(franky.JointMotion(target.tolist(), relative_dynamics_factor=limits.move_speed))

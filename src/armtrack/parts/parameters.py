@@ -94,6 +94,10 @@ def builder(cls: type) -> Callable[..., Any]:
     return getattr(cls, "from_parameters", cls)
 
 
+#: the checked declarations, by class (reading a signature costs more than building most parts)
+_DECLARED: dict[type, dict[str, Parameter]] = {}
+
+
 def declared(cls: type, where: str) -> dict[str, Parameter]:
     """The parameters ``cls`` declares in ``PARAMETERS``, in constructor order, with their defaults.
 
@@ -101,6 +105,12 @@ def declared(cls: type, where: str) -> dict[str, Parameter]:
         PartDeclarationError: no ``PARAMETERS``, a kind that is not a :class:`Kind`, or a
             declaration that does not name exactly the constructor's keyword parameters.
     """
+    if cls not in _DECLARED:
+        _DECLARED[cls] = _declared(cls, where)
+    return dict(_DECLARED[cls])
+
+
+def _declared(cls: type, where: str) -> dict[str, Parameter]:
     kinds = getattr(cls, "PARAMETERS", None)
     name = getattr(cls, "__qualname__", repr(cls))
     if not isinstance(kinds, Mapping):

@@ -1,10 +1,12 @@
 """Where many runs go: local processes, or a Dask cluster.
 
 Both executors apply one task (a picklable function, e.g. a study's
-:func:`armtrack.study.runner.run_chunk` or the empirical region's chunk of initial states) to
-the same items (chunks fixed by the caller) and yield each result as it finishes, in whatever
-order; the caller stores them. They know nothing of what a task simulates, so the analysis and
-every application above it share them. Every worker
+:func:`armtrack.study.runner.run_chunk`, a comparison's :func:`armtrack.compare.runner.run_chunk`
+or the empirical region's chunk of initial states) to the same items (chunks fixed by the
+caller) and yield each result as it finishes, in whatever order; the caller stores them;
+``session()`` keeps one pool (or one Dask client) for several ``map`` calls in a row. They
+know nothing of what a task simulates, so the analysis and every application above it share
+them. Every worker
 simulates with one thread (one BLAS thread, one Pinocchio thread), so the numbers never depend
 on the executor or the number of workers.
 
@@ -22,6 +24,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import uuid
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
@@ -54,10 +57,18 @@ class LocalExecutor:
 
     def map(self, task: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Any]:
         """``task(item)`` for every item, yielded as they finish."""
+        with self.session(len(items)) as session:
+            yield from session.map(task, items)
+
+    @contextmanager
+    def session(self, most: int | None = None) -> Iterator[_PoolSession]:
+        """One pool of processes for several :meth:`map` calls in a row (e.g. the two phases of a
+        comparison), started once; ``most``: no more processes than that many items."""
+        n = self.workers if most is None else min(self.workers, max(1, most))
         with _environment(SINGLE_THREAD_ENV):
-            pool = multiprocessing.get_context("spawn").Pool(min(self.workers, max(1, len(items))), _ignore_sigint)
+            pool = multiprocessing.get_context("spawn").Pool(n, _ignore_sigint)
         try:
-            yield from pool.imap_unordered(task, items)
+            yield _PoolSession(pool)
             pool.close()
         finally:  # normal end, Ctrl-C or an error: no worker outlives the call
             pool.terminate()
@@ -83,15 +94,14 @@ class DaskExecutor:
 
     def map(self, task: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Any]:
         """``task(item)`` for every item, one Dask task each, yielded as they finish."""
-        from distributed import as_completed
+        with self.session() as session:
+            yield from session.map(task, items)
 
+    @contextmanager
+    def session(self, most: int | None = None) -> Iterator[_ClientSession]:
+        """One client (and local cluster) for several :meth:`map` calls in a row."""
         with self._client() as client:
-            futures = [client.submit(task, item, key=f"armtrack-task-{i}", pure=False) for i, item in enumerate(items)]
-            try:
-                for future in as_completed(futures):
-                    yield future.result()
-            finally:
-                client.cancel(futures)
+            yield _ClientSession(client)
 
     @contextmanager
     def _client(self):
@@ -115,6 +125,36 @@ class DaskExecutor:
             dashboard_address=None, silence_logs=40,
         ) as cluster, Client(cluster) as client:  # fmt: skip
             yield client
+
+
+class _PoolSession:
+    """:meth:`LocalExecutor.session`: ``map`` on the session's pool."""
+
+    def __init__(self, pool: Any) -> None:
+        self.pool = pool
+
+    def map(self, task: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Any]:
+        """``task(item)`` for every item, yielded as they finish."""
+        yield from self.pool.imap_unordered(task, items)
+
+
+class _ClientSession:
+    """:meth:`DaskExecutor.session`: ``map`` on the session's client, one Dask task per item."""
+
+    def __init__(self, client: Any) -> None:
+        self.client = client
+
+    def map(self, task: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Any]:
+        """``task(item)`` for every item, yielded as they finish."""
+        from distributed import as_completed
+
+        prefix = f"armtrack-{uuid.uuid4().hex[:12]}"  # keys unique within the client, across maps
+        futures = [self.client.submit(task, item, key=f"{prefix}-{i}", pure=False) for i, item in enumerate(items)]
+        try:
+            for future in as_completed(futures):
+                yield future.result()
+        finally:
+            self.client.cancel(futures)
 
 
 def make_executor(name: str, *, workers: int | None = None, scheduler: str | None = None):

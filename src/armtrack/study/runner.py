@@ -8,8 +8,8 @@ any other chunk runs :meth:`Experiment.simulate` once per run.
 Each worker process keeps the last experiments it built (robot loaded, reference built) in
 :data:`_CACHE`; a run that differs from one already built only in its gains and initial state
 is derived from it (:func:`dataclasses.replace`, which validates again), so a worker loads each
-robot once. In a batch the gains of each run are resolved by
-:func:`~armtrack.experiment.resolve_gain` (K1 ``"mdiag:s"`` at the run's own q0) and runs
+robot once. In a batch each run's controller and observer are built by the registry from the
+experiment's parts with the run's own gains (K1 ``"mdiag:s"`` at the run's own q0), and runs
 sharing an initial state share one experiment.
 
 A row holds ``run_id``, the axis values, ``seed``, ``status`` (``ok``, ``diverged`` or
@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from armtrack.errors import ArmtrackError, DivergenceError
-from armtrack.experiment import GAIN_NAMES, PAPER_GAINS, Experiment, experiment_from_dict, resolve_gain
+from armtrack.experiment import Experiment, experiment_from_dict, resolve_gain
 from armtrack.study.spec import PER_RUN_SECTIONS, Chunk, Run
 
 #: scalar metrics of a row, in column order
@@ -115,22 +115,27 @@ def _shared_key(tables: dict[str, Any], per_run: tuple[str, ...]) -> str:
     return json.dumps({k: v for k, v in tables.items() if k not in per_run}, sort_keys=True, default=str)
 
 
-def _gains(exp: Experiment, tables: dict[str, Any]):
-    """Λ1, K1, L_d of a batched run as :class:`GainSet` (``"mdiag:s"`` at the run's q0)."""
-    from armtrack.gains import GainSet
-
+def _gains(exp: Experiment, tables: dict[str, Any]) -> tuple[Any, Any]:
+    """The controller and observer of a batched run, built by the registry from the
+    experiment's parts and the run's own ``[gains]`` (``"mdiag:s"`` at the run's q0, on the
+    controller's model), as :meth:`Experiment.parts` builds them."""
     given = tables.get("gains", {})
     q0 = exp.initial_state().q
     model = exp.controller_model  # the controller's own model (the plant's, unless [model] says otherwise)
-    gains = {n: resolve_gain(n, given.get(n, PAPER_GAINS[n]), model, q0) for n in GAIN_NAMES}
-    return GainSet(gains["Lambda1"], gains["K1"], gains["L_d"])
+
+    def gain(name: str, value: Any, mass_scaled: bool):
+        return resolve_gain(name, value, model, q0, mass_scaled=mass_scaled)
+
+    run = {"rate": exp.rate, "discretization": exp.discretization}
+    comps = exp.components
+    return comps.build_controller(model, given, gain, run), comps.build_observer(model, given, gain, run)
 
 
 def _batched(built, chunk: Chunk, record_dt, save_series: bool, rows: dict, out: ChunkResult) -> None:
     from armtrack.simulation.batch import simulate_batch
 
     exp0 = built[0][1]
-    gains = [g for _, _, g in built]
+    parts = [p for _, _, p in built]
     states = [exp.initial_state() for _, exp, _ in built]
     tick = time.perf_counter()
     res = simulate_batch(
@@ -139,7 +144,8 @@ def _batched(built, chunk: Chunk, record_dt, save_series: bool, rows: dict, out:
         q0s=np.array([s.q for s in states]),
         v0s=np.array([s.v for s in states]),
         q_hat0s=np.array([s.q_hat for s in states]),
-        gains=gains,
+        controllers=[c for c, _ in parts],
+        observers=[o for _, o in parts],
         t_final=exp0.t_final,
         rate=exp0.rate,
         output_dt=record_dt,
