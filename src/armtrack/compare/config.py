@@ -32,14 +32,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import tomllib
-
-from armtrack._validation import did_you_mean, integer, real
+from armtrack._validation import did_you_mean, integer, real, short
 from armtrack.compare.comparison import Comparison
 from armtrack.compare.robots import CASES
 from armtrack.compare.scenarios import PRESETS, resolve_scenarios, scenario_from_table
 from armtrack.compare.schemes import SCHEMES, resolve_schemes, scheme_from_table
-from armtrack.errors import ArmtrackFileNotFoundError, ConfigError, UnknownNameError
+from armtrack.errors import ConfigError, UnknownNameError
+from armtrack.io.toml import read_toml
 from armtrack.simulation.executors import EXECUTORS
 
 TABLES = ("compare", "output", "schemes", "scenarios")
@@ -59,17 +58,17 @@ def _positive(value: object, key: str, where: str) -> float:
 def read_file(path: str | Path) -> dict[str, Any]:
     """The tables of a compare file, each table's name checked."""
     path = Path(path)
-    if not path.is_file():
-        raise ArmtrackFileNotFoundError(f"compare file not found: {path}")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
-    for key in data:
+    where = f"{path}: "
+    data = read_toml(path, "compare file")
+    for key, value in data.items():
         if key not in TABLES:
-            raise ConfigError(f"{path}: unknown table [{key}]{did_you_mean(key, TABLES)}; valid: {', '.join(TABLES)}")
-        if not isinstance(data[key], dict):
-            raise ConfigError(f"{path}: [{key}] must be a table, got {data[key]!r}")
+            raise ConfigError(f"{where}unknown table [{key}]{did_you_mean(key, TABLES)}; valid: {', '.join(TABLES)}")
+        if not isinstance(value, dict):
+            many = f" of [{key}.NAME] tables" if key in ("schemes", "scenarios") else " with its keys"
+            raise ConfigError(
+                f"{where}[{key}] must be a table, got {type(value).__name__} {short(value)}; write it as a "
+                f"[{key}] section{many}"
+            )
     return data
 
 
