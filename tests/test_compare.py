@@ -250,5 +250,9 @@ def test_a_comparison_is_checked_when_built() -> None:
         Comparison(schemes=("paper", "paper"))
     with pytest.raises(ConfigError, match="executor must be one of local, dask"):
         Comparison(executor="ray")
+    with pytest.raises(ConfigError, match=r"--scheduler applies to --executor dask"):
+        Comparison(scheduler="tcp://127.0.0.1:8786")
+    with pytest.raises(ConfigError, match=r"--scheduler and --workers contradict each other"):
+        Comparison(executor="dask", scheduler="tcp://127.0.0.1:8786", workers=2)
     with pytest.raises(ConfigError, match=r"--plant: \[plant\] \(mujoco\): unknown key 'integrater'"):
         Comparison(plant={"type": "mujoco", "integrater": "euler"})

@@ -340,6 +340,11 @@ def test_command_line_options_are_the_file_sections() -> None:
         "model": {"inertia_scale": 1.2},
     }
     assert component_tables(_args(["--damping", "0.1;0.2"])) == {"plant": {"damping": [0.1, 0.2]}}
+    stages = component_tables(_args(["--sensor", "encoder:bits=12", "--actuator", "actuator:delay=1", "--delay", "2"]))
+    assert stages == {
+        "sensor": {"type": "encoder", "bits": 12, "delay": 2},
+        "actuator": {"type": "actuator", "delay": 1},
+    }
     with pytest.raises(ConfigError, match=r"--damping: \[plant\] damping is also given in --plant"):
         component_tables(_args(["--plant", "pinocchio:damping=1", "--damping", "2"]))
 

@@ -97,6 +97,8 @@ class Comparison:
             )
         if self.executor not in EXECUTORS:
             raise ConfigError(f"Comparison: executor must be one of {', '.join(EXECUTORS)}, got {self.executor!r}")
+        if self.scheduler is not None:
+            make_executor(self.executor, workers=self.workers, scheduler=self.scheduler)  # the contradictions
         _check_plant(self.plant)
 
     @property
