@@ -198,17 +198,23 @@ def _batch(tasks: tuple[Task, ...]) -> list[dict]:
 
 
 def _compiled(robot: Any, run: parts.RunParts, rate: float) -> bool:
-    """Whether the compiled sample period can run these parts (then a batch of them does too:
-    its runs differ only in gains and share the controller's model)."""
-    from armtrack.parts.plants import PinocchioPlant
+    """Whether the compiled sample period can run these parts: the module is built and every
+    part answers its public ``native_form`` (the default plant, the ideal rigid body, always
+    does). A batch of them can then run compiled too: its runs differ only in ω and share the
+    controller's model."""
     from armtrack.simulation import native
 
-    plant = PinocchioPlant.ideal(robot) if run.plant is None else run.plant
+    if native.module() is None:
+        return False
     h = 1.0 / rate
-    plan, _ = native.choose(
-        robot, [run.controller], [run.observer], plant, run.sensor, run.actuator, h, run.substeps, 1, 1e3
-    )
-    return plan is not None
+    forms = [run.controller.native_form(), run.observer.native_form(h)]
+    if run.plant is not None:
+        forms.append(run.plant.native_form())
+    for stage, args in ((run.sensor, (robot,)), (run.actuator, (robot, h))):
+        if stage is not None:
+            form = getattr(stage, "native_form", None)  # a newly registered stage may have none
+            forms.append(None if form is None else form(*args))
+    return all(f is not None for f in forms)
 
 
 def _batch_row(task: Task, res: Any, j: int, settle: float, limits: np.ndarray | None) -> dict:
