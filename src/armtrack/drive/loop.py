@@ -20,6 +20,7 @@ import pinocchio as pin
 
 from armtrack.drive.safety import Monitor, SafetyLimits, shape_command
 from armtrack.errors import ConfigError
+from armtrack.models.friction import FrictionModel
 from armtrack.online import Tracker
 from armtrack.robot import Robot
 from armtrack.simulation.result import SimulationResult
@@ -40,6 +41,8 @@ class DriveLog:
         aborted: the reason the drive stopped early, or ``None``.
         info: checks, settings and counts, JSON-ready.
         joint_names: the robot's joints (the columns, also when no sample was taken).
+        joint_torque: the joint torque the robot reports (``tau_J``) at each sample (N·m),
+            ``(T, nv)``; NaN where none was recorded.
     """
 
     result: SimulationResult
@@ -51,6 +54,11 @@ class DriveLog:
     aborted: str | None
     info: dict[str, Any] = field(default_factory=dict)
     joint_names: tuple[str, ...] = ()
+    joint_torque: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.joint_torque is None:
+            self.joint_torque = np.full(np.shape(self.command), np.nan)
 
 
 @dataclass(frozen=True)
@@ -84,6 +92,10 @@ class FrictionFeedforward:
             )
         return np.array(self.coulomb, dtype=float)
 
+    def model(self, nv: int) -> FrictionModel:
+        """The law f_c tanh(q̇_d / ε) as a :class:`~armtrack.models.friction.FrictionModel` (no damping)."""
+        return FrictionModel((0.0,) * nv, tuple(self.vector(nv).tolist()), self.velocity_scale)
+
 
 class TorqueLoop:
     """The callback of the torque motion; runs in franky's control thread."""
@@ -95,17 +107,20 @@ class TorqueLoop:
         limits: SafetyLimits,
         t_final: float,
         motion,
-        friction: FrictionFeedforward,
+        friction: FrictionModel | FrictionFeedforward,
     ) -> None:
         self.tracker, self.limits, self.t_final, self.motion = tracker, limits, t_final, motion
-        self.f_c, self.inv_eps = friction.vector(robot.nv), 1.0 / friction.velocity_scale
-        self.use_friction = bool(np.any(self.f_c))
+        if isinstance(friction, FrictionFeedforward):
+            friction = friction.model(robot.nv)
+        friction.check_size(robot.nv, f"robot '{robot.name}'")
+        self.friction, self.use_friction = friction, not friction.is_zero
         self.model, self.data = robot.model, robot.model.createData()
         self.effort = robot.effort_limits
         self.monitor = Monitor(limits, tracker.rate)
         n, nv = tracker.capacity, robot.nv
         self.period, self.latency = np.full(n, np.nan), np.full(n, np.nan)
         self.command, self.at_limit = np.full((n, nv), np.nan), np.zeros(n, dtype=bool)
+        self.joint_torque = np.full((n, nv), np.nan)
         self.u = np.zeros(nv)
         self.zero = np.zeros(nv)
         self.started = self.finished = False
@@ -123,12 +138,13 @@ class TorqueLoop:
                 self.started = True
             tau = self.tracker.step(t, q, state.dq)
             if self.use_friction:
-                tau = tau + self.f_c * np.tanh(self.tracker.reference.v * self.inv_eps)
+                tau = tau + self.friction.torque(self.tracker.reference.v)
             g = pin.computeGeneralizedGravity(self.model, self.data, q)
             u, at_limit = shape_command(tau, g, self.u, self.effort, self.limits.max_delta_tau)
             k = self.tracker.n - 1
             lat = time.perf_counter() - tick
             self.period[k], self.latency[k], self.command[k], self.at_limit[k] = dt.to_sec(), lat, u, at_limit
+            self.joint_torque[k] = state.tau_J
             reason = self.monitor.check(q, tau, self.tracker.error_norm, dt.to_sec() if k else 0.0, lat, at_limit)
             if reason is not None:
                 self.abort = f"aborted at t = {t - self.tracker.t0:.3f} s: {reason}"
