@@ -49,6 +49,10 @@ from armtrack.robot import Robot
 FRANKA_RATE = 1000.0
 #: reference and buffers run this long past t_final, while the stop motion takes over (s)
 TAIL = 0.5
+#: longest wall-clock wait for a stop motion to end (s): franky's stop motions end by themselves
+#: within 2 s of the robot's time; this bounds the wait for a robot that stopped answering, and
+#: leaves a simulator slowed down by a busy machine (lockstep clock) the time it needs
+STOP_WAIT = 60.0
 
 
 class DriveError(ArmtrackError, RuntimeError):
@@ -175,29 +179,33 @@ def drive(
     dry_run: bool = False,
     allow_unstable: bool = False,
     log=print,
+    deadlines: bool = True,
 ) -> DriveLog | None:
     """Check (:func:`prepare`), move to the start and track ``exp.trajectory`` (:func:`execute`).
 
     ``exp`` is an :class:`~armtrack.experiment.Experiment` on ``robot`` (sampled at 1 kHz); its
     controller model (``exp.controller_model``: ``robot``, or an identified model) runs the
     controller and observer; ``friction`` is fed forward from the reference (default
-    ``exp.model_friction``, else none).
+    ``exp.model_friction``, else none). ``deadlines`` as for :func:`execute`.
     Returns ``None`` after a dry run, else the :class:`DriveLog` (also when aborted).
 
     Raises:
         SafetyError, ConfigError: a check of :func:`prepare` failed (nothing moved).
     """
     plan = prepare(handle, exp, robot, limits, friction=friction, allow_unstable=allow_unstable, log=log)
-    return None if dry_run else execute(handle, plan, log=log)
+    return None if dry_run else execute(handle, plan, log=log, deadlines=deadlines)
 
 
 #: the signals a drive stops on, and how its log names them
 STOP_SIGNALS = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM"}
 
 
-def execute(handle, plan: DrivePlan, *, log=print) -> DriveLog:
+def execute(handle, plan: DrivePlan, *, log=print, deadlines: bool = True) -> DriveLog:
     """Move to q_d(0), then run the torque loop until t_final, an abort condition, an error,
     Ctrl-C or SIGTERM; hand over to the robot's stop motion; return the log.
+
+    ``deadlines=False`` counts late samples without aborting on them: for a simulator on its
+    own (lockstep) clock, which waits for a late step instead of missing it.
 
     From the first motion command on nothing is raised: whatever ends the drive is in
     :attr:`DriveLog.aborted` (and ``info["signal"]``), so that the caller always writes the log.
@@ -205,7 +213,7 @@ def execute(handle, plan: DrivePlan, *, log=print) -> DriveLog:
     franky = import_franky()
     received: list[int] = []
     previous = _catch_signals(handle, received)
-    loop = TorqueLoop(plan.tracker, plan.robot, plan.limits, plan.exp.t_final, None, plan.friction)
+    loop = TorqueLoop(plan.tracker, plan.robot, plan.limits, plan.exp.t_final, None, plan.friction, deadlines)
     try:
         loop.abort = _move_to_start(handle, franky, plan, received, log)
         if loop.abort is None:
@@ -235,7 +243,7 @@ def _move_to_start(handle, franky, plan: DrivePlan, received: list[int], log) ->
         return f"aborted: the move to the start failed: {type(exc).__name__}: {exc} (the robot may have moved)"
     try:  # a signal: the joint motion's own graceful stop
         handle.move(franky.JointStopMotion(), asynchronous=True)
-        handle.join_motion(timeout=5.0)
+        handle.join_motion(timeout=STOP_WAIT)
     except Exception:
         handle.stop()
     return f"aborted: interrupted ({STOP_SIGNALS[received[0]]}) during the move to the start"
@@ -282,13 +290,13 @@ def _catch_signals(handle, received: list[int]) -> dict[int, Any]:
 
 
 def _stop(handle, franky, limits: SafetyLimits) -> str | None:
-    """Hand over to franky's graceful torque stop and wait (up to 5 s) until the arm rests.
+    """Hand over to franky's graceful torque stop and wait (up to :data:`STOP_WAIT`) until the arm rests.
 
     Returns the error the motion ended with, if any (the arm is stopped by then)."""
     try:
         if handle.poll_motion():
             handle.move(franky.TorqueStopMotion(max_delta_tau=limits.max_delta_tau), asynchronous=True)
-        handle.join_motion(timeout=5.0)
+        handle.join_motion(timeout=STOP_WAIT)
     except Exception as exc:  # the motion already ended with an error: nothing left to stop
         return f"{type(exc).__name__}: {exc}"
     return None
@@ -305,6 +313,7 @@ def _log(tracker: Tracker, loop: TorqueLoop, exp, checks, distance) -> DriveLog:
         "reference_checks": checks,
         "start_distance_rad": distance,
         "late_samples": loop.monitor.late_total,
+        "late_samples_abort": loop.monitor.deadlines,
         "samples_at_torque_limit": loop.monitor.saturated_total,
         "skipped_samples": tracker.skipped,
         "step_latency_us": tracker.latency_stats(),

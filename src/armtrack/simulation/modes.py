@@ -18,7 +18,7 @@ from armtrack.simulation import _validate, native
 from armtrack.simulation import loop as core
 from armtrack.simulation.dense import DenseRecorder
 from armtrack.simulation.initial import InitialState, start_coordinates
-from armtrack.simulation.result import SERIES, SimulationResult
+from armtrack.simulation.result import SERIES, SimulationResult, robot_kinds
 
 
 class _Recorder:
@@ -35,7 +35,9 @@ class _Recorder:
         nv = robot.nv
         arrays = {k: (np.array(v) if v else np.empty((0,) if k == "t" else (0, nv))) for k, v in self.rows.items()}
         cont = tuple(j.kind == "continuous" for j in robot.joints)
-        return SimulationResult(**arrays, joint_names=robot.joint_names, info=info, continuous_joints=cont)
+        return SimulationResult(
+            **arrays, joint_names=robot.joint_names, info=info, continuous_joints=cont, joint_kinds=robot_kinds(robot)
+        )
 
 
 class Loop:
@@ -74,14 +76,14 @@ class Loop:
         bad_s = ~np.isfinite(state)
         if not (bad_x.any() or bad_v.any() or bad_s.any()):
             return
-        names = self.robot.joint_names
+        names, units = self.robot.joint_names, self.robot.units
         if bad_v.any():
             j = int(np.flatnonzero(bad_v)[0])
-            what = f"joint '{names[j]}' velocity reached {v[j]:.3g} rad/s (bound {self.bound:g})"
+            what = f"joint '{names[j]}' velocity reached {v[j]:.3g} {units.joint(j, 'velocity')} (bound {self.bound:g})"
         elif bad_x.any():
             j = int(np.flatnonzero(bad_x)[0])
             what = (
-                f"joint '{names[j]}' moved {x[j]:.3g} rad from its initial position "
+                f"joint '{names[j]}' moved {x[j]:.3g} {units.joint(j)} from its initial position "
                 f"(bound {1e3 * max(1.0, self.bound):g})"
             )
         else:
@@ -145,9 +147,11 @@ def continuous(loop: Loop, t_final, output_dt, rtol, atol, info, report, actuato
     solver = DOP853(rhs, 0.0, y0, t_final, rtol=rtol, atol=atol)
     rec.add(t_out[:1], y0[:, None])
     k = 1
+    info["solver_stats"] = stats = {"steps": 0, "rhs_evaluations": 0}
     while solver.status == "running":
         try:
             solver.step()
+            stats["steps"], stats["rhs_evaluations"] = stats["steps"] + 1, solver.nfev
         except (ValueError, FloatingPointError) as exc:  # pragma: no cover - NaN inside pinocchio
             raise DivergenceError(
                 f"simulation failed at t = {solver.t:.4g} s: {exc}. {hint}",
@@ -321,6 +325,7 @@ class _Series:
             joint_names=robot.joint_names,
             info=info,
             continuous_joints=cont,
+            joint_kinds=robot_kinds(robot),
         )
 
 
