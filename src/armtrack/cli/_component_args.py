@@ -15,8 +15,8 @@ COMPONENT_HELP = f"""\
 loop parts (each as TYPE[:key=value,...]; a value 'a;b;...' is one per joint):
   --controller  {" | ".join(CONTROLLERS.names)}   (default backstepping, the gains of --gains)
   --observer    {" | ".join(OBSERVERS.names)}   (default linear)
-  --plant       {" | ".join(PLANTS.names)}   (default: the ideal rigid body; a --plant or a
-                plant effect reads the URDF's <dynamics damping friction> unless given)
+  --plant       {" | ".join(PLANTS.names)}   (default pinocchio: the arm the URDF describes,
+                its <dynamics damping friction> simulated unless given; ideal: the rigid body alone)
   --sensor      {" | ".join(SENSORS.names)}   (default; its keys also as --encoder-bits, --delay, …)
   --actuator    {" | ".join(ACTUATORS.names)}   (default; its keys also as --torque-limits, …)
   e.g. --controller computed_torque:K_p=100,K_d=20 --observer dirty_derivative:bandwidth=50

@@ -4,19 +4,18 @@ against the position-only alternatives, on ideal and realistic loops.
 
 Writes ``comparison.csv``, ``comparison.json``, ``comparison.md``, ``traces.json``, ``errors_<robot>.png`` and
 ``rms_map.png`` into ``--out`` (default ``armtrack-out/compare``); files there are replaced
-only with ``--force``. Flags override the file's ``[compare]`` table.
+only with ``--force`` (:mod:`armtrack.io.outputs`). Flags override the file's ``[compare]`` table.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import sys
 import time
 from pathlib import Path
 
-from armtrack.errors import ConfigError, OverwriteError
+from armtrack.errors import ConfigError
 from armtrack.io import provenance
 from armtrack.plotting import FORMATS, figure_name
 
@@ -82,29 +81,39 @@ def _comparison(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     """``armtrack compare``."""
+    from armtrack.compare import report
+    from armtrack.io import outputs
+    from armtrack.simulation.executors import available_cores, worker_count
+
+    c, out = _comparison(args)
+    out = Path(out)
+    figures = ["rms_map", *(f"errors_{r}" for r in c.robots)]
+    names = [*report.FILES, *(figure_name(stem, args.format) for stem in figures)]
+    n_cells = len(c.robots) * len(c.schemes) * len(c.scenarios)
+    if c.scheduler is None:  # never more processes than runs of the first phase, nor than the memory holds
+        c = dataclasses.replace(c, workers=worker_count(c.workers, tasks=_first_phase_runs(c), what="--workers"))
+    where = _where(c, available_cores())
+    with outputs.output_folder(out, files=names, overwrite=args.force) as folder:
+        print(f"armtrack compare: {len(c.robots)} robot(s) × {len(c.schemes)} schemes × "
+              f"{len(c.scenarios)} scenarios = {n_cells} cells, on {where}", file=sys.stderr)  # fmt: skip
+        paths, elapsed = _compare(c, folder, args)
+    print((out / "comparison.md").read_text())
+    print(f"{n_cells} cells in {elapsed:.1f} s on {where}; wrote " + ", ".join(str(p) for p in paths),
+          file=sys.stderr)  # fmt: skip
+    return 0
+
+
+def _first_phase_runs(c) -> int:
+    per_cell = sum(1 + (len(c.grid) if scheme.tunable else 0) for scheme in c.schemes)
+    return len(c.robots) * len(c.scenarios) * per_cell
+
+
+def _compare(c, folder, args: argparse.Namespace) -> tuple[list[Path], float]:
+    """Run the comparison and write its files together (a killed run leaves none of them)."""
     from armtrack.compare import report, run_comparison
     from armtrack.compare.figures import write_figures
     from armtrack.io.progress import ProgressLine
-    from armtrack.simulation.executors import available_cores
 
-    comparison, out = _comparison(args)
-    out = Path(out)
-    figures = ["rms_map", *(f"errors_{r}" for r in comparison.robots)]
-    names = [*report.FILES, *(figure_name(stem, args.format) for stem in figures)]
-    taken = [n for n in names if (out / n).exists()]
-    if taken and not args.force:
-        raise OverwriteError(f"{out} already holds {', '.join(taken)}; pass --force to replace them, or choose --out")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"--out {out}: cannot create the folder ({exc.strerror}); choose another") from exc
-    if not os.access(out, os.W_OK):
-        raise ConfigError(f"--out {out}: the folder is not writable; choose another")
-    c = comparison
-    where = _where(c, available_cores())
-    n_cells = len(c.robots) * len(c.schemes) * len(c.scenarios)
-    print(f"armtrack compare: {len(c.robots)} robot(s) × {len(c.schemes)} schemes × "
-          f"{len(c.scenarios)} scenarios = {n_cells} cells, on {where}", file=sys.stderr)  # fmt: skip
     progress = None if args.no_progress else ProgressLine("compare")
     t0 = time.perf_counter()
     rows = run_comparison(c, progress=progress)
@@ -116,11 +125,9 @@ def run(args: argparse.Namespace) -> int:
         "elapsed_s": round(elapsed, 1),
         provenance.KEY: provenance.provenance(seed=c.meta.get("seed")),
     }
-    paths = report.write_all(rows, meta, out) + write_figures(rows, out, args.format)
-    print((out / "comparison.md").read_text())
-    print(f"{n_cells} cells in {elapsed:.1f} s on {where}; wrote " + ", ".join(str(p) for p in paths),
-          file=sys.stderr)  # fmt: skip
-    return 0
+    with folder.transaction():
+        paths = report.write_all(rows, meta, folder) + write_figures(rows, folder, args.format)
+    return paths, elapsed
 
 
 def _where(c, cores: int) -> str:

@@ -27,6 +27,7 @@ from armtrack.experiment import (
     check_outputs,
     experiment_from_dict,
     load_experiment,
+    open_outputs,
     parse_gains,
     run_experiment,
 )
@@ -180,10 +181,14 @@ def _execute(exp: Experiment, args: argparse.Namespace) -> int:
     check_outputs(out, overwrite=args.force, extra=[args.html] if args.html is not None else [], fmt=exp.figure_format)
     if viz is not None:
         exp.robot.visual_model()  # so are missing meshes
-    _log.info("%s", _headline(exp))
-    result, summary = run_experiment(exp, out, overwrite=args.force, progress=args.progress)
-    for line in debug_lines(exp, result.info):
-        _log.debug("%s", line)
+    with open_outputs(out, overwrite=args.force, fmt=exp.figure_format) as folder:  # locked while the run lasts
+        _log.info("%s", _headline(exp))
+        note = exp.components.urdf_effects_note(exp.robot)
+        if note is not None:
+            _log.info("%s", note)
+        result, summary = run_experiment(exp, folder, progress=args.progress)
+        for line in debug_lines(exp, result.info):
+            _log.debug("%s", line)
     print(format_summary(summary, out))
     if args.html is not None:
         path = viz.export_html(exp.robot, result, args.html, overwrite=args.force)

@@ -5,17 +5,17 @@ A scheme's or scenario's tables are the ``[controller]``, ``[observer]``, ``[pla
 registry. A comparison runs them on every robot, so a few values may be written for "the arm
 at hand"; they are replaced, for each robot, before the tables are built:
 
-==========================  ========================================================================
-written                     value for the robot case (:class:`~armtrack.compare.robots.RobotCase`)
-==========================  ========================================================================
-``"case:EXPR"``             the case's gains: ``EXPR`` of ``Lambda1`` (1/s), ``K1`` (N·m·s/rad), both ``(nv, nv)``,
-                            numbers, ``*`` (matrix product, or scaling) and ``+`` (a number c in a
-                            sum is c·I), e.g. ``"case:K1*Lambda1"``, ``"case:Lambda1 + 30"``
-``"effort"``, ``"effort:s"``  s × the case's effort limits τ_max ``(nv,)`` (N·m; s = 1 by default)
-``"cycle:a;b;…"``           a, b, … repeated over the joints (``"cycle:1.2;0.8"``: 1.2, 0.8, 1.2 …)
-``"encoder_variance"``      the scenario sensor's reading-error variance Δ²/12 + σ² per joint
-                            (rad²; at least 1e-12, 1e-12 without a sensor): for a Kalman filter's R
-==========================  ========================================================================
+==============================  ========================================================================
+written                         value for the robot case (:class:`~armtrack.compare.robots.RobotCase`)
+==============================  ========================================================================
+``"case:EXPR"``                 the case's gains: ``EXPR`` of ``Lambda1`` (1/s), ``K1`` (N·m·s/rad), both ``(nv, nv)``,
+                                numbers, ``*`` (matrix product, or scaling) and ``+`` (a number c in a
+                                sum is c·I), e.g. ``"case:K1*Lambda1"``, ``"case:Lambda1 + 30"``
+``"effort"``, ``"effort:s"``    s × the case's effort limits τ_max ``(nv,)`` (N·m; s = 1 by default)
+``"cycle:a;b;…"``               a, b, … repeated over the joints (``"cycle:1.2;0.8"``: 1.2, 0.8, 1.2 …)
+``"encoder_variance"``          the scenario sensor's reading-error variance Δ²/12 + σ² per joint
+                                (rad²; at least 1e-12, 1e-12 without a sensor): for a Kalman filter's R
+==============================  ========================================================================
 """
 
 from __future__ import annotations

@@ -1,5 +1,6 @@
 """Figures as files: :func:`save_figure` (PNG, PDF or SVG, never replacing a file without
-``overwrite``, never through a symbolic link), the file names of figures and whether a file was
+``overwrite``, never through a symbolic link, atomically; :func:`write_figure` into an output
+folder's file), the file names of figures and whether a file was
 written by armtrack (its metadata).
 
 The figures themselves are drawn by :mod:`armtrack.plotting` (which re-exports these names);
@@ -9,10 +10,10 @@ this module needs no matplotlib import of its own.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from armtrack.errors import ConfigError
-from armtrack.io.outputs import replaceable
+from armtrack.io.outputs import atomic_file
 
 #: resolution of saved raster figures (dots per inch)
 DPI = 150
@@ -24,17 +25,16 @@ _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 def save_figure(fig: Any, path: str | Path, *, overwrite: bool = False) -> Path:
-    """Save ``fig`` at ``path`` as PNG (150 dpi, Agg renderer), PDF or SVG, chosen by its suffix.
+    """Save ``fig`` at ``path`` as PNG (150 dpi, Agg renderer), PDF or SVG, chosen by its suffix,
+    atomically (a temporary file renamed once whole, see :func:`armtrack.io.outputs.atomic_file`).
 
-    The file's metadata name armtrack (a PNG's ``Software`` text chunk, a PDF's or SVG's
-    ``Creator``), see :func:`saved_by_armtrack`.
+    Missing parent folders are created. The file's metadata name armtrack (a PNG's
+    ``Software`` text chunk, a PDF's or SVG's ``Creator``), see :func:`saved_by_armtrack`.
 
     Raises:
-        OverwriteError: ``path`` exists and ``overwrite`` is false.
+        OverwriteError: ``path`` exists and ``overwrite`` is false, or is a symbolic link.
         ConfigError: ``path`` does not end in ``.png``, ``.pdf`` or ``.svg``.
     """
-    from armtrack._version import __version__
-
     path = Path(path)
     fmt = path.suffix.lower().lstrip(".")
     if fmt not in FORMATS:
@@ -42,12 +42,21 @@ def save_figure(fig: Any, path: str | Path, *, overwrite: bool = False) -> Path:
             f"save_figure writes {', '.join(FORMATS)} files; give a path ending in "
             f"{', '.join('.' + f for f in FORMATS)}, got {str(path)!r}"
         )
-    path = replaceable(path, overwrite=overwrite)
+    path.parent.mkdir(parents=True, exist_ok=True)  # e.g. armtrack-out/ on a fresh clone
+    with atomic_file(path, overwrite=overwrite) as fh:
+        write_figure(fig, fh, fmt)
+    return path
+
+
+def write_figure(fig: Any, fh: IO[bytes], fmt: str) -> None:
+    """Render ``fig`` into the binary file object ``fh`` as :func:`save_figure` does (``fmt``
+    one of :data:`FORMATS`): an output folder's ``folder.file(name)`` for instance."""
+    from armtrack._version import __version__
+
     stamp = f"{SOFTWARE} {__version__}"
     metadata = {"Software": stamp} if fmt == "png" else {"Creator": stamp}
     backend = "agg" if fmt == "png" else None
-    fig.savefig(path, format=fmt, dpi=DPI, backend=backend, bbox_inches="tight", metadata=metadata)
-    return path
+    fig.savefig(fh, format=fmt, dpi=DPI, backend=backend, bbox_inches="tight", metadata=metadata)
 
 
 def figure_name(stem: str, fmt: str = "png") -> str:
@@ -92,4 +101,4 @@ def saved_by_armtrack(path: str | Path) -> bool:
         return False
 
 
-__all__ = ["DPI", "FORMATS", "SOFTWARE", "figure_name", "save_figure", "saved_by_armtrack"]
+__all__ = ["DPI", "FORMATS", "SOFTWARE", "figure_name", "save_figure", "saved_by_armtrack", "write_figure"]

@@ -41,6 +41,7 @@ import pinocchio as pin
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
 from armtrack.parts.chart import JointChart
+from armtrack.parts.compiled import PinocchioPlantForm, changes_rule
 from armtrack.parts.parameters import Kind, declare
 from armtrack.parts.plants.base import Plant, PlantBatch, PlantRun
 from armtrack.robot import Robot
@@ -113,8 +114,8 @@ class PinocchioPlant(Plant):
 
     @classmethod
     def ideal(cls, robot: Robot) -> PinocchioPlant:
-        """The rigid-body arm of eq. (1) only: b = f_c = I_a = 0, no disturbance."""
-        return cls(robot, damping=0.0, friction=0.0, armature=0.0)
+        """The rigid-body arm of eq. (1) only: b = f_c = I_a = 0, no disturbance (an :class:`IdealPlant`)."""
+        return IdealPlant(robot)
 
     # ------------------------------------------------------------------ dynamics
     def tau_ext(self, t: float) -> np.ndarray | None:
@@ -166,35 +167,33 @@ class PinocchioPlant(Plant):
         dt = h / substeps
         if lam * dt > RK4_STIFFNESS_LIMIT:
             need = int(np.ceil(lam * h / RK4_STIFFNESS_LIMIT))
-            v_s = float(np.max(self.friction)) / max(
-                RK4_STIFFNESS_LIMIT * m_min / dt - float(np.max(self.damping)), 1e-300
+            room = RK4_STIFFNESS_LIMIT * m_min / dt - float(np.max(self.damping))
+            v_s = float(np.max(self.friction)) / room if room > 0 else None
+            slower = (
+                f"or friction_velocity ≥ {v_s:.3g} rad/s (a key of the plant: [plant] friction_velocity)"
+                if v_s is not None
+                else "(the damping alone is too stiff for this step: a larger friction_velocity cannot help)"
             )
             raise ConfigError(
                 f"PinocchioPlant: the friction model is too stiff for RK4 at dt = {dt:g} s: its rate "
                 f"λ = (f_c/v_s + b)/m_min = {lam:.4g} 1/s gives λ·dt = {lam * dt:.3g} > {RK4_STIFFNESS_LIMIT} "
                 f"(m_min = {m_min:.4g} kg·m² at the start). Use substeps ≥ {need} "
-                "(simulate(..., substeps=N); [simulation] substeps = N in an experiment file), "
-                f"or friction_velocity ≥ {v_s:.3g} rad/s (a key of the plant: [plant] friction_velocity)"
+                "(simulate(..., substeps=N); [simulation] substeps = N in an experiment file), " + slower
             )
 
-    def native_form(self) -> dict | None:
+    def native_form(self) -> PinocchioPlantForm | None:
         """The RK4 hold for the compiled sample period: the model (armature included), b, f_c,
         v_s and a constant τ_ext; None for a disturbance given as a function of time."""
-        own = PinocchioPlant
-        if (
-            self._tau_ext is not None
-            or type(self).step is not own.step
-            or type(self).forward_dynamics is not own.forward_dynamics
-        ):
+        methods = ("step", "start", "start_batch", "forward_dynamics", "joint_torque", "friction_torque")
+        if self._tau_ext is not None or changes_rule(self, PinocchioPlant, *methods):
             return None
-        return {
-            "model": self.model,
-            "has_friction": self.has_friction,
-            "damping": self.damping,
-            "friction": self.friction,
-            "friction_velocity": self.friction_velocity,
-            "disturbance": self._tau_ext_const,
-        }
+        return PinocchioPlantForm(
+            model=self.model,
+            damping=self.damping,
+            friction=self.friction,
+            friction_velocity=self.friction_velocity,
+            disturbance=self._tau_ext_const,
+        )
 
     def describe(self) -> dict:
         d: dict = {"type": "pinocchio", "ideal": self.is_ideal}
@@ -213,6 +212,20 @@ class PinocchioPlant(Plant):
                     else self._tau_ext_const.tolist()  # type: ignore[union-attr]
                 )
         return d
+
+
+class IdealPlant(PinocchioPlant):
+    """The rigid-body arm of eq. (1) alone: b = f_c = I_a = 0 and no disturbance, whatever the
+    URDF's ``<dynamics>`` says (``[plant] type = "ideal"``, ``--plant ideal``; the paper's plant).
+
+    Args:
+        robot: the plant's model; only its inertias are used.
+    """
+
+    PARAMETERS = declare()
+
+    def __init__(self, robot: Robot) -> None:
+        super().__init__(robot, damping=0.0, friction=0.0, armature=0.0)
 
 
 def _nonneg(x: object, n: int, name: str, names) -> np.ndarray:
