@@ -160,7 +160,9 @@ def test_a_chunk_of_omegas_is_one_lockstep_batch_with_the_single_runs_numbers(sc
 
 
 def test_a_chunk_without_compiled_parts_runs_its_tasks_one_by_one() -> None:
-    tasks = tuple(Task("paper_arm", "model_based", PRESETS["sampled"], w, "tuning") for w in (30.0, 100.0))
+    pytest.importorskip("mujoco")  # MuJoCo's plant has no compiled form (every observer now has one)
+    plant = {"type": "mujoco"}
+    tasks = tuple(Task("paper_arm", "model_based", PRESETS["sampled"], w, "tuning", plant=plant) for w in (30.0, 100.0))
     rows = [row for _, row in run_chunk(tasks)]
     assert all("lockstep" not in r for r in rows)
     assert [r["rms_error"] for r in rows] == [run_task(t)["rms_error"] for t in tasks]

@@ -119,6 +119,7 @@ COMPONENT_KEYS: dict[tuple[str, str], dict[str, tuple[str, str]]] = {
     ("observer", "backward_difference"): {"rate": ("Hz", "the sampling rate (default: the run's rate)")},
     ("observer", "kalman"): {
         "rate": ("Hz", "the sampling rate (default: the run's rate)"),
+        "bandwidth": ("rad/s", "ω: the error poles' radius, q_a = ω⁴ R h (instead of accel_density)"),
         "accel_density": ("rad²/s³ (m²/s³)", f"q_a of the white-noise-acceleration model, {PER_JOINT}"),
         "measurement_variance": ("rad² (m²)", f"R, the variance of a measured position, {PER_JOINT}"),
     },
