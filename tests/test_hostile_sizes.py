@@ -153,12 +153,12 @@ def test_a_batch_too_large_to_record_is_refused_before_its_runs_are_built(paper)
 def test_compare_delays_longer_than_its_runs_are_refused_before_any_cell(tmp_path, snapshot, capsys):
     study = tmp_path / "compare.toml"
     study.write_text('[compare]\nrobots = ["paper_arm"]\nschemes = ["paper"]\nscenarios = ["late"]\n'
-                     '[scenarios.late]\nrate = 1000.0\nsensor_delay = 1000000000\n')  # fmt: skip
+                     '[scenarios.late]\nrate = 1000.0\nsensor = { delay = 1000000000 }\n')  # fmt: skip
     before = snapshot(tmp_path)
     code = main(["compare", str(study), "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert code == 2, err
-    assert "sensor_delay = 1000000000 samples" in err and "at most" in err, err
+    assert "sensor delay = 1000000000 samples" in err and "at most" in err, err
     assert "cells, on" not in err  # refused before any cell ran
     assert snapshot(tmp_path) == before
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from armtrack.cli import main
-from armtrack.compare.config import load_study as load_compare
+from armtrack.compare.config import load_comparison as load_compare
 from armtrack.errors import ConfigError
 from armtrack.experiment import load_experiment
 from armtrack.io.toml import MAX_TOML_DEPTH, nesting_depth, read_toml, tomllib

@@ -119,6 +119,7 @@ COMPONENT_KEYS: dict[tuple[str, str], dict[str, tuple[str, str]]] = {
     ("observer", "backward_difference"): {"rate": ("Hz", "the sampling rate (default: the run's rate)")},
     ("observer", "kalman"): {
         "rate": ("Hz", "the sampling rate (default: the run's rate)"),
+        "bandwidth": ("rad/s", "ω: the error poles' radius, q_a = ω⁴ R h (instead of accel_density)"),
         "accel_density": ("rad²/s³ (m²/s³)", f"q_a of the white-noise-acceleration model, {PER_JOINT}"),
         "measurement_variance": ("rad² (m²)", f"R, the variance of a measured position, {PER_JOINT}"),
     },
@@ -135,6 +136,19 @@ COMPONENT_KEYS: dict[tuple[str, str], dict[str, tuple[str, str]]] = {
         "disturbance": ("N·m (N)", f"a constant external torque τ_ext, {PER_JOINT}"),
     },
     ("plant", "ideal"): {},
+    ("sensor", "encoder"): {
+        "bits": ("bits", "encoder resolution 2π/2^bits per revolution (give one of bits, counts_per_rev, resolution)"),
+        "counts_per_rev": ("counts", "counts per revolution (over the travel of a prismatic joint)"),
+        "resolution": ("rad (m)", f"the quantisation step, {PER_JOINT}"),
+        "noise": ("rad (m)", f"standard deviation of white measurement noise, {PER_JOINT}"),
+        "delay": ("samples", "measurement delay"),
+        "seed": ("—", "seed of the noise"),
+    },
+    ("actuator", "actuator"): {
+        "limits": ("N·m (N)", f"torque saturation: 'urdf' (the URDF's effort limits), 'none', or {PER_JOINT}"),
+        "rate_limit": ("N·m/s (N/s)", f"largest change of torque per second, {PER_JOINT}"),
+        "delay": ("samples", "command delay"),
+    },
     ("plant", "mujoco"): {
         "damping": ("N·m·s/rad (N·s/m)", f"MuJoCo's joint damping, {PER_JOINT}"),
         "friction": ("N·m (N)", f"MuJoCo's frictionloss (dry friction), {PER_JOINT}"),
@@ -257,12 +271,13 @@ class TomlDirective(Directive):
 
 
     def _component(self, section: str) -> nodes.section:
-        """``[controller]``, ``[observer]``, ``[plant]``: one table per ``type``, from the registry;
-        ``[sensor]``, ``[actuator]``, ``[model]``: their keys, from :mod:`armtrack.parts.build`."""
+        """``[controller]``, ``[observer]``, ``[plant]``, ``[sensor]``, ``[actuator]``: one table per
+        ``type``, from the registry (the kinds the parts declare); ``[model]``: its keys, from
+        :mod:`armtrack.parts.build`."""
         from armtrack.parts import build, registry
 
         node = _section(f"[{section}]", f"toml-{section}", self.state.document)
-        reg = {"controller": registry.CONTROLLERS, "observer": registry.OBSERVERS, "plant": registry.PLANTS}
+        reg = registry.REGISTRIES
         if section in reg:
             default = build.DEFAULT_TYPES.get(section)
             node += nodes.paragraph(text=f"type = one of {', '.join(reg[section].names)} (default {default}); "
@@ -275,9 +290,7 @@ class TomlDirective(Directive):
                 sub += _table(head, rows) if rows else nodes.paragraph(text="No keys.")
                 node += sub
         else:
-            keys = {"sensor": build.SENSOR_KEYS, "actuator": build.ACTUATOR_KEYS,
-                    "model": build.MODEL_KEYS}[section]  # fmt: skip
-            node += nodes.paragraph(text=f"Keys: {', '.join(keys)} (see armtrack.parts.build).")
+            node += nodes.paragraph(text=f"Keys: {', '.join(build.MODEL_KEYS)} (see armtrack.parts.build).")
         return node
 
 
@@ -295,7 +308,7 @@ def _component_rows(role: str, name: str, registry) -> list[list[str]]:
     rows = []
     for key, par in params.items():
         unit, meaning = documented[key]
-        rows.append([key, par.kind, _default_text(key, par, values, unit), unit, meaning])
+        rows.append([key, par.kind.value, _default_text(key, par, values, unit), unit, meaning])
     return rows
 
 

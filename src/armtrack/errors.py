@@ -75,6 +75,10 @@ class ConfigError(ArmtrackError, ValueError):
     """An experiment file or command-line specification is invalid."""
 
 
+class PartDeclarationError(ArmtrackError, TypeError):
+    """A part offered to the registry does not declare its parameters and their kinds."""
+
+
 class ArgumentError(ArmtrackError, TypeError):
     """A function was called with a keyword argument it does not take."""
 
@@ -140,6 +144,7 @@ __all__ = [
     "NonFiniteError",
     "OutputError",
     "OverwriteError",
+    "PartDeclarationError",
     "PlantMismatchError",
     "ShapeError",
     "TrajectoryError",

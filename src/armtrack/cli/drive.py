@@ -308,8 +308,7 @@ def _outputs_after(args, exp, tables, outcome, folder, attempt) -> dict[str, Any
     attempt("trajectory.csv", trajectory)
     model_tables = {k: v for k, v in tables.items() if k != "robot"}
     model_tables = {"description": tables.get("description", ""), "robot": {"urdf": "robot.urdf"}, **model_tables}
-    # the gains as the drive resolved them (K1 = "mdiag:..." would otherwise use the new q0)
-    model_tables["gains"] = {name: gain.to_list() for name, gain in exp.controller_gains().items()}
+    _resolved_gains(exp, model_tables)
     model_tables["trajectory"] = _absolute_paths(tables["trajectory"], args.experiment.parent)
     # "its model" is the rigid body the controller's eq. (14) assumes: without a [plant] table the
     # model run is ideal (the URDF's own <dynamics> friction would be stiff for RK4 at the drive's dt)
@@ -369,6 +368,21 @@ def _summary(args, exp, outcome, model_info, limits, extra, written, failed, not
 
 def _json_bytes(summary: dict[str, Any]) -> bytes:
     return (json.dumps(_jsonable(summary), indent=2) + "\n").encode()
+
+
+def _resolved_gains(exp, tables: dict[str, Any]) -> None:
+    """Λ1, K1 and L_d as the drive resolved them (K1 = "mdiag:..." would otherwise use the model
+    run's new q0), in ``[gains]`` for the backstepping controller and the linear observer that
+    take them (and out of their own tables); other parts keep their tables as written."""
+    comps, gains = exp.components, exp.controller_gains()
+    resolved: dict[str, Any] = {}
+    for role, kind, names in (("controller", "backstepping", ("Lambda1", "K1")), ("observer", "linear", ("L_d",))):
+        if comps.type_of(role) != kind:
+            continue
+        resolved.update({n: gains[n].to_list() for n in names})
+        if role in tables:
+            tables[role] = {k: v for k, v in tables[role].items() if k not in names}
+    tables["gains"] = resolved
 
 
 def _absolute_paths(table: dict[str, Any], base: Path) -> dict[str, Any]:

@@ -157,13 +157,11 @@ def prepare(
     checks = check_reference(robot, exp.trajectory, exp.t_final + TAIL, limits)
     target = robot.to_coordinates(exp.initial_state().q)
     distance = check_start(robot, np.array(handle.state.q, dtype=float), target, limits)
-    gains = exp.controller_gains()
-    from armtrack.parts.controllers import BacksteppingController
-    from armtrack.parts.observers import LinearVelocityObserver
-
-    model = exp.controller_model  # the robot's URDF, or an identified model ([model], --model)
-    ctrl = BacksteppingController(model, gains["Lambda1"], gains["K1"])
-    obs = LinearVelocityObserver(model, gains["L_d"], discretization=exp.discretization)
+    # the experiment's [controller] and [observer], built by the registry on the controller's model
+    # (the robot's URDF, or an identified one: [model], --model); the drive feeds friction forward itself
+    model = exp.controller_model
+    parts = exp.parts(friction_feedforward=False)
+    ctrl, obs = parts["controller"], parts["observer"]
     stability = check_sampled_loop(model, ctrl, obs, exp.trajectory, FRANKA_RATE, exp.t_final, allow_unstable)
     tracker = Tracker(model, exp.trajectory, ctrl, obs, FRANKA_RATE, duration=exp.t_final + TAIL)
     log(

@@ -4,12 +4,14 @@ The file is an ``armtrack run`` experiment without ``[robot]`` (the robot brings
 plus a ``[drive]`` table: the safety limits (:class:`~armtrack.drive.safety.SafetyLimits`) and
 the friction feedforward (:class:`~armtrack.drive.franka.FrictionFeedforward`). Refused here,
 with the file, the key, the value and the fix: a section that is not a table
-(``simulation = 5``), an unknown section or key, ``[simulation] mode`` other than sampled,
+(``simulation = 5``), an unknown section or key, ``[plant]``, ``[sensor]`` or ``[actuator]``
+(the robot's own arm, encoders and drives act), ``[simulation] mode`` other than sampled,
 ``[output] dir`` that is not a string, a ``[drive]`` value of the wrong type
 (``friction_velocity_scale = "fast"``, ``friction_feedforward = 5``) or range, and a
 ``friction_feedforward`` without one value per joint of a Franka arm (:data:`FRANKA_JOINTS`).
-The rest of the experiment (reference, gains, initial state) is checked on the robot's model
-once connected, before the first motion (:func:`armtrack.drive.franka.prepare`).
+The rest of the experiment (reference, gains, initial state, the ``[controller]`` and
+``[observer]`` built by the registry) is checked on the robot's model once connected, before
+the first motion (:func:`armtrack.drive.franka.prepare`).
 """
 
 from __future__ import annotations
@@ -50,6 +52,10 @@ class DriveFile:
     velocity_scale_given: bool = False
 
 
+#: the sections that describe a simulated loop's plant and stages, which a robot brings itself
+SIMULATED = ("plant", "sensor", "actuator")
+
+
 def read_drive_file(path: str | Path) -> DriveFile:
     """Read and check a drive's experiment file (module docstring); nothing connects.
 
@@ -62,6 +68,12 @@ def read_drive_file(path: str | Path) -> DriveFile:
     where = path.name
     if "robot" in data:
         raise ConfigError(f"{where}: remove [robot]: armtrack drive builds its model from the URDF the robot reports")
+    simulated = [f"[{k}]" for k in SIMULATED if k in data]
+    if simulated:
+        raise ConfigError(
+            f"{where}: remove {', '.join(simulated)}: on a robot the arm, its encoders and its drives are real "
+            "(the drive's own limits are the [drive] table's)"
+        )
     known = (*SECTIONS, "drive")
     for key, value in data.items():
         if key in TOP_LEVEL_KEYS:

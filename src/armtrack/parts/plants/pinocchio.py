@@ -42,6 +42,7 @@ import armtrack._validation as _validation
 from armtrack.errors import ConfigError
 from armtrack.parts.chart import JointChart
 from armtrack.parts.compiled import PinocchioPlantForm, changes_rule
+from armtrack.parts.parameters import Kind, declare
 from armtrack.parts.plants.base import Plant, PlantBatch, PlantRun
 from armtrack.robot import Robot
 
@@ -66,6 +67,15 @@ class PinocchioPlant(Plant):
 
     Use :meth:`ideal` for the rigid-body arm alone (all effects zero, whatever the URDF says).
     """
+
+    #: constructor parameters and how a file writes them (armtrack.parts.parameters)
+    PARAMETERS = declare(
+        damping=Kind.PER_JOINT,
+        friction=Kind.PER_JOINT,
+        friction_velocity=Kind.NUMBER,
+        armature=Kind.PER_JOINT,
+        disturbance=Kind.PER_JOINT,
+    )
 
     def __init__(
         self,
@@ -213,6 +223,8 @@ class IdealPlant(PinocchioPlant):
     Args:
         robot: the plant's model; only its inertias are used.
     """
+
+    PARAMETERS = declare()
 
     def __init__(self, robot: Robot) -> None:
         super().__init__(robot, damping=0.0, friction=0.0, armature=0.0)
