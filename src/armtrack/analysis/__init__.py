@@ -11,16 +11,15 @@
   sampled (zero-order-hold) loop and its largest stable period.
 """
 
+from armtrack.analysis.certificate import Certificate
+from armtrack.analysis.certification import certify, paper_certificate_summary
 from armtrack.analysis.conditions import (
     FORMS,
-    Certificate,
     Conditions,
     GainSet,
-    certify,
     check_conditions,
     error_coordinates,
     lyapunov_V,
-    paper_certificate_summary,
     required_k_m,
     required_l_m,
 )

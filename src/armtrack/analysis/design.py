@@ -29,14 +29,16 @@ from scipy.optimize import minimize_scalar
 
 import armtrack._validation as _validation
 from armtrack.errors import ConditionError, ConfigError
-from armtrack.gains import Gain
+from armtrack.gains import Gain, _num
 from armtrack.parts.controllers import BacksteppingController
 from armtrack.parts.observers import LinearVelocityObserver
 from armtrack.robot import Robot
 from armtrack.simulation import SimulationResult, simulate
 from armtrack.trajectories import Trajectory
 
-from .conditions import Certificate, GainSet, _num, certify, check_conditions, required_k_m, required_l_m
+from .certificate import Certificate
+from .certification import certify
+from .conditions import GainSet, check_conditions, required_k_m, required_l_m
 from .constants import DEFAULT_SAMPLES, RobotConstants, robot_constants
 from .sampled import SampledCheck, sampled_loop_check
 
