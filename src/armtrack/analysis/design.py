@@ -169,6 +169,77 @@ def _largest_v0(constants: RobotConstants, lam: float, v_M: float, max_gain: flo
     return float(-res.fun), float(res.x)
 
 
+def _checked_lambda(Lambda1: float) -> float:
+    """λ of Λ1 = λ I (1/s), which condition 1 needs above 1."""
+    lam = _validation.real(Lambda1, "Lambda1", expected="λ of Λ1 = λ I (1/s)")
+    if lam <= 1.0:
+        raise ConditionError(
+            f"condition 1 needs λ_m > 1 and Λ1 = {Lambda1!r} I does not satisfy it; choose Lambda1 > 1 "
+            f"(default {DEFAULT_LAMBDA})"
+        )
+    return lam
+
+
+def _design_steps(
+    constants: RobotConstants,
+    v0_text: str,
+    V0: float,
+    v_M: float,
+    t_final: float,
+    lam: float,
+    safety: float,
+    k: tuple[float, float],
+    ell: tuple[float, float],
+) -> tuple[str, ...]:
+    """The design's steps in words: ``k`` and ``ell`` are (root, chosen value) of K1 and L_d."""
+    m_m, m_M, c_M = constants.m_m, constants.m_M, constants.c_M
+    (k_root, k_val), (l_root, l_val) = k, ell
+    eta = m_M * lam**2
+    return (
+        f"radius: {v0_text}; v_M = {_num(v_M)} rad/s over [0, {_num(t_final)}] s; "
+        f"m_m = {_num(m_m)}, m_M = {_num(m_M)}, c_M = {_num(c_M)}",
+        f"condition 1: λ = {_num(lam)} > 1",
+        f"condition 2: k − (2V0/k)^½ > m_M λ + η²/2 + c_M v_M + 2(2V0/m_m)^½ = {_num(m_M * lam)} + "
+        f"{_num(eta**2 / 2)} + {_num(c_M * v_M)} + {_num(2 * np.sqrt(2 * V0 / m_m))}; root k* = {_num(k_root)} "
+        f"(Brent); k = {_num(safety)}·k* = {_num(k_val)}",
+        f"condition 3: l* = (k + ½ + c_M v_M + S)/m_m = {_num(l_root)}; l = {_num(safety)}·l* = {_num(l_val)}",
+    )
+
+
+def _best_within(constants: RobotConstants, lam: float, v_M: float, max_gain: float) -> str:
+    """What gains ≤ ``max_gain`` can certify, in words, for the message of a refused design."""
+    best_v0, best_k = _largest_v0(constants, lam, v_M, max_gain)
+    if best_v0 > 0.0:
+        return (
+            f"the largest certifiable V0 is {_num(best_v0)} (K1 = {_num(best_k)} I, L_d = {_num(max_gain)} I, "
+            "margins just above 0); raise max_gain, lower λ toward 1 or shrink the radius below that"
+        )
+    k0 = required_k_m(constants, lam, v_M, 0.0)
+    l0 = required_l_m(constants, k0, k0, lam, v_M, 0.0)
+    return (
+        f"no V0 at all is certifiable: even V0 → 0 needs K1 > {_num(k0)} and L_d > {_num(l0)}; raise "
+        "max_gain or lower λ toward 1 (a smaller radius does not help)"
+    )
+
+
+def _stable_sampled_loop(
+    robot: Robot, trajectory: Trajectory, gains: GainSet, rate: float, t_final: float, discretization: str
+) -> SampledCheck:
+    """The sampled-loop check of the designed gains at ``rate`` (Hz); refused when ρ ≥ 1."""
+    sampled = sampled_loop_check(
+        robot, trajectory, gains.Lambda1, gains.K1, gains.L_d, rate, t_final=t_final, discretization=discretization
+    )
+    if not sampled.stable:
+        need = "" if sampled.rate_min is None else f" it needs a rate ≥ {sampled.rate_min:.5g} Hz"
+        lam, k, ell = (float(g.matrix[0, 0]) for g in (gains.Lambda1, gains.K1, gains.L_d))
+        raise ConditionError(
+            f"the certified gains Λ1 = {_num(lam)} I, K1 = {_num(k)} I, L_d = {_num(ell)} I make the sampled "
+            f"loop at {rate:g} Hz unstable (spectral radius ρ = {sampled.rho:.4g} ≥ 1);{need}. Raise the rate, "
+            "shrink the radius (smaller gains) or try discretization='exact' for the observer"
+        )
+    return sampled
+
+
 def design_gains(
     robot: Robot,
     trajectory: Trajectory,
@@ -207,12 +278,7 @@ def design_gains(
     """
     trajectory.check_size(robot.nv, f"robot '{robot.name}'")
     t_final = _validation.real(t_final, "t_final", minimum=0.0, expected="a positive number of seconds")
-    lam = _validation.real(Lambda1, "Lambda1", expected="λ of Λ1 = λ I (1/s)")
-    if lam <= 1.0:
-        raise ConditionError(
-            f"condition 1 needs λ_m > 1 and Λ1 = {Lambda1!r} I does not satisfy it; choose Lambda1 > 1 "
-            f"(default {DEFAULT_LAMBDA})"
-        )
+    lam = _checked_lambda(Lambda1)
     safety = _validation.real(safety, "safety", minimum=1.0, expected="a number > 1 (k and l above their limits)")
     if max_gain is not None:
         max_gain = _validation.real(max_gain, "max_gain", minimum=0.0)
@@ -224,36 +290,14 @@ def design_gains(
         raise ConfigError("give either constants or a region to search them over, not both (constants.region is used)")
     V0, v0_text = _v0_bound(radius, radius_kind, constants)
     v_M = trajectory.velocity_bound(0.0, float(t_final))
-    m_m, m_M, c_M = constants.m_m, constants.m_M, constants.c_M
 
     k_root = required_k_m(constants, lam, v_M, V0)
     k = safety * k_root
     l_root = required_l_m(constants, k, k, lam, v_M, V0)
     ell = safety * l_root  # l of L_d = l I
-    eta = m_M * lam**2
-    steps = (
-        f"radius: {v0_text}; v_M = {_num(v_M)} rad/s over [0, {_num(t_final)}] s; "
-        f"m_m = {_num(m_m)}, m_M = {_num(m_M)}, c_M = {_num(c_M)}",
-        f"condition 1: λ = {_num(lam)} > 1",
-        f"condition 2: k − (2V0/k)^½ > m_M λ + η²/2 + c_M v_M + 2(2V0/m_m)^½ = {_num(m_M * lam)} + "
-        f"{_num(eta**2 / 2)} + {_num(c_M * v_M)} + {_num(2 * np.sqrt(2 * V0 / m_m))}; root k* = {_num(k_root)} "
-        f"(Brent); k = {_num(safety)}·k* = {_num(k)}",
-        f"condition 3: l* = (k + ½ + c_M v_M + S)/m_m = {_num(l_root)}; l = {_num(safety)}·l* = {_num(ell)}",
-    )
+    steps = _design_steps(constants, v0_text, V0, v_M, t_final, lam, safety, (k_root, k), (l_root, ell))
     if max_gain is not None and max(k, ell) > max_gain:
-        best_v0, best_k = _largest_v0(constants, lam, v_M, max_gain)
-        if best_v0 > 0.0:
-            best = (
-                f"the largest certifiable V0 is {_num(best_v0)} (K1 = {_num(best_k)} I, L_d = {_num(max_gain)} I, "
-                "margins just above 0); raise max_gain, lower λ toward 1 or shrink the radius below that"
-            )
-        else:
-            k0 = required_k_m(constants, lam, v_M, 0.0)
-            l0 = required_l_m(constants, k0, k0, lam, v_M, 0.0)
-            best = (
-                f"no V0 at all is certifiable: even V0 → 0 needs K1 > {_num(k0)} and L_d > {_num(l0)}; raise "
-                "max_gain or lower λ toward 1 (a smaller radius does not help)"
-            )
+        best = _best_within(constants, lam, v_M, max_gain)
         raise ConditionError(
             f"no gains with K1, L_d ≤ {_num(max_gain)} satisfy the conditions for V0 = {_num(V0)}: they need "
             f"K1 = {_num(k)} and L_d = {_num(ell)} (k* = {_num(k_root)}, l* = {_num(l_root)}, safety "
@@ -275,16 +319,7 @@ def design_gains(
         raise ConditionError(f"internal error: the designed gains are not certified: {cert.verdict()}")
     sampled = None
     if rate is not None:
-        sampled = sampled_loop_check(
-            robot, trajectory, gains.Lambda1, gains.K1, gains.L_d, rate, t_final=t_final, discretization=discretization
-        )
-        if not sampled.stable:
-            need = "" if sampled.rate_min is None else f" it needs a rate ≥ {sampled.rate_min:.5g} Hz"
-            raise ConditionError(
-                f"the certified gains Λ1 = {_num(lam)} I, K1 = {_num(k)} I, L_d = {_num(ell)} I make the sampled "
-                f"loop at {rate:g} Hz unstable (spectral radius ρ = {sampled.rho:.4g} ≥ 1);{need}. Raise the rate, "
-                "shrink the radius (smaller gains) or try discretization='exact' for the observer"
-            )
+        sampled = _stable_sampled_loop(robot, trajectory, gains, rate, t_final, discretization)
         cert = cert.with_sampled(sampled)
     return GainDesign(
         robot=robot,
