@@ -18,8 +18,11 @@ from armtrack.robot import Robot
 class Region(Protocol):
     """The box searched over (:class:`armtrack.analysis.Region`): joint coordinates ``(nv,)``."""
 
-    lower: np.ndarray
-    upper: np.ndarray
+    @property
+    def lower(self) -> np.ndarray: ...
+
+    @property
+    def upper(self) -> np.ndarray: ...
 
 
 _INVARIANCE_PROBES = 4  # configurations at which the dependence on each joint is tested
