@@ -60,7 +60,10 @@ def test_the_reader_and_the_comparison() -> None:
     assert not ERROR.match("src/armtrack/a.py:3: note: Possible overload variants:")
     found = Counter({"a.py [arg-type]": 2, "b.py [index]": 1})
     assert grown(found, {"a.py [arg-type]": 2, "b.py [index]": 3}) == {}
-    assert grown(found, {"a.py [arg-type]": 1}) == {"a.py [arg-type]": "2 (baseline 1)", "b.py [index]": "1 (baseline 0)"}
+    assert grown(found, {"a.py [arg-type]": 1}) == {
+        "a.py [arg-type]": "2 (baseline 1)",
+        "b.py [index]": "1 (baseline 0)",
+    }
 
 
 @pytest.mark.slow
