@@ -14,9 +14,7 @@ N·m (N). Gravity is the world's −z axis, 9.81 m/s².
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -28,48 +26,19 @@ from armtrack.errors import (
     ConfigError,
     DynamicsLintError,
     InvalidConfigurationError,
-    NonFiniteError,
-    ShapeError,
     UnknownNameError,
-    UnsafePathError,
     UnsupportedRobotError,
-    URDFParseError,
 )
 from armtrack.models import examples as _examples
-from armtrack.models._capture import captured_stderr
 from armtrack.models.capacity import check_model_fits
+from armtrack.models.joints import Joint, joint_kind, scaled_inertia_model
 from armtrack.models.lint import mimic_joints
-from armtrack.models.meshes import geometry_text
+from armtrack.models.mass_check import check_mass_matrix
+from armtrack.models.meshes import visual_geometry
+from armtrack.models.reduction import LockedJoints, check_mimic, kept_entries, reduce_model, reference_from_srdf
 from armtrack.models.units import JointUnits
 from armtrack.models.urdf_load import load_urdf_model
-from armtrack.models.urdf_source import read_urdf_source, vector
-
-LockedJoints = Sequence[str] | Mapping[str, float]
-
-
-@dataclass(frozen=True)
-class Joint:
-    """A moving joint of the (reduced) model.
-
-    ``kind`` is ``"revolute"``, ``"continuous"`` (unbounded revolute, two configuration
-    entries ``(cos θ, sin θ)``) or ``"prismatic"``; ``idx_q``/``idx_v`` index the
-    configuration and velocity vectors.
-    """
-
-    name: str
-    kind: str
-    idx_q: int
-    nq: int
-    idx_v: int
-
-
-def _joint_kind(joint: pin.JointModel) -> str:
-    short = joint.shortname()
-    if joint.nv != 1:
-        return "other"
-    if joint.nq == 2:
-        return "continuous"
-    return "prismatic" if ("JointModelP" in short or "Prismatic" in short) else "revolute"
+from armtrack.models.urdf_source import read_urdf_source
 
 
 class Robot:
@@ -102,7 +71,7 @@ class Robot:
         self.locked: dict[str, float] = dict(locked or {})
         self._q_locked_full = q_locked_full
         self.joints: tuple[Joint, ...] = tuple(
-            Joint(model.names[i], _joint_kind(j), j.idx_q, j.nq, j.idx_v) for i, j in enumerate(model.joints) if i > 0
+            Joint(model.names[i], joint_kind(j), j.idx_q, j.nq, j.idx_v) for i, j in enumerate(model.joints) if i > 0
         )
         unsupported = [j.name for j in self.joints if j.kind == "other"]
         if unsupported:
@@ -144,13 +113,10 @@ class Robot:
         """
         path = Path(path).expanduser()
         full, source = load_urdf_model(path)
-        reference_full = _reference_from_srdf(full, srdf)
-        model, locked, q_full = _reduce(full, locked_joints, path)
-        _check_mimic(mimic_joints(source), locked, path)
-        reference = None
-        if reference_full is not None:  # keep the entries of the joints that remain
-            kept = [full.joints[full.getJointId(model.names[i])] for i in range(1, model.njoints)]
-            reference = np.concatenate([reference_full[j.idx_q : j.idx_q + j.nq] for j in kept])
+        reference_full = reference_from_srdf(full, srdf)
+        model, locked, q_full = reduce_model(full, locked_joints, path)
+        check_mimic(mimic_joints(source), locked, path)
+        reference = None if reference_full is None else kept_entries(full, model, reference_full)
         robot = cls(
             model,
             name=name or full.name,
@@ -175,7 +141,7 @@ class Robot:
 
         path = Path(path)
         full = build_mjcf_model(path, locked_joints)
-        model, locked, q_full = _reduce(full, locked_joints, path)
+        model, locked, q_full = reduce_model(full, locked_joints, path)
         robot = cls(model, name=name or full.name, full_model=full, locked=locked, q_locked_full=q_full)
         robot.mjcf_path = path
         return robot
@@ -217,24 +183,8 @@ class Robot:
         original's when ``scale`` is a scalar. Use it as the controller's (wrong) model of the
         plant: ``BacksteppingController(robot.with_scaled_inertia(1.1))``.
         """
-        n_bodies = self._model.njoints - 1
-        try:
-            factors = np.broadcast_to(np.asarray(scale, dtype=float), (n_bodies,))
-        except (TypeError, ValueError) as exc:
-            raise ShapeError(
-                f"with_scaled_inertia: scale must be one number or {n_bodies} numbers (one per joint "
-                f"{list(self.joint_names)}), got {scale!r}"
-            ) from exc
-        if not np.all(np.isfinite(factors)) or np.any(factors <= 0):
-            raise DynamicsLintError(f"with_scaled_inertia: scales must be finite and > 0, got {scale!r}")
-        model = self._model.copy()
-        for i, f in enumerate(factors, start=1):
-            body = model.inertias[i]
-            model.inertias[i] = pin.Inertia(body.mass * f, body.lever.copy(), body.inertia * f)
-        clone = Robot.__new__(Robot)
-        clone.__dict__.update(self.__dict__)
-        clone._model, clone._data = model, model.createData()
-        clone.locked = dict(self.locked)
+        model, factors = scaled_inertia_model(self._model, scale, self.joint_names)
+        clone = self._with_model(model)
         clone.name = f"{self.name} (inertia x{np.round(factors, 3).tolist()})"
         return clone
 
@@ -247,6 +197,10 @@ class Robot:
             raise DynamicsLintError(f"with_armature: rotor inertias must be ≥ 0 kg·m², got {arr.tolist()}")
         model = self._model.copy()
         model.armature = arr
+        return self._with_model(model)
+
+    def _with_model(self, model: pin.Model) -> Robot:
+        """A copy of this robot on another (modified) copy of its model."""
         clone = Robot.__new__(Robot)
         clone.__dict__.update(self.__dict__)
         clone._model, clone._data = model, model.createData()
@@ -336,34 +290,7 @@ class Robot:
         return _validation.vector(v, self.nv, name, labels=self.joint_names)
 
     def _check_mass_matrix(self) -> None:
-        M = self.mass_matrix(self.neutral())
-        if not np.all(np.isfinite(M)):
-            raise DynamicsLintError(
-                f"robot '{self.name}': the mass matrix at the neutral configuration overflows double precision "
-                f"(largest body mass {max(b.mass for b in self._model.inertias):.3g} kg); check the units of the "
-                "masses (kg) and inertias (kg·m²)"
-            )
-        eig = np.linalg.eigvalsh(M)
-        # singular: M loses rank at the scale of its smallest diagonal entry (a joint moving no inertia,
-        # two joints moving the same inertia); ill-conditioned: M has full rank, but the bodies' inertias
-        # span more orders of magnitude than a double resolves
-        if eig.min() <= 1e-12 * max(1.0, float(np.diag(M).min())):
-            raise DynamicsLintError(
-                f"robot '{self.name}': the mass matrix at the neutral configuration is singular "
-                f"(eigenvalues {eig.tolist()}); some joint moves no inertia. Give its links mass "
-                "and inertia, or lock it"
-            )
-        if eig.min() <= 1e-12 * eig.max():
-            masses = {self._model.names[i]: self._model.inertias[i].mass for i in range(1, self._model.njoints)}
-            heavy, light = max(masses, key=masses.get), min(masses, key=masses.get)
-            raise DynamicsLintError(
-                f"robot '{self.name}': the mass matrix at the neutral configuration is ill-conditioned: its "
-                f"eigenvalues span {eig.min():.3g} to {eig.max():.3g} (condition number "
-                f"{eig.max() / eig.min():.2g} > 1e12), "
-                f"so double-precision dynamics lose every significant digit. The body of joint '{heavy}' weighs "
-                f"{masses[heavy]:.3g} kg and that of '{light}' {masses[light]:.3g} kg; check the units of the masses "
-                "(kg) and inertias (kg·m²)"
-            )
+        check_mass_matrix(self.name, self._model, self.mass_matrix(self.neutral()))
 
     # ------------------------------------------------------------------ dynamics
     def mass_matrix(self, q: object) -> np.ndarray:
@@ -468,126 +395,4 @@ class Robot:
         if self.urdf_path is None:
             raise ArmtrackFileNotFoundError(f"robot '{self.name}' was not loaded from a URDF; it has no geometry")
         source = getattr(self, "_urdf_source", None) or read_urdf_source(self.urdf_path)
-        text = geometry_text(source, self.package_dirs)  # every mesh checked; nothing opened yet
-        allowed = {mesh.get("filename") for mesh in ET.fromstring(text).iter("mesh")}
-        with captured_stderr() as messages:
-            try:
-                geom = pin.buildGeomFromUrdfString(self._full_model, text, pin.GeometryType.VISUAL, package_dirs=[])
-                error = None
-            except (RuntimeError, ValueError) as exc:
-                error = exc
-        if error is not None:
-            raise URDFParseError(
-                f"{self.urdf_path}: Pinocchio could not build the visual model: {' | '.join(messages[:3]) or error}"
-            ) from None
-        for g in geom.geometryObjects:
-            if g.meshPath and g.meshPath not in allowed and Path(g.meshPath).suffix:
-                raise UnsafePathError(
-                    f"{self.urdf_path}: Pinocchio resolved a mesh to {g.meshPath}, which was not checked"
-                )
-        if self._q_locked_full is None:
-            return geom
-        lock_ids = [self._full_model.getJointId(n) for n in self.locked]
-        _, reduced = pin.buildReducedModel(self._full_model, geom, lock_ids, self._q_locked_full)
-        return reduced
-
-
-def _reference_from_srdf(model: pin.Model, srdf: str | Path | None) -> np.ndarray | None:
-    """The SRDF's ``default`` (or first) ``group_state`` as a configuration of ``model``, or None.
-
-    The SRDF must be well-formed (no DTD), and every ``<joint name value>`` of its group states
-    must name a joint of the model and hold a plain number; anything else is an error."""
-    if srdf is None:
-        return None
-    srdf = Path(srdf).expanduser()
-    if not srdf.is_file():
-        raise ArmtrackFileNotFoundError(f"SRDF file not found: {srdf}")
-    source = read_urdf_source(srdf)
-    names = set(model.names)
-    for state in source.root.iter("group_state"):
-        for joint in state.iter("joint"):
-            where = f"SRDF {srdf}: <group_state name='{state.get('name')}'> joint '{joint.get('name')}'"
-            if joint.get("name") not in names:
-                raise URDFParseError(f"{where} is not a joint of the URDF; valid names: {list(model.names)[1:]}")
-            vector(joint, "value", srdf, where, size=len(joint.get("value", "").split()))
-    with captured_stderr() as messages:
-        try:
-            pin.loadReferenceConfigurationsFromXML(model, source.text, False)
-            error = None
-        except (RuntimeError, ValueError) as exc:
-            error = exc
-    if error is not None:
-        raise URDFParseError(f"SRDF {srdf} could not be read: {' | '.join(messages[:3]) or error}") from None
-    refs = {e.key(): np.array(e.data(), dtype=float) for e in model.referenceConfigurations}
-    if not refs:
-        return None
-    key = "default" if "default" in refs else sorted(refs)[0]
-    return refs[key]
-
-
-def _check_mimic(mimics: Mapping[str, tuple[str, float, float]], locked: Mapping[str, float], path: Path) -> None:
-    """A ``<mimic>`` joint (q = multiplier · q_leader + offset) is honoured only by locking it and its
-    leader at values that satisfy the coupling; Pinocchio's parser would make it independent."""
-    for joint, (leader, multiplier, offset) in mimics.items():
-        if joint not in locked or leader not in locked:
-            raise UnsupportedRobotError(
-                f"{path.name}: joint '{joint}' mimics joint '{leader}' (q = {multiplier:g}·q_{leader} + {offset:g}); "
-                "armtrack does not simulate coupled joints, and Pinocchio would make it an independent joint. "
-                f"Lock both (locked_joints=['{joint}', '{leader}'], CLI: --lock {joint} --lock {leader})"
-            )
-        want = multiplier * locked[leader] + offset
-        if abs(locked[joint] - want) > 1e-9 * max(1.0, abs(want)):
-            raise UnsupportedRobotError(
-                f"{path.name}: joint '{joint}' mimics '{leader}' (q = {multiplier:g}·q_{leader} + {offset:g}), "
-                "so locked "
-                f"at {leader}={locked[leader]:g} it must be held at {want:g}, not {locked[joint]:g}"
-            )
-
-
-def _reduce(
-    full: pin.Model, locked_joints: LockedJoints, path: Path
-) -> tuple[pin.Model, dict[str, float], np.ndarray | None]:
-    """Lock joints (hold them at a value) and return the reduced model."""
-    if not locked_joints:
-        return full, {}, None
-    values = _validation.locked_joints(locked_joints)  # one name, names, or name -> value
-    moving = [full.names[i] for i in range(1, full.njoints)]
-    q_full = pin.neutral(full)
-    ids = []
-    for jname, value in values.items():
-        if jname not in moving:
-            raise UnknownNameError(
-                f"cannot lock joint '{jname}' of {path.name}: no such moving joint; valid names: {moving}"
-            )
-        jid = full.getJointId(jname)
-        joint = full.joints[jid]
-        try:
-            value = float(value)
-        except (TypeError, ValueError):
-            raise ConfigError(
-                f"locked joint '{jname}': value {value!r} is not a number; give the angle (rad) or "
-                "position (m) to hold it at"
-            ) from None
-        if not np.isfinite(value):
-            raise NonFiniteError(f"locked joint '{jname}': value {value} is not finite")
-        lo, hi = full.lowerPositionLimit[joint.idx_q], full.upperPositionLimit[joint.idx_q]
-        if joint.nq == 1 and lo < hi and not lo - 1e-12 <= value <= hi + 1e-12:
-            raise ConfigError(
-                f"locked joint '{jname}': value {value:g} is outside its limits [{lo:g}, {hi:g}] in {path.name}; "
-                f"give a value inside them (e.g. {jname}={0.5 * (lo + hi):g})"
-            )
-        if joint.nq == 2:
-            q_full[joint.idx_q : joint.idx_q + 2] = (np.cos(value), np.sin(value))
-        else:
-            q_full[joint.idx_q] = value
-        ids.append(jid)
-    if len(ids) == len(moving):
-        raise UnsupportedRobotError(f"{path.name}: locking {sorted(values)} leaves no joint to control")
-    try:
-        reduced = pin.buildReducedModel(full, ids, q_full)
-    except ValueError as exc:  # e.g. a joint and a link of the same name
-        raise UnsupportedRobotError(
-            f"{path.name}: Pinocchio cannot lock {sorted(values)}: {exc}; a joint to lock must not share its "
-            "name with a link: rename one in a copy of the URDF, or keep that joint moving"
-        ) from None
-    return reduced, {k: float(v) for k, v in values.items()}, q_full
+        return visual_geometry(self._full_model, source, self.package_dirs, self.locked, self._q_locked_full)

@@ -19,10 +19,14 @@ from __future__ import annotations
 import os
 import stat
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from armtrack.errors import ArmtrackFileNotFoundError, UnsafePathError
+import numpy as np
+import pinocchio as pin
+
+from armtrack.errors import ArmtrackFileNotFoundError, UnsafePathError, URDFParseError
+from armtrack.models._capture import captured_stderr
 from armtrack.models.urdf_source import UrdfSource
 
 #: largest mesh file accepted, bytes
@@ -122,3 +126,35 @@ def geometry_text(source: UrdfSource, package_dirs: Sequence[str | Path]) -> str
 
 
 __all__ = ["MAX_MESH_BYTES", "geometry_text", "resolve_mesh"]
+
+
+def visual_geometry(
+    full_model: pin.Model,
+    source: UrdfSource,
+    package_dirs: Sequence[Path],
+    locked: Mapping[str, float],
+    q_locked_full: np.ndarray | None,
+) -> pin.GeometryModel:
+    """The visual geometry of a URDF for the viewer, every mesh checked before Pinocchio opens it
+    (``package://`` resolved in ``package_dirs``), reduced like the model when joints are locked
+    (``locked`` at ``q_locked_full`` ``(full_model.nq,)``)."""
+    text = geometry_text(source, package_dirs)  # every mesh checked; nothing opened yet
+    allowed = {mesh.get("filename") for mesh in ET.fromstring(text).iter("mesh")}
+    with captured_stderr() as messages:
+        try:
+            geom = pin.buildGeomFromUrdfString(full_model, text, pin.GeometryType.VISUAL, package_dirs=[])
+            error = None
+        except (RuntimeError, ValueError) as exc:
+            error = exc
+    if error is not None:
+        raise URDFParseError(
+            f"{source.path}: Pinocchio could not build the visual model: {' | '.join(messages[:3]) or error}"
+        ) from None
+    for g in geom.geometryObjects:
+        if g.meshPath and g.meshPath not in allowed and Path(g.meshPath).suffix:
+            raise UnsafePathError(f"{source.path}: Pinocchio resolved a mesh to {g.meshPath}, which was not checked")
+    if q_locked_full is None:
+        return geom
+    lock_ids = [full_model.getJointId(n) for n in locked]
+    _, reduced = pin.buildReducedModel(full_model, geom, lock_ids, q_locked_full)
+    return reduced
