@@ -13,7 +13,7 @@ import pytest
 from armtrack.errors import ArmtrackFileNotFoundError, ConfigError, UnsafePathError
 from armtrack.models import paper_arm_urdf
 from armtrack.robot import Robot
-from armtrack.viz.meshcat_viewer import check_collada_textures
+from armtrack.viz.scene import check_collada_textures
 
 STL = (
     "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\nendloop\nendfacet\nendsolid t\n"

@@ -129,14 +129,14 @@ def test_close_stops_the_server(paper) -> None:
 
 
 def test_a_server_that_cannot_start_says_why() -> None:
-    from armtrack.viz.meshcat_viewer import _Server
+    from armtrack.viz.server_process import ServerProcess
 
     with socket.socket() as busy:  # hold a port so that the server cannot bind its ZeroMQ socket
         busy.bind(("127.0.0.1", 0))
         busy.listen()
         port = busy.getsockname()[1]
         with pytest.raises(ViewerError, match=r"exited with code \d+ before it was ready \(.*Address already in use"):
-            _Server(zmq_url=f"tcp://127.0.0.1:{port}")
+            ServerProcess(zmq_url=f"tcp://127.0.0.1:{port}")
 
 
 SERVE = """

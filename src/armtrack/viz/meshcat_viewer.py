@@ -19,181 +19,30 @@ import contextlib
 import io
 import math
 import socket
-import subprocess
 import sys
-import tempfile
 import time
 import weakref
-import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import TextIO
-from urllib.parse import urlsplit
 
 import meshcat
-import meshcat.geometry as mg
 import numpy as np
-import pinocchio as pin
 from IPython.display import HTML
 from meshcat.animation import Animation
-from pinocchio.visualize import MeshcatVisualizer
 
-from armtrack.errors import ConfigError, OverwriteError, ShapeError, UnsafePathError, ViewerError
+from armtrack.errors import ConfigError, OverwriteError, ShapeError, ViewerError
 from armtrack.robot import Robot
 from armtrack.simulation.result import SimulationResult
-
-#: opacity of the desired-robot ghost
-GHOST_OPACITY = 0.3
-#: RGBA colour of the ghost: light blue at GHOST_OPACITY
-GHOST_COLOR = (0.45, 0.7, 1.0, GHOST_OPACITY)
-#: scene nodes of the actual robot and of the ghost
-ROBOT_NODE = "robot"
-GHOST_NODE = "reference"
-#: the only interface the server listens on
-LOOPBACK = "127.0.0.1"
-#: hosts accepted in a ``zmq_url`` (the loopback interface)
-LOOPBACK_HOSTS = (LOOPBACK, "localhost", "::1")
-
-
-def _check_zmq_url(zmq_url: str) -> tuple[str, int]:
-    parts = urlsplit(zmq_url)
-    try:
-        port = parts.port
-    except ValueError:
-        port = None
-    if parts.scheme != "tcp" or parts.hostname not in LOOPBACK_HOSTS or port is None:
-        raise ConfigError(
-            f"zmq_url {zmq_url!r}: the viewer talks only to a meshcat server on this machine's loopback "
-            f"interface; give tcp://127.0.0.1:PORT, or zmq_url=None to start a server"
-        )
-    return parts.hostname, port
-
-
-class _Server:
-    """A meshcat server subprocess (``python -m armtrack.viz.server``) on 127.0.0.1."""
-
-    def __init__(self, zmq_url: str | None = None) -> None:
-        args = [] if zmq_url is None else ["--zmq-url", zmq_url]
-        self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 - closed in close()
-        self.process = subprocess.Popen(
-            [sys.executable, "-u", "-m", "armtrack.viz.server", *args],
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE,
-            stderr=self._stderr,
-        )
-        self.zmq_url = self._read_line("zmq_url=")
-        self.web_url = self._read_line("web_url=")
-        self.process.stdout.close()
-
-    def _read_line(self, key: str) -> str:
-        line = b"-"
-        while line:  # readline returns b"" once the server has exited and its output is read
-            line = self.process.stdout.readline()
-            text = line.decode("utf-8", "replace").strip()
-            if text.startswith(key):
-                return text[len(key) :]
-        self.process.wait()
-        self._stderr.seek(0)
-        err = self._stderr.read().decode("utf-8", "replace").strip().splitlines()
-        self.close()
-        raise ViewerError(
-            f"the meshcat server exited with code {self.process.returncode} before it was ready"
-            + (f" ({err[-1]})" if err else "")
-            + "; check that some ports from 6000 (ZeroMQ) and 7000 (web) up are free on 127.0.0.1"
-        )
-
-    def close(self) -> None:
-        if self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(timeout=5)
-            except subprocess.TimeoutExpired:  # pragma: no cover - the server stops on SIGTERM
-                self.process.kill()
-                self.process.wait()
-        self._stderr.close()
-
-
-_COLLADA_IMAGES = "{http://www.collada.org/2005/11/COLLADASchema}library_images"
-
-
-def check_collada_textures(mesh_path: str) -> None:
-    """Refuse a Collada mesh whose texture images (``<library_images>/<init_from>``) resolve, after
-    ``..`` and symbolic links, outside the mesh's own folder: Pinocchio's viewer would read them
-    and embed their bytes in the scene and in the HTML export."""
-    if Path(mesh_path).suffix.lower() != ".dae":
-        return
-    folder = Path(mesh_path).resolve().parent
-    try:
-        images = ET.parse(mesh_path).find(_COLLADA_IMAGES)
-    except ET.ParseError as exc:
-        raise UnsafePathError(f"mesh {mesh_path} is not well-formed Collada XML ({exc})") from None
-    for el in [] if images is None else images.iter():
-        if el.tag.endswith("init_from") and el.text:
-            image = (folder / el.text.strip()).resolve()
-            if not image.is_relative_to(folder) or not image.is_file():
-                raise UnsafePathError(
-                    f"mesh {mesh_path}: texture {el.text.strip()!r} resolves to {image}, which is not a file inside "
-                    f"the mesh's folder {folder}; textures are read only from there"
-                )
-
-
-class _CheckedVisualizer(MeshcatVisualizer):
-    """Pinocchio's meshcat visualizer, refusing Collada textures outside the mesh's folder."""
-
-    def loadMeshFromFile(self, geometry_object: pin.GeometryObject):
-        check_collada_textures(geometry_object.meshPath)
-        return super().loadMeshFromFile(geometry_object)
-
-
-class _GhostVisualizer(_CheckedVisualizer):
-    """Pinocchio's meshcat visualizer, sending meshes as plain geometry so that the ghost's
-    transparent material applies to them (a Collada file sent as a meshcat *object* keeps the
-    materials written in the file)."""
-
-    def loadMeshFromFile(self, geometry_object: pin.GeometryObject):
-        loaders = {".dae": mg.DaeMeshGeometry, ".stl": mg.StlMeshGeometry, ".obj": mg.ObjMeshGeometry}
-        loader = loaders.get(Path(geometry_object.meshPath).suffix.lower())
-        if loader is None:
-            return super().loadMeshFromFile(geometry_object)
-        check_collada_textures(geometry_object.meshPath)
-        return loader.from_file(geometry_object.meshPath)
-
-
-class _Layer:
-    """One copy of the robot's visual model in the scene, under the node ``name``."""
-
-    def __init__(self, vis: meshcat.Visualizer, robot: Robot, geom: pin.GeometryModel, name: str, ghost: bool):
-        cls = _GhostVisualizer if ghost else _CheckedVisualizer
-        self.viz = cls(robot.model, None, geom)
-        self.viz.initViewer(viewer=vis)
-        self.viz.loadViewerModel(rootNodeName=name, visual_color=list(GHOST_COLOR) if ghost else None)
-        self.node = vis[name]
-        self.paths = [self.viz.getViewerNodeName(g, pin.GeometryType.VISUAL) for g in geom.geometryObjects]
-        #: which geometries move with a joint (the others keep their static placement)
-        self.moving = [g.parentJoint != 0 for g in geom.geometryObjects]
-
-    def display(self, q: np.ndarray) -> None:
-        self.viz.display(q)
-
-    def poses(self, q: np.ndarray) -> list[np.ndarray]:
-        """The 4×4 placement (world frame, m) of each geometry at configuration q, unscaled."""
-        viz = self.viz
-        pin.forwardKinematics(viz.model, viz.data, q)
-        pin.updateGeometryPlacements(viz.model, viz.data, viz.visual_model, viz.visual_data)
-        return [m.homogeneous for m in viz.visual_data.oMg]
-
-
-def _moving_geometry(geom: pin.GeometryModel) -> pin.GeometryModel:
-    """The geometry objects that move with a joint (the ghost need not repeat the fixed base)."""
-    moving = pin.GeometryModel()
-    for g in geom.geometryObjects:
-        if g.parentJoint != 0:
-            moving.addGeometryObject(g)
-    return moving
-
-
-def _interp_rows(t: np.ndarray, x: np.ndarray, ts: np.ndarray) -> np.ndarray:
-    """Linear interpolation of the columns of ``x`` ``(T, n)`` sampled at ``t`` onto ``ts``."""
-    return np.stack([np.interp(ts, t, x[:, j]) for j in range(x.shape[1])], axis=1)
+from armtrack.viz.scene import (
+    GHOST_COLOR,
+    GHOST_NODE,
+    GHOST_OPACITY,
+    ROBOT_NODE,
+    Layer,
+    interp_rows,
+    moving_geometry,
+)
+from armtrack.viz.server_process import ServerProcess, check_zmq_url
 
 
 class Viewer:
@@ -216,12 +65,12 @@ class Viewer:
     def __init__(self, robot: Robot, *, zmq_url: str | None = None, open: bool = False) -> None:
         self.robot = robot
         self._geom = robot.visual_model()
-        self._server: _Server | None = None
+        self._server: ServerProcess | None = None
         if zmq_url is None:
-            self._server = _Server()
+            self._server = ServerProcess()
             zmq_url = self._server.zmq_url
         else:
-            host, port = _check_zmq_url(zmq_url)
+            host, port = check_zmq_url(zmq_url)
             try:
                 socket.create_connection((host, port), timeout=2.0).close()
             except OSError as exc:
@@ -240,8 +89,8 @@ class Viewer:
         self._zmq_url = zmq_url
         self._finalizer = weakref.finalize(self, Viewer._cleanup, self._vis, self._server)
         try:
-            self._robot_layer = _Layer(self._vis, robot, self._geom, ROBOT_NODE, ghost=False)
-            self._ghost_layer: _Layer | None = None
+            self._robot_layer = Layer(self._vis, robot, self._geom, ROBOT_NODE, ghost=False)
+            self._ghost_layer: Layer | None = None
             self._set_camera()
             self._robot_layer.display(robot.reference_configuration())
         except BaseException:
@@ -252,7 +101,7 @@ class Viewer:
 
     # ------------------------------------------------------------------ lifetime
     @staticmethod
-    def _cleanup(vis: meshcat.Visualizer, server: _Server | None) -> None:
+    def _cleanup(vis: meshcat.Visualizer, server: ServerProcess | None) -> None:
         vis.window.zmq_socket.close(linger=0)
         if server is not None:
             server.close()
@@ -307,9 +156,9 @@ class Viewer:
             f"({self.robot.nv},) for robot '{self.robot.name}', got shape {arr.shape}"
         )
 
-    def _ghost(self) -> _Layer:
+    def _ghost(self) -> Layer:
         if self._ghost_layer is None:
-            self._ghost_layer = _Layer(self._vis, self.robot, _moving_geometry(self._geom), GHOST_NODE, ghost=True)
+            self._ghost_layer = Layer(self._vis, self.robot, moving_geometry(self._geom), GHOST_NODE, ghost=True)
         return self._ghost_layer
 
     def _show_ghost(self, visible: bool) -> None:
@@ -373,10 +222,10 @@ class Viewer:
         fps = rate
         n_frames = math.floor((t[-1] - t[0]) * fps + 1e-9) + 1
         ts = t[0] + np.arange(n_frames) / fps
-        layers = [(self._robot_layer, _interp_rows(t, q, ts))]
+        layers = [(self._robot_layer, interp_rows(t, q, ts))]
         self._show_ghost(ghost)
         if ghost:
-            layers.append((self._ghost(), _interp_rows(t, q_ref, ts)))
+            layers.append((self._ghost(), interp_rows(t, q_ref, ts)))
         anim = Animation(default_framerate=fps)
         for layer, thetas in layers:
             layer.display(self.robot.to_configuration(thetas[0]))  # static pose (and mesh scale) at t0

@@ -28,7 +28,7 @@ from meshcat.servers.zmqserver import (
 )
 
 from armtrack.errors import ConfigError
-from armtrack.viz.meshcat_viewer import LOOPBACK, _check_zmq_url
+from armtrack.viz.server_process import LOOPBACK, check_zmq_url
 
 
 class _LoopbackApplication(tornado.web.Application):
@@ -48,11 +48,11 @@ class LoopbackBridge(ZMQWebSocketBridge):
 
     def __init__(self, zmq_url: str | None = None, host: str = LOOPBACK, **kwargs) -> None:
         if zmq_url is not None:
-            _check_zmq_url(zmq_url)
+            check_zmq_url(zmq_url)
         super().__init__(zmq_url=zmq_url, host=LOOPBACK, **kwargs)
 
     def setup_zmq(self, url: str):
-        _check_zmq_url(url)
+        check_zmq_url(url)
         return super().setup_zmq(url)
 
     def make_app(self) -> tornado.web.Application:
