@@ -23,7 +23,7 @@ from armtrack.parts.actuators import Actuator
 from armtrack.parts.observers import DirtyDerivativeObserver
 from armtrack.parts.plants import PinocchioPlant
 from armtrack.parts.sensors import Encoder
-from armtrack.simulation import native, simulate_batch
+from armtrack.simulation import native, native_module, simulate_batch
 from armtrack.trajectories import Sinusoid, paper_case
 
 _MISSING = native.module() is None
@@ -224,7 +224,7 @@ def test_disabled_by_environment(paper: Robot, monkeypatch: pytest.MonkeyPatch) 
 def test_other_pinocchio_version_falls_back_once(paper: Robot, monkeypatch, caplog) -> None:
     mod = native.module()
     monkeypatch.setattr(mod, "PINOCCHIO_VERSION", "0.0.1")
-    monkeypatch.setattr(native, "_loaded", {})
+    monkeypatch.setattr(native_module, "_loaded", {})
     with caplog.at_level(logging.WARNING, logger="armtrack"):
         for _ in range(3):
             res = _sampled(paper, paper_case(2), None, None, t_final=0.05)

@@ -32,11 +32,6 @@ Python path.
 
 from __future__ import annotations
 
-import importlib
-import logging
-import os
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 from types import ModuleType
 from typing import Any
@@ -52,100 +47,20 @@ from armtrack.parts.compiled import (
     TorqueLimitedForm,
     TrueVelocityForm,
 )
+from armtrack.simulation.native_module import (
+    BUILD_NOTE,
+    ENV_DISABLE,
+    MODULE,
+    build_note,
+    disabled,
+    disabled_by_env,
+    module,
+    status,
+    unavailable_reason,
+)
+
 
 #: environment variable that disables the compiled sample period (any value but "" and "0")
-ENV_DISABLE = "ARMTRACK_NO_NATIVE"
-MODULE = "_armtrack_native"
-#: the module the build writes next to the extension: COMPILED (bool) and REASON (why not)
-BUILD_NOTE = "_armtrack_build"
-
-_log = logging.getLogger("armtrack")
-_loaded: dict[str, Any] = {}
-
-
-def disabled_by_env() -> bool:
-    """Whether ``ARMTRACK_NO_NATIVE`` asks for the Python path."""
-    return os.environ.get(ENV_DISABLE, "") not in ("", "0")
-
-
-def module() -> ModuleType | None:
-    """The extension module, or None (disabled, missing, or built for another Pinocchio)."""
-    if disabled_by_env():
-        return None
-    if "module" not in _loaded:
-        _loaded["module"], _loaded["reason"] = _load()
-        if _loaded["module"] is None:
-            _log.warning("armtrack: %s; the sampled loop runs its Python path", _loaded["reason"])
-    return _loaded["module"]
-
-
-@contextmanager
-def disabled() -> Iterator[None]:
-    """Within the block, the Python path (as with ``ARMTRACK_NO_NATIVE=1``); for comparisons."""
-    old = os.environ.get(ENV_DISABLE)
-    os.environ[ENV_DISABLE] = "1"
-    try:
-        yield
-    finally:
-        if old is None:
-            del os.environ[ENV_DISABLE]
-        else:
-            os.environ[ENV_DISABLE] = old
-
-
-def unavailable_reason() -> str | None:
-    """Why :func:`module` is None (None when it is available)."""
-    if disabled_by_env():
-        return f"disabled by {ENV_DISABLE}"
-    return None if module() is not None else _loaded["reason"]
-
-
-def status() -> dict[str, Any]:
-    """Which sample-period implementation this installation offers, and why (for
-    ``armtrack --version`` and summary.json): ``{"available": "compiled" | "python", "why": a
-    sentence, "built": whether the install built the compiled one (None: not recorded)}``.
-    Unlike :func:`module` it logs nothing."""
-    built, _ = build_note()
-    if disabled_by_env():
-        return {"available": "python", "why": unavailable_reason(), "built": built}
-    if "module" not in _loaded:
-        _loaded["module"], _loaded["reason"] = _load()
-    mod = _loaded["module"]
-    if mod is None:
-        return {"available": "python", "why": _loaded["reason"], "built": built}
-    version = getattr(mod, "PINOCCHIO_VERSION", "?")
-    return {"available": "compiled", "why": f"{MODULE} is installed, built against Pinocchio {version}", "built": True}
-
-
-def build_note() -> tuple[bool | None, str]:
-    """``(built, reason)`` as recorded by the build in the module ``_armtrack_build``
-    (``(None, "")`` when the installation predates that record)."""
-    try:
-        note = importlib.import_module(BUILD_NOTE)
-    except ImportError:
-        return None, ""
-    return bool(getattr(note, "COMPILED", False)), str(getattr(note, "REASON", ""))
-
-
-def _load() -> tuple[ModuleType | None, str]:
-    import pinocchio as pin
-
-    try:
-        mod = importlib.import_module(MODULE)
-    except ImportError as exc:
-        built, reason = build_note()
-        if built is False:
-            return None, f"the compiled sample period was not built: {reason}"
-        return None, f"the compiled sample period ({MODULE}) is not installed ({exc})"
-    built = getattr(mod, "PINOCCHIO_VERSION", "?")
-    if built != pin.__version__:
-        return None, (
-            f"the compiled sample period was built against Pinocchio {built} but Pinocchio "
-            f"{pin.__version__} is installed (reinstall armtrack to rebuild it)"
-        )
-    return mod, ""
-
-
 # ---------------------------------------------------------------------- the contract
 def to_native(mod: ModuleType, form: Any) -> Any:
     """The extension's struct of the same name as the dataclass ``form``
@@ -418,3 +333,28 @@ def floor_seconds(robot, n: int = 2000) -> float | None:
     q = robot.random_configuration(rng)
     v, tau = rng.normal(size=(2, robot.nv))
     return float(mod.floor_seconds(_native_model(mod, robot.model), q, v, tau, int(n)))
+
+
+#: the extension's availability, re-exported from :mod:`armtrack.simulation.native_module`
+__all__ = [
+    "BUILD_NOTE",
+    "ENV_DISABLE",
+    "MODULE",
+    "Plan",
+    "Runs",
+    "actuator_report",
+    "build_note",
+    "choose",
+    "continuous_rhs",
+    "describe",
+    "disabled",
+    "disabled_by_env",
+    "floor_seconds",
+    "module",
+    "online_step",
+    "run",
+    "sensor_report",
+    "status",
+    "to_native",
+    "unavailable_reason",
+]
