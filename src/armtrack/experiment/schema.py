@@ -5,7 +5,7 @@ gains' notation (``mdiag:s``, per-joint text).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -14,6 +14,7 @@ import numpy as np
 
 from armtrack._validation import did_you_mean, integer, number
 from armtrack.errors import ConfigError
+from armtrack.experiment.values import GainValue, StateValue, is_whole, resolve_gain, state_coordinates
 from armtrack.gains import MDIAG, PAPER_K1, PAPER_LAMBDA1, PAPER_LD, Gain
 from armtrack.io.formats import CSV_DT, jsonable, spacing, stride
 from armtrack.models.examples import EXAMPLES
@@ -27,7 +28,6 @@ from armtrack.trajectories.spec import (
     check_limits,
     check_start_inside_limits,
     describe_trajectory,
-    per_joint,
 )
 
 #: the robot name that loads the paper's two-link arm (the other names are example-robot-data's)
@@ -58,8 +58,6 @@ SECTIONS: Mapping[str, tuple[str, ...]] = {
 }
 
 TOP_LEVEL_KEYS = ("description",)
-GainValue = float | str | Sequence[float] | Sequence[Sequence[float]]
-StateValue = str | float | Sequence[float]
 
 
 @dataclass(frozen=True, eq=False)
@@ -158,7 +156,7 @@ class Experiment:
         rate = number(self.rate, "rate")
         if rate <= 0:
             raise ConfigError(f"rate must be a positive frequency in Hz, got {rate:g}")
-        if self.mode == "sampled" and not _whole(t_final * rate):
+        if self.mode == "sampled" and not is_whole(t_final * rate):
             raise ConfigError(f"t_final = {t_final:g} s is not a whole number of sample periods 1/{rate:g} s")
         substeps = integer(self.substeps, "[simulation] substeps (CLI: --substeps)", minimum=1, whole_floats=False,
                            expected="a whole number of RK4 steps per sample ≥ 1")  # fmt: skip
@@ -207,11 +205,12 @@ class Experiment:
         """(q0 ``(nq,)``, q̇0 ``(nv,)``, q̂0 ``(nq,)``) resolved from :attr:`q0`, :attr:`v0`, :attr:`q_hat0`."""
         robot = self.robot
         theta_ref, v_ref, _ = self.trajectory.evaluate(0.0)
-        theta0 = _coordinates(self.q0, robot, theta_ref, "q0", {"reference": theta_ref, "neutral": np.zeros(robot.nv)})
+        named_q = {"reference": theta_ref, "neutral": np.zeros(robot.nv)}
+        theta0 = state_coordinates(self.q0, robot, theta_ref, "q0", named_q)
         named_v = {"zero": np.zeros(robot.nv), "reference": v_ref}
-        v0 = _coordinates(self.v0, robot, None, "v0", named_v)
+        v0 = state_coordinates(self.v0, robot, None, "v0", named_v)
         named_hat = {"q0": theta0, "reference": theta_ref, "neutral": np.zeros(robot.nv)}
-        theta_hat0 = _coordinates(self.q_hat0, robot, theta0, "q_hat0", named_hat)
+        theta_hat0 = state_coordinates(self.q_hat0, robot, theta0, "q_hat0", named_hat)
         return InitialState(robot.to_configuration(theta0), v0, robot.to_configuration(theta_hat0))
 
     @property
@@ -338,57 +337,6 @@ class Experiment:
                 "model_friction": None if self.model_friction is None else self.model_friction.to_dict(),
             }
         )
-
-
-def resolve_gain(name: str, value: GainValue, robot: Robot, q0: np.ndarray, *, mass_scaled: bool | None = None) -> Gain:
-    """The gain matrix ``(nv, nv)`` that ``value`` describes for ``robot``.
-
-    * a number s → s·I; a per-joint list or text ``"a;b;…"`` → diag(a, b, …);
-    * a list of lists → that matrix;
-    * ``"mdiag:s"`` (K1, or the gains a component lists in ``MASS_SCALED_GAINS``;
-      ``mass_scaled`` overrides) → K1 = s·diag(M_11(q0), …, M_nn(q0)), s a number or per joint.
-      The product K1_jj / M_jj = s is then the same on every joint, which keeps light wrists
-      (e.g. the Panda's, M_77 ≈ 0.007 kg·m²) stable in a sampled loop.
-
-    Raises:
-        ConfigError: ``mdiag`` on Λ1 or L_d, text that is not numbers, a wrong count.
-        GainError: a matrix that is not symmetric positive definite of size nv.
-    """
-    where = f"gain {name}"
-    if isinstance(value, str) and value.strip().startswith(MDIAG):
-        if not (name == "K1" if mass_scaled is None else mass_scaled):
-            raise ConfigError(
-                f"{where}: '{MDIAG}' scales by the mass matrix and applies to K1 only (N·m·s/rad); "
-                f"{name} is a rate in 1/s, give it a number or one value per joint"
-            )
-        scale = per_joint(value.strip()[len(MDIAG) :], robot, where)
-        return Gain.of(np.diag(scale * np.diag(robot.mass_matrix(q0))), robot.nv, name)
-    if isinstance(value, (list, tuple)) and value and all(isinstance(row, (list, tuple)) for row in value):
-        rows = [[number(x, where) for x in row] for row in value]
-        return Gain.of(rows, robot.nv, name)
-    values = per_joint(value, robot, where)
-    return Gain.of(values, robot.nv, name)
-
-
-def _coordinates(
-    value: StateValue, robot: Robot, base: np.ndarray | None, name: str, named: Mapping[str, np.ndarray]
-) -> np.ndarray:
-    """Joint coordinates ``(nv,)`` from a state value: a name of ``named``, ``"offset:X"``
-    (``base + X``) or numbers."""
-    if isinstance(value, str):
-        text = value.strip()
-        if text in named:
-            return np.array(named[text], dtype=float)
-        if text.startswith("offset:") and base is not None:
-            return base + per_joint(text[len("offset:") :], robot, f"{name} offset")
-        if not text[:1].isdigit() and text[:1] not in "-+.":
-            forms = [*map(repr, named), *(["'offset:X'"] if base is not None else []), "joint values 'a;b;…'"]
-            raise ConfigError(f"{name}: unknown value {value!r}; valid: {', '.join(forms)}")
-    return per_joint(value, robot, name)
-
-
-def _whole(x: float) -> bool:
-    return abs(x - round(x)) <= 1e-9 * max(1.0, abs(x))
 
 
 __all__ = [
