@@ -122,21 +122,43 @@ def certify(
     trajectory.check_size(robot.nv, f"robot '{robot.name}'")
     t_final = _validation.real(t_final, "t_final", minimum=0.0, expected="a positive number of seconds")
     gains = GainSet.of(robot.nv, Lambda1, K1, L_d)
+    x0, V0 = _checked_start(robot, form, (q0, v0, q_hat0), V0)
+    constants = _resolved_constants(robot, constants, region, samples, seed)
+    _check_in_region(robot, constants, trajectory, t_final, None if x0 is None else x0.q)
+    v_M = trajectory.velocity_bound(0.0, t_final)
+    start, errors = None, None
+    if x0 is not None:
+        V0, start, errors = _initial_V(robot, trajectory, gains, x0)
+    label = trajectory_label or type(trajectory).__name__
+    return _certificate(robot, constants, gains, (label, t_final, v_M), float(V0), (start, errors), form)
+
+
+def _checked_start(
+    robot: Robot, form: str, state: tuple[object, object, object], V0: float | None
+) -> tuple[InitialState | None, float | None]:
+    """The initial state (when no V0 is given) or V0 checked, never both, and the form."""
     if form not in FORMS:
         raise ConfigError(f"form must be one of {FORMS}, got {form!r}")
     if V0 is None:
-        x0 = initial_state(robot, q0, v0, q_hat0)
-    else:
-        V0 = _validation.real(V0, "V0", minimum=0.0, strict=False)
-    if V0 is not None and (q0 is not None or v0 is not None or q_hat0 is not None):
+        return initial_state(robot, *state), None
+    V0 = _validation.real(V0, "V0", minimum=0.0, strict=False)
+    if any(x is not None for x in state):
         raise ConfigError("give either an initial state (q0, v0, q_hat0) or V0, not both")
-    constants = _resolved_constants(robot, constants, region, samples, seed)
-    _check_in_region(robot, constants, trajectory, t_final, None if V0 is not None else x0.q)
-    v_M = trajectory.velocity_bound(0.0, t_final)
-    if V0 is None:
-        V0, start, errors = _initial_V(robot, trajectory, gains, x0)
-    else:
-        start, errors = None, None
+    return None, V0
+
+
+def _certificate(
+    robot: Robot,
+    constants: RobotConstants,
+    gains: GainSet,
+    reference: tuple[str, float, float],
+    V0: float,
+    start: tuple[dict | None, dict | None],
+    form: str,
+) -> Certificate:
+    """The conditions (as stated and in the Lemma's reading) for V0, with the K1 and L_d they
+    require; ``reference`` is (label, t_final s, v_M rad/s), ``start`` (initial state, errors)."""
+    label, t_final, v_M = reference
     cond = check_conditions(constants, gains.Lambda1, gains.K1, gains.L_d, v_M, V0, form=form)
     lemma = check_conditions(constants, gains.Lambda1, gains.K1, gains.L_d, v_M, V0, form="lemma")
     k_req = required_k_m(constants, cond.lambda_M, v_M, V0, form=form)
@@ -146,10 +168,10 @@ def certify(
         joint_names=robot.joint_names,
         constants=constants,
         gains=gains,
-        trajectory=trajectory_label or type(trajectory).__name__,
+        trajectory=label,
         t_final=t_final,
-        initial_state=start,
-        errors=errors,
+        initial_state=start[0],
+        errors=start[1],
         conditions=cond,
         k_m_required=float(k_req),
         l_m_required=float(l_req),

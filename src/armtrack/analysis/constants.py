@@ -214,6 +214,39 @@ def robot_constants(
     free_M = np.array([j for j in range(nv) if j not in drop_M], dtype=int)
     free_C = np.array([j for j in range(nv) if j not in drop_C], dtype=int)
 
+    where = _extremes(dyn, box, free_M, free_C, rng, samples, n_starts)
+    dropped = {"M": tuple(names[j] for j in drop_M), "C": tuple(names[j] for j in drop_C)}
+    search = _search_description(
+        names, samples, seed, n_starts, (free_M, free_C), dropped, {k: e.evaluations for k, e in where.items()}
+    )
+    return RobotConstants(
+        robot=robot.name,
+        nv=nv,
+        joint_names=names,
+        region=box,
+        m_m=where["m_m"].value,
+        m_M=where["m_M"].value,
+        c_M=where["c_M"].value,
+        where=where,
+        dropped=dropped,
+        search=search,
+        samples=samples,
+        seed=int(seed),
+    )
+
+
+def _extremes(
+    dyn: Dynamics,
+    box: Region,
+    free_M: np.ndarray,
+    free_C: np.ndarray,
+    rng: np.random.Generator,
+    samples: int,
+    n_starts: int,
+) -> dict[str, Extremum]:
+    """m_m = min λ_min(M), m_M = max λ_max(M) over the ``free_M`` coordinates and c_M = max
+    σ_max(C(q, x)) over the ``free_C`` ones, searched in this order with one generator."""
+
     def lam_min(theta):
         return float(np.linalg.eigvalsh(dyn.M(theta))[0])
 
@@ -227,29 +260,11 @@ def robot_constants(
     def extremum(value, theta, x, evaluations):
         return Extremum(float(value), theta, dyn.q(theta), x, int(evaluations))
 
-    where = {
+    return {
         "m_m": extremum(mm, th_mm, None, ev_mm),
         "m_M": extremum(-nmM, th_mM, None, ev_mM),
         "c_M": extremum(cM, th_cM, x_cM, ev_cM),
     }
-    dropped = {"M": tuple(names[j] for j in drop_M), "C": tuple(names[j] for j in drop_C)}
-    search = _search_description(
-        names, samples, seed, n_starts, (free_M, free_C), dropped, {"m_m": ev_mm, "m_M": ev_mM, "c_M": ev_cM}
-    )
-    return RobotConstants(
-        robot=robot.name,
-        nv=nv,
-        joint_names=names,
-        region=box,
-        m_m=float(mm),
-        m_M=float(-nmM),
-        c_M=float(cM),
-        where=where,
-        dropped=dropped,
-        search=search,
-        samples=samples,
-        seed=int(seed),
-    )
 
 
 def _search_description(

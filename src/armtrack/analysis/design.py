@@ -288,9 +288,31 @@ def design_gains(
         constants = robot_constants(robot, region, samples=samples, seed=seed)
     elif region is not None:
         raise ConfigError("give either constants or a region to search them over, not both (constants.region is used)")
-    V0, v0_text = _v0_bound(radius, radius_kind, constants)
-    v_M = trajectory.velocity_bound(0.0, float(t_final))
+    request = _Request(radius, radius_kind, float(t_final), lam, safety, max_gain, rate, discretization)
+    return _design(robot, trajectory, constants, request)
 
+
+@dataclass(frozen=True)
+class _Request:
+    """What :func:`design_gains` was asked, checked: the radius and its kind, t_final (s), λ
+    (1/s), the safety factor, the largest gain allowed and the rate (Hz) of the sampled check."""
+
+    radius: float
+    radius_kind: str
+    t_final: float
+    lam: float
+    safety: float
+    max_gain: float | None
+    rate: float | None
+    discretization: str
+
+
+def _design(robot: Robot, trajectory: Trajectory, constants: RobotConstants, ask: _Request) -> GainDesign:
+    """Conditions 2 and 3 solved in order for k and l (times the safety factor), within
+    ``max_gain``, certified, and the sampled loop checked at the rate when one is given."""
+    V0, v0_text = _v0_bound(ask.radius, ask.radius_kind, constants)
+    v_M = trajectory.velocity_bound(0.0, ask.t_final)
+    lam, safety, max_gain, t_final = ask.lam, ask.safety, ask.max_gain, ask.t_final
     k_root = required_k_m(constants, lam, v_M, V0)
     k = safety * k_root
     l_root = required_l_m(constants, k, k, lam, v_M, V0)
@@ -304,35 +326,26 @@ def design_gains(
             f"{_num(safety)}). With λ = {_num(lam)} and gains ≤ {_num(max_gain)}, {best}"
         )
     gains = GainSet.of(robot.nv, lam, k, ell)
-    cert = certify(
-        robot,
-        trajectory,
-        gains.Lambda1,
-        gains.K1,
-        gains.L_d,
-        t_final=t_final,
-        constants=constants,
-        V0=V0,
-        trajectory_label=type(trajectory).__name__,
-    )
+    cert = certify(robot, trajectory, gains.Lambda1, gains.K1, gains.L_d, t_final=t_final, constants=constants,
+                   V0=V0, trajectory_label=type(trajectory).__name__)  # fmt: skip
     if not cert.certified:  # pragma: no cover - the construction above guarantees it
         raise ConditionError(f"internal error: the designed gains are not certified: {cert.verdict()}")
     sampled = None
-    if rate is not None:
-        sampled = _stable_sampled_loop(robot, trajectory, gains, rate, t_final, discretization)
+    if ask.rate is not None:
+        sampled = _stable_sampled_loop(robot, trajectory, gains, ask.rate, t_final, ask.discretization)
         cert = cert.with_sampled(sampled)
     return GainDesign(
         robot=robot,
         trajectory=trajectory,
         gains=gains,
         certificate=cert,
-        radius=float(radius),
-        radius_kind=radius_kind,
+        radius=float(ask.radius),
+        radius_kind=ask.radius_kind,
         V0_bound=float(V0),
         k_root=float(k_root),
         l_root=float(l_root),
         safety=safety,
-        t_final=float(t_final),
+        t_final=t_final,
         steps=steps,
         sampled=sampled,
     )

@@ -179,6 +179,75 @@ def initial_state_from_errors(
     return q0, v0, q_hat0
 
 
+def _checked_distances(distances: object) -> np.ndarray:
+    """The distances d ``(D,)`` as finite numbers ≥ 0 (rad, rad/s), at least one."""
+    try:
+        dist = np.array(distances, dtype=float).ravel()
+    except (TypeError, ValueError):
+        dist = np.array([np.nan])
+    if dist.size == 0 or not np.all(np.isfinite(dist)) or np.any(dist < 0):
+        raise ConfigError(f"distances must be finite numbers ≥ 0, got {distances!r}")
+    return dist
+
+
+def _sampled_states(
+    robot: Robot, trajectory: Trajectory, gs: GainSet, radii: Sequence[float], seed: int
+) -> tuple[list, np.ndarray]:
+    """One initial state per radius: errors (z1, z2, q̃̇), each ``(nv,)``, in a direction drawn
+    from one generator seeded by ``seed`` (in order), scaled to that norm; and V0 of eq. (16)
+    at each ``(N,)``."""
+    n = robot.nv
+    rng = np.random.default_rng(seed)
+    states, V0 = [], np.empty(len(radii))
+    for k, radius in enumerate(radii):
+        u = rng.normal(size=3 * n)
+        u *= radius / np.linalg.norm(u)
+        states.append(initial_state_from_errors(robot, trajectory, gs, u[:n], u[n : 2 * n], u[2 * n :]))
+        V0[k] = lyapunov_V(robot, trajectory, gs.Lambda1, gs.L_d, *states[-1])
+    return states, V0
+
+
+def _horizon(
+    robot: Robot,
+    trajectory: Trajectory,
+    gs: GainSet,
+    mode: str,
+    simulate_kwargs: dict,
+    state: tuple,
+    dist: np.ndarray,
+    tol: float,
+) -> tuple[float, float]:
+    """The convergence rate (1/s) of a pilot run from ``state`` and the horizon T (s) it implies."""
+    pilot = _RegionJob(robot, trajectory, gs, HORIZON_RANGE[0], mode, dict(simulate_kwargs))
+    horizon_rate = pilot.rate(state)
+    return horizon_rate, choose_horizon(horizon_rate, float(dist.max()), tol)
+
+
+def _labelled(
+    robot: str, gs: GainSet, dist: np.ndarray, V0: np.ndarray, outcome: np.ndarray, meta: dict, horizon_rate: float
+) -> EmpiricalRegion:
+    """Each run labelled from its outcome ``(N, 3)`` (‖z1(T)‖, tail rate, ‖z1(T/2)‖): converged
+    (‖z1(T)‖ < tol), still converging, or diverged; arrays ``(D, samples)`` like ``V0``."""
+    shape = V0.shape
+    final, rate, halfway = (outcome[:, c].reshape(shape) for c in range(3))
+    converged = final < meta["tol"]
+    converging = ~converged & np.isfinite(final) & (rate > MIN_RATE) & (final < halfway)
+    return EmpiricalRegion(
+        robot=robot,
+        gains=gs,
+        distances=dist,
+        V0=V0,
+        converged=converged,
+        diverged=~(converged | converging),
+        final_error=final,
+        fraction=converged.mean(axis=1),
+        converging=converging,
+        rate=rate,
+        horizon_rate=horizon_rate,
+        **meta,
+    )
+
+
 def empirical_region(
     robot: Robot,
     trajectory: Trajectory,
@@ -218,58 +287,23 @@ def empirical_region(
     """
     trajectory.check_size(robot.nv, f"robot '{robot.name}'")
     gs = GainSet.coerce(gains, robot.nv)
-    try:
-        dist = np.array(distances, dtype=float).ravel()
-    except (TypeError, ValueError):
-        dist = np.array([np.nan])
-    if dist.size == 0 or not np.all(np.isfinite(dist)) or np.any(dist < 0):
-        raise ConfigError(f"distances must be finite numbers ≥ 0, got {distances!r}")
+    dist = _checked_distances(distances)
     n_s = _validation.integer(samples_per_distance, "samples_per_distance", minimum=1)
     seed = _validation.seed(seed)
     if t_final is not None:
         t_final = _validation.real(t_final, "t_final", minimum=0.0, expected="a positive number of seconds")
     tol = _validation.real(tol, "tol", minimum=0.0, expected="a positive distance (rad)")
-    n = robot.nv
     points = [{"distance": i, "sample": s} for i, s in itertools.product(range(dist.size), range(n_s))]
-    rng = np.random.default_rng(seed)
-    states, V0 = [], np.empty(len(points))
-    for k, p in enumerate(points):
-        u = rng.normal(size=3 * n)
-        u *= dist[p["distance"]] / np.linalg.norm(u)
-        states.append(initial_state_from_errors(robot, trajectory, gs, u[:n], u[n : 2 * n], u[2 * n :]))
-        V0[k] = lyapunov_V(robot, trajectory, gs.Lambda1, gs.L_d, *states[-1])
+    states, V0 = _sampled_states(robot, trajectory, gs, [dist[p["distance"]] for p in points], seed)
     horizon_rate = float("nan")
     if t_final is None:  # a pilot run from the smallest distance measures the rate
-        pilot = _RegionJob(robot, trajectory, gs, HORIZON_RANGE[0], mode, dict(simulate_kwargs))
         k = next(i for i, p in enumerate(points) if p["distance"] == int(np.argmin(dist)))
-        horizon_rate = pilot.rate(states[k])
-        t_final = choose_horizon(horizon_rate, float(dist.max()), tol)
+        horizon_rate, t_final = _horizon(robot, trajectory, gs, mode, simulate_kwargs, states[k], dist, tol)
     job = _RegionJob(robot, trajectory, gs, t_final, mode, dict(simulate_kwargs))
     report = _progress.resolve(progress, f"empirical region {robot.name}")
     outcome = _run(job, states, executor, workers, report)  # (N, 3): ‖z1(T)‖, tail rate, ‖z1(T/2)‖
-    shape = (dist.size, n_s)
-    V0 = V0.reshape(shape)
-    final, rate, halfway = (outcome[:, c].reshape(shape) for c in range(3))
-    converged = final < tol
-    converging = ~converged & np.isfinite(final) & (rate > MIN_RATE) & (final < halfway)
-    diverged = ~(converged | converging)
-    return EmpiricalRegion(
-        robot=robot.name,
-        gains=gs,
-        distances=dist,
-        V0=V0,
-        converged=converged,
-        diverged=diverged,
-        final_error=final,
-        fraction=converged.mean(axis=1),
-        tol=float(tol),
-        t_final=float(t_final),
-        mode=mode,
-        seed=int(seed),
-        converging=converging,
-        rate=rate,
-        horizon_rate=float(horizon_rate),
-    )
+    meta = {"tol": float(tol), "t_final": float(t_final), "mode": mode, "seed": int(seed)}
+    return _labelled(robot.name, gs, dist, V0.reshape(dist.size, n_s), outcome, meta, float(horizon_rate))
 
 
 #: runs per task when empirical_region is given an executor

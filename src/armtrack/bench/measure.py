@@ -97,6 +97,28 @@ def controller_cost(setup: Setup, *, samples: int, repeats: int) -> list[dict[st
     return rows
 
 
+def _interleaved(armtrack_run, bare_run, pre_check, repeats: int) -> tuple[tuple[list, list, list, list], Any, Any]:
+    """``repeats`` rounds of the armtrack run and the bare loop, alternating which goes first, then
+    the pre-check and the armtrack run on the Python sample period: their wall times (s), and the
+    last results of the armtrack run and of the bare loop."""
+    t_a, t_b, t_c, t_p = [], [], [], []
+    for i in range(repeats):  # interleaved, alternating which goes first
+        if i % 2:
+            dt_a, res = timed(armtrack_run)
+            dt_b, ref = timed(bare_run)
+        else:
+            dt_b, ref = timed(bare_run)
+            dt_a, res = timed(armtrack_run)
+        dt_c = timed(pre_check)[0]
+        with native.disabled():  # the same run on the Python sample period, for comparison
+            dt_p = timed(armtrack_run)[0]
+        t_a.append(dt_a)
+        t_b.append(dt_b)
+        t_c.append(dt_c)
+        t_p.append(dt_p)
+    return (t_a, t_b, t_c, t_p), res, ref
+
+
 def single_run(
     setup: Setup, *, t_final: float, repeats: int, friction: bool = False, mujoco: bool = False
 ) -> dict[str, Any]:
@@ -134,24 +156,10 @@ def single_run(
         return warn_if_unstable(robot, setup.controller(), setup.observer(), traj, 1000.0, t_final=t_final)
 
     armtrack_run(0.1), bare_run(0.1), pre_check()  # warm-up
-    t_a, t_b, t_c, t_p, ratios, ratios_c, ratios_p = [], [], [], [], [], [], []
-    for i in range(repeats):  # interleaved, alternating which goes first
-        if i % 2:
-            dt_a, res = timed(armtrack_run)
-            dt_b, ref = timed(bare_run)
-        else:
-            dt_b, ref = timed(bare_run)
-            dt_a, res = timed(armtrack_run)
-        dt_c = timed(pre_check)[0]
-        with native.disabled():  # the same run on the Python sample period, for comparison
-            dt_p = timed(armtrack_run)[0]
-        t_a.append(dt_a)
-        t_b.append(dt_b)
-        t_c.append(dt_c)
-        t_p.append(dt_p)
-        ratios.append(dt_a / dt_b)
-        ratios_c.append((dt_a + dt_c) / dt_b)
-        ratios_p.append(dt_p / dt_b)
+    (t_a, t_b, t_c, t_p), res, ref = _interleaved(armtrack_run, bare_run, pre_check, repeats)
+    ratios = [a / b for a, b in zip(t_a, t_b, strict=True)]
+    ratios_c = [(a + c) / b for a, b, c in zip(t_a, t_b, t_c, strict=True)]
+    ratios_p = [p / b for p, b in zip(t_p, t_b, strict=True)]
     diff = max(float(np.max(np.abs(getattr(res, k) - ref[k]))) for k in ("q", "v", "v_hat", "tau"))
     return {
         "robot": setup.name,

@@ -92,11 +92,10 @@ def bare_loop(
     Per sample: observer (15) q̂̇ = q̇_d + L_d (q − q̂); torque (14) with M by CRBA, C by
     ``computeCoriolisMatrix`` and G; forward-Euler observer step q̂ += h q̂̇; one classical RK4
     step of q̈ = ABA(q, q̇, τ) with τ held. Gains are diagonal, given as scalars or per-joint
-    vectors ``(nv,)`` (so the products are elementwise, as a user with diagonal gains would
-    write them); q(0) = ``q0``, q̇(0) = 0, q̂(0) = q0. (Pinocchio's Python ``crba`` returns the
-    symmetric M, so no symmetrisation is needed.) With ``friction`` (keys of :data:`FRICTION`)
-    each ABA call gets τ − b q̇ − f_c tanh(q̇/v_s). Returns the recorded
-    ``q, v, q_hat, v_hat, tau`` ``(T, nv)``.
+    vectors ``(nv,)`` (elementwise products, as a user with diagonal gains writes them);
+    q(0) = ``q0``, q̇(0) = 0, q̂(0) = q0 (Pinocchio's Python ``crba`` returns M symmetric). With
+    ``friction`` (keys of :data:`FRICTION`) each ABA call gets τ − b q̇ − f_c tanh(q̇/v_s).
+    Returns the recorded ``q, v, q_hat, v_hat, tau`` ``(T, nv)``.
     """
     data = model.createData()
     h = 1.0 / rate

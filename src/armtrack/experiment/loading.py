@@ -223,16 +223,27 @@ def load_robot(table: Mapping[str, Any], base_dir: str | Path = ".") -> Robot:
         name = _get(table, "name", str, "a string", "[robot]")
         return Robot.from_mjcf(_relative(mjcf, base), locked_joints=lock, name=name)
     if example is not None:
-        for key in ("srdf", "package_dirs", "name"):
-            if key in table:
-                raise ConfigError(f"[robot] '{key}' applies to urdf = ...; an example robot brings its own")
-        if example == PAPER_ARM:
-            if lock:
-                raise ConfigError(f"[robot] the {PAPER_ARM} has only two joints; it cannot lock any")
-            return Robot.paper_arm()
-        if example not in EXAMPLES:
-            raise UnknownNameError(unknown_robot_message(example))
-        return Robot.from_example(example, locked_joints=_usual_locks(example, lock, keep))
+        return _example_robot(table, example, lock, keep)
+    return _urdf_robot(table, str(urdf), lock, base)
+
+
+def _example_robot(table: Mapping[str, Any], example: str, lock: dict[str, float], keep: list[str]) -> Robot:
+    """``[robot] example = NAME``: the paper's arm or an example-robot-data arm, its usual locks
+    applied unless kept."""
+    for key in ("srdf", "package_dirs", "name"):
+        if key in table:
+            raise ConfigError(f"[robot] '{key}' applies to urdf = ...; an example robot brings its own")
+    if example == PAPER_ARM:
+        if lock:
+            raise ConfigError(f"[robot] the {PAPER_ARM} has only two joints; it cannot lock any")
+        return Robot.paper_arm()
+    if example not in EXAMPLES:
+        raise UnknownNameError(unknown_robot_message(example))
+    return Robot.from_example(example, locked_joints=_usual_locks(example, lock, keep))
+
+
+def _urdf_robot(table: Mapping[str, Any], urdf: str, lock: dict[str, float], base: Path) -> Robot:
+    """``[robot] urdf = PATH``: the URDF (paths relative to the file), its mesh folders, SRDF and name."""
     dirs = table.get("package_dirs", [])
     if not isinstance(dirs, list) or not all(isinstance(d, str) for d in dirs):
         raise ConfigError(f"[robot] package_dirs: expected a list of strings (folders), got {dirs!r}")

@@ -114,8 +114,6 @@ def run_experiment(
         DivergenceError: the closed loop diverged (nothing is written).
         OutputError: a file could not be written (a full disk): none of the five is replaced.
     """
-    import armtrack.plotting as plotting  # matplotlib is imported only when figures are drawn
-
     fmt = exp.figure_format
     names = dict(zip(OUTPUT_FILES, output_files(fmt), strict=True))
     if isinstance(out_dir, outputs.OutputFolder):  # the caller holds it (checked and locked)
@@ -127,21 +125,36 @@ def run_experiment(
         tick = time.perf_counter()
         result = exp.simulate(progress=progress)
         wall = time.perf_counter() - tick
-        title = f"{exp.robot.name}: {exp.trajectory_spec.get('family', type(exp.trajectory).__name__)}, {exp.mode}"
-        figures = {
-            "tracking.png": plotting.plot_tracking(result, title=f"{title}: joint trajectories"),
-            "errors.png": plotting.plot_errors(result, title=f"{title}: tracking and velocity estimation errors"),
-            "torque.png": plotting.plot_torque(result, title=f"{title}: applied torque"),
-        }
+        figures = _figures(exp, result)
         summary = _summary(exp, result, wall, fmt)
-        with folder.transaction():  # the five files take their names together, or none does
-            with folder.file(names["trajectory.csv"], "w") as fh:
-                result.thinned(CSV_DT, exp.rate if exp.mode == "sampled" else None).write_csv(fh)
-            for name, fig in figures.items():
-                with folder.file(names[name]) as fh:
-                    plotting.write_figure(fig, fh, fmt)
-            folder.write_text(names["summary.json"], dumps(summary, indent=2) + "\n")
+        _write(folder, names, exp, result, figures, summary)
     return result, summary
+
+
+def _write(folder: Any, names: dict[str, str], exp: Experiment, result: SimulationResult, figures, summary) -> None:
+    """The five files into the open output folder, in one transaction: they take their names
+    together, or none does."""
+    import armtrack.plotting as plotting
+
+    with folder.transaction():
+        with folder.file(names["trajectory.csv"], "w") as fh:
+            result.thinned(CSV_DT, exp.rate if exp.mode == "sampled" else None).write_csv(fh)
+        for name, fig in figures.items():
+            with folder.file(names[name]) as fh:
+                plotting.write_figure(fig, fh, exp.figure_format)
+        folder.write_text(names["summary.json"], dumps(summary, indent=2) + "\n")
+
+
+def _figures(exp: Experiment, result: SimulationResult) -> dict[str, Any]:
+    """The three figures of a run (matplotlib figures by file name), titled with robot, reference and mode."""
+    import armtrack.plotting as plotting  # matplotlib is imported only when figures are drawn
+
+    title = f"{exp.robot.name}: {exp.trajectory_spec.get('family', type(exp.trajectory).__name__)}, {exp.mode}"
+    return {
+        "tracking.png": plotting.plot_tracking(result, title=f"{title}: joint trajectories"),
+        "errors.png": plotting.plot_errors(result, title=f"{title}: tracking and velocity estimation errors"),
+        "torque.png": plotting.plot_torque(result, title=f"{title}: applied torque"),
+    }
 
 
 def _summary(exp: Experiment, result: SimulationResult, wall: float, fmt: str) -> dict[str, Any]:

@@ -257,32 +257,8 @@ def lint_urdf(path: str | Path | UrdfSource) -> list[JointInfo]:
     """
     source = path if isinstance(path, UrdfSource) else read_urdf_source(path)
     path, root = source.path, source.root
-    if not root.get("name"):
-        raise URDFParseError(f'{path}: <robot> has no name; add one, e.g. <robot name="my_arm">')
-    for kind in ("link", "joint"):
-        for k, el in enumerate(root.findall(kind), start=1):
-            if not el.get("name"):
-                raise URDFParseError(f"{path}: <{kind}> number {k} in the file has no name attribute; name it")
-    links = {link.get("name"): link for link in root.findall("link")}
-    joints: list[JointInfo] = []
-    for j in root.findall("joint"):
-        parent, child = j.find("parent"), j.find("child")
-        if parent is None or child is None:
-            raise URDFParseError(f"{path}: joint '{j.get('name')}' lacks a <parent> or <child> element")
-        joints.append(JointInfo(j.get("name", ""), j.get("type", ""), parent.get("link", ""), child.get("link", "")))
-
-    for j in joints:
-        if j.type in _UNSUPPORTED_JOINTS:
-            raise UnsupportedRobotError(
-                f"{path}: joint '{j.name}' is {j.type}; armtrack controls fixed-base arms whose "
-                f"joints are {', '.join(SUPPORTED_JOINTS)} (or fixed). Make the {j.type} joint fixed "
-                "(weld the base to the world)"
-            )
-        if j.type not in SUPPORTED_JOINTS + _IGNORED_JOINTS:
-            raise URDFParseError(f"{path}: joint '{j.name}' has unknown type '{j.type}'")
-        for end in (j.parent, j.child):
-            if end not in links:
-                raise URDFParseError(f"{path}: joint '{j.name}' refers to link '{end}', which is not defined")
+    links, joints = _named_links_and_joints(path, root)
+    _check_joint_types(path, joints, links)
     for el in root.findall("joint"):
         _check_joint(path, el)
     for link in links.values():
@@ -298,12 +274,54 @@ def lint_urdf(path: str | Path | UrdfSource) -> list[JointInfo]:
     for name, inertial in inertials.items():
         if inertial is not None:
             _check_inertial_physics(path, name, inertial)
+    _check_moving_bodies(path, joints, moving, inertials)
+    return moving
 
+
+def _named_links_and_joints(path: Path, root: ET.Element) -> tuple[dict[str, ET.Element], list[JointInfo]]:
+    """The links by name and the joints (name, type, parent, child) of a ``<robot>``, every
+    element named and every joint with its two ends."""
+    if not root.get("name"):
+        raise URDFParseError(f'{path}: <robot> has no name; add one, e.g. <robot name="my_arm">')
+    for kind in ("link", "joint"):
+        for k, el in enumerate(root.findall(kind), start=1):
+            if not el.get("name"):
+                raise URDFParseError(f"{path}: <{kind}> number {k} in the file has no name attribute; name it")
+    links = {link.get("name", ""): link for link in root.findall("link")}
+    joints: list[JointInfo] = []
+    for j in root.findall("joint"):
+        parent, child = j.find("parent"), j.find("child")
+        if parent is None or child is None:
+            raise URDFParseError(f"{path}: joint '{j.get('name')}' lacks a <parent> or <child> element")
+        joints.append(JointInfo(j.get("name", ""), j.get("type", ""), parent.get("link", ""), child.get("link", "")))
+    return links, joints
+
+
+def _check_joint_types(path: Path, joints: list[JointInfo], links: dict[str, ET.Element]) -> None:
+    """Every joint of a supported (or fixed) type, between two defined links."""
+    for j in joints:
+        if j.type in _UNSUPPORTED_JOINTS:
+            raise UnsupportedRobotError(
+                f"{path}: joint '{j.name}' is {j.type}; armtrack controls fixed-base arms whose "
+                f"joints are {', '.join(SUPPORTED_JOINTS)} (or fixed). Make the {j.type} joint fixed "
+                "(weld the base to the world)"
+            )
+        if j.type not in SUPPORTED_JOINTS + _IGNORED_JOINTS:
+            raise URDFParseError(f"{path}: joint '{j.name}' has unknown type '{j.type}'")
+        for end in (j.parent, j.child):
+            if end not in links:
+                raise URDFParseError(f"{path}: joint '{j.name}' refers to link '{end}', which is not defined")
+
+
+def _check_moving_bodies(
+    path: Path, joints: list[JointInfo], moving: list[JointInfo], inertials: dict[str, LinkInertial | None]
+) -> None:
+    """Every rigid body a joint moves (its child link and the links welded to it) has inertial
+    data and a positive mass, and no link has inertia without mass."""
     welded: dict[str, list[str]] = {}
     for j in joints:
         if j.type == "fixed":
             welded.setdefault(j.parent, []).append(j.child)
-
     for j in moving:
         body, stack = [], [j.child]
         while stack:
@@ -330,4 +348,3 @@ def lint_urdf(path: str | Path | UrdfSource) -> list[JointInfo]:
                 f"{np.abs(inertial.inertia).max():.6g} kg·m²); a body without mass has no inertia. Give its mass, "
                 "or set the inertia to zero"
             )
-    return moving

@@ -87,55 +87,9 @@ def planar_arm(
     lc = _per_link([x / 2 for x in lengths_] if coms is None else coms, n, "coms")
     inertia = _per_link(inertias, n, "inertias")
 
-    base = yourdfpy.Link(
-        name="base_link",
-        visuals=[
-            yourdfpy.Visual(
-                name="base_visual",
-                origin=_origin((0.0, 0.0, -0.05)),
-                geometry=yourdfpy.Geometry(box=yourdfpy.Box(size=np.array([0.1, 0.1, 0.1]))),
-                material=yourdfpy.Material(name="grey", color=yourdfpy.Color(np.array([0.5] * 3 + [1.0]))),
-            )
-        ],
-    )
-    links, joints = [base], []
-    for i in range(n):
-        color = _COLORS[i % len(_COLORS)]
-        links.append(
-            yourdfpy.Link(
-                name=f"link{i + 1}",
-                inertial=yourdfpy.Inertial(
-                    origin=_origin((0.0, lc[i], 0.0)),
-                    mass=m[i],
-                    inertia=np.diag([inertia[i], inertia[i] / 100.0, inertia[i]]),
-                ),
-                visuals=[
-                    yourdfpy.Visual(
-                        name=f"link{i + 1}_visual",
-                        # a cylinder's axis is its local z; roll −π/2 turns it onto +y
-                        origin=_origin((0.0, lengths_[i] / 2, 0.0), roll=-np.pi / 2),
-                        geometry=yourdfpy.Geometry(cylinder=yourdfpy.Cylinder(radius=_LINK_RADIUS, length=lengths_[i])),
-                        material=yourdfpy.Material(name=f"link{i + 1}_color", color=yourdfpy.Color(np.array(color))),
-                    )
-                ],
-            )
-        )
-        joints.append(
-            yourdfpy.Joint(
-                name=f"joint{i + 1}",
-                type="revolute",
-                parent="base_link" if i == 0 else f"link{i}",
-                child=f"link{i + 1}",
-                origin=_origin((0.0, 0.0 if i == 0 else lengths_[i - 1], 0.0)),
-                axis=np.array([1.0, 0.0, 0.0]),
-                limit=yourdfpy.Limit(
-                    effort=effort_limit,
-                    velocity=velocity_limit,
-                    lower=-position_limit,
-                    upper=position_limit,
-                ),
-            )
-        )
+    links = [_base_link()] + [_link(i, m[i], lc[i], inertia[i], lengths_[i]) for i in range(n)]
+    limit = (effort_limit, velocity_limit, position_limit)
+    joints = [_joint(i, 0.0 if i == 0 else lengths_[i - 1], limit) for i in range(n)]
     robot = yourdfpy.Robot(name=name or f"planar_{n}link", links=links, joints=joints)
     urdf = yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False)
     text = etree.tostring(urdf.write_xml(), pretty_print=True, xml_declaration=True, encoding="utf-8")
@@ -146,3 +100,56 @@ def planar_arm(
             raise OverwriteError(f"{path} exists; pass overwrite=True to replace it")
         path.write_text(text)
     return text
+
+
+def _base_link() -> yourdfpy.Link:
+    """The fixed base: a grey 0.1 m cube under the first joint."""
+    return yourdfpy.Link(
+        name="base_link",
+        visuals=[
+            yourdfpy.Visual(
+                name="base_visual",
+                origin=_origin((0.0, 0.0, -0.05)),
+                geometry=yourdfpy.Geometry(box=yourdfpy.Box(size=np.array([0.1, 0.1, 0.1]))),
+                material=yourdfpy.Material(name="grey", color=yourdfpy.Color(np.array([0.5] * 3 + [1.0]))),
+            )
+        ],
+    )
+
+
+def _link(i: int, mass: float, lc: float, inertia: float, length: float) -> yourdfpy.Link:
+    """Link i + 1 along +y: mass (kg), centre of mass at lc (m), moment of inertia about the
+    joint axis (kg·m²), drawn as a cylinder of the link's length (m)."""
+    color = _COLORS[i % len(_COLORS)]
+    return yourdfpy.Link(
+        name=f"link{i + 1}",
+        inertial=yourdfpy.Inertial(
+            origin=_origin((0.0, lc, 0.0)),
+            mass=mass,
+            inertia=np.diag([inertia, inertia / 100.0, inertia]),
+        ),
+        visuals=[
+            yourdfpy.Visual(
+                name=f"link{i + 1}_visual",
+                # a cylinder's axis is its local z; roll −π/2 turns it onto +y
+                origin=_origin((0.0, length / 2, 0.0), roll=-np.pi / 2),
+                geometry=yourdfpy.Geometry(cylinder=yourdfpy.Cylinder(radius=_LINK_RADIUS, length=length)),
+                material=yourdfpy.Material(name=f"link{i + 1}_color", color=yourdfpy.Color(np.array(color))),
+            )
+        ],
+    )
+
+
+def _joint(i: int, offset: float, limit: tuple[float, float, float]) -> yourdfpy.Joint:
+    """Revolute joint i + 1 about x, ``offset`` (m) along the previous link; ``limit`` is
+    (effort N·m, velocity rad/s, position rad: the range [−position, position])."""
+    effort, velocity, position = limit
+    return yourdfpy.Joint(
+        name=f"joint{i + 1}",
+        type="revolute",
+        parent="base_link" if i == 0 else f"link{i}",
+        child=f"link{i + 1}",
+        origin=_origin((0.0, offset, 0.0)),
+        axis=np.array([1.0, 0.0, 0.0]),
+        limit=yourdfpy.Limit(effort=effort, velocity=velocity, lower=-position, upper=position),
+    )

@@ -28,6 +28,7 @@ is reported, and the other runs go on without it.
 
 from __future__ import annotations
 
+import functools
 import os
 import time
 from collections.abc import Sequence
@@ -61,6 +62,15 @@ RUNS_PER_THREAD = 32
 #: per-run references larger than this (bytes) keep a batch on the Python path (which
 #: evaluates them in chunks); the compiled path needs them whole
 MAX_COMPILED_REF_BYTES = 2**29
+
+
+def _check_sizes(
+    robot: Robot, s: BatchSettings, sensor: Encoder | None, actuator: Actuator | None, n_runs: int, n_references: int
+) -> None:
+    """Refuse, before the N runs are built, a batch whose recording or stages cannot fit."""
+    _check_recording(robot, s, n_runs, n_references)
+    check_stage_sizes(robot, s.t_final, s.rate, substeps=s.substeps, sensor=sensor, actuator=actuator,
+                      n_runs=n_runs)  # fmt: skip
 
 
 def simulate_batch(
@@ -115,12 +125,7 @@ def simulate_batch(
             (the message names the run), or an unknown keyword.
     """
     s = BatchSettings.of(settings, **options)
-
-    def check_sizes(n_runs: int, n_references: int) -> None:  # before the N runs are built
-        _check_recording(robot, s, n_runs, n_references)
-        check_stage_sizes(robot, s.t_final, s.rate, substeps=s.substeps, sensor=sensor, actuator=actuator,
-                          n_runs=n_runs)  # fmt: skip
-
+    check_sizes = functools.partial(_check_sizes, robot, s, sensor, actuator)  # before the N runs are built
     runs = Runs.build(
         robot, s.discretization, trajectory, trajectories, q0s, v0s, q_hat0s, gains, controllers, observers,
         check_sizes,

@@ -208,22 +208,7 @@ def load_waypoints_csv(
     columns = header[1:]
     if len(set(columns)) != len(columns) or "" in columns:
         raise TrajectoryError(f"{path}: joint column names must be non-empty and unique, got {_names(columns)}")
-    data = np.empty((len(rows) - 1, len(header)))
-    for i, (line, row) in enumerate(rows[1:]):
-        if len(row) != len(header):
-            raise TrajectoryError(f"{path}: row {i + 1} (line {line}) has {len(row)} fields, expected {len(header)}")
-        for j, cell in enumerate(row):
-            try:
-                data[i, j] = np.nan if is_non_finite_word(cell) else decimal(cell, "")
-            except ConfigError:
-                raise TrajectoryError(
-                    f"{path}: row {i + 1} (line {line}), column {_quoted(header[j])}: cannot read "
-                    f"{short(cell)} as a number"
-                ) from None
-            if not np.isfinite(data[i, j]):
-                raise TrajectoryError(
-                    f"{path}: row {i + 1} (line {line}), column {_quoted(header[j])}: value {short(cell)} is not finite"
-                )
+    data = _numbers(path, header, rows[1:])
     if joint_names is None:
         return data[:, 0], data[:, 1:], tuple(columns)
     names = tuple(str(x) for x in joint_names)
@@ -272,3 +257,24 @@ def _names(cells: Sequence[str], limit: int = 12) -> str:
     """Header cells for a message: at most ``limit`` of them, each as :func:`_quoted` gives it."""
     shown = ", ".join(_quoted(c) for c in cells[:limit])
     return f"[{shown}{', ...' if len(cells) > limit else ''}]"
+
+
+def _numbers(path: Path, header: list[str], rows: list) -> np.ndarray:
+    """The rows ``(line number, cells)`` under the header as finite numbers ``(K, len(header))``."""
+    data = np.empty((len(rows), len(header)))
+    for i, (line, row) in enumerate(rows):
+        if len(row) != len(header):
+            raise TrajectoryError(f"{path}: row {i + 1} (line {line}) has {len(row)} fields, expected {len(header)}")
+        for j, cell in enumerate(row):
+            try:
+                data[i, j] = np.nan if is_non_finite_word(cell) else decimal(cell, "")
+            except ConfigError:
+                raise TrajectoryError(
+                    f"{path}: row {i + 1} (line {line}), column {_quoted(header[j])}: cannot read "
+                    f"{short(cell)} as a number"
+                ) from None
+            if not np.isfinite(data[i, j]):
+                raise TrajectoryError(
+                    f"{path}: row {i + 1} (line {line}), column {_quoted(header[j])}: value {short(cell)} is not finite"
+                )
+    return data
