@@ -122,29 +122,31 @@ def certify(
     trajectory.check_size(robot.nv, f"robot '{robot.name}'")
     t_final = _validation.real(t_final, "t_final", minimum=0.0, expected="a positive number of seconds")
     gains = GainSet.of(robot.nv, Lambda1, K1, L_d)
-    x0, V0 = _checked_start(robot, form, (q0, v0, q_hat0), V0)
+    given = _checked_start(robot, form, (q0, v0, q_hat0), V0)  # the initial state, or V0
     constants = _resolved_constants(robot, constants, region, samples, seed)
-    _check_in_region(robot, constants, trajectory, t_final, None if x0 is None else x0.q)
+    q0_checked = given.q if isinstance(given, InitialState) else None
+    _check_in_region(robot, constants, trajectory, t_final, q0_checked)
     v_M = trajectory.velocity_bound(0.0, t_final)
-    start, errors = None, None
-    if x0 is not None:
-        V0, start, errors = _initial_V(robot, trajectory, gains, x0)
+    if isinstance(given, InitialState):
+        V0_value, start, errors = _initial_V(robot, trajectory, gains, given)
+    else:
+        V0_value, start, errors = given, None, None
     label = trajectory_label or type(trajectory).__name__
-    return _certificate(robot, constants, gains, (label, t_final, v_M), float(V0), (start, errors), form)
+    return _certificate(robot, constants, gains, (label, t_final, v_M), V0_value, (start, errors), form)
 
 
 def _checked_start(
     robot: Robot, form: str, state: tuple[object, object, object], V0: float | None
-) -> tuple[InitialState | None, float | None]:
+) -> InitialState | float:
     """The initial state (when no V0 is given) or V0 checked, never both, and the form."""
     if form not in FORMS:
         raise ConfigError(f"form must be one of {FORMS}, got {form!r}")
     if V0 is None:
-        return initial_state(robot, *state), None
+        return initial_state(robot, *state)
     V0 = _validation.real(V0, "V0", minimum=0.0, strict=False)
     if any(x is not None for x in state):
         raise ConfigError("give either an initial state (q0, v0, q_hat0) or V0, not both")
-    return None, V0
+    return V0
 
 
 def _certificate(

@@ -31,7 +31,7 @@ def check_mass_matrix(name: str, model: pin.Model, M: np.ndarray) -> None:
         )
     if eig.min() <= 1e-12 * eig.max():
         masses = {model.names[i]: model.inertias[i].mass for i in range(1, model.njoints)}
-        heavy, light = max(masses, key=masses.get), min(masses, key=masses.get)
+        heavy, light = max(masses, key=lambda n: masses[n]), min(masses, key=lambda n: masses[n])
         raise DynamicsLintError(
             f"robot '{name}': the mass matrix at the neutral configuration is ill-conditioned: its "
             f"eigenvalues span {eig.min():.3g} to {eig.max():.3g} (condition number "

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -92,7 +93,7 @@ def reduce_model(
     """Lock joints (hold them at a value) and return the reduced model."""
     if not locked_joints:
         return full, {}, None
-    values = _validation.locked_joints(locked_joints)  # one name, names, or name -> value
+    values: Mapping[str, Any] = _validation.locked_joints(locked_joints)  # one name, names, or name -> value
     moving = [full.names[i] for i in range(1, full.njoints)]
     q_full = pin.neutral(full)
     ids = []

@@ -95,10 +95,10 @@ def _load() -> tuple[ModuleType | None, str]:
         if built is False:
             return None, f"the compiled sample period was not built: {reason}"
         return None, f"the compiled sample period ({MODULE}) is not installed ({exc})"
-    built = getattr(mod, "PINOCCHIO_VERSION", "?")
-    if built != pin.__version__:
+    version = getattr(mod, "PINOCCHIO_VERSION", "?")
+    if version != pin.__version__:
         return None, (
-            f"the compiled sample period was built against Pinocchio {built} but Pinocchio "
+            f"the compiled sample period was built against Pinocchio {version} but Pinocchio "
             f"{pin.__version__} is installed (reinstall armtrack to rebuild it)"
         )
     return mod, ""

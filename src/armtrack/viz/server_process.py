@@ -8,6 +8,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import tempfile
+from typing import IO
 from urllib.parse import urlsplit
 
 from armtrack.errors import ConfigError, ViewerError
@@ -44,14 +45,15 @@ class ServerProcess:
             stdout=subprocess.PIPE,
             stderr=self._stderr,
         )
+        self._stdout: IO[bytes] = self.process.stdout  # type: ignore[assignment]  # stdout=PIPE: never None
         self.zmq_url = self._read_line("zmq_url=")
         self.web_url = self._read_line("web_url=")
-        self.process.stdout.close()
+        self._stdout.close()
 
     def _read_line(self, key: str) -> str:
         line = b"-"
         while line:  # readline returns b"" once the server has exited and its output is read
-            line = self.process.stdout.readline()
+            line = self._stdout.readline()
             text = line.decode("utf-8", "replace").strip()
             if text.startswith(key):
                 return text[len(key) :]
