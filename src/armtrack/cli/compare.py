@@ -63,8 +63,8 @@ def _comparison(args: argparse.Namespace):
         own = {n: scheme_from_table(n, t) for n, t in data.get("schemes", {}).items()}
         changes["schemes"] = tuple(resolve_schemes(args.schemes, own))
     if args.scenarios:
-        own = {n: scenario_from_table(n, t) for n, t in data.get("scenarios", {}).items()}
-        changes["scenarios"] = tuple(resolve_scenarios(args.scenarios, own))
+        own_scenarios = {n: scenario_from_table(n, t) for n, t in data.get("scenarios", {}).items()}
+        changes["scenarios"] = tuple(resolve_scenarios(args.scenarios, own_scenarios))
     if args.plant is not None:
         changes["plant"] = plant_table(args.plant)
     if args.workers is not None:

@@ -142,8 +142,9 @@ def run_comparison(comparison: Comparison, progress: Callable[[float], None] | N
     with _session(comparison, max(len(first), 1)) as session:
         done = _run(session, first, lambda f: progress and progress(share * f))
         choice = _choices(comparison, done)
-        second = [(comparison.task(r, s, x, choice[(r, s.name, x.name)]),) for r, s, x in _cells(comparison)
-                  if s.tunable and choice[(r, s.name, x.name)] not in (None, comparison.same_bandwidth)]  # fmt: skip
+        retune = [(r, s, x, choice[(r, s.name, x.name)]) for r, s, x in _cells(comparison) if s.tunable]
+        second = [(comparison.task(r, s, x, w),) for r, s, x, w in retune
+                  if w is not None and w != comparison.same_bandwidth]  # fmt: skip
         done.update(_run(session, second, lambda f: progress and progress(share + (1 - share) * f)))
     if progress:
         progress(1.0)
@@ -186,7 +187,8 @@ class _InProcess:
 def _run(session: Any, chunks: Sequence[Chunk], progress: Callable[[float], Any]) -> dict[tuple, dict]:
     """Every chunk on the session, costliest first; the rows by task key."""
     order = sorted(chunks, key=_cost, reverse=True)  # so that the pool does not end on one long chunk
-    total, count, done = sum(len(c) for c in chunks), 0, {}
+    total, count = sum(len(c) for c in chunks), 0
+    done: dict[tuple, dict] = {}
     if not order:
         return done
     for rows in session.map(run_chunk, order):
@@ -215,17 +217,17 @@ def _rows(c: Comparison, done: dict[tuple, dict], choice: dict[tuple, float | No
     rows = []
     for robot, scheme, scen in _cells(c):
         cell = (robot, scheme.name, scen.name)
-        same = done[(*cell, c.same_bandwidth, "evaluation")]
+        same = done[cell + (c.same_bandwidth, "evaluation")]  # noqa: RUF005 (mypy misreads (*cell, …) under a subscript)
         rows.append({**same, "tuning": "same_bandwidth"})
         if not scheme.tunable or same["status"] in ("n/a", "refused"):
             rows.append({**same, "tuning": "tuned"})
             continue
-        tuning_runs = [_score(done[(*cell, w, "tuning")]) for w in c.grid]
+        tuning_runs = [_score(done[cell + (w, "tuning")]) for w in c.grid]  # noqa: RUF005
         best = choice[cell]
         if best is None:  # every tuning run failed: report the same-bandwidth run, flagged
             rows.append({**same, "tuning": "tuned", "note": "every tuning run diverged", "tuning_runs": tuning_runs})
             continue
-        rows.append({**done[(*cell, best, "evaluation")], "tuning": "tuned", "tuning_runs": tuning_runs})
+        rows.append({**done[cell + (best, "evaluation")], "tuning": "tuned", "tuning_runs": tuning_runs})  # noqa: RUF005
     return rows
 
 

@@ -137,7 +137,7 @@ def _evaluate(node: ast.expr, case: Any, nv: int) -> Any:
     if isinstance(node, ast.Name):
         return np.array(getattr(case, node.id).matrix)
     if isinstance(node, ast.Constant):
-        return float(node.value)
+        return float(node.value)  # type: ignore[arg-type]  # a number: _expression admits no other constant
     if not isinstance(node, ast.BinOp):  # _expression admits no other node
         raise ConfigError(f"case expression: unexpected {ast.dump(node)}")
     a, b = _evaluate(node.left, case, nv), _evaluate(node.right, case, nv)

@@ -74,7 +74,7 @@ def components(
 
     comps = Components(
         controller=notation.resolve(tables["controller"], case, f"{where} [controller]"),
-        observer=notation.resolve(tables["observer"], case, f"{where} [observer]", variance if built else None),
+        observer=notation.resolve(tables["observer"], case, f"{where} [observer]", variance if built else None),  # type: ignore[arg-type]
         plant=notation.resolve(plant_table, case, f"{where} [plant]"),
         sensor=sensor,
         actuator=_actuator(case, scenario.actuator, tables["actuator"], where),

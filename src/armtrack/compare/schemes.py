@@ -149,7 +149,9 @@ class Scheme:
     @property
     def sampled_only(self) -> bool:
         """Whether the velocity source exists only at a sample rate (no continuous-time cell)."""
-        return bool(OBSERVERS.load(Components(observer=self.observer).type_of("observer")).sampled_only)
+        return bool(
+            getattr(OBSERVERS.load(Components(observer=self.observer).type_of("observer")), "sampled_only", False)
+        )
 
     def tables(self, w: float) -> dict[str, dict[str, Any]]:
         """The controller and observer tables at bandwidth ``w`` (rad/s), and the actuator's."""
@@ -272,7 +274,7 @@ def resolve_schemes(names: object, extra: Mapping[str, Scheme] | None = None) ->
     if names is None:
         return list(known.values())
     out = []
-    for name in names:  # type: ignore[union-attr]
+    for name in names:  # type: ignore[attr-defined]
         if name not in known:
             raise UnknownNameError(f"unknown scheme '{name}'{did_you_mean(name, known)}; known: {', '.join(known)}")
         out.append(known[name])

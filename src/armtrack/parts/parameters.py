@@ -133,7 +133,7 @@ def _declared(cls: type, where: str) -> dict[str, Parameter]:
 
 
 def _signature(fn: Callable[..., Any], is_class: bool) -> list[inspect.Parameter]:
-    target = fn.__init__ if is_class else fn  # type: ignore[misc]
+    target = fn.__init__ if is_class else fn
     params = list(inspect.signature(target).parameters.values())[2 if is_class else 1 :]  # (self,) robot
     return [p for p in params if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -157,7 +158,7 @@ class Encoder:
                  if v is not None]  # fmt: skip
         if len(given) > 1:
             raise ConfigError(f"give one of bits, counts_per_rev or resolution, not {given}")
-        common = {
+        common: dict[str, Any] = {
             "noise_std": _as_field(noise),
             "seed": _validation.integer(seed, "seed", minimum=0, expected="a whole number ≥ 0", whole_floats=False),
             "delay": _validation.integer(
