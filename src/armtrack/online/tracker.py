@@ -42,6 +42,7 @@ import pinocchio as pin
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError, NonFiniteError, ShapeError
 from armtrack.parts.controllers import BacksteppingController, Controller
+from armtrack.parts.controllers.stateful import is_stateful
 from armtrack.parts.observers import LinearVelocityObserver, Observer
 from armtrack.reference import Reference
 from armtrack.robot import Robot
@@ -237,12 +238,15 @@ class Tracker:
     def _python_period(self, k: int, k0: int, tk: float, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q̂̇ₖ, τₖ and q̂ in Python: the observer advanced over each period since sample ``k0``."""
         obs, refs, h = self._obs, self._refs, self.h
+        ctrl_advance = self._ctrl.advance if is_stateful(self._ctrl) else None
         if k0 >= 0:  # the observer's discrete rule over each period since the last sample
             y, tau0, v_hat0 = self._q_prev, self._tau_prev, self._v_hat_prev
             for j in range(k0, k):
                 if j > k0:  # a missed sample: the last measurement held
                     v_hat0 = obs.velocity(j * h, y, refs[j])
                 obs.advance(j * h, y, refs[j], tau0, refs[j + 1], v_hat0)
+                if ctrl_advance is not None:  # a controller with a state of its own
+                    ctrl_advance(j * h, y, refs[j], tau0, refs[j + 1], v_hat0)
         ref = refs[k]
         v_hat = obs.velocity(tk, q, ref)
         tau = self._ctrl.torque(tk, q, v_hat, ref)

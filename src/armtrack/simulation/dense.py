@@ -36,8 +36,12 @@ class DenseRecorder:
     the controller (:meth:`Observer.start_batch`, :meth:`Controller.start_batch`), with the
     recorded samples as the runs and their times as ``t``."""
 
-    def __init__(self, loop, s0: np.ndarray, tau_max: np.ndarray | None, output_dt: float) -> None:
+    def __init__(
+        self, loop, s0: np.ndarray, tau_max: np.ndarray | None, output_dt: float, obs_size: int | None = None
+    ) -> None:
         self.loop, self.s0, self.tau_max, self.dt = loop, s0, tau_max, output_dt
+        #: the observer's part of the state after [x, q̇] (a stateful controller's follows it)
+        self.obs_size = obs_size
         self.ts: list[np.ndarray] = []
         self.ys: list[np.ndarray] = []
         self.saturated = 0
@@ -53,13 +57,17 @@ class DenseRecorder:
         if t.size == 0:
             return _empty(robot, info)
         Y = np.concatenate(self.ys, axis=1).T  # (m, dim)
-        x, v, s = Y[:, :nv], Y[:, nv : 2 * nv], Y[:, 2 * nv :]
+        end = Y.shape[1] if self.obs_size is None else 2 * nv + self.obs_size
+        x, v, s = Y[:, :nv], Y[:, nv : 2 * nv], Y[:, 2 * nv : end]
         ctrl = loop.ctrl
         theta = loop.theta0 + x
         th_d, v_d, a_d = loop.traj.evaluate_many(t)
         ref = Reference(np.asarray(th_d, dtype=float), v_d, a_d)
         v_hat, q_hat = self._observer(robot, t, x, v, s, theta, ref)
-        tau = ctrl.start_batch([ctrl] * len(t), robot, self.dt).torque(t, theta, v_hat, ref)
+        if end < Y.shape[1]:  # a stateful controller: its state c follows the observer's
+            tau = _stateful_torques(robot, ctrl, t, theta, v_hat, ref, Y[:, end:])
+        else:
+            tau = ctrl.start_batch([ctrl] * len(t), robot, self.dt).torque(t, theta, v_hat, ref)
         if self.tau_max is not None:
             tau = np.clip(tau, -self.tau_max, self.tau_max)
             self.saturated = int(np.count_nonzero(np.any(np.abs(tau) >= self.tau_max, axis=1)))
@@ -89,3 +97,15 @@ class DenseRecorder:
                 v_hat[i] = obs.velocity(float(t[i]), q, r, st)
             q_hat[i] = theta[i] - pin.difference(model, obs.position(st), q)
         return v_hat, q_hat
+
+
+def _stateful_torques(robot: Robot, ctrl, t, theta, v_hat, ref: Reference, c: np.ndarray) -> np.ndarray:
+    """τ ``(m, nv)`` of a stateful controller at the recorded samples, one at a time, from its
+    recorded states c ``(m, state_size)``."""
+    conf = robot.to_configuration
+    return np.array(
+        [
+            ctrl.torque_with(float(t[i]), conf(theta[i]), v_hat[i], Reference(conf(ref.q[i]), ref.v[i], ref.a[i]), c[i])
+            for i in range(len(t))
+        ]
+    ).reshape(len(t), robot.nv)

@@ -8,6 +8,7 @@ linearisation:
     uₖ   = controller.torque(tₖ, yₖ, q̂̇ₖ, refₖ)     torque command (eq. 14 by default)
     τₖ   = actuator(tₖ, uₖ)                        what the drives deliver (uₖ without one)
     observer.advance(tₖ, yₖ, refₖ, τₖ, refₖ₊₁, q̂̇ₖ)  the observer's discrete rule
+    controller.advance(tₖ, yₖ, refₖ, τₖ, refₖ₊₁, q̂̇ₖ)  a stateful controller's rule (only those)
     (q, q̇)ₖ₊₁ = plant.step(tₖ, qₖ, q̇ₖ, τₖ)          τₖ held over [tₖ, tₖ₊₁) (zero-order hold)
 
 :class:`Parts` holds the five per-run (or batch) forms; :func:`one_period` is the period,
@@ -26,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from armtrack.parts.controllers.stateful import is_stateful
 from armtrack.reference import Reference
 
 Monitor = Callable[[float, np.ndarray, np.ndarray, np.ndarray, Any], "np.ndarray | None"]
@@ -59,6 +61,9 @@ class Parts:
     def reports(self) -> dict[str, dict]:
         """What the sensor and actuator stages did (their ``report()``), for ``result.info``."""
         out = {}
+        report = getattr(self.controller, "report", None) if is_stateful(self.controller) else None
+        if report is not None and (rep := report()) is not None:
+            out["controller"] = rep
         if self.sensor is not None:
             out["sensor"] = self.sensor.report()
         if self.actuator is not None:
@@ -85,6 +90,8 @@ def one_period(
     """One sample period from tₖ: ``(qₖ₊₁, q̇ₖ₊₁, dx, q̂̇ₖ, τₖ)``; the observer's state advances in place."""
     y, v_hat, tau = sample(parts, t, q, v, ref)
     parts.observer.advance(t, y, ref, tau, ref_next, v_hat)
+    if is_stateful(parts.controller):
+        parts.controller.advance(t, y, ref, tau, ref_next, v_hat)
     q1, v1, dx = parts.plant.step(t, q, v, tau)
     return q1, v1, dx, v_hat, tau
 
@@ -123,6 +130,7 @@ def run(
     sense = None if parts.sensor is None else parts.sensor.measure
     act = None if parts.actuator is None else parts.actuator.apply
     needs_v = obs.needs_plant_velocity
+    ctrl_advance = ctrl.advance if is_stateful(ctrl) else None
     row, next_row = 0, 0
     upcoming = iter(refs)
     ref_next = next(upcoming)
@@ -143,6 +151,8 @@ def run(
             break
         ref_next = next(upcoming)
         advance(t, y, ref, tau, ref_next, v_hat)
+        if ctrl_advance is not None:
+            ctrl_advance(t, y, ref, tau, ref_next, v_hat)
         q, v, dx = step(t, q, v, tau)
         # ---- end of the period
         keep = monitor(t + h, q, v, dx, obs)

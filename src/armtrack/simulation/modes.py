@@ -5,12 +5,14 @@ per-run forms), with their recording and divergence checks."""
 from __future__ import annotations
 
 from itertools import repeat
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 from scipy.integrate import DOP853
 
 from armtrack.errors import DivergenceError
+from armtrack.parts.controllers.stateful import is_stateful
 from armtrack.parts.plants import Plant
 from armtrack.reference import Reference
 from armtrack.robot import Robot
@@ -98,48 +100,33 @@ class Loop:
 
 
 def continuous(loop: Loop, t_final, output_dt, rtol, atol, info, report, actuator=None) -> SimulationResult:
-    robot, model = loop.robot, loop.model
+    robot = loop.robot
     nv = robot.nv
     obs, ctrl, plant = loop.obs, loop.ctrl, loop.plant
     q0 = loop.x0.q
     s0 = obs.initial_state(loop.x0.q_hat)
     tau_max = None if actuator is None else actuator.torque_limits(robot)
-    needs_v = obs.needs_plant_velocity
-
-    def unpack(y: np.ndarray):
-        x, v, s = y[:nv], y[nv : 2 * nv], y[2 * nv :]
-        return x, v, (q0 + x if loop.flat else pin.integrate(model, q0, x)), obs.retract(s0, s)
-
-    # the controller's per-run form: the same numbers as ctrl.torque, leaner for nq == nv
-    torque, velocity, derivative = ctrl.start(output_dt).torque, obs.velocity, obs.derivative
-    dynamics = plant.forward_dynamics
-
-    def python_rhs(t: float, y: np.ndarray) -> np.ndarray:
-        _x, v, q, state = unpack(y)
-        ref, _ = loop.reference(t)
-        v_hat = velocity(t, q, ref, state, plant_velocity=v) if needs_v else velocity(t, q, ref, state)
-        tau = torque(t, q, v_hat, ref)
-        if tau_max is not None:
-            tau = np.clip(tau, -tau_max, tau_max)
-        return np.concatenate([v, dynamics(t, q, v, tau), derivative(t, q, ref, state, tau, v_hat=v_hat)])
-
-    # the same right-hand side in C++ when the parts have compiled forms (the reference stays here)
+    c0 = _controller_state0(loop, s0)
+    rhs = _python_rhs(loop, s0, tau_max, output_dt)
+    # the same right-hand side in C++ when the parts have compiled forms (a stateful
+    # controller has none: its state is integrated here)
     compiled, info["rhs"] = native.continuous_rhs(ctrl, obs, plant, tau_max, q0, s0)
-    evaluate = loop.traj.evaluate
+    if compiled is not None and c0 is None:
+        evaluate = loop.traj.evaluate
 
-    def compiled_rhs(t: float, y: np.ndarray) -> np.ndarray:
-        th, v_d, a_d = evaluate(t)
-        return compiled(y, th, v_d, a_d)
+        def compiled_rhs(t: float, y: np.ndarray) -> np.ndarray:
+            th, v_d, a_d = evaluate(t)
+            return compiled(y, th, v_d, a_d)
 
-    rhs = python_rhs if compiled is None else compiled_rhs
+        rhs = compiled_rhs
 
-    y0 = np.concatenate([np.zeros(nv), loop.x0.v, np.zeros(obs.tangent_size)])
+    y0 = np.concatenate([np.zeros(nv), loop.x0.v, np.zeros(obs.tangent_size), () if c0 is None else c0])
     # the loop's own right-hand side (plant, saturation and all) linearised at the start
     _validate.warn_if_stiff(lambda y: rhs(0.0, y), y0, t_final, stacklevel=3)
     n_out = round(t_final / output_dt)
     t_out = np.arange(n_out + 1) * output_dt
     t_out[-1] = min(t_out[-1], t_final)
-    rec = DenseRecorder(loop, s0, tau_max, output_dt)
+    rec = DenseRecorder(loop, s0, tau_max, output_dt, obs.tangent_size)
     hint = "Try smaller gains, a smoother reference, or check the initial state."
 
     solver = DOP853(rhs, 0.0, y0, t_final, rtol=rtol, atol=atol)
@@ -180,6 +167,49 @@ def continuous(loop: Loop, t_final, output_dt, rtol, atol, info, report, actuato
     return result
 
 
+def _controller_state0(loop: Loop, s0: np.ndarray) -> np.ndarray | None:
+    """A stateful controller's state at t = 0 (from q(0) and q̂̇(0)), or None for a stateless one."""
+    if not is_stateful(loop.ctrl):
+        return None
+    q0, obs = loop.x0.q, loop.obs
+    ref, _ = loop.reference(0.0)
+    v_hat = obs.velocity(0.0, q0, ref, s0, plant_velocity=loop.x0.v) if obs.needs_plant_velocity else None
+    if v_hat is None:
+        v_hat = obs.velocity(0.0, q0, ref, s0)
+    return np.asarray(loop.ctrl.initial_state(q0, v_hat), dtype=float)
+
+
+def _python_rhs(loop: Loop, s0: np.ndarray, tau_max, output_dt: float):
+    """``rhs(t, y)`` of y = [x, q̇, s, c]: q = q0 ⊕ x, the observer state s0 ⊕ s and, for a
+    stateful controller, its state c (integrated by ``state_derivative``; absent otherwise)."""
+    robot, model, obs, ctrl, plant = loop.robot, loop.model, loop.obs, loop.ctrl, loop.plant
+    nv, m, q0, needs_v = robot.nv, obs.tangent_size, loop.x0.q, obs.needs_plant_velocity
+    velocity, derivative, dynamics = obs.velocity, obs.derivative, plant.forward_dynamics
+    stateful = is_stateful(ctrl)
+    # the controller's per-run form: the same numbers as ctrl.torque, leaner for nq == nv
+    torque = ctrl.torque_with if stateful else ctrl.start(output_dt).torque
+
+    def rhs(t: float, y: np.ndarray) -> np.ndarray:
+        x, v, s = y[:nv], y[nv : 2 * nv], y[2 * nv : 2 * nv + m]
+        q = q0 + x if loop.flat else pin.integrate(model, q0, x)
+        state = obs.retract(s0, s)
+        ref, _ = loop.reference(t)
+        v_hat = velocity(t, q, ref, state, plant_velocity=v) if needs_v else velocity(t, q, ref, state)
+        if not stateful:
+            tau = torque(t, q, v_hat, ref)
+            if tau_max is not None:
+                tau = np.clip(tau, -tau_max, tau_max)
+            return np.concatenate([v, dynamics(t, q, v, tau), derivative(t, q, ref, state, tau, v_hat=v_hat)])
+        c = y[2 * nv + m :]
+        tau = torque(t, q, v_hat, ref, c)
+        if tau_max is not None:
+            tau = np.clip(tau, -tau_max, tau_max)
+        dc = ctrl.state_derivative(t, q, v_hat, ref, c, tau)
+        return np.concatenate([v, dynamics(t, q, v, tau), derivative(t, q, ref, state, tau, v_hat=v_hat), dc])
+
+    return rhs
+
+
 def sampled(loop: Loop, grid, rate, substeps, info, report, sensor=None, actuator=None, refs=None) -> SimulationResult:
     """The sampled loop of :mod:`armtrack.simulation.loop` with the per-run forms of the parts;
     ``refs``: (θ_d, q̇_d, q̈_d) ``(n_steps + 1, nv)`` at t_k = k h if already evaluated."""
@@ -211,6 +241,8 @@ def sampled(loop: Loop, grid, rate, substeps, info, report, sensor=None, actuato
         sensor=None if sensor is None else sensor.start(robot),
         actuator=None if actuator is None or actuator.is_identity else actuator.start(robot, h),
     )
+    if is_stateful(parts.controller):  # its own series (e.g. a disturbance estimate), every recorded row
+        series.extras = lambda rows: {k: v[::every][:rows] for k, v in parts.controller.series().items()}
     theta0, q0 = loop.theta0, loop.x0.q
     T, Q, V, QH, VH, TAU = series.t, series.q, series.v, series.q_hat, series.v_hat, series.tau
     B2 = loop.bound**2
@@ -298,6 +330,8 @@ class _Series:
         self.t = np.empty(rows)
         self.q, self.v, self.q_hat, self.v_hat, self.tau = np.empty((5, rows, robot.nv))
         self.refs = q_ref, v_ref, a_ref
+        #: ``extras(rows)`` → the controller's own series of the recorded rows (or None)
+        self.extras: Any = None
 
     def result(self, robot: Robot, info: dict) -> SimulationResult:
         """The rows recorded so far (also the ``partial`` of a divergence, via :meth:`Loop.check`)."""
@@ -321,6 +355,7 @@ class _Series:
             joint_names=robot.joint_names,
             info=info,
             continuous_joints=cont,
+            extra={} if self.extras is None else self.extras(n),
         )
 
 

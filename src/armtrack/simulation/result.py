@@ -74,6 +74,9 @@ class SimulationResult:
         tau: applied torque (N·m); in sampled mode the value held from that sample on.
         joint_names: names of the nv joints.
         info: JSON-ready description of the run (robot, mode, rate, gains, solver).
+        extra: further per-joint series ``(T, nv)`` by name, e.g. ``"tau_d_hat"``, a
+            disturbance observer's estimate (N·m); the CSV writes them after the others as
+            ``name[joint]``. Empty for most runs.
 
     Every series is stored read-only: a float64 array that is already read-only is kept as
     given (no copy; the simulators hand over their own buffers this way), anything else is
@@ -92,14 +95,18 @@ class SimulationResult:
     joint_names: tuple[str, ...]
     info: dict[str, Any] = field(default_factory=dict)
     continuous_joints: tuple[bool, ...] = ()
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in SERIES:
-            arr = getattr(self, name)
-            if not (isinstance(arr, np.ndarray) and arr.dtype == np.float64 and not arr.flags.writeable):
-                arr = np.array(arr, dtype=float)
-                arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
+            object.__setattr__(self, name, _frozen(getattr(self, name)))
+        extra = {str(k): _frozen(v) for k, v in dict(self.extra).items()}
+        for name, arr in extra.items():
+            if arr.shape != self.q.shape:
+                raise ConfigError(
+                    f"SimulationResult: extra series '{name}' has shape {arr.shape}, expected {self.q.shape}"
+                )
+        object.__setattr__(self, "extra", extra)
         if not self.continuous_joints:
             object.__setattr__(self, "continuous_joints", (False,) * len(self.joint_names))
 
@@ -143,7 +150,11 @@ class SimulationResult:
     def _take(self, idx: np.ndarray) -> SimulationResult:
         series = {k: getattr(self, k)[idx] for k in SERIES}
         return SimulationResult(
-            **series, joint_names=self.joint_names, info=self.info, continuous_joints=self.continuous_joints
+            **series,
+            joint_names=self.joint_names,
+            info=self.info,
+            continuous_joints=self.continuous_joints,
+            extra={k: v[idx] for k, v in self.extra.items()},
         )
 
     # ------------------------------------------------------------------ metrics
@@ -181,15 +192,17 @@ class SimulationResult:
 
     # ------------------------------------------------------------------ export
     def csv_header(self) -> list[str]:
-        """The CSV's column names (see :func:`csv_header`)."""
-        return csv_header(self.joint_names)
+        """The CSV's column names (see :func:`csv_header`), then ``name[joint]`` of each extra series."""
+        return csv_header(self.joint_names) + [f"{k}[{j}]" for k in self.extra for j in self.joint_names]
 
     def to_csv(self, path: str | Path, *, overwrite: bool = False) -> Path:
-        """Write ``t`` then, per joint j, ``q[j], q_ref[j], v[j], v_hat[j], tau[j]``."""
+        """Write ``t`` then, per joint j, ``q[j], q_ref[j], v[j], v_hat[j], tau[j]``, then the
+        extra series (``name[j]`` per joint)."""
         path = replaceable(path, overwrite=overwrite)
         cols = [self.t[:, None]]
         for i in range(self.n):
             cols.append(np.stack([getattr(self, f)[:, i] for f in CSV_FIELDS], axis=1))
+        cols.extend(self.extra.values())
         table = np.concatenate(cols, axis=1)
         with path.open("w", newline="") as fh:
             writer = csv.writer(fh)
@@ -203,6 +216,8 @@ class SimulationResult:
         d["joint_names"] = list(self.joint_names)
         d["continuous_joints"] = list(self.continuous_joints)
         d["info"] = self.info
+        if self.extra:
+            d["extra"] = {k: v.tolist() for k, v in self.extra.items()}
         return d
 
     def to_json(self, path: str | Path, *, overwrite: bool = False) -> Path:
@@ -234,7 +249,16 @@ class SimulationResult:
             joint_names=tuple(d["joint_names"]),
             info=dict(d.get("info", {})),
             continuous_joints=tuple(d.get("continuous_joints", ())),
+            extra={k: np.asarray(v, dtype=float) for k, v in dict(d.get("extra", {})).items()},
         )
+
+
+def _frozen(arr: object) -> np.ndarray:
+    """A read-only float64 array: kept as given when it already is one, else a copy."""
+    if not (isinstance(arr, np.ndarray) and arr.dtype == np.float64 and not arr.flags.writeable):
+        arr = np.array(arr, dtype=float)
+        arr.setflags(write=False)
+    return arr
 
 
 def csv_header(joint_names: Sequence[str]) -> list[str]:

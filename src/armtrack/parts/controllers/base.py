@@ -80,6 +80,8 @@ class LoopedControllerBatch(ControllerBatch):
     def __init__(self, members: Sequence[Controller], robot: Robot, h: float) -> None:
         self.robot = robot
         self.runs = [m.start(h) for m in members]
+        #: some member has a state of its own: the loop calls :meth:`advance` after each sample
+        self.stateful = any(getattr(r, "stateful", False) for r in self.runs)
 
     def torque(self, t, Y, v_hat, ref):
         conf = self.robot.to_configuration
@@ -92,5 +94,21 @@ class LoopedControllerBatch(ControllerBatch):
             out[i] = run.torque(ti, conf(Y[i]), v_hat[i], Reference(conf(th), v, a))
         return out
 
+    def advance(self, t, Y, ref, tau, ref_next, v_hat) -> None:
+        """The stateful members' discrete rule over one period (τ ``(N, nv)`` as delivered)."""
+        conf = self.robot.to_configuration
+        for i, run in enumerate(self.runs):
+            if getattr(run, "stateful", False):
+                ti = t if np.ndim(t) == 0 else float(t[i])
+                run.advance(ti, conf(Y[i]), _one(ref, i, conf), tau[i], _one(ref_next, i, conf), v_hat[i])
+
     def keep(self, mask):
         self.runs = [r for r, k in zip(self.runs, mask, strict=True) if k]
+
+
+def _one(ref: Reference, i: int, conf) -> Reference:
+    """Run i's reference (configuration form) from a batch reference of θ_d."""
+    th = ref.q if ref.q.ndim == 1 else ref.q[i]
+    v = ref.v if ref.v.ndim == 1 else ref.v[i]
+    a = ref.a if ref.a.ndim == 1 else ref.a[i]
+    return Reference(conf(th), v, a)
