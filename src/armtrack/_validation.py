@@ -53,6 +53,13 @@ def vector(x: object, size: int, name: str, *, labels: Sequence[str] | None = No
     return arr
 
 
+def per_joint(x: object, size: int, name: str, *, labels: Sequence[str] | None = None) -> np.ndarray:
+    """:func:`vector` of ``x`` where one number stands for every joint (broadcast to ``(size,)``)."""
+    if isinstance(x, (int, float, np.floating, np.integer)) and not isinstance(x, bool):
+        x = np.full(size, float(x))
+    return vector(x, size, name, labels=labels)
+
+
 def finite(arr: np.ndarray, name: str, *, labels: Sequence[str] | None = None) -> None:
     """Raise :class:`NonFiniteError` if ``arr`` holds NaN or inf, naming the bad entries."""
     bad = ~np.isfinite(arr)
