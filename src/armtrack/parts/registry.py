@@ -144,6 +144,10 @@ CONTROLLERS = Registry(
         "computed_torque": "armtrack.parts.controllers.computed_torque:ComputedTorqueController",
         "pd_gravity": "armtrack.parts.controllers.computed_torque:PDGravityController",
         "slotine_li": "armtrack.parts.controllers.slotine_li:SlotineLiController",
+        "friction_feedforward": "armtrack.parts.controllers.feedforward:BacksteppingFrictionFeedforward",
+        "disturbance_observer": "armtrack.parts.controllers.disturbance_observer:DisturbanceObserverController",
+        "integral_backstepping": "armtrack.parts.controllers.integral:IntegralBacksteppingController",
+        "adaptive_backstepping": "armtrack.parts.controllers.adaptive:AdaptiveBacksteppingController",
     },
 )
 

@@ -13,10 +13,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from armtrack import _validation
 from armtrack.errors import ConfigError
-from armtrack.models.friction import FrictionModel
+from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, Gain, GainLike
+from armtrack.models.friction import DEFAULT_VELOCITY_SCALE, FrictionModel
+from armtrack.parts.controllers.backstepping import BacksteppingController
 from armtrack.parts.controllers.base import Controller, ControllerRun
+from armtrack.parts.parameters import Kind, declare
 from armtrack.reference import Reference
+from armtrack.robot import Robot
 
 
 class FrictionCompensated(Controller):
@@ -50,6 +55,54 @@ class FrictionCompensated(Controller):
         return {**self.controller.describe(), "friction_feedforward": self.friction.to_dict()}
 
 
+class BacksteppingFrictionFeedforward(FrictionCompensated):
+    """Eq. (14) plus τ_f(q̇_d) (see the module), as one registered part (``friction_feedforward``).
+
+    Args:
+        robot: the controller's model of the arm.
+        Lambda1, K1: the gains of eq. (14).
+        damping: b (N·m·s/rad), one number or one per joint, or ``"model"``: the controller
+            model's own (its URDF's ``<dynamics damping>``; an ``identified.urdf`` carries the
+            identified values).
+        friction: f_c (N·m), the same forms (``"model"``: ``<dynamics friction>``).
+        friction_velocity: v_s (rad/s) of the smooth Coulomb law.
+    """
+
+    PARAMETERS = declare(
+        Lambda1=Kind.GAIN,
+        K1=Kind.MASS_GAIN,
+        damping=Kind.PER_JOINT_OR_NAME,
+        friction=Kind.PER_JOINT_OR_NAME,
+        friction_velocity=Kind.NUMBER,
+    )
+
+    def __init__(
+        self,
+        robot: Robot,
+        Lambda1: GainLike | Gain = PAPER_LAMBDA1,
+        K1: GainLike | Gain = PAPER_K1,
+        *,
+        damping: object = "model",
+        friction: object = "model",
+        friction_velocity: float = DEFAULT_VELOCITY_SCALE,
+    ) -> None:
+        b = _per_joint(robot, damping, "damping", robot.model.damping)
+        fc = _per_joint(robot, friction, "friction", robot.model.friction)
+        model = FrictionModel(tuple(b.tolist()), tuple(fc.tolist()), friction_velocity)
+        super().__init__(BacksteppingController(robot, Lambda1, K1), model)
+
+
+def _per_joint(robot: Robot, value: object, name: str, from_model: np.ndarray) -> np.ndarray:
+    if isinstance(value, str):
+        if value != "model":
+            raise ConfigError(
+                f"friction_feedforward: {name} must be N·m values (one or one per joint) or 'model' (the "
+                f"controller model's URDF values), got {value!r}"
+            )
+        return np.asarray(from_model, dtype=float).copy()
+    return _validation.per_joint(value, robot.nv, name, labels=robot.joint_names)
+
+
 class _Run:
     """Per-run form: the wrapped controller's per-run form plus τ_f(q̇_d)."""
 
@@ -60,4 +113,4 @@ class _Run:
         return self.run.torque(t, q, v_hat, ref) + self.friction.torque(ref.v)
 
 
-__all__ = ["FrictionCompensated"]
+__all__ = ["BacksteppingFrictionFeedforward", "FrictionCompensated"]
