@@ -25,6 +25,7 @@ kind                   accepted value
 ``PER_JOINT``          one real number, or one per joint (a list)
 ``NUMBERS``            a list of real numbers (the part checks how many)
 ``PER_JOINT_OR_NAME``  a name (e.g. ``"urdf"``, ``"none"``) or a ``PER_JOINT`` value
+``ROWS``               a list of rows, each a list of real numbers (the part checks their meaning)
 ``PYTHON``             settable from Python only (e.g. a callable); refused in a file
 =====================  ==========================================================================
 
@@ -58,6 +59,7 @@ class Kind(str, enum.Enum):
     PER_JOINT = "per_joint"
     NUMBERS = "numbers"
     PER_JOINT_OR_NAME = "per_joint_or_name"
+    ROWS = "rows"
     PYTHON = "python"
 
     @property
@@ -164,6 +166,12 @@ def read(param: Parameter, value: Any, where: str, gain: GainReader) -> Any:
         raise ConfigError(f"{key}: set from Python only (e.g. a callable), not in a file")
     if kind is Kind.NUMBER:
         return number(value, key)
+    if kind is Kind.ROWS:
+        if not isinstance(value, (list, tuple)) or not all(isinstance(r, (list, tuple)) for r in value):
+            raise ConfigError(
+                f"{key}: expected a list of rows (lists of numbers), got {type(value).__name__} {value!r}"
+            )
+        return [[number(x, key) for x in row] for row in value]
     if kind is Kind.PER_JOINT_OR_NAME and isinstance(value, str):
         return value
     if kind is Kind.NUMBERS and not isinstance(value, (list, tuple)):

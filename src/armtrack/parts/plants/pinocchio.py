@@ -43,6 +43,7 @@ from armtrack.errors import ConfigError
 from armtrack.parts.chart import JointChart
 from armtrack.parts.parameters import Kind, declare
 from armtrack.parts.plants.base import Plant, PlantBatch, PlantRun
+from armtrack.parts.plants.pulses import TorquePulses
 from armtrack.robot import Robot
 
 #: default velocity scale v_s of the smooth Coulomb friction (rad/s)
@@ -63,6 +64,8 @@ class PinocchioPlant(Plant):
         friction_velocity: v_s (rad/s) of f_c tanh(q̇ / v_s), > 0.
         armature: I_a ``(nv,)`` or scalar (kg·m²); default 0.
         disturbance: τ_ext, a constant ``(nv,)`` (N·m) or a callable t ↦ ``(nv,)``; default none.
+        pulses: rectangular torque pulses added to τ_ext, rows ``[start s, duration s, joint
+            index, torque N·m]`` (:class:`~armtrack.parts.plants.pulses.TorquePulses`).
 
     Use :meth:`ideal` for the rigid-body arm alone (all effects zero, whatever the URDF says).
     """
@@ -74,6 +77,7 @@ class PinocchioPlant(Plant):
         friction_velocity=Kind.NUMBER,
         armature=Kind.PER_JOINT,
         disturbance=Kind.PER_JOINT,
+        pulses=Kind.ROWS,
     )
 
     def __init__(
@@ -85,9 +89,12 @@ class PinocchioPlant(Plant):
         friction_velocity: float = DEFAULT_FRICTION_VELOCITY,
         armature: object = None,
         disturbance: object = None,
+        pulses: object = None,
     ) -> None:
         nv = robot.nv
         names = robot.joint_names
+        if pulses is not None:
+            disturbance = _with_pulses(disturbance, TorquePulses.from_rows(pulses, nv, names), nv, names)  # type: ignore[arg-type]
         urdf = robot.model
         self.damping = _nonneg(urdf.damping if damping is None else damping, nv, "damping", names)
         self.friction = _nonneg(urdf.friction if friction is None else friction, nv, "friction", names)
@@ -356,3 +363,13 @@ class _RK4Batch(PlantBatch):
 
     def keep(self, mask: np.ndarray) -> None:
         self._alloc(int(np.count_nonzero(mask)))
+
+
+def _with_pulses(disturbance: object, pulses: TorquePulses, nv: int, names) -> object:
+    """τ_ext(t) = the given disturbance (none, constant or a function of t) + the pulses."""
+    if disturbance is None:
+        return pulses
+    if callable(disturbance):
+        return lambda t: np.asarray(disturbance(t), dtype=float) + pulses(t)
+    const = _validation.vector(disturbance, nv, "disturbance", labels=names)
+    return lambda t: const + pulses(t)
