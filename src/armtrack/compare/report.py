@@ -9,7 +9,7 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-from armtrack.compare.schemes import SCHEMES
+from armtrack.compare.schemes import COMPENSATING, SCHEMES
 
 #: the CSV columns, in order
 COLUMNS = (
@@ -129,6 +129,36 @@ def verdict(rows: Sequence[dict], robot: str, tuning: str, scenarios: Sequence[s
     return out
 
 
+def against_paper(rows: Sequence[dict], robot: str, tuning: str, scenarios: Sequence[str]) -> list[str]:
+    """One sentence per compensating scheme in ``rows`` (:data:`~armtrack.compare.schemes.COMPENSATING`):
+    the scenarios where its RMS error is below the paper scheme's by more than :data:`TIE`
+    (helps, with the ratio), above it by more (costs), within it (a tie), or where it failed."""
+    by = {(r["scheme"], r["scenario"]): r for r in rows if r["robot"] == robot and r["tuning"] == tuning}
+    out = []
+    for name in dict.fromkeys(r["scheme"] for r in rows):
+        if name not in COMPENSATING:
+            continue
+        helps, costs, ties, failed = [], [], [], []
+        for s in scenarios:
+            mine, paper = by.get((name, s)), by.get(("paper", s))
+            if mine is None or paper is None or paper["status"] != "ok":
+                continue
+            if mine["status"] != "ok":
+                failed.append(f"{s} ({mine['status']})")
+                continue
+            ratio = mine["rms_error"] / paper["rms_error"]
+            (helps if ratio < 1 / TIE else costs if ratio > TIE else ties).append(f"{s} ({ratio:.2g}×)")
+        words = [f"helps in {', '.join(helps)}" if helps else "helps nowhere"]
+        if costs:
+            words.append(f"costs in {', '.join(costs)}")
+        if ties:
+            words.append(f"ties in {', '.join(ties)}")
+        if failed:
+            words.append(f"fails in {', '.join(failed)}")
+        out.append(f"- `{name}` (its RMS error / the paper's): " + "; ".join(words) + ".")
+    return out
+
+
 def markdown(rows: Sequence[dict], meta: dict) -> str:
     robots = list(dict.fromkeys(r["robot"] for r in rows))
     schemes = list(dict.fromkeys(r["scheme"] for r in rows))
@@ -147,8 +177,11 @@ def markdown(rows: Sequence[dict], meta: dict) -> str:
         for tuning in ("same_bandwidth", "tuned"):
             parts += [f"## {robot}, {tuning.replace('_', ' ')}", "", table(rows, robot, tuning, schemes, scenarios), ""]
             parts += ["Verdict:", "", *verdict(rows, robot, tuning, scenarios), ""]
+            gains = against_paper(rows, robot, tuning, scenarios)
+            if gains:
+                parts += ["Against the paper's scheme:", "", *gains, ""]
     labels = {t["name"]: t["label"] for t in meta.get("scheme_tables", ())}
-    labels = {**{n: s.label for n, s in SCHEMES.items()}, **labels}
+    labels = {**{n: s.label for n, s in {**SCHEMES, **COMPENSATING}.items()}, **labels}
     parts += ["## Schemes", ""] + [f"- `{n}`: {labels[n]}" for n in schemes if n in labels]
     return "\n".join(parts) + "\n"
 

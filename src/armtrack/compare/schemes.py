@@ -251,6 +251,59 @@ SCHEMES: dict[str, Scheme] = {
     )
 }
 
+#: the compensating schemes (eq. 14 plus an estimate of what it does not model), compared beside
+#: the velocity sources when named (``--schemes … disturbance_observer`` or the group
+#: ``compensation``); ω tunes the observer's L_d, and the disturbance observer's bandwidth ω_d = 0.3 ω
+#: with it (ω_d above about L_d makes the loop oscillate: docs/derivations.md, section 5.1)
+COMPENSATING: dict[str, Scheme] = {
+    s.name: s
+    for s in (
+        Scheme(
+            "disturbance_observer",
+            "backstepping − momentum disturbance estimate + linear observer",
+            {"type": "disturbance_observer", "Lambda1": "case:Lambda1", "K1": "case:K1"},
+            {"type": "linear"},
+            {"observer.L_d": "w", "controller.bandwidth": "0.3*w"},
+        ),
+        Scheme(
+            "friction_feedforward",
+            "backstepping + given friction on q̇_d + linear observer",
+            {
+                "type": "friction_feedforward",
+                "Lambda1": "case:Lambda1",
+                "K1": "case:K1",
+                "damping": "effort:0.01",
+                "friction": "effort:0.02",
+                "friction_velocity": 0.05,
+            },
+            {"type": "linear"},
+            {"observer.L_d": "w"},
+        ),
+        Scheme(
+            "integral_backstepping",
+            "integral backstepping (anti-windup at the effort limits) + linear observer",
+            {
+                "type": "integral_backstepping",
+                "Lambda1": "case:Lambda1",
+                "K1": "case:K1",
+                "Lambda_I": "case:Lambda1*Lambda1",
+                "limits": "urdf",
+            },
+            {"type": "linear"},
+            {"observer.L_d": "w"},
+        ),
+        Scheme(
+            "adaptive_backstepping",
+            "adaptive backstepping (regressor, consistent projection) + linear observer",
+            {"type": "adaptive_backstepping", "Lambda1": "case:Lambda1", "K1": "case:K1", "gamma": 1.0},
+            {"type": "linear"},
+            {"observer.L_d": "w"},
+        ),
+    )
+}
+#: names that stand for several schemes in ``--schemes``
+GROUPS: dict[str, tuple[str, ...]] = {"velocity": tuple(SCHEMES), "compensation": ("paper", *COMPENSATING)}
+
 KEYS = ("label", *TABLES, "tuned")
 
 
@@ -267,20 +320,29 @@ def scheme_from_table(name: str, table: object, where: str = "") -> Scheme:
 
 
 def resolve_schemes(names: object, extra: Mapping[str, Scheme] | None = None) -> list[Scheme]:
-    """Schemes by name, from :data:`SCHEMES` and ``extra`` (e.g. a file's); all of them for ``None``."""
-    known = {**SCHEMES, **(extra or {})}
+    """Schemes by name, from :data:`SCHEMES`, :data:`COMPENSATING` and ``extra`` (e.g. a file's),
+    a name of :data:`GROUPS` standing for its schemes; for ``None`` the velocity sources
+    (:data:`SCHEMES`) and ``extra``."""
+    known = {**SCHEMES, **COMPENSATING, **(extra or {})}
     if names is None:
-        return list(known.values())
-    out = []
+        return list({**SCHEMES, **(extra or {})}.values())
+    out: list[Scheme] = []
     for name in names:  # type: ignore[union-attr]
+        if name in GROUPS and name not in known:
+            out.extend(known[n] for n in GROUPS[name] if known[n] not in out)
+            continue
         if name not in known:
-            raise UnknownNameError(f"unknown scheme '{name}'{did_you_mean(name, known)}; known: {', '.join(known)}")
-        out.append(known[name])
+            valid = [*known, *GROUPS]
+            raise UnknownNameError(f"unknown scheme '{name}'{did_you_mean(name, valid)}; known: {', '.join(valid)}")
+        if known[name] not in out:
+            out.append(known[name])
     return out
 
 
 __all__ = [
     "BANDWIDTH_GRID",
+    "COMPENSATING",
+    "GROUPS",
     "SAME_BANDWIDTH",
     "SCHEMES",
     "Scheme",
