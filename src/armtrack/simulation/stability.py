@@ -45,6 +45,7 @@ import armtrack._validation as _validation
 from armtrack.errors import ConfigError
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, PAPER_LD, Gain, GainLike
 from armtrack.parts.controllers import BacksteppingController, Controller
+from armtrack.parts.controllers.stateful import HeldState, is_stateful
 from armtrack.parts.observers import LinearVelocityObserver, Observer
 from armtrack.parts.plants import PinocchioPlant, Plant
 from armtrack.reference import Reference
@@ -191,7 +192,8 @@ class _Map:
         s_next = obs.initial_state(ref_next.q, ref_next.v)
         nq_pos = len(obs.position(s_ref))
         plant = self.plant.start(h, self.substeps)
-        ctrl = self.ctrl.start(h)
+        # a controller with a state of its own is linearised with that state held at its start value
+        ctrl = HeldState(self.ctrl) if is_stateful(self.ctrl) else self.ctrl.start(h)
 
         def error_after(E: np.ndarray) -> np.ndarray:
             q = pin.integrate(model, ref.q, E[:n])

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from armtrack import _validation
+import armtrack._validation as _validation
 from armtrack.errors import ConfigError
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, Gain, GainLike
 from armtrack.models.friction import DEFAULT_VELOCITY_SCALE, FrictionModel

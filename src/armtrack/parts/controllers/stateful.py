@@ -110,9 +110,18 @@ class StatefulRun:
         return {}
 
 
+class HeldState:
+    """A stateful controller seen with its state held at the start value (``torque`` only, no
+    ``advance``): what the sampled-loop check linearises, since its one-period map does not
+    carry the controller's state (docs/derivations.md, section 5)."""
+
+    def __init__(self, controller: StatefulController) -> None:
+        self.torque = controller.torque
+
+
 def is_stateful(part: object) -> bool:
     """Whether the loop must advance ``part`` (a controller, its run or its batch) after each sample."""
     return bool(getattr(part, "stateful", False))
 
 
-__all__ = ["StatefulController", "StatefulRun", "is_stateful"]
+__all__ = ["HeldState", "StatefulController", "StatefulRun", "is_stateful"]
