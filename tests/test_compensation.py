@@ -272,3 +272,27 @@ def test_compare_knows_the_compensating_schemes():
     group = [s.name for s in resolve_schemes(["compensation"])]
     assert group == ["paper", *COMPENSATING]
     assert [s.name for s in resolve_schemes(["disturbance_observer"])] == ["disturbance_observer"]
+
+
+def test_collision_on_the_panda_within_10_ms_and_no_false_alarm():
+    """14-bit encoders, the compare Panda's reference: a 10 N·m, 50 ms pulse on joint 6 crosses a
+    1.5 N·m threshold within 10 ms; before it (3 s of normal tracking after the 1 s start) no
+    joint crosses its threshold (docs/figures/collision_panda.py measures 60 s)."""
+    from armtrack.compare.robots import CASES
+    from armtrack.parts.sensors.encoder import Encoder
+
+    case = CASES["panda"]()
+    robot = case.robot
+    traj, q0, _, _ = case.reference("evaluation")
+    threshold = [9.0, 21.0, 13.0, 13.0, 0.8, 1.5, 0.1]
+    ctrl = DisturbanceObserverController(
+        robot, case.Lambda1, case.K1, bandwidth=100.0, compensate=False, threshold=threshold, detect_after=1.0
+    )
+    res = simulate(
+        robot, traj, ctrl, LinearVelocityObserver(robot, 100.0), t_final=4.1, mode="sampled",
+        q0=robot.to_configuration(q0), sensor=Encoder.bits(14),
+        plant=PinocchioPlant(robot, damping=0.0, friction=0.0, pulses=[[4.0, 0.05, 5, 10.0]]),
+    )  # fmt: skip
+    hit = res.info["controller"]["collision"]
+    assert hit["detected"] and hit["joint"] == "panda_joint6"
+    assert 4.0 <= hit["time"] <= 4.010
