@@ -146,6 +146,7 @@ class TorqueLoop:
             self.period[k], self.latency[k], self.command[k], self.at_limit[k] = dt.to_sec(), lat, u, at_limit
             self.joint_torque[k] = state.tau_J
             reason = self.monitor.check(q, tau, self.tracker.error_norm, dt.to_sec() if k else 0.0, lat, at_limit)
+            reason = reason or self.tracker.alarm()  # a contact the controller detected: stop, zero torque
             if reason is not None:
                 self.abort = f"aborted at t = {t - self.tracker.t0:.3f} s: {reason}"
                 self.motion.set_torque(self.zero)

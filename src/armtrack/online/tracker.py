@@ -252,6 +252,12 @@ class Tracker:
         tau = self._ctrl.torque(tk, q, v_hat, ref)
         return v_hat, tau, obs.position()
 
+    def alarm(self) -> str | None:
+        """The controller's request to stop (a stateful controller's ``alarm()``, e.g. a contact
+        its disturbance observer detected), or None."""
+        ctrl = getattr(self, "_ctrl", None)
+        return ctrl.alarm() if ctrl is not None and is_stateful(ctrl) else None
+
     def _refuse_time(self, t: float, x: float, k: int) -> None:
         if x < -GRID_TOLERANCE:
             raise ConfigError(

@@ -221,6 +221,17 @@ class _Run(StatefulRun):
         self._watch(t, r)
         return tau - r if self._compensate else tau
 
+    def alarm(self) -> str | None:
+        """The contact, once the residual crossed a threshold (see :meth:`_watch`)."""
+        if self.contact is None:
+            return None
+        t, j, r = self.contact
+        names = self.controller.robot.joint_names
+        return (
+            f"contact on joint '{names[j]}' at t = {t:.3f} s: disturbance-observer residual {r:.3g} N·m beyond "
+            f"its threshold {self._threshold[j]:g} N·m"  # type: ignore[index]
+        )
+
     def series(self) -> dict[str, np.ndarray]:
         """``tau_d_hat``: r at every sample ``(samples, nv)`` (N·m)."""
         return {"tau_d_hat": np.array(self._trace).reshape(len(self._trace), self._nv)}

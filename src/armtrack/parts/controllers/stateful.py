@@ -104,6 +104,11 @@ class StatefulRun:
     def report(self) -> dict | None:
         return self.controller.report(self)
 
+    def alarm(self) -> str | None:
+        """A sentence when the run asks to stop the arm (e.g. a detected contact), else None; a
+        drive stops with zero torque on it (default: never)."""
+        return None
+
     def series(self) -> dict[str, np.ndarray]:
         """Per-sample series ``(samples, nv)`` the run recorded, by name (default none), for the
         result's ``extra`` (one row per torque call, so the recorded rows are every ``every``-th)."""
