@@ -157,6 +157,8 @@ def continuous(loop: Loop, t_final, output_dt, rtol, atol, info, report, actuato
             k = end
         if report:
             report(solver.t / t_final)
+    if c0 is not None and (rep := ctrl.report_state(solver.y[2 * nv + obs.tangent_size :])) is not None:
+        info["controller"] = rep
     result = rec.result(robot, info)
     if actuator is not None:
         info["actuator"] = {

@@ -188,10 +188,8 @@ class AdaptiveBacksteppingController(StatefulController):
             "parameters": self.state_size,
         }
 
-    def report(self, run: StatefulRun) -> dict | None:
-        if run.state is None:
-            return None
-        return {"parameters_start": self.nominal.tolist(), "parameters_end": np.asarray(run.state).tolist()}
+    def report_state(self, state: np.ndarray) -> dict | None:
+        return {"parameters_start": self.nominal.tolist(), "parameters_end": np.asarray(state).tolist()}
 
 
 class _Run(StatefulRun):
@@ -218,8 +216,8 @@ class _Run(StatefulRun):
 
 def _scales(nominal: np.ndarray, nb: int, effort: np.ndarray | None) -> np.ndarray:
     """g_i: each body parameter's magnitude, at least 1e-2 of the largest of its kind (masses,
-    first moments, inertias); damping and Coulomb friction: at least 5 % of the joint's effort
-    limit τ_max,j (1 N·m where the model has none), since a URDF often gives no friction."""
+    first moments, inertias); damping and Coulomb friction: at least 1 % of the joint's effort
+    limit τ_max,j, at most 1 (N·m, N·m·s/rad), since a URDF often gives no friction."""
     g = np.abs(nominal).astype(float)
     body = g[: 10 * nb].reshape(nb, 10)
     for cols in ((0,), (1, 2, 3), (4, 5, 6, 7, 8, 9)):
@@ -228,7 +226,7 @@ def _scales(nominal: np.ndarray, nb: int, effort: np.ndarray | None) -> np.ndarr
     g[: 10 * nb] = body.reshape(-1)
     if effort is not None:
         nv = effort.size
-        floor = np.where(np.isfinite(effort) & (effort > 0), 0.05 * effort, 1.0)
+        floor = np.where(np.isfinite(effort) & (effort > 0), np.minimum(0.01 * effort, 1.0), 1.0)
         for lo in (10 * nb, 10 * nb + nv):
             g[lo : lo + nv] = np.maximum(g[lo : lo + nv], floor)
     return np.maximum(g, 1e-6)

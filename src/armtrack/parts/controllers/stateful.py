@@ -69,7 +69,13 @@ class StatefulController(Controller):
         return StatefulRun(self, h)
 
     def report(self, run: StatefulRun) -> dict | None:
-        """What a run did, for ``result.info["controller"]`` (default: nothing)."""
+        """What a run did, for ``result.info["controller"]`` (default: :meth:`report_state` of its
+        last state)."""
+        return None if run.state is None else self.report_state(run.state)
+
+    def report_state(self, state: np.ndarray) -> dict | None:
+        """What the state at the end of a run says, for ``result.info["controller"]`` (also in
+        continuous mode, where there is no run); default nothing."""
         return None
 
 
