@@ -19,8 +19,8 @@ from armtrack.parts.controllers import ComputedTorqueController
 from armtrack.parts.observers import DirtyDerivativeObserver, ModelBasedObserver, Observer
 from armtrack.parts.plants import PinocchioPlant
 from armtrack.reference import Reference
-from armtrack.simulation import loop as core
 from armtrack.simulation import native
+from armtrack.simulation.period import Period
 from armtrack.trajectories import Sinusoid, paper_case
 
 
@@ -58,13 +58,13 @@ def test_the_period_one_sample_at_a_time_reproduces_simulate(paper: Robot) -> No
     with native.disabled():  # the Python sample period, bit for bit (the compiled one agrees to round-off)
         res = simulate(paper, paper_case(2), mode="sampled", t_final=n * h, q0=q0, check_stability=False)
     ctrl, obs = BacksteppingController(paper), LinearVelocityObserver(paper)
-    parts = core.Parts(observer=obs.start(q0, h), controller=ctrl.start(h), plant=PinocchioPlant.ideal(paper).start(h))
+    period = Period(observer=obs.start(q0, h), controller=ctrl.start(h), plant=PinocchioPlant.ideal(paper).start(h))
     traj = paper_case(2)
     q, v = q0.copy(), np.zeros(2)
     for k in range(n):
         ref, ref_next = (Reference(*traj.evaluate(t)) for t in (k * h, (k + 1) * h))
         np.testing.assert_array_equal(q, res.q[k])
-        q, v, _dx, v_hat, tau = core.one_period(parts, k * h, q, v, ref, ref_next)
+        q, v, _dx, v_hat, tau = period(k * h, q, v, ref, ref_next)
         np.testing.assert_array_equal(tau, res.tau[k])
         np.testing.assert_array_equal(v_hat, res.v_hat[k])
 
@@ -91,13 +91,15 @@ def test_plant_velocity_reaches_only_an_observer_that_asks(paper: Robot) -> None
 
 
 def test_components_without_batch_forms_run_in_a_batch_one_at_a_time(paper: Robot) -> None:
+    """On the Python path (these parts also have compiled forms, held equal elsewhere)."""
     q0s = np.array([[0.1, -0.1], [0.05, 0.1]])
     pairs = [
         (ComputedTorqueController(paper), DirtyDerivativeObserver(paper, 80.0)),
         (BacksteppingController(paper), ModelBasedObserver(paper)),
     ]
     for ctrl, obs in pairs:
-        batch = simulate_batch(paper, paper_case(2), q0s=q0s, t_final=0.5, controllers=ctrl, observers=obs)
+        with native.disabled():
+            batch = simulate_batch(paper, paper_case(2), q0s=q0s, t_final=0.5, controllers=ctrl, observers=obs)
         for i, q0 in enumerate(q0s):
             one = simulate(paper, paper_case(2), ctrl, obs, mode="sampled", t_final=0.5, q0=q0)
             assert np.abs(batch.run(i).q - one.q).max() < 1e-10

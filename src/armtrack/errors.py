@@ -79,8 +79,29 @@ class PartDeclarationError(ArmtrackError, TypeError):
     """A part offered to the registry does not declare its parameters and their kinds."""
 
 
+class ArgumentError(ArmtrackError, TypeError):
+    """A function was called with a keyword argument it does not take."""
+
+
 class OverwriteError(ArmtrackError, FileExistsError):
     """A file that armtrack did not write would be overwritten."""
+
+
+class OutputError(ArmtrackError, OSError):
+    """A file could not be written (a full disk, a quota, an I/O error) after the work began.
+
+    Nothing is left half-written: the temporary file is removed and the file of that name, if
+    any, is kept as it was.
+
+    Attributes:
+        reason: the operating system's words (``"No space left on device"``).
+    """
+
+    reason: str = ""
+
+
+class FolderInUseError(ArmtrackError, BlockingIOError):
+    """Another armtrack command holds the output folder (its lock); two never share one."""
 
 
 class ConditionError(ArmtrackError, ValueError):
@@ -108,17 +129,20 @@ class DivergenceError(ArmtrackError, RuntimeError):
 
 
 __all__ = [
+    "ArgumentError",
     "ArmtrackError",
     "ArmtrackFileNotFoundError",
     "ConditionError",
     "ConfigError",
     "DivergenceError",
     "DynamicsLintError",
+    "FolderInUseError",
     "GainError",
     "InvalidConfigurationError",
     "MissingDependencyError",
     "ModelMismatchError",
     "NonFiniteError",
+    "OutputError",
     "OverwriteError",
     "PartDeclarationError",
     "PlantMismatchError",

@@ -9,15 +9,31 @@ project(armtrack_native LANGUAGES NONE)
 # The robot descriptions ship inside the package whatever happens below.
 install(DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/../../urdf/ DESTINATION armtrack/_urdf)
 
+# What this build did, installed next to the extension as the module _armtrack_build
+# (armtrack --version and summary.json read it): whether the compiled sample period was
+# built and, when it was not, why. A skipped build also prints one line at configure time.
+function(armtrack_build_note built reason)
+  if(built)
+    set(_text "COMPILED = True\nREASON = \"\"\n")
+  else()
+    message(NOTICE "armtrack: the compiled sample period is not built (${reason}); armtrack will run its Python path")
+    string(REPLACE "\"" "'" _reason "${reason}")
+    set(_text "COMPILED = False\nREASON = \"${_reason}\"\n")
+  endif()
+  file(WRITE "${CMAKE_CURRENT_BINARY_DIR}/_armtrack_build.py"
+       "\"\"\"Written by armtrack's build (src/native/CMakeLists.txt): was the compiled sample period built?\"\"\"\n\n${_text}")
+  install(FILES "${CMAKE_CURRENT_BINARY_DIR}/_armtrack_build.py" DESTINATION .)
+endfunction()
+
 if(DEFINED ENV{ARMTRACK_NO_NATIVE} AND NOT "$ENV{ARMTRACK_NO_NATIVE}" STREQUAL "" AND NOT "$ENV{ARMTRACK_NO_NATIVE}" STREQUAL "0")
-  message(STATUS "armtrack: ARMTRACK_NO_NATIVE is set; the compiled loop is not built (Python path only)")
+  armtrack_build_note(FALSE "ARMTRACK_NO_NATIVE=$ENV{ARMTRACK_NO_NATIVE} was set at install")
   return()
 endif()
 
 include(CheckLanguage)
 check_language(CXX)
 if(NOT CMAKE_CXX_COMPILER)
-  message(WARNING "armtrack: no C++ compiler found; the compiled loop is not built (Python path only)")
+  armtrack_build_note(FALSE "no C++ compiler was found at install")
   return()
 endif()
 enable_language(CXX)
@@ -60,23 +76,23 @@ find_library(PINOCCHIO_LIBRARY pinocchio_default HINTS ${_lib} NO_DEFAULT_PATH)
 find_library(BOOST_SERIALIZATION_LIBRARY boost_serialization HINTS ${_lib} NO_DEFAULT_PATH)
 if(NOT nanobind_FOUND OR NOT PINOCCHIO_INCLUDE_DIR OR NOT EIGEN_INCLUDE_DIR OR NOT PINOCCHIO_LIBRARY
    OR NOT BOOST_SERIALIZATION_LIBRARY)
-  message(WARNING "armtrack: Pinocchio's C++ library (pin wheel), Eigen (cmeel-eigen) or nanobind not found "
-                  "in the build environment; the compiled loop is not built (Python path only)")
+  armtrack_build_note(FALSE "Pinocchio's C++ library (pin wheel), Eigen (cmeel-eigen) or nanobind was not found in the build environment")
   return()
 endif()
+armtrack_build_note(TRUE "")
 
-nanobind_add_module(_armtrack_native NB_STATIC src/loop.cpp src/serialize.cpp src/module.cpp)
+nanobind_add_module(_armtrack_native NB_STATIC src/period.cpp src/loop.cpp src/serialize.cpp src/module.cpp)
 target_include_directories(_armtrack_native SYSTEM PRIVATE "${PINOCCHIO_INCLUDE_DIR}" "${EIGEN_INCLUDE_DIR}")
 target_link_libraries(_armtrack_native PRIVATE "${PINOCCHIO_LIBRARY}" "${BOOST_SERIALIZATION_LIBRARY}")
 # The definitions Pinocchio's own CMake package gives its users.
 target_compile_definitions(_armtrack_native PRIVATE PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION
   BOOST_MPL_LIMIT_LIST_SIZE=30 BOOST_MPL_LIMIT_VECTOR_SIZE=30 BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS
   BOOST_FUSION_INVOKE_MAX_ARITY=12)
-# loop.cpp calls Pinocchio's algorithms with the argument types the library instantiates, so it
+# period.cpp calls Pinocchio's algorithms with the argument types the library instantiates, so it
 # compiles in seconds; -O3 for its own arithmetic. No -march=native: Eigen's alignment would then
 # differ from the library's (a crash, not a speed-up).
 target_compile_options(_armtrack_native PRIVATE -O2)
-set_source_files_properties(src/loop.cpp PROPERTIES COMPILE_OPTIONS "-O3")
+set_source_files_properties(src/period.cpp PROPERTIES COMPILE_OPTIONS "-O3")
 # At run time the libraries are those of the installed `pin` wheel, next to this module in
 # site-packages.
 set_target_properties(_armtrack_native PROPERTIES INSTALL_RPATH "$ORIGIN/cmeel.prefix/lib" BUILD_WITH_INSTALL_RPATH OFF)

@@ -5,7 +5,7 @@ robot) and with an optional ``[drive]`` table of safety settings
 (:mod:`armtrack.drive.settings`). Everything is checked before the arm moves: the file and the
 output folder before connecting, the model, the reference, the start and the sampled loop
 before the first motion, and the space of the log is taken in the output folder then
-(:class:`armtrack.drive.report.LogReservation`). Once the robot moved, whatever ends the drive
+(:func:`armtrack.drive.report.reserve_log`). Once the robot moved, whatever ends the drive
 (t_final, an abort, Ctrl-C, SIGTERM, a full disk) is followed by the stop motion, then the log
 (``drive.csv`` first, into its reserved space, ``summary.json`` last), then an exit code that
 says the robot moved (:data:`EXIT_CODES`). The outputs are listed in :mod:`armtrack.drive.report`.
@@ -17,7 +17,6 @@ import argparse
 import contextlib
 import dataclasses
 import json
-import shutil
 import signal
 import sys
 import tempfile
@@ -26,6 +25,9 @@ from pathlib import Path
 from typing import Any
 
 from armtrack.errors import ArmtrackError, ConfigError, DivergenceError
+
+#: the clocks of --franka-sim (armtrack.drive.sim.CLOCKS, without importing it)
+SIM_CLOCKS = ("lockstep", "realtime")
 
 #: exit codes of ``armtrack drive``; every code but 2 means that the robot moved
 EXIT_CODES = {
@@ -57,6 +59,17 @@ experiment file: as for armtrack run (see armtrack run --help), without [robot],
 A loop that armtrack's sampled-loop check predicts unstable (spectral radius ρ ≥ 1 on the
 robot's model) is refused before moving unless --allow-unstable.
 
+--franka-sim clocks (--sim-clock):
+  lockstep  (default) each 1 ms step of the simulated arm waits for the torque of the sample
+            before it, never faster than the wall clock: a busy computer slows the drive down
+            but never makes it miss, skip or delay a sample (late steps are counted, not
+            aborted on)
+  realtime  franky-sim's own 1 kHz wall clock, as a robot: a late torque is not waited for,
+            the previous one is held; a busy computer can then skip samples or end the motion
+            (franky's 50 ms torque watchdog, max_missed_deadlines)
+
+An abort's reason is printed on stderr (also with -q).
+
 exit status:
 """
     + "\n".join(f"  {code:>3}  {text}" for code, text in EXIT_CODES.items())
@@ -82,6 +95,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--franka", metavar="HOST", help="the robot's FCI address")
     where.add_argument("--franka-sim", action="store_true", help="start franky-sim on loopback and drive it")
+    p.add_argument(
+        "--sim-clock", choices=SIM_CLOCKS, help="with --franka-sim: the simulator's clock, see below (lockstep)"
+    )
     p.add_argument("--dry-run", action="store_true", help="connect and check everything, do not move")
     p.add_argument("--out", metavar="DIR", type=Path, help="output folder (default armtrack-out/drive)")
     p.add_argument("--force", action="store_true", help="replace existing output files")
@@ -117,20 +133,24 @@ def run(args: argparse.Namespace) -> int:
     from armtrack.drive.settings import DEFAULT_OUT, read_drive_file
 
     settings = _with_model(read_drive_file(args.experiment), args)
+    if args.sim_clock is not None and not args.franka_sim:
+        raise ConfigError("--sim-clock sets the clock of franky-sim: use it with --franka-sim")
     out = args.out or settings.out_dir or DEFAULT_OUT
     if not args.dry_run:
         out = report.check_drive_outputs(out, overwrite=args.force, fmt=settings.figure_format)
     try:
         with _sigterm_raises(), contextlib.ExitStack() as stack:
+            # locked for the drive's life; removed at the end if the drive wrote nothing there
+            folder = None if args.dry_run else stack.enter_context(report.open_drive_outputs(out, overwrite=args.force))
             if args.franka_sim:
                 from armtrack.drive.sim import EmbeddedSim
 
-                sim = stack.enter_context(EmbeddedSim())
+                sim = stack.enter_context(EmbeddedSim(clock=_sim_clock(args)))
                 host, realtime = sim.host, False
-                print(f"franky-sim (MuJoCo) serving a simulated FR3 on {host}", file=sys.stderr)
+                print(f"franky-sim (MuJoCo) serving a simulated FR3 on {host}, {sim.clock} clock", file=sys.stderr)
             else:
                 host, realtime = args.franka, not args.no_realtime
-            return _drive(args, settings, out, host, realtime, stack)
+            return _drive(args, settings, folder, host, realtime, stack)
     except (KeyboardInterrupt, _Stopped) as exc:
         what = "Ctrl-C" if isinstance(exc, KeyboardInterrupt) else "SIGTERM"
         print(f"armtrack drive: {what} before the robot moved: nothing moved, nothing was written", file=sys.stderr)
@@ -165,12 +185,17 @@ def _feedforward(settings, exp, nv: int):
     return None
 
 
-def _drive(args, settings, out: Path, host: str, realtime: bool, stack: contextlib.ExitStack) -> int:
+def _drive(args, settings, folder, host: str, realtime: bool, stack: contextlib.ExitStack) -> int:
     from armtrack.drive import franka, report
     from armtrack.experiment import experiment_from_dict
 
     handle = franka.connect(host, realtime=realtime)
-    model_dir = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="armtrack-drive-")))
+    # robot.urdf is kept aside (inside the output folder, removed at the end) until the robot moves
+    model_dir = (
+        Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="armtrack-drive-")))
+        if folder is None
+        else folder.scratch()
+    )
     robot, model_info = franka.model_from_robot(handle, model_dir)
     mc = model_info["model_check"]
     print(
@@ -196,15 +221,18 @@ def _drive(args, settings, out: Path, host: str, realtime: bool, stack: contextl
         print("dry run: all checks passed, nothing moved")
         return 0
     rows = plan.tracker.capacity
-    reservation = report.LogReservation(
-        out, {"drive.csv": report.drive_csv_bytes(robot.joint_names, rows), "summary.json": report.SUMMARY_BYTES}
-    )
-    try:
-        outcome = franka.execute(handle, plan, log=log)  # from here on the robot moves; nothing is raised
-    except BaseException:
-        reservation.discard()  # raised before the first motion command
-        raise
-    return _finish(args, exp, tables, outcome, model_info, settings.limits, reservation, model_dir)
+    report.reserve_log(
+        folder, {"drive.csv": report.drive_csv_bytes(robot.joint_names, rows), "summary.json": report.SUMMARY_BYTES}
+    )  # a refusal, or an error before the first motion command: the folder's close removes the space
+    lockstep = args.franka_sim and _sim_clock(args) == "lockstep"  # a late step is waited for, not missed
+    outcome = franka.execute(handle, plan, log=log, deadlines=not lockstep)  # the robot moves; nothing is raised
+    if args.franka_sim:
+        outcome.info["simulator"] = {"name": "franky-sim", "clock": _sim_clock(args)}
+    return _finish(args, exp, tables, outcome, model_info, settings.limits, folder, model_dir)
+
+
+def _sim_clock(args: argparse.Namespace) -> str:
+    return args.sim_clock or "lockstep"
 
 
 @contextlib.contextmanager
@@ -222,12 +250,12 @@ def _signals_noted(noted: list[str]) -> Iterator[None]:
             signal.signal(s, handler)
 
 
-def _finish(args, exp, tables, outcome, model_info, limits, reservation, model_dir: Path) -> int:
-    """Write the log and the outputs after the motion, each on its own, and choose the exit code."""
-    import armtrack.io.outputs as _outputs
+def _finish(args, exp, tables, outcome, model_info, limits, folder, model_dir: Path) -> int:
+    """Write the log and the outputs after the motion, each on its own (each atomic, through the
+    drive's output folder), and choose the exit code."""
     from armtrack.drive import report
 
-    out, noted = reservation.out, []
+    out, noted = folder.path, []
     written: list[str] = []
     failed: dict[str, str] = {}
 
@@ -242,16 +270,14 @@ def _finish(args, exp, tables, outcome, model_info, limits, reservation, model_d
 
     with _signals_noted(noted):
         csv_text = report.drive_csv_text(outcome).encode()
-        if not attempt("drive.csv", lambda: reservation.write("drive.csv", csv_text)):
-            rescue = out / "drive.rescue.csv"
-            attempt(rescue.name, lambda: _outputs.replaceable(rescue, overwrite=True).write_bytes(csv_text))
-        urdf = out / "robot.urdf"
-        attempt(urdf.name, lambda: shutil.copyfile(model_dir / urdf.name, _outputs.replaceable(urdf, overwrite=True)))
-        extra = _outputs_after(args, exp, tables, outcome, out, attempt) if outcome.result is not None else {}
+        if not attempt("drive.csv", lambda: folder.write_bytes("drive.csv", csv_text)):  # into its reserved space
+            attempt("drive.rescue.csv", lambda: folder.write_bytes("drive.rescue.csv", csv_text))
+        urdf = (model_dir / "robot.urdf").read_bytes()
+        attempt("robot.urdf", lambda: folder.write_bytes("robot.urdf", urdf))
+        extra = _outputs_after(args, exp, tables, outcome, folder, attempt) if outcome.result is not None else {}
         summary = _summary(args, exp, outcome, model_info, limits, extra, written, failed, noted)
-        if not attempt("summary.json", lambda: reservation.write("summary.json", _json_bytes(summary))):
+        if not attempt("summary.json", lambda: folder.write_bytes("summary.json", _json_bytes(summary))):
             summary["files"] = written
-        reservation.discard()
     _print(summary, out, failed)
     if failed:
         return EXIT_WRITE_FAILED
@@ -260,26 +286,37 @@ def _finish(args, exp, tables, outcome, model_info, limits, reservation, model_d
     return 1 if outcome.aborted else 0
 
 
-def _outputs_after(args, exp, tables, outcome, out: Path, attempt) -> dict[str, Any]:
+def _outputs_after(args, exp, tables, outcome, folder, attempt) -> dict[str, Any]:
     """trajectory.csv, experiment.toml, the model run (model/) and overlay.png; their metrics."""
     import armtrack.plotting as plotting
     from armtrack.drive import report
     from armtrack.experiment import load_experiment, run_experiment
 
-    res, force = outcome.result, args.force
-    attempt("trajectory.csv", lambda: report.decimate(res).to_csv(out / "trajectory.csv", overwrite=force))
+    res, force, out = outcome.result, args.force, folder.path
+
+    def trajectory() -> None:
+        with folder.file("trajectory.csv", "w") as fh:
+            report.decimate(res).write_csv(fh)
+
+    attempt("trajectory.csv", trajectory)
     model_tables = {k: v for k, v in tables.items() if k != "robot"}
     model_tables = {"description": tables.get("description", ""), "robot": {"urdf": "robot.urdf"}, **model_tables}
     _resolved_gains(exp, model_tables)
     model_tables["trajectory"] = _absolute_paths(tables["trajectory"], args.experiment.parent)
+    # "its model" is the rigid body the controller's eq. (14) assumes: without a [plant] table the
+    # model run is ideal (the URDF's own <dynamics> friction would be stiff for RK4 at the drive's dt)
+    model_tables.setdefault("plant", {"type": "ideal"})
     if len(res.t):  # the model starts where the robot did after the move to the start
         model_tables["initial_state"] = {"q0": [float(x) for x in res.q[0]]}
     header = (
-        f"written by armtrack drive from {args.experiment.name}: the same experiment on the robot's model,\n"
+        f"written by armtrack drive from {args.experiment.name}: the same experiment on the robot's model\n"
+        "(the rigid body of eq. (1) unless the drive's file names a [plant]),\n"
         "from the posture the robot had when torque control began"
     )
-    attempt("experiment.toml", lambda: report.write_experiment_toml(out / "experiment.toml", model_tables, header,
-                                                                     overwrite=force))  # fmt: skip
+    attempt(
+        "experiment.toml",
+        lambda: folder.write_text("experiment.toml", report.experiment_toml_text(model_tables, header)),
+    )
     model: dict[str, Any] = {"metrics": None, "folder": "model", "diverged": None, "result": None}
 
     def model_run() -> None:
@@ -295,7 +332,8 @@ def _outputs_after(args, exp, tables, outcome, out: Path, attempt) -> dict[str, 
             raise RuntimeError("not drawn: the model run failed (see model/)")
         title = f"{exp.robot.name}: the drive (robot, solid) against armtrack run on its model (dashed)"
         fig = report.overlay_figure(res, model.pop("result"), title=title, aborted=outcome.aborted)
-        plotting.save_figure(fig, out / "overlay.png", overwrite=force)
+        with folder.file("overlay.png") as fh:
+            plotting.write_figure(fig, fh, "png")
 
     attempt("model/", model_run)
     attempt("overlay.png", overlay)
@@ -380,9 +418,9 @@ def _print(summary: dict[str, Any], out: Path, failed: dict[str, str]) -> None:
         print(f"step latency p50/p99/max: {lat['p50_us']:.0f}/{lat['p99_us']:.0f}/{lat['max_us']:.0f} µs "
               f"(whole callback {loop['p50_us']:.0f}/{loop['p99_us']:.0f}/{loop['max_us']:.0f} µs), "
               f"{d['late_samples']} late samples")  # fmt: skip
-    if d["aborted"]:
-        print(d["aborted"])
     print(f"wrote {', '.join(summary['files'])} to {out}")
+    if d["aborted"]:  # on stderr, so that -q and a caller reading only stderr see why
+        print(f"armtrack drive: {d['aborted']}", file=sys.stderr)
     if failed:
         kept_in = next((f for f in ("drive.csv", "drive.rescue.csv") if f in summary["files"]), None)
         kept = f"{kept_in} holds all {d['samples']} samples recorded" if kept_in else "the samples could not be saved"

@@ -32,9 +32,10 @@ MOST_SUBSTEPS = 16
 
 @dataclass(frozen=True)
 class RunParts:
-    """The built parts of a run: ``model`` the controller's robot; ``plant``, ``sensor``,
-    ``actuator`` None when the scenario has none; ``substeps`` the plant's RK4 steps per period
-    (sampled mode); ``limits`` the drives' τ_max ``(nv,)`` (N·m) or None."""
+    """The built parts of a run: ``model`` the controller's robot; ``plant`` the scenario's
+    (:class:`~armtrack.parts.plants.IdealPlant`, the rigid body of eq. (1), when it has no
+    ``[plant]`` table); ``sensor``, ``actuator`` None when the scenario has none; ``substeps``
+    the plant's RK4 steps per period (sampled mode); ``limits`` the drives' τ_max ``(nv,)`` (N·m) or None."""
 
     model: Any
     controller: Any
@@ -109,6 +110,7 @@ def build(
     """
     from armtrack.experiment.loading import load_robot
     from armtrack.experiment.schema import resolve_gain
+    from armtrack.parts.plants import IdealPlant
 
     comps, sensor = components(case, scheme, scenario, w, plant)
     robot = case.robot
@@ -125,12 +127,13 @@ def build(
     parts = {
         "controller": comps.build_controller(model, {}, gain, run),
         "observer": comps.build_observer(model, {}, gain, run),
-        "plant": comps.build_plant(robot, gain) if comps.plant else None,
+        # no [plant] table: the rigid body of eq. (1), not the URDF's plant an experiment file defaults to
+        "plant": comps.build_plant(robot, gain) if comps.plant else IdealPlant(robot),
         "sensor": sensor,
         "actuator": comps.build_actuator(robot),
     }
     substeps = 1
-    if parts["plant"] is not None and scenario.sampled:
+    if comps.plant and scenario.sampled:
         substeps = fewest_substeps(parts["plant"], 1.0 / scenario.rate, q0)
     limits = None if parts["actuator"] is None else parts["actuator"].torque_limits(robot)
     return RunParts(model, **parts, substeps=substeps, limits=limits)

@@ -210,10 +210,10 @@ def _compiled(robot: Any, run: parts.RunParts, rate: float) -> bool:
     forms = [run.controller.native_form(), run.observer.native_form(h)]
     if run.plant is not None:
         forms.append(run.plant.native_form())
-    for stage, args in ((run.sensor, (robot,)), (run.actuator, (robot, h))):
+    for stage in (run.sensor, run.actuator):
         if stage is not None:
             form = getattr(stage, "native_form", None)  # a newly registered stage may have none
-            forms.append(None if form is None else form(*args))
+            forms.append(None if form is None else form(robot))
     return all(f is not None for f in forms)
 
 

@@ -39,12 +39,13 @@ each scenario's own ``[plant]``; a cell whose scenario sets a key that plant doe
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 from armtrack._validation import did_you_mean, real, with_context
 from armtrack.compare import notation
+from armtrack.compare.robots import RobotCase
 from armtrack.errors import ConfigError, UnknownNameError
 from armtrack.io.toml import read_toml
 from armtrack.parts.build import Components
@@ -54,6 +55,8 @@ from armtrack.parts.registry import REGISTRIES
 MODES = ("continuous", "sampled")
 #: the part tables of a scenario, in the order a sample flows through them
 TABLES = ("sensor", "actuator", "plant", "model")
+#: the duration (s) of compare's shortest runs (the tuning runs of the built-in robot cases)
+SHORTEST_RUN = min(f.default for f in fields(RobotCase) if f.name in ("t_final", "tuning_t_final"))
 
 
 @dataclass(frozen=True)
@@ -96,6 +99,7 @@ class Scenario:
         check_tables(self.tables(), where)
         if self.mode == "continuous" and (self.sensor or self.actuator.get("delay") or "rate_limit" in self.actuator):
             raise ConfigError(f'{where}: encoders, noise and delays are sampled-loop effects; use mode = "sampled"')
+        _check_delays(self, where)
 
     @property
     def sampled(self) -> bool:
@@ -108,6 +112,19 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "description": self.description, "mode": self.mode, "rate": self.rate,
                 **self.tables()}  # fmt: skip
+
+
+def _check_delays(scenario: Scenario, where: str) -> None:
+    """Each stage's ``delay`` (samples) must arrive within compare's shortest runs."""
+    longest = round(SHORTEST_RUN * scenario.rate)  # a delayed sample must arrive within every run
+    for role in ("sensor", "actuator"):
+        delay = getattr(scenario, role).get("delay", 0)
+        if isinstance(delay, int) and delay > longest:
+            raise ConfigError(
+                f"{where}: {role} delay = {delay} samples ({delay / scenario.rate:.4g} s at "
+                f"{scenario.rate:g} Hz) is longer than compare's shortest runs ({SHORTEST_RUN:g} s, {longest} "
+                f"samples), whose delayed samples would never arrive: at most {longest} fit"
+            )
 
 
 def check_tables(tables: Mapping[str, Mapping[str, Any]], where: str) -> None:

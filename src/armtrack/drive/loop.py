@@ -98,7 +98,8 @@ class FrictionFeedforward:
 
 
 class TorqueLoop:
-    """The callback of the torque motion; runs in franky's control thread."""
+    """The callback of the torque motion; runs in franky's control thread. ``deadlines=False``:
+    late samples are counted, never an abort (a simulator on its own clock waits for them)."""
 
     def __init__(
         self,
@@ -108,6 +109,7 @@ class TorqueLoop:
         t_final: float,
         motion,
         friction: FrictionModel | FrictionFeedforward,
+        deadlines: bool = True,
     ) -> None:
         self.tracker, self.limits, self.t_final, self.motion = tracker, limits, t_final, motion
         if isinstance(friction, FrictionFeedforward):
@@ -116,7 +118,7 @@ class TorqueLoop:
         self.friction, self.use_friction = friction, not friction.is_zero
         self.model, self.data = robot.model, robot.model.createData()
         self.effort = robot.effort_limits
-        self.monitor = Monitor(limits, tracker.rate)
+        self.monitor = Monitor(limits, tracker.rate, deadlines=deadlines)
         n, nv = tracker.capacity, robot.nv
         self.period, self.latency = np.full(n, np.nan), np.full(n, np.nan)
         self.command, self.at_limit = np.full((n, nv), np.nan), np.zeros(n, dtype=bool)

@@ -13,7 +13,9 @@ import numpy as np
 
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
-from armtrack.io.outputs import replaceable
+from armtrack.io.formats import stride
+from armtrack.io.outputs import atomic_file
+from armtrack.models.units import JointUnits
 
 #: the per-joint CSV columns, in order; each becomes ``name[joint]``
 CSV_FIELDS = ("q", "q_ref", "v", "v_hat", "tau")
@@ -77,6 +79,10 @@ class SimulationResult:
         extra: further per-joint series ``(T, nv)`` by name, e.g. ``"tau_d_hat"``, a
             disturbance observer's estimate (N·m); the CSV writes them after the others as
             ``name[joint]``. Empty for most runs.
+        continuous_joints: per joint, whether it is continuous (its angle is unwrapped).
+        joint_kinds: per joint, ``"revolute"``, ``"continuous"`` or ``"prismatic"``; it gives
+            the units (:attr:`units`: rad, rad/s, N·m, or m, m/s, N for a prismatic joint).
+            Default: continuous or revolute, from ``continuous_joints``.
 
     Every series is stored read-only: a float64 array that is already read-only is kept as
     given (no copy; the simulators hand over their own buffers this way), anything else is
@@ -96,6 +102,7 @@ class SimulationResult:
     info: dict[str, Any] = field(default_factory=dict)
     continuous_joints: tuple[bool, ...] = ()
     extra: dict[str, np.ndarray] = field(default_factory=dict)
+    joint_kinds: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name in SERIES:
@@ -108,7 +115,16 @@ class SimulationResult:
                 )
         object.__setattr__(self, "extra", extra)
         if not self.continuous_joints:
-            object.__setattr__(self, "continuous_joints", (False,) * len(self.joint_names))
+            cont = tuple(k == "continuous" for k in self.joint_kinds) or (False,) * len(self.joint_names)
+            object.__setattr__(self, "continuous_joints", cont)
+        if not self.joint_kinds:
+            kinds = tuple("continuous" if c else "revolute" for c in self.continuous_joints)
+            object.__setattr__(self, "joint_kinds", kinds)
+
+    @property
+    def units(self) -> JointUnits:
+        """The unit of each joint's quantities (:class:`~armtrack.models.units.JointUnits`)."""
+        return JointUnits.of(self.joint_kinds)
 
     # ------------------------------------------------------------------ derived series
     def _wrap(self, d: np.ndarray) -> np.ndarray:
@@ -147,15 +163,25 @@ class SimulationResult:
             raise ConfigError(f"resample: dt = {dt} s is not a multiple of the result's sample spacing")
         return self._take(idx)
 
+    def every(self, m: int) -> SimulationResult:
+        """Every ``m``-th sample from the first (m ≥ 1): the rows of a run whose period does not
+        divide the spacing asked for (see :func:`armtrack.io.formats.stride`)."""
+        m = _validation.integer(m, "every: m", minimum=1, expected="a whole number of samples ≥ 1")
+        return self._take(np.arange(0, len(self.t), m))
+
+    def thinned(self, dt: float, rate: float | None) -> SimulationResult:
+        """The rows about ``dt`` (s) apart of a run at ``rate`` (Hz; None: continuous): the exact
+        grid 0, dt, … when the period divides ``dt`` (:meth:`resample`), else every m-th sample
+        (:meth:`every`, m from :func:`armtrack.io.formats.stride`)."""
+        m = stride(dt, rate)
+        return self.resample(dt) if m is None else self.every(m)
+
     def _take(self, idx: np.ndarray) -> SimulationResult:
         series = {k: getattr(self, k)[idx] for k in SERIES}
         return SimulationResult(
-            **series,
-            joint_names=self.joint_names,
-            info=self.info,
-            continuous_joints=self.continuous_joints,
-            extra={k: v[idx] for k, v in self.extra.items()},
-        )
+            **series, joint_names=self.joint_names, info=self.info, continuous_joints=self.continuous_joints,
+            joint_kinds=self.joint_kinds, extra={k: v[idx] for k, v in self.extra.items()},
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ metrics
     def metrics(self, settle_time: float = 5.0, fit_floor: float = 1e-9) -> Metrics:
@@ -197,18 +223,23 @@ class SimulationResult:
 
     def to_csv(self, path: str | Path, *, overwrite: bool = False) -> Path:
         """Write ``t`` then, per joint j, ``q[j], q_ref[j], v[j], v_hat[j], tau[j]``, then the
-        extra series (``name[j]`` per joint)."""
-        path = replaceable(path, overwrite=overwrite)
+        extra series (``name[j]`` per joint) (atomically: a temporary file renamed once whole,
+        see :func:`armtrack.io.outputs.atomic_file`)."""
+        path = Path(path)
+        with atomic_file(path, overwrite=overwrite, mode="w") as fh:
+            self.write_csv(fh)
+        return path
+
+    def write_csv(self, fh) -> None:
+        """The CSV of :meth:`to_csv` into the text file object ``fh`` (opened with ``newline=""``)."""
         cols = [self.t[:, None]]
         for i in range(self.n):
             cols.append(np.stack([getattr(self, f)[:, i] for f in CSV_FIELDS], axis=1))
         cols.extend(self.extra.values())
         table = np.concatenate(cols, axis=1)
-        with path.open("w", newline="") as fh:
-            writer = csv.writer(fh)
-            writer.writerow(self.csv_header())
-            writer.writerows([f"{x:.10g}" for x in row] for row in table)
-        return path
+        writer = csv.writer(fh)
+        writer.writerow(self.csv_header())
+        writer.writerows([f"{x:.10g}" for x in row] for row in table)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain lists and dicts (JSON-ready)."""
@@ -221,8 +252,10 @@ class SimulationResult:
         return d
 
     def to_json(self, path: str | Path, *, overwrite: bool = False) -> Path:
-        path = replaceable(path, overwrite=overwrite)
-        path.write_text(json.dumps(self.to_dict()))
+        """Write :meth:`to_dict` as JSON (atomically, as :meth:`to_csv`)."""
+        path = Path(path)
+        with atomic_file(path, overwrite=overwrite, mode="w") as fh:
+            fh.write(json.dumps(self.to_dict()))
         return path
 
     def to_pandas(self, layout: str = "wide"):
@@ -281,3 +314,8 @@ def _fit_rate(t: np.ndarray, z: np.ndarray, floor: float) -> tuple[float, tuple[
     tt, lz = t[start:stop], np.log(z[start:stop])
     slope = np.polyfit(tt, lz, 1)[0]
     return float(-slope), (float(tt[0]), float(tt[-1]))
+
+
+def robot_kinds(robot: Any) -> tuple[str, ...]:
+    """The type of each moving joint of ``robot`` (velocity order), for :attr:`SimulationResult.joint_kinds`."""
+    return tuple(j.kind for j in robot.joints)

@@ -25,6 +25,7 @@ import numpy as np
 
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
+from armtrack.parts.compiled import ActuatorForm
 from armtrack.parts.parameters import Kind, declare
 from armtrack.robot import Robot
 
@@ -58,13 +59,14 @@ class Actuator:
             r = np.asarray(self.rate_limit, dtype=float)
             if r.ndim > 1 or not np.all(r > 0):
                 raise ConfigError(
-                    f"Actuator: rate_limit must be > 0 (N·m/s), one number or one per joint; got {self.rate_limit!r}"
+                    "Actuator: rate_limit must be > 0 (N·m/s, N/s), one number or one per joint; "
+                    f"got {self.rate_limit!r}"
                 )
         if not (self.limits is None or (isinstance(self.limits, str) and self.limits == URDF_LIMITS)):
             lim = np.asarray(self.limits, dtype=float)
             if lim.ndim > 1 or not np.all(lim > 0):
                 raise ConfigError(
-                    f"Actuator: limits must be 'urdf', None or positive torques (N·m), got {self.limits!r}"
+                    f"Actuator: limits must be 'urdf', None or positive torques (N·m, N), got {self.limits!r}"
                 )
 
     @classmethod
@@ -77,7 +79,8 @@ class Actuator:
         if isinstance(limits, str):
             if limits not in (URDF_LIMITS, "none"):
                 raise ConfigError(
-                    f"limits: expected 'urdf', 'none' or torques in N·m (one or per joint), got {limits!r}"
+                    "limits: expected 'urdf', 'none' or torques in N·m (N for a prismatic joint; one or per "
+                    f"joint), got {limits!r}"
                 )
             limits = None if limits == "none" else limits
         else:
@@ -114,11 +117,11 @@ class Actuator:
         """N runs at once: the same arithmetic on ``(N, nv)`` arrays."""
         return ActuatorRun(self, robot, h)
 
-    def native_form(self, robot: Robot, h: float) -> dict:
-        """The drives for the compiled sample period: τ_max ``(nv,)`` or None, ρ h ``(nv,)`` or
-        None, and the delay."""
-        rate = None if self.rate_limit is None else _per_joint(self.rate_limit, robot, "rate_limit") * h
-        return {"limits": self.torque_limits(robot), "rate_step": rate, "delay": int(self.delay)}
+    def native_form(self, robot: Robot) -> ActuatorForm:
+        """The drives for the compiled sample period: τ_max ``(nv,)`` (N·m) or None, the rate
+        limit ρ ``(nv,)`` (N·m/s) or None, and the delay (samples)."""
+        rate = None if self.rate_limit is None else _per_joint(self.rate_limit, robot, "rate_limit")
+        return ActuatorForm(limits=self.torque_limits(robot), rate_limit=rate, delay=int(self.delay))
 
     @property
     def is_identity(self) -> bool:

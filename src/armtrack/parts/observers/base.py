@@ -10,8 +10,8 @@ The simulator uses it in two ways:
   ``tangent_size``), composed with the state through ``retract``;
 * sampled mode: ``step`` applies the observer's discrete-time rule over one sample period.
 
-Per-sample and batch forms (used by the loop core, :mod:`armtrack.simulation.loop`, and by
-anything that runs the observer one sample at a time, e.g. an online tracker):
+Per-sample and batch forms (what the sample period, :class:`armtrack.simulation.period.Period`,
+calls, and anything that runs the observer one sample at a time, e.g. an online tracker):
 
 * :meth:`Observer.start` gives an :class:`ObserverRun`: the observer with its state for one
   run, advanced sample by sample (``velocity`` then ``advance``). The default wraps
@@ -33,6 +33,7 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 
+from armtrack.parts.compiled import ObserverForm
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 
@@ -109,9 +110,10 @@ class Observer(ABC):
         ``(nq,)``. Default: :class:`ObserverRun` through :meth:`velocity` and :meth:`step`."""
         return ObserverRun(self, self.initial_state(q_hat0, v_hat0), h)
 
-    def native_form(self, h: float) -> dict | None:
-        """The parameters of this observer's compiled form for a sampled loop of period h (s)
-        (:mod:`armtrack.simulation.native`), or None when it has none (the default)."""
+    def native_form(self, h: float | None) -> ObserverForm | None:
+        """This observer's compiled form (one of the dataclasses of :mod:`armtrack.parts.compiled`,
+        run by :mod:`armtrack.simulation.native`) for a sampled loop of period h (s), or for
+        continuous time when h is None; None when it has none there (the default)."""
         return None
 
     def start_batch(
