@@ -29,6 +29,7 @@ from armtrack.parts.registry import CONTROLLERS, PLANTS
 from armtrack.reference import Reference
 from armtrack.simulation import simulate_batch
 from armtrack.trajectories import Sinusoid, paper_case
+from armtrack.trajectories.fourier import FourierSeries
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
@@ -109,6 +110,22 @@ def test_compensation_removes_the_offset_of_a_constant_torque(arm):
     integral = simulate(arm, hold, IntegralBacksteppingController(arm, Lambda_I=1.0), obs, **kw)
     assert np.max(np.abs(dob.tracking_error[-1])) < 1e-6
     assert np.max(np.abs(integral.tracking_error[-1])) < 1e-3 * np.max(np.abs(offset))
+
+
+def test_a_dead_band_leaves_its_width_of_a_constant_torque_uncompensated(arm):
+    """With a dead band δ < |d|, r still converges to d but the torque subtracts d − δ sign(d):
+    the offset is that of eq. (14) under δ sign(d), (I + K1 Λ1) z1 = δ sign(d) (closed form)."""
+    d, delta = np.array([2.0, -1.0]), np.array([0.3, 0.2])
+    hold = Sinusoid(offset=[0.3, 0.2], amplitude=0.0, frequency=0.1)
+    plant = PinocchioPlant(arm, damping=0.0, friction=0.0, disturbance=d)
+    ctrl = DisturbanceObserverController(arm, bandwidth=30.0, deadband=delta)
+    res = simulate(
+        arm, hold, ctrl, LinearVelocityObserver(arm, 100.0), t_final=12.0, mode="sampled", plant=plant,
+        q0=arm.to_configuration(np.array([0.3, 0.2])),
+    )  # fmt: skip
+    offset = np.linalg.solve(np.eye(2) + 30.0 * 2.0 * np.eye(2), delta * np.sign(d))
+    np.testing.assert_allclose(res.tracking_error[-1], offset, rtol=1e-3)
+    np.testing.assert_allclose(res.extra["tau_d_hat"][-1], d, rtol=1e-6)
 
 
 def test_friction_compensated_ten_times_better_than_the_paper(arm):
@@ -296,3 +313,37 @@ def test_collision_on_the_panda_within_10_ms_and_no_false_alarm():
     hit = res.info["controller"]["collision"]
     assert hit["detected"] and hit["joint"] == "panda_joint6"
     assert 4.0 <= hit["time"] <= 4.010
+
+
+def test_adaptive_parameters_converge_under_persistent_excitation(arm):
+    """Continuous time, the linear observer, a model 30 % too heavy and a reference of three
+    harmonics per joint (a Fourier series, persistently exciting): θ̂ converges on what the
+    motion identifies, the torque it predicts along the reference. The RMS of Y θ̃ over one
+    period of the reference (θ̃ = θ̂ − θ, θ the plant's parameters, Y the controller's own
+    regressor at (q_d, q̇_d, q̇_d, q̈_d)) falls at least 5× from θ̂(0) to θ̂(20 s), and the
+    tracking error with it. (The standard parameters themselves are not all identifiable, so
+    θ̃ itself need not vanish.)"""
+    model = arm.with_scaled_inertia(1.3)
+    ctrl = AdaptiveBacksteppingController(model, gamma=2.0, friction=False)
+    truth = AdaptiveBacksteppingController(arm, friction=False).nominal
+    # three harmonics of 0.2 Hz per joint, from rest at (0.2, −0.3) rad (Σ l a_l = Σ l² b_l = 0)
+    a = [[0.6, -0.15, -0.1], [0.45, 0.0, -0.15]]
+    b = [[0.4, -0.1, 0.0], [-0.18, 0.0, 0.02]]
+    ref = FourierSeries(start=[0.2, -0.3], a=a, b=b, base_frequency=0.2, periods=4)
+    q0 = arm.to_configuration(np.array([0.2, -0.3]))
+    res = simulate(arm, ref, ctrl, LinearVelocityObserver(model, 60.0), t_final=20.0, q0=q0)
+    theta_end = np.asarray(res.info["controller"]["parameters_end"])
+    q_d, v_d, a_d = ref.evaluate_many(np.linspace(0.0, 5.0, 251))
+
+    def torque_error(theta: np.ndarray) -> float:
+        e = [
+            ctrl.regressor(arm.to_configuration(q), v, v, acc) @ (theta - truth)
+            for q, v, acc in zip(q_d, v_d, a_d, strict=True)
+        ]
+        return float(np.sqrt(np.mean(np.square(e))))
+
+    start, end = torque_error(ctrl.nominal), torque_error(theta_end)
+    assert end < start / 5, (start, end)
+    err = np.linalg.norm(res.tracking_error, axis=1)
+    first, last = (np.sqrt(np.mean(err[(res.t >= lo) & (res.t < hi)] ** 2)) for lo, hi in ((1.0, 6.0), (15.0, 20.0)))
+    assert last < first / 2, (first, last)

@@ -27,6 +27,7 @@ from armtrack.parts.controllers import (
     TorqueLimited,
 )
 from armtrack.parts.controllers.backstepping import FORMS
+from armtrack.parts.controllers.disturbance_observer import DisturbanceObserverController
 from armtrack.parts.observers import (
     BackwardDifferenceObserver,
     DirtyDerivativeObserver,
@@ -70,6 +71,7 @@ def _parts(robot: Robot) -> list[tuple[object, object]]:
         ComputedTorqueController(robot),
         PDGravityController(robot),
         TorqueLimited(ctrl, [60.0, 20.0]),
+        DisturbanceObserverController(robot, bandwidth=[40.0, 60.0], compensate=False),
         LinearVelocityObserver(robot, discretization="exact"),
         DirtyDerivativeObserver(robot),
         BackwardDifferenceObserver(robot, 1000.0),

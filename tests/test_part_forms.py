@@ -15,6 +15,10 @@ the defaults, is computed
 * by ``simulate`` and ``simulate_batch`` on the compiled sample period, when every part of the
   loop has a compiled form (the result's ``info`` names why not otherwise).
 
+A controller with a state of its own (an integral, adapted parameters, a disturbance estimate)
+is advanced by each form after the observer; its own series (``result.extra``) and report
+(``info["controller"]``) must agree too, between the Python and the compiled single run.
+
 Every form must give the reference's joint positions q and position estimates q̂ to 1e-12 rad
 (the forms differ only in the order of floating-point operations: the batch form of eq. 14 is
 its RNEA form, the compiled plant calls ABA in another frame), and the same velocities,
@@ -68,6 +72,12 @@ OTHER: dict[tuple[str, str], dict] = {
     ("controller", "computed_torque"): {"K_p": 64.0, "K_d": 16.0},
     ("controller", "pd_gravity"): {"K_p": 64.0, "K_d": 16.0},
     ("controller", "slotine_li"): {"Lambda": 3.0, "K_D": 20.0},
+    ("controller", "friction_feedforward"): {"Lambda1": 3.0, "K1": 20.0, "damping": 0.05, "friction": 0.3},
+    ("controller", "disturbance_observer"): dict(
+        Lambda1=3.0, K1=20.0, bandwidth=80.0, deadband=0.02, threshold=0.5, detect_after=0.01
+    ),
+    ("controller", "integral_backstepping"): {"Lambda1": 3.0, "K1": 20.0, "Lambda_I": 2.0, "limits": 80.0},
+    ("controller", "adaptive_backstepping"): {"Lambda1": 3.0, "K1": 20.0, "gamma": 2.0, "friction": False},
     ("observer", "linear"): {"L_d": 45.0, "discretization": "exact"},
     ("observer", "dirty_derivative"): {"bandwidth": 80.0},
     ("observer", "model_based"): {"L_p": 40.0, "L_v": 400.0},
@@ -169,6 +179,34 @@ def assert_same_run(got, want, what: str) -> None:
         assert err <= SERIES_RTOL * scale, f"{what}: {key} differs by {err:.3g} (scale {scale:.3g})"
 
 
+def assert_same_extras(got, want) -> None:
+    """A stateful controller's series and report, the same from both forms."""
+    assert set(got.extra) == set(want.extra)
+    for key, series in want.extra.items():
+        scale = max(1.0, float(np.max(np.abs(series))))
+        err = float(np.max(np.abs(got.extra[key] - series)))
+        assert err <= SERIES_RTOL * scale, f"extra {key} differs by {err:.3g} (scale {scale:.3g})"
+    rep, ref = got.info.get("controller"), want.info.get("controller")
+    assert (rep is None) == (ref is None)
+    if ref is not None:
+        _same_report(rep, ref)
+
+
+def _same_report(got, want) -> None:
+    if isinstance(want, dict):
+        assert set(got) == set(want)
+        for k in want:
+            _same_report(got[k], want[k])
+    elif isinstance(want, (list, tuple)):
+        assert len(got) == len(want)
+        for a, b in zip(got, want, strict=True):
+            _same_report(a, b)
+    elif isinstance(want, float):
+        assert got == pytest.approx(want, rel=SERIES_RTOL, abs=SERIES_RTOL)
+    else:
+        assert got == want
+
+
 @pytest.mark.parametrize(("arm", "role", "name", "which"), list(cases()))
 def test_per_run_batch_and_compiled_forms_agree(arm: str, role: str, name: str, which: str) -> None:
     exp, parts, q0s, v0 = _runs(arm, role, name, which)
@@ -188,6 +226,7 @@ def test_per_run_batch_and_compiled_forms_agree(arm: str, role: str, name: str, 
     assert compiled_batch.info["sample_period"]["implementation"] == implementation
     if implementation == "compiled":
         assert_same_run(compiled, singles[0], "compiled run")
+        assert_same_extras(compiled, singles[0])
         for i, single in enumerate(singles):
             assert_same_run(compiled_batch.run(i), single, f"compiled batch run {i}")
     else:  # the Python path ran, and the result says why

@@ -11,7 +11,11 @@
   (:func:`mujoco_loop`); only when ``mujoco`` is installed;
 * ``parts`` — a sampled run of every other scheme whose parts have compiled forms (the
   controllers and observers of a comparison, :data:`PART_SCHEMES`), compiled against the same
-  run on the Python sample period, interleaved; key ``ratio_vs_python``.
+  run on the Python sample period, interleaved; key ``ratio_vs_python``;
+* ``compensation`` — the sample period with the disturbance observer (eq. 14 minus the
+  momentum residual, :class:`~armtrack.parts.controllers.disturbance_observer.DisturbanceObserverController`)
+  against the paper scheme's (eq. 14 with eq. 15), both sampled runs on the compiled period,
+  interleaved in one run; key ``ratio_vs_paper``.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from scipy.integrate import solve_ivp
 
 from armtrack.bench.timing import interleaved, stats
 from armtrack.parts.controllers import ComputedTorqueController, PDGravityController, SlotineLiController, TorqueLimited
+from armtrack.parts.controllers.disturbance_observer import DisturbanceObserverController
 from armtrack.parts.observers import (
     BackwardDifferenceObserver,
     DirtyDerivativeObserver,
@@ -253,3 +258,29 @@ def parts_run(setup, *, t_final: float, repeats: int) -> list[dict[str, Any]]:
             "max_difference": float(np.max(np.abs(res.q - ref.q))),
         })  # fmt: skip
     return rows
+
+
+def compensation_run(setup, *, t_final: float, repeats: int) -> dict[str, Any]:
+    """The disturbance observer's sampled run (1 kHz, ω_d = 50/s, the paper scheme's gains and
+    observer) against the paper scheme's, interleaved, both on the sample period the
+    installation offers (``implementation`` names it)."""
+    obs = setup.observer()
+
+    def run(ctrl, t: float = t_final):
+        return simulate(
+            setup.robot, setup.trajectory, ctrl, obs, mode="sampled", t_final=t, q0=setup.q0, check_stability=False
+        )
+
+    dob = DisturbanceObserverController(setup.robot, setup.Lambda1, setup.K1, bandwidth=50.0)
+    paper = setup.controller()
+    run(dob, 0.1), run(paper, 0.1)
+    t_d, t_p, ratios, res, ref = interleaved(lambda: run(dob), lambda: run(paper), repeats)
+    return {
+        "robot": setup.name,
+        "t_final": t_final,
+        "implementation": res.info["sample_period"]["implementation"],
+        "paper_implementation": ref.info["sample_period"]["implementation"],
+        **stats(t_d, "disturbance_observer_s"),
+        **stats(t_p, "paper_s"),
+        **stats(ratios, "ratio_vs_paper"),
+    }

@@ -337,6 +337,10 @@ def compiled_sections(out: dict[str, Any], setups: list[Setup], *, t_single: flo
     out["parts"] = [row for s in setups for row in bc.parts_run(s, t_final=t_single / 5, repeats=max(1, reps // 2))]
     for r in out["parts"]:
         log(f"  {r['robot']} {r['scheme']}: ratio_vs_python = {r['ratio_vs_python']:.3f}")
+    log(f"[+] the disturbance observer's sample period vs the paper scheme's, {t_single / 5:g} s sampled runs")
+    out["compensation"] = [bc.compensation_run(s, t_final=t_single / 5, repeats=max(1, reps // 2)) for s in setups]
+    for r in out["compensation"]:
+        log(f"  {r['robot']} ({r['implementation']}): ratio_vs_paper = {r['ratio_vs_paper']:.3f}")
     out["floor"] = bc.floor(setups)
     floor = {r["robot"]: r["floor_us"] for r in out["floor"]}
     for r in out["single_run"] + out["mujoco"]:

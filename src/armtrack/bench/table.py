@@ -98,6 +98,12 @@ def _compiled_table(results: dict[str, Any]) -> list[str]:
             f"{r['python_s']:.3f} s, ratio_vs_python {r['ratio_vs_python']:.3f} "
             f"[{r['ratio_vs_python_min']:.2f}–{r['ratio_vs_python_max']:.2f}]"
         )
+    for r in results.get("compensation", []):
+        lines.append(
+            f"  compensation {r['robot']:<10} disturbance observer ({r['implementation']}) "
+            f"{r['disturbance_observer_s']:.3f} s, paper scheme {r['paper_s']:.3f} s, ratio_vs_paper "
+            f"{r['ratio_vs_paper']:.3f} [{r['ratio_vs_paper_min']:.2f}–{r['ratio_vs_paper_max']:.2f}]"
+        )
     for r in results.get("mujoco", []):
         frac = f"{r['floor_fraction']:.2f}" if "floor_fraction" in r else "-"
         lines.append(

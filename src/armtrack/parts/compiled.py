@@ -110,6 +110,22 @@ class PDGravityForm(_Form):
     K_d: np.ndarray
 
 
+@dataclass(frozen=True, eq=False)
+class DisturbanceObserverForm(_Form):
+    """Eq. (14) (matrix form) minus a generalized-momentum residual r = bandwidth ⊙ (M q̂̇ − σ):
+    Λ1 (1/s), K1 (N·m·s/rad) ``(nv, nv)``, bandwidth ω_d ``(nv,)`` (1/s), compensate (subtract r
+    beyond the dead band from τ), deadband δ ``(nv,)`` (N·m). Its state σ, β_prev is the run's
+    (sampled loop only)."""
+
+    ARRAYS = (("Lambda1", 2), ("K1", 2), ("bandwidth", 1), ("deadband", 1))
+    model: pin.Model
+    Lambda1: np.ndarray
+    K1: np.ndarray
+    bandwidth: np.ndarray
+    compensate: bool
+    deadband: np.ndarray
+
+
 ControlLawForm = BacksteppingForm | SlotineLiForm | ComputedTorqueForm | PDGravityForm
 
 
@@ -127,7 +143,9 @@ class TorqueLimitedForm(_Form):
             raise ConfigError(f"TorqueLimitedForm wraps one of the control laws, got {type(self.controller).__name__}")
 
 
-ControllerForm = BacksteppingForm | SlotineLiForm | ComputedTorqueForm | PDGravityForm | TorqueLimitedForm
+ControllerForm = (
+    BacksteppingForm | SlotineLiForm | ComputedTorqueForm | PDGravityForm | TorqueLimitedForm | DisturbanceObserverForm
+)
 
 
 # ---------------------------------------------------------------------- observers
@@ -253,6 +271,7 @@ FORMS: tuple[type[_Form], ...] = (
     ComputedTorqueForm,
     PDGravityForm,
     TorqueLimitedForm,
+    DisturbanceObserverForm,
     LinearObserverForm,
     DirtyDerivativeForm,
     BackwardDifferenceForm,

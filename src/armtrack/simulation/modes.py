@@ -288,10 +288,22 @@ def sampled_compiled(loop: Loop, plan, refs, n_steps, h, series: _Series, info, 
     robot, x0 = loop.robot, loop.x0
     rows = series.q.shape[0]
     out = {k: getattr(series, k)[None] for k in ("q", "v", "q_hat", "v_hat", "tau")}
-    res = native.run(plan, robot, refs, x0.q[None], x0.v[None], x0.q_hat[None], loop.theta0[None], n_steps, out=out)
+    stateful = is_stateful(loop.ctrl)  # its series comes back too, and its report from it
+    res = native.run(
+        plan, robot, refs, x0.q[None], x0.v[None], x0.q_hat[None], loop.theta0[None], n_steps, out=out,
+        residual=stateful,
+    )  # fmt: skip
     c = res.counters
     series.n = c["rows"][0]
     series.t[:] = np.arange(rows) * (plan.spec.every * h)
+    if stateful:
+        k = c["diverged_step"][0]
+        samples = n_steps + 1 if k < 0 else k + 1  # the samples the run took (torques computed)
+        run = loop.ctrl.replay(h, res.residual[0, :samples])
+        every = plan.spec.every
+        series.extras = lambda n: {name: v[::every][:n] for name, v in run.series().items()}
+        if (rep := run.report()) is not None:
+            info["controller"] = rep
     for what, rep in (
         ("sensor", native.sensor_report(plan, c, 0)),
         ("actuator", native.actuator_report(plan, robot, c, 0)),

@@ -47,6 +47,7 @@ import pinocchio as pin
 from armtrack.parts.compiled import (
     ActuatorForm,
     BacksteppingForm,
+    DisturbanceObserverForm,
     EncoderForm,
     PinocchioPlantForm,
     TorqueLimitedForm,
@@ -298,6 +299,8 @@ def online_step(controller, observer, h: float, q_ref: np.ndarray, v_ref: np.nda
         return None, describe(None, f"{type(part).__name__} has no compiled form")
     if isinstance(obs, TrueVelocityForm):
         return None, describe(None, "a true-velocity observer needs the plant's velocity, which an online loop lacks")
+    if isinstance(ctrl, DisturbanceObserverForm):
+        return None, describe(None, f"{type(controller).__name__} has a state of its own, advanced in Python online")
     refs = [np.ascontiguousarray(r, dtype=float) for r in (q_ref, v_ref, a_ref)]
     step = mod.OnlineStep(to_native(mod, ctrl), to_native(mod, obs), float(h), *refs)
     return step, _compiled(mod, ctrl, plant=False)
@@ -336,10 +339,23 @@ class Runs:
     v_end: np.ndarray
     state_end: np.ndarray
     counters: dict
+    #: a disturbance observer's residual at every sample ``(N, n_steps + 1, nv)`` (N·m), or None
+    residual: np.ndarray | None = None
 
 
 def run(
-    plan: Plan, robot, refs, q0, v0, q_hat0, theta0, n_steps: int, threads: int = 1, out=None, runs: slice | None = None
+    plan: Plan,
+    robot,
+    refs,
+    q0,
+    v0,
+    q_hat0,
+    theta0,
+    n_steps: int,
+    threads: int = 1,
+    out=None,
+    runs: slice | None = None,
+    residual: bool = False,
 ) -> Runs:
     """Run N sampled loops in C++.
 
@@ -351,6 +367,7 @@ def run(
         threads: runs in parallel (each run on one thread; the numbers do not depend on it).
         out: optional dict of preallocated ``(N, rows, nv)`` arrays q, v, q_hat, v_hat, tau.
         runs: which of the plan's per-run controllers/observers these N runs are (default all).
+        residual: record a disturbance observer's residual at every sample (``Runs.residual``).
     """
     nq, nv = robot.nq, robot.nv
     # C-ordered float64 inputs, read only in C++ (no copy where they already are)
@@ -367,12 +384,14 @@ def run(
     if out is None:
         out = {k: np.empty((n, rows, nv)) for k in ("q", "v", "q_hat", "v_hat", "tau")}
     x_end, v_end, state_end = np.empty((n, nv)), np.empty((n, nv)), np.empty((n, nq + nv))
+    res = np.zeros((n, n_steps + 1, nv)) if residual else np.empty(0)
     counters = plan.mod.run(
         forms["plant"], per_run(forms["controllers"]), per_run(forms["observers"]), forms["sensor"],
         forms["actuator"], plan.spec, n, q_d.ndim == 2, n_steps, q_d, v_d, a_d, noise, q0, v0, q_hat0, theta0,
-        out["q"], out["v"], out["q_hat"], out["v_hat"], out["tau"], x_end, v_end, state_end, int(threads),
+        out["q"], out["v"], out["q_hat"], out["v_hat"], out["tau"], x_end, v_end, state_end, res, int(threads),
     )  # fmt: skip
-    return Runs(**out, x_end=x_end, v_end=v_end, state_end=state_end, counters=counters)
+    return Runs(**out, x_end=x_end, v_end=v_end, state_end=state_end, counters=counters,
+                residual=res if residual else None)  # fmt: skip
 
 
 def _noise(sensor, robot, n_samples: int) -> np.ndarray:

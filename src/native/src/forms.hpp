@@ -52,14 +52,29 @@ struct PDGravityForm {
   Model model;
   Mat K_p, K_d;
 };
-using ControlLaw = std::variant<BacksteppingForm, SlotineLiForm, ComputedTorqueForm, PDGravityForm>;
+// Eq. (14) in its matrix form minus the generalized-momentum residual of a disturbance observer
+// (DisturbanceObserverController) with the observer's q̂̇ in place of q̇:
+//   p̂ = M(q) q̂̇,  β = C(q, q̂̇)ᵀ q̂̇ − G(q),  r = bandwidth ⊙ (p̂ − σ),
+//   τ = M q̈_d + C(q, q̂̇) q̇_r + G − z1 − K1 s − dz(r)   (without the − dz(r) unless `compensate`),
+//   dz(r)_j = sign(r_j) max(|r_j| − deadband_j, 0)   (r beyond the dead band),
+//   σ ← σ + h (τ + r) + (h/2) (3 β − β_prev),  β_prev ← β   (τ as delivered; σ = p̂, β_prev = β at
+//   the first sample). A sampled-loop form only (its state is integrated in Python in continuous time).
+struct DisturbanceObserverForm {
+  Model model;
+  Mat Lambda1, K1;
+  Vec bandwidth;  // (nv) 1/s
+  bool compensate;
+  Vec deadband;  // (nv) N·m
+};
+using ControlLaw = std::variant<BacksteppingForm, SlotineLiForm, ComputedTorqueForm, PDGravityForm,
+                                DisturbanceObserverForm>;
 // A law behind effort limits: τ_j = clip(τ_j, ±limits_j).
 struct TorqueLimitedForm {
   ControlLaw controller;
   Vec limits;
 };
-using ControllerForm =
-    std::variant<BacksteppingForm, SlotineLiForm, ComputedTorqueForm, PDGravityForm, TorqueLimitedForm>;
+using ControllerForm = std::variant<BacksteppingForm, SlotineLiForm, ComputedTorqueForm, PDGravityForm,
+                                    TorqueLimitedForm, DisturbanceObserverForm>;
 
 // ---------------------------------------------------------------------- observers
 // State: q̂ (nq) and, for the second-order observers, a velocity part (nv).

@@ -41,6 +41,11 @@ void check_law(const ControlLaw& law, Eigen::Index nv) {
         } else if constexpr (std::is_same_v<T, SlotineLiForm>) {
           square("SlotineLiForm.Lambda", f.Lambda, nv);
           square("SlotineLiForm.K_D", f.K_D, nv);
+        } else if constexpr (std::is_same_v<T, DisturbanceObserverForm>) {
+          square("DisturbanceObserverForm.Lambda1", f.Lambda1, nv);
+          square("DisturbanceObserverForm.K1", f.K1, nv);
+          sized("DisturbanceObserverForm.bandwidth", f.bandwidth.size(), nv);
+          sized("DisturbanceObserverForm.deadband", f.deadband.size(), nv);
         } else {
           square("K_p", f.K_p, nv);
           square("K_d", f.K_d, nv);
@@ -109,6 +114,8 @@ void check_forms(const Setup& setup, const ControllerForm& ctrl, const ObserverF
         ctrl);
   }
   check_observer(obs, nv, sampled);
+  if (!sampled && std::holds_alternative<DisturbanceObserverForm>(ctrl))
+    throw std::invalid_argument("DisturbanceObserverForm: a sampled-loop form (continuous mode integrates its state)");
 }
 
 void run_batch(const Setup& setup, const RunIn* in, RunOut* out, long n_runs, int threads) {
@@ -170,6 +177,8 @@ OnlineStep::OnlineStep(const Setup& setup, const ControllerForm& ctrl, const Obs
     : impl_(std::make_unique<Impl>(setup, n, q_ref, v_ref, a_ref)), nq_(setup.ctrl_model->nq) {
   if (std::holds_alternative<TrueVelocityForm>(obs))
     throw std::invalid_argument("OnlineStep: a true-velocity observer needs the plant's q̇, which an online loop lacks");
+  if (std::holds_alternative<DisturbanceObserverForm>(ctrl))
+    throw std::invalid_argument("OnlineStep: a controller with a state of its own runs online in Python");
   impl_->period.configure(ctrl, obs);
 }
 

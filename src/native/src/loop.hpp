@@ -5,9 +5,11 @@
 //   estimate   q̂̇_k from y_k and the observer state (forms.hpp: eq. 15, dirty derivative,
 //              backward difference, Kalman, high-gain, true velocity, model-based)
 //   torque     u_k from y_k, q̂̇_k and the reference (eq. 14, Slotine–Li, computed torque,
-//              PD + gravity; optionally clipped at the controller's own limits)
+//              PD + gravity, eq. 14 minus a disturbance observer's residual; optionally clipped
+//              at the controller's own limits)
 //   actuate    w = u_{max(k−d_a, 0)},  r = clip(w, τ_{k−1} ± ρ h),  τ_k = clip(r, ±τ_max)
-//   observer   its discrete rule over [t_k, t_k+1) (the measurement and τ_k held)
+//   observer   its discrete rule over [t_k, t_k+1) (the measurement and τ_k held), then a
+//              stateful controller's (the disturbance observer's σ)
 //   plant      (q, q̇)_{k+1}: `substeps` RK4 steps of q̈ = ABA(q, q̇, τ_k − τ_f(q̇) + τ_ext), τ held,
 //              τ_f(q̇) = b q̇ + f_c tanh(q̇ / v_s)  (viscous + smooth Coulomb friction);
 //              ABA in Pinocchio's WORLD convention (about 13 % faster than LOCAL, the Python
@@ -66,6 +68,9 @@ struct RunOut {
   double sensor_max_error = 0.0;
   // where it stopped: x (nv), q̇ (nv), the observer state (nq + nv: position, velocity part)
   double *x_end = nullptr, *v_end = nullptr, *state_end = nullptr;
+  // a stateful controller's series at every sample k = 0 … n_steps ((n_steps+1, nv)): the
+  // disturbance observer's residual r_k (N·m); nullptr = not recorded
+  double* residual = nullptr;
 };
 
 // Runs many sampled loops on `threads` threads (each run on one thread; results independent of the count).

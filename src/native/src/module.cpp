@@ -69,6 +69,10 @@ void bind_forms(nb::module_& mod) {
             f("K_p", &ComputedTorqueForm::K_p), f("K_d", &ComputedTorqueForm::K_d));
   bind_form(mod, "PDGravityForm", "PD + gravity", f("model", &PDGravityForm::model),
             f("K_p", &PDGravityForm::K_p), f("K_d", &PDGravityForm::K_d));
+  bind_form(mod, "DisturbanceObserverForm", "eq. (14) minus a momentum residual",
+            f("model", &DisturbanceObserverForm::model), f("Lambda1", &DisturbanceObserverForm::Lambda1),
+            f("K1", &DisturbanceObserverForm::K1), f("bandwidth", &DisturbanceObserverForm::bandwidth),
+            f("compensate", &DisturbanceObserverForm::compensate), f("deadband", &DisturbanceObserverForm::deadband));
   bind_form(mod, "TorqueLimitedForm", "a law behind effort limits", f("controller", &TorqueLimitedForm::controller),
             f("limits", &TorqueLimitedForm::limits));
   bind_form(mod, "LinearObserverForm", "eq. (15)", f("model", &LinearObserverForm::model),
@@ -152,7 +156,7 @@ void add_stages(Setup& s, const std::optional<PinocchioPlantForm>& plant, const 
 // The per-run inputs and outputs of a batch, as views into the caller's arrays.
 struct Arrays {
   InArray q_ref, v_ref, a_ref, noise, q0, v0, q_hat0, theta0;
-  Array q, v, q_hat, v_hat, tau, x_end, v_end, state_end;
+  Array q, v, q_hat, v_hat, tau, x_end, v_end, state_end, residual;
 };
 
 void bind_runs(const Setup& setup, Arrays& a, long n_runs, bool shared_ref, long n_steps,
@@ -170,6 +174,7 @@ void bind_runs(const Setup& setup, Arrays& a, long n_runs, bool shared_ref, long
   double *oqh = ptr(a.q_hat, n * rows * nv, "q_hat"), *ovh = ptr(a.v_hat, n * rows * nv, "v_hat");
   double *otau = ptr(a.tau, n * rows * nv, "tau"), *se = ptr(a.state_end, n * (nq + nv), "state_end");
   double *xe = ptr(a.x_end, n * nv, "x_end"), *ve = ptr(a.v_end, n * nv, "v_end");
+  double* res = ptr(a.residual, n * s * nv, "residual", true);
   in.resize(n);
   out.resize(n);
   for (size_t i = 0; i < n; ++i) {
@@ -188,6 +193,7 @@ void bind_runs(const Setup& setup, Arrays& a, long n_runs, bool shared_ref, long
     ro.x_end = xe + i * nv;
     ro.v_end = ve + i * nv;
     ro.state_end = se + i * (nq + nv);
+    ro.residual = res == nullptr ? nullptr : res + i * s * nv;
   }
 }
 
@@ -232,12 +238,13 @@ void bind_entry_points(nb::module_& mod) {
          const std::optional<ActuatorForm>& actuator, const LoopSettings& settings, long n_runs, bool shared_ref,
          long n_steps, InArray q_ref, InArray v_ref, InArray a_ref, InArray noise, InArray q0, InArray v0,
          InArray q_hat0, InArray theta0, Array q, Array v, Array q_hat, Array v_hat, Array tau, Array x_end,
-         Array v_end, Array state_end, int threads) {
+         Array v_end, Array state_end, Array residual, int threads) {
         if (n_runs < 1 || n_steps < 0) throw std::invalid_argument("n_runs ≥ 1 and n_steps ≥ 0 are required");
         if (controllers.empty() || observers.empty()) throw std::invalid_argument("no controller or observer form");
         Setup setup = make_setup(plant.model, model_of(controllers[0]), model_of(observers[0]), settings);
         add_stages(setup, plant, sensor, actuator);
-        Arrays a{q_ref, v_ref, a_ref, noise, q0, v0, q_hat0, theta0, q, v, q_hat, v_hat, tau, x_end, v_end, state_end};
+        Arrays a{q_ref, v_ref,  a_ref, noise, q0,    v0,    q_hat0,    theta0,
+                 q,     v,      q_hat, v_hat, tau,   x_end, v_end, state_end, residual};
         std::vector<RunIn> in;
         std::vector<RunOut> out;
         bind_runs(setup, a, n_runs, shared_ref, n_steps, controllers, observers, in, out);
@@ -251,10 +258,12 @@ void bind_entry_points(nb::module_& mod) {
       nb::arg("actuator").none(), nb::arg("settings"), nb::arg("n_runs"), nb::arg("shared_ref"), nb::arg("n_steps"),
       nb::arg("q_ref"), nb::arg("v_ref"), nb::arg("a_ref"), nb::arg("noise"), nb::arg("q0"), nb::arg("v0"),
       nb::arg("q_hat0"), nb::arg("theta0"), nb::arg("q"), nb::arg("v"), nb::arg("q_hat"), nb::arg("v_hat"),
-      nb::arg("tau"), nb::arg("x_end"), nb::arg("v_end"), nb::arg("state_end"), nb::arg("threads"),
+      nb::arg("tau"), nb::arg("x_end"), nb::arg("v_end"), nb::arg("state_end"), nb::arg("residual"),
+      nb::arg("threads"),
       "Runs n_runs sampled loops (one per thread at a time; one controller and observer form for all runs or "
-      "one per run) and writes the recorded rows into q, v, q_hat, v_hat, tau ((n_runs, rows, nv)); returns "
-      "the per-run counters.");
+      "one per run) and writes the recorded rows into q, v, q_hat, v_hat, tau ((n_runs, rows, nv)) and, when "
+      "residual is not empty, a disturbance observer's residual at every sample ((n_runs, n_steps + 1, nv)); "
+      "returns the per-run counters.");
   nb::class_<NativeOnline>(mod, "OnlineStep")
       .def(
           "__init__",

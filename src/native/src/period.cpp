@@ -62,6 +62,7 @@ Period::Period(const Setup& s)
                  &delta_, &theta_rec_, &sv_, &sv_next_, &acc_, &th_, &s_tan_, &delayed_})
     x->setZero(nv_);
   for (Vec* x : {&q_meas_, &q_stage_, &q_, &state_, &next_, &q_d_, &q_next_, &y_prev_}) x->setZero(nq_);
+  for (Vec* x : {&dob_k_, &dob_dead_, &sigma_, &beta_, &beta_prev_, &p_, &r_}) x->setZero(nv_);
   c_u_ = 0.5 / std::sqrt(2.0);
   if (s.plant) has_friction_ = (s.plant->damping.array() != 0.0).any() || (s.plant->friction.array() != 0.0).any();
   if (s.actuator && s.actuator->rate_limit) rate_step_ = *s.actuator->rate_limit * settings_.h;
@@ -96,6 +97,14 @@ void Period::configure(const ControllerForm& ctrl, const ObserverForm& obs) {
                         [&](const PDGravityForm& f) {
                           g1_.set(f.K_p);
                           g2_.set(f.K_d);
+                        },
+                        [&](const DisturbanceObserverForm& f) {
+                          g1_.set(f.Lambda1);
+                          g2_.set(f.K1);
+                          dob_k_ = f.bandwidth;
+                          dob_compensate_ = f.compensate;
+                          dob_dead_ = f.deadband;
+                          dob_has_dead_ = (f.deadband.array() != 0.0).any();
                         }},
              law);
   obs_ = static_cast<Obs>(obs.index());
@@ -196,11 +205,58 @@ const Vec& Period::torque(const Vec& y, const Vec& q_d, const CRef& v_d, const C
     u_ -= z1_;
     g2_.apply(s_, tmp_);
     u_ -= tmp_;
+  } else if (law_ == Law::disturbance_observer) {
+    dob_torque(y, v_d, a_d);
   } else {
     other_torque(y, v_d, a_d);
   }
   if (clip_.size() > 0) clip(u_, clip_);
   return u_;
+}
+
+// DisturbanceObserverController's per-run form, term by term: one CRBA, Coriolis matrix and
+// gravity at (y, q̂̇) serve eq. (14), the momentum p̂ and the drift β.
+void Period::dob_torque(const Vec& y, const CRef& v_d, const CRef& a_d) {
+  pinocchio::crba(cm_, cdata_, CRef(y));
+  cdata_.M.triangularView<Eigen::StrictlyLower>() = cdata_.M.transpose().triangularView<Eigen::StrictlyLower>();
+  pinocchio::computeCoriolisMatrix(cm_, cdata_, CRef(y), CRef(v_hat_));
+  pinocchio::computeGeneralizedGravity(cm_, cdata_, CRef(y));
+  p_.noalias() = cdata_.M * v_hat_;
+  beta_.noalias() = cdata_.C.transpose() * v_hat_;
+  beta_ -= cdata_.g;
+  if (!dob_started_) {  // σ = p̂, β_prev = β at the first sample
+    sigma_ = p_;
+    beta_prev_ = beta_;
+    dob_started_ = true;
+  }
+  g1_.apply(z1_, tmp_);
+  v_r_ = v_d - tmp_;
+  s_ = v_hat_ - v_r_;
+  u_.noalias() = cdata_.M * a_d;
+  tmp_.noalias() = cdata_.C * v_r_;
+  u_ += tmp_;
+  u_ += cdata_.g;
+  u_ -= z1_;
+  g2_.apply(s_, tmp_);
+  u_ -= tmp_;
+  r_ = dob_k_.cwiseProduct(p_ - sigma_);
+  if (!dob_compensate_) return;
+  if (!dob_has_dead_) {
+    u_ -= r_;
+    return;
+  }
+  for (Eigen::Index j = 0; j < nv_; ++j) {  // sign(r) max(|r| − δ, 0), as numpy
+    const double sign = r_[j] > 0.0 ? 1.0 : (r_[j] < 0.0 ? -1.0 : 0.0);
+    tmp_[j] = sign * std::max(std::abs(r_[j]) - dob_dead_[j], 0.0);
+  }
+  u_ -= tmp_;
+}
+
+// σ ← σ + h (τ + r) + (h/2) (3 β − β_prev), β_prev ← β (two-step Adams–Bashforth on the drift).
+void Period::dob_advance(const Vec& tau) {
+  const double h = settings_.h;
+  sigma_ = sigma_ + h * (tau + r_) + (0.5 * h) * (3.0 * beta_ - beta_prev_);
+  beta_prev_ = beta_;
 }
 
 // M(y) q̈_d + C(y, q̂̇) q̇_r + G(y) of eq. (14) into u_, in the RNEA or the matrix form.
@@ -409,6 +465,7 @@ void Period::run(const RunIn& in, RunOut& out) {
   const Eigen::Map<const Vec> theta0(in.theta0, nv_);
   x_.setZero();
   last_.setZero();
+  dob_started_ = false;
   out.rows = 0;
   out.diverged_step = -1;
   const double dt = settings_.h / settings_.substeps;
@@ -420,11 +477,13 @@ void Period::run(const RunIn& in, RunOut& out) {
     auto v_d = v_ref.row(k).transpose();
     estimate(y, v_d, v_);
     torque(y, q_d_, v_d, a_ref.row(k).transpose());
+    if (out.residual != nullptr) RowMap(out.residual, n_steps + 1, nv_).row(k) = r_.transpose();
     const Vec& tau = actuate(k, out);
     if (k % settings_.every == 0) record(out, out.rows++, theta0, tau);
     if (k == n_steps) break;
     if (exact_) q_next_ = q_ref.row(k + 1).transpose();
     advance(y, q_d_, q_next_, tau);
+    if (law_ == Law::disturbance_observer) dob_advance(tau);
     for (int i = 0; i < settings_.substeps; ++i) rk4(tau, dt);
     if (!inside()) {
       out.diverged_step = k;

@@ -54,7 +54,7 @@ struct Gain {
 using CRef = Eigen::Ref<const Vec>;
 
 // The laws and observers of forms.hpp, as the period dispatches on them.
-enum class Law { backstepping, slotine_li, computed_torque, pd_gravity };
+enum class Law { backstepping, slotine_li, computed_torque, pd_gravity, disturbance_observer };
 enum class Obs { linear, dirty_derivative, backward_difference, kalman, high_gain, true_velocity, model_based };
 
 class Period {
@@ -76,7 +76,11 @@ class Period {
 
   // The continuous right-hand side (ContinuousRhs) at y = (x, q̇, s), from q0 and q̂0.
   Eigen::Index tangent_size() const { return has_velocity_part() ? 2 * nv_ : nv_; }
-  bool has_continuous_form() const { return obs_ != Obs::kalman && obs_ != Obs::backward_difference; }
+  bool has_continuous_form() const {
+    return obs_ != Obs::kalman && obs_ != Obs::backward_difference && law_ != Law::disturbance_observer;
+  }
+  // Whether the controller has a state of its own (the disturbance observer's σ, β_prev).
+  bool stateful() const { return law_ == Law::disturbance_observer; }
   void continuous_rhs(const Vec& q0, const Vec& q_hat0, const double* y, const double* th_d, const double* v_d,
                       const double* a_d, double* ydot);
   // What continuous mode records at y (ContinuousRhs::record): q̂̇, τ and q̂ as θ0 + x − (q ⊖ q̂).
@@ -94,6 +98,10 @@ class Period {
   const Vec& torque(const Vec& y, const Vec& q_d, const CRef& v_d, const CRef& a_d);
   void model_torque(const Vec& y, const CRef& a_d);
   void other_torque(const Vec& y, const CRef& v_d, const CRef& a_d);
+  // The disturbance observer's law (forms.hpp) into u_ and its residual into r_ (z1 computed).
+  void dob_torque(const Vec& y, const CRef& v_d, const CRef& a_d);
+  // Its state's rule over one period with τ held.
+  void dob_advance(const Vec& tau);
   const Vec& actuate(long k, RunOut& out);
   // The observer's rule over one period: y and τ held, q_d and q_next the reference's q at
   // both ends (the exact rule's), e = y ⊖ q̂ from the last estimate().
@@ -119,6 +127,9 @@ class Period {
   TorqueForm form_ = TorqueForm::rnea;
   Gain g1_, g2_;  // Λ1, K1 | Λ, K_D | K_p, K_d
   Vec clip_;      // the controller's own limits (TorqueLimited), empty = none
+  Vec dob_k_, dob_dead_;  // the disturbance observer's bandwidth (nv, 1/s) and dead band (nv, N·m)
+  bool dob_compensate_ = false, dob_started_ = false, dob_has_dead_ = false;
+  Vec sigma_, beta_, beta_prev_, p_, r_;  // its state σ, β_prev; β, p̂ and r of the last sample
   // observer
   Obs obs_ = Obs::linear;
   bool exact_ = false;

@@ -12,7 +12,9 @@ with K_O = diag(ω_d) the observer's bandwidth (1/s). With q̂̇ = q̇ it is the
 because Ṁ = Ĉ + Ĉᵀ); with the estimate, r also carries K_O M̂ (q̂̇ − q̇) and the terms it
 drives, derived in docs/derivations.md (section "Disturbance observer"). It is used three ways:
 
-* compensation: τ = τ₁₄ − r (``compensate = true``, the default), eq. (14) plus the estimate;
+* compensation: τ = τ₁₄ − dz_δ(r) (``compensate = true``, the default), eq. (14) plus the
+  estimate, where dz_δ(r)_j = sign(r_j) max(|r_j| − δ_j, 0) leaves out the part of r within the
+  ``deadband`` δ (N·m; default 0: all of r), the residual's own noise from a quantised q;
 * collision detection: joint j is in contact when |r_j| exceeds ``threshold[j]`` (N·m); the
   first such sample (time, joint, residual) is in ``result.info["controller"]``;
 * the payload at rest: :func:`payload_mass` fits a mass at a point of a frame to the residual.
@@ -36,6 +38,7 @@ import pinocchio as pin
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, Gain, GainLike
+from armtrack.parts.compiled import DisturbanceObserverForm, changes_rule
 from armtrack.parts.controllers.backstepping import BacksteppingController
 from armtrack.parts.controllers.stateful import StatefulController, StatefulRun
 from armtrack.parts.parameters import Kind, declare
@@ -54,6 +57,8 @@ class DisturbanceObserverController(StatefulController):
         Lambda1, K1: the gains of eq. (14) (as :class:`BacksteppingController`).
         bandwidth: ω_d (1/s), one number or one per joint, > 0.
         compensate: subtract r from the torque (False: observe and detect only).
+        deadband: δ (N·m), one number or one per joint, ≥ 0: the torque subtracts dz_δ(r), r
+            beyond δ (the residual itself, its detection and its series are r).
         threshold: |r_j| above which joint j is reported in contact (N·m), one number or one
             per joint; None: no detection.
         detect_after: the time (s) from which the threshold is watched (the observer's start
@@ -65,6 +70,7 @@ class DisturbanceObserverController(StatefulController):
         K1=Kind.MASS_GAIN,
         bandwidth=Kind.PER_JOINT,
         compensate=Kind.BOOL,
+        deadband=Kind.PER_JOINT,
         threshold=Kind.PER_JOINT,
         detect_after=Kind.NUMBER,
     )
@@ -77,6 +83,7 @@ class DisturbanceObserverController(StatefulController):
         *,
         bandwidth: float | np.ndarray = 50.0,
         compensate: bool = True,
+        deadband: float | np.ndarray = 0.0,
         threshold: float | np.ndarray | None = None,
         detect_after: float = 0.0,
     ) -> None:
@@ -91,6 +98,11 @@ class DisturbanceObserverController(StatefulController):
         if not isinstance(compensate, bool):
             raise ConfigError(f"DisturbanceObserverController: compensate must be true or false, got {compensate!r}")
         self.compensate = compensate
+        self.deadband = _validation.per_joint(deadband, robot.nv, "deadband", labels=names)
+        if not np.all(self.deadband >= 0):
+            raise ConfigError(
+                f"DisturbanceObserverController: deadband must be ≥ 0 (N·m), got {self.deadband.tolist()}"
+            )
         self.threshold = (
             None if threshold is None else _validation.per_joint(threshold, robot.nv, "threshold", labels=names)
         )
@@ -124,7 +136,13 @@ class DisturbanceObserverController(StatefulController):
 
     def torque_with(self, t, q, v_hat, ref, state):
         tau = self.law.torque(t, q, v_hat, ref)
-        return tau - self.residual(q, v_hat, state) if self.compensate else tau
+        return tau - self.compensation(self.residual(q, v_hat, state)) if self.compensate else tau
+
+    def compensation(self, r: np.ndarray) -> np.ndarray:
+        """dz_δ(r) ``(nv,)`` (N·m): the part of the residual r beyond the dead band δ."""
+        if not np.any(self.deadband):
+            return r
+        return np.sign(r) * np.maximum(np.abs(r) - self.deadband, 0.0)
 
     def state_derivative(self, t, q, v_hat, ref, state, tau):
         d_sigma = tau + self.drift(q, v_hat) + self.residual(q, v_hat, state)
@@ -147,12 +165,36 @@ class DisturbanceObserverController(StatefulController):
             )
         return _Run(self, h)
 
+    def native_form(self) -> DisturbanceObserverForm | None:
+        """The law and the residual for the compiled sample period (sampled loop; continuous mode
+        integrates the state in Python): Λ1, K1 ``(nv, nv)``, ω_d ``(nv,)``, compensate. None in
+        a subclass that changes the rule. The compiled run records r at every sample, and
+        :meth:`replay` turns that series into the run's report and ``result.extra``."""
+        methods = ("torque_with", "state_step", "start", "initial_state", "residual", "drift", "momentum")
+        if changes_rule(self, DisturbanceObserverController, *methods):
+            return None
+        law = self.law
+        return DisturbanceObserverForm(
+            model=law._model, Lambda1=law._L1, K1=law._K, bandwidth=self.bandwidth, compensate=self.compensate,
+            deadband=self.deadband,
+        )  # fmt: skip
+
+    def replay(self, h: float, residual: np.ndarray) -> StatefulRun:
+        """A run of period h (s) whose residual at samples k = 0, 1, … was ``residual``
+        ``(samples, nv)`` (N·m; a compiled run's): its peak, last value, first contact and series,
+        as the Python run would have watched them (the same :meth:`_Run._watch`)."""
+        run = _Run(self, h)
+        for k, r in enumerate(np.asarray(residual, dtype=float)):
+            run._watch(k * h, r)
+        return run
+
     def describe(self) -> dict:
         d = {
             **self.law.describe(),
             "controller": "DisturbanceObserverController",
             "bandwidth": self.bandwidth.tolist(),
             "compensate": self.compensate,
+            "deadband": self.deadband.tolist(),
         }
         if self.threshold is not None:
             d["threshold"] = self.threshold.tolist()
@@ -219,7 +261,7 @@ class _Run(StatefulRun):
         r = self._K * (p - self.state[: self._nv])
         self._r, self._drift = r, drift
         self._watch(t, r)
-        return tau - r if self._compensate else tau
+        return tau - self.controller.compensation(r) if self._compensate else tau
 
     def alarm(self) -> str | None:
         """The contact, once the residual crossed a threshold (see :meth:`_watch`)."""
