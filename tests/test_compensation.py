@@ -331,7 +331,7 @@ def test_adaptive_parameters_converge_under_persistent_excitation(arm):
     b = [[0.4, -0.1, 0.0], [-0.18, 0.0, 0.02]]
     ref = FourierSeries(start=[0.2, -0.3], a=a, b=b, base_frequency=0.2, periods=4)
     q0 = arm.to_configuration(np.array([0.2, -0.3]))
-    res = simulate(arm, ref, ctrl, LinearVelocityObserver(model, 60.0), t_final=20.0, q0=q0)
+    res = simulate(arm, ref, ctrl, LinearVelocityObserver(model, 60.0), t_final=20.0, q0=q0, rtol=1e-6, atol=1e-6)
     theta_end = np.asarray(res.info["controller"]["parameters_end"])
     q_d, v_d, a_d = ref.evaluate_many(np.linspace(0.0, 5.0, 251))
 

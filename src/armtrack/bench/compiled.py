@@ -261,8 +261,9 @@ def parts_run(setup, *, t_final: float, repeats: int) -> list[dict[str, Any]]:
 
 
 def compensation_run(setup, *, t_final: float, repeats: int) -> dict[str, Any]:
-    """The disturbance observer's sampled run (1 kHz, ω_d = 50/s, the paper scheme's gains and
-    observer) against the paper scheme's, interleaved, both on the sample period the
+    """The disturbance observer's sampled run (1 kHz, ω_d = 10/s, a third of the observer's
+    L_d = 30: above L_d the loop oscillates, docs/derivations.md §5.1; the paper scheme's gains
+    and observer) against the paper scheme's, interleaved, both on the sample period the
     installation offers (``implementation`` names it)."""
     obs = setup.observer()
 
@@ -271,7 +272,7 @@ def compensation_run(setup, *, t_final: float, repeats: int) -> dict[str, Any]:
             setup.robot, setup.trajectory, ctrl, obs, mode="sampled", t_final=t, q0=setup.q0, check_stability=False
         )
 
-    dob = DisturbanceObserverController(setup.robot, setup.Lambda1, setup.K1, bandwidth=50.0)
+    dob = DisturbanceObserverController(setup.robot, setup.Lambda1, setup.K1, bandwidth=10.0)
     paper = setup.controller()
     run(dob, 0.1), run(paper, 0.1)
     t_d, t_p, ratios, res, ref = interleaved(lambda: run(dob), lambda: run(paper), repeats)

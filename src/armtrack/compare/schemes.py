@@ -253,8 +253,10 @@ SCHEMES: dict[str, Scheme] = {
 
 #: the compensating schemes (eq. 14 plus an estimate of what it does not model), compared beside
 #: the velocity sources when named (``--schemes … disturbance_observer`` or the group
-#: ``compensation``); ω tunes the observer's L_d, and the disturbance observer's bandwidth ω_d = 0.3 ω
-#: with it (ω_d above about L_d makes the loop oscillate: docs/derivations.md, section 5.1)
+#: ``compensation``); ω tunes the observer's L_d; the disturbance observer's L_d = 0.3 ω and
+#: ω_d = 0.1 ω (ω_d above about L_d makes the loop oscillate, and the residual carries
+#: ω_d M̂ L_d times the encoder's step: docs/derivations.md, section 5.1; with L_d = ω, ω_d = 0.3 ω
+#: the paper arm's encoder scenario was 1.68× the paper scheme's, with these 0.99×)
 COMPENSATING: dict[str, Scheme] = {
     s.name: s
     for s in (
@@ -263,7 +265,7 @@ COMPENSATING: dict[str, Scheme] = {
             "backstepping − momentum disturbance estimate + linear observer",
             {"type": "disturbance_observer", "Lambda1": "case:Lambda1", "K1": "case:K1"},
             {"type": "linear"},
-            {"observer.L_d": "w", "controller.bandwidth": "0.3*w"},
+            {"observer.L_d": "0.3*w", "controller.bandwidth": "0.1*w"},
         ),
         Scheme(
             "friction_feedforward",
