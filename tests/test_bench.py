@@ -70,6 +70,10 @@ def test_quick_bench_writes_every_section(quick_run) -> None:
         assert cont["rhs"] in ("compiled", "python")
     for row in results["mujoco"]:  # present when mujoco is installed
         assert row["ratio_vs_mujoco"] > 0 and row["max_difference"] < 1e-6
+    assert [r["robot"] for r in results["compensation"]] == ["paper arm", "panda"]
+    for row in results["compensation"]:  # the disturbance observer's period beside the paper scheme's
+        assert row["ratio_vs_paper"] > 0 and row["implementation"] == row["paper_implementation"]
+        assert {"disturbance_observer_s", "paper_s", "ratio_vs_paper_min", "ratio_vs_paper_max"} <= set(row)
     for row in results["floor"]:  # present when the compiled extension is built
         assert row["floor_us"] > 0
 
