@@ -43,6 +43,7 @@ import pinocchio as pin
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError, NonFiniteError, ShapeError
 from armtrack.parts.controllers import BacksteppingController, Controller
+from armtrack.parts.controllers.stateful import is_stateful
 from armtrack.parts.observers import LinearVelocityObserver, Observer
 from armtrack.reference import Reference
 from armtrack.robot import Robot
@@ -255,6 +256,13 @@ class Tracker:
                 period.held(j * h, y, refs[j], tau0, refs[j + 1])
         _y, v_hat, tau = period.measure(tk, q, None, refs[k])
         return v_hat, tau, period.observer.position()
+
+    def alarm(self) -> str | None:
+        """The controller's request to stop (a stateful controller's ``alarm()``, e.g. a contact
+        its disturbance observer detected), or None."""
+        period = getattr(self, "_period", None)
+        ctrl = None if period is None else period.controller
+        return ctrl.alarm() if ctrl is not None and is_stateful(ctrl) else None
 
     def _refuse_time(self, t: float, x: float, k: int) -> None:
         if x < -GRID_TOLERANCE:

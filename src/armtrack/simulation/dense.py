@@ -9,6 +9,8 @@ runs and their times passed as ``t`` ``(m,)``. The numbers are those of evaluati
 sample at a time, to round-off. Where one of those batch forms would evaluate its part one sample
 at a time in Python (the default batch forms) and the right-hand side ran compiled, the compiled
 forms record instead, in one call (``ContinuousRhs.record``; the same numbers to round-off).
+A controller with a state of its own (its state c follows the observer's in the ODE state) gives
+its torques by ``torque_with(t, q, q̂̇, ref, c)`` at the recorded states, one sample at a time.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from armtrack.parts.controllers.base import Controller
+from armtrack.parts.controllers.stateful import is_stateful
 from armtrack.parts.observers.base import Observer
 from armtrack.reference import Reference
 from armtrack.robot import Robot
@@ -59,7 +62,8 @@ class DenseRecorder:
         if t.size == 0:
             return _empty(robot, info)
         Y = np.concatenate(self.ys, axis=1).T  # (m, dim)
-        x, v, s = Y[:, :nv], Y[:, nv : 2 * nv], Y[:, 2 * nv :]
+        end = 2 * nv + loop.obs.tangent_size  # a stateful controller's state c follows the observer's
+        x, v, s = Y[:, :nv], Y[:, nv : 2 * nv], Y[:, 2 * nv : end]
         ctrl = loop.ctrl
         theta = loop.theta0 + x
         th_d, v_d, a_d = loop.traj.evaluate_many(t)
@@ -70,7 +74,10 @@ class DenseRecorder:
             self.compiled.record(np.ascontiguousarray(Y), th_d, v_d, a_d, loop.theta0, v_hat, tau, q_hat)
         else:
             v_hat, q_hat = self._observer(robot, t, x, v, s, theta, ref)
-            tau = ctrl.start_batch([ctrl] * len(t), robot, self.dt).torque(t, theta, v_hat, ref)
+            if is_stateful(ctrl):
+                tau = _stateful_torques(robot, ctrl, t, theta, v_hat, ref, Y[:, end:])
+            else:
+                tau = ctrl.start_batch([ctrl] * len(t), robot, self.dt).torque(t, theta, v_hat, ref)
         if self.tau_max is not None:
             tau = np.clip(tau, -self.tau_max, self.tau_max)
             self.saturated = int(np.count_nonzero(np.any(np.abs(tau) >= self.tau_max, axis=1)))
@@ -110,3 +117,15 @@ class DenseRecorder:
                 v_hat[i] = obs.velocity(float(t[i]), q, r, st)
             q_hat[i] = theta[i] - pin.difference(model, obs.position(st), q)
         return v_hat, q_hat
+
+
+def _stateful_torques(robot: Robot, ctrl, t, theta, v_hat, ref: Reference, c: np.ndarray) -> np.ndarray:
+    """τ ``(m, nv)`` (N·m) of a stateful controller at the recorded samples, one at a time, from
+    their times t ``(m,)``, joint coordinates θ, estimates q̂̇, the reference of θ_d ``(m, nv)``
+    and its recorded states c ``(m, state_size)``."""
+    conf = robot.to_configuration
+    tau = np.empty_like(v_hat)
+    for i in range(len(t)):
+        r = Reference(conf(ref.q[i]), ref.v[i], ref.a[i])
+        tau[i] = ctrl.torque_with(float(t[i]), conf(theta[i]), v_hat[i], r, c[i])
+    return tau

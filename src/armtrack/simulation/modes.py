@@ -13,6 +13,7 @@ import pinocchio as pin
 from scipy.integrate import DOP853
 
 from armtrack.errors import DivergenceError
+from armtrack.parts.controllers.stateful import is_stateful
 from armtrack.parts.plants import Plant
 from armtrack.reference import Reference
 from armtrack.robot import Robot
@@ -79,14 +80,17 @@ def continuous(loop: Loop, t_final, output_dt, rtol, atol, info, report, actuato
     robot, nv, obs = loop.robot, loop.robot.nv, loop.obs
     s0 = obs.initial_state(loop.x0.q_hat)
     tau_max = None if actuator is None else actuator.torque_limits(robot)
+    c0 = _controller_state0(loop, s0)
     rhs, compiled = _continuous_rhs(loop, s0, tau_max, output_dt, info)
-    y0 = np.concatenate([np.zeros(nv), loop.x0.v, np.zeros(obs.tangent_size)])
+    y0 = np.concatenate([np.zeros(nv), loop.x0.v, np.zeros(obs.tangent_size), () if c0 is None else c0])
     # the loop's own right-hand side (plant, saturation and all) linearised at the start
     _validate.warn_if_stiff(lambda y: rhs(0.0, y), y0, t_final, stacklevel=3)
     rec = DenseRecorder(loop, s0, tau_max, output_dt, compiled)
     solver = DOP853(rhs, 0.0, y0, t_final, rtol=rtol, atol=atol)
     rec.add(np.zeros(1), y0[:, None])
     _integrate(loop, solver, rec, t_final, output_dt, info, report)
+    if c0 is not None and (rep := loop.ctrl.report_state(solver.y[2 * nv + obs.tangent_size :])) is not None:
+        info["controller"] = rep
     result = rec.result(robot, info)
     if actuator is not None:
         info["actuator"] = {
@@ -97,13 +101,39 @@ def continuous(loop: Loop, t_final, output_dt, rtol, atol, info, report, actuato
     return result
 
 
+def _controller_state0(loop: Loop, s0: np.ndarray) -> np.ndarray | None:
+    """A stateful controller's state c at t = 0 (from q(0) and q̂̇(0)), or None for a stateless one."""
+    if not is_stateful(loop.ctrl):
+        return None
+    q0, obs = loop.x0.q, loop.obs
+    ref, _ = loop.reference(0.0)
+    if obs.needs_plant_velocity:
+        v_hat = obs.velocity(0.0, q0, ref, s0, plant_velocity=loop.x0.v)
+    else:
+        v_hat = obs.velocity(0.0, q0, ref, s0)
+    return np.asarray(loop.ctrl.initial_state(q0, v_hat), dtype=float)
+
+
 def _continuous_rhs(loop: Loop, s0: np.ndarray, tau_max, output_dt: float, info: dict):
-    """``rhs(t, y)`` of the state y = [x, q̇, s] (q = q0 ⊕ x, observer state s0 ⊕ s): the parts'
-    :class:`~armtrack.simulation.period.ContinuousRhs`, or the same right-hand side in C++ when
-    they have compiled forms (the reference is evaluated here either way), and the compiled
-    right-hand side (or None) for the recorder; ``info["rhs"]`` says which."""
+    """``rhs(t, y)`` of the state y = [x, q̇, s] (q = q0 ⊕ x, observer state s0 ⊕ s; a stateful
+    controller's state c after them): the parts' :class:`~armtrack.simulation.period.ContinuousRhs`,
+    or the same right-hand side in C++ when they have compiled forms (the reference is evaluated
+    here either way), and the compiled right-hand side (or None) for the recorder;
+    ``info["rhs"]`` says which."""
     model, obs, nv = loop.model, loop.obs, loop.robot.nv
     q0, flat, reference, retract = loop.x0.q, loop.flat, loop.reference, obs.retract
+    if is_stateful(loop.ctrl):  # its state is integrated here, by its state_derivative
+        compiled = None
+        info["rhs"] = native.describe(None, f"the controller {type(loop.ctrl).__name__} has a state of its own")
+        flow = ContinuousRhs(obs, loop.ctrl, loop.plant, tau_max).rhs
+        end = 2 * nv + obs.tangent_size
+
+        def stateful_rhs(t: float, y: np.ndarray) -> np.ndarray:
+            x, v, s = y[:nv], y[nv : 2 * nv], y[2 * nv : end]
+            q = q0 + x if flat else pin.integrate(model, q0, x)
+            return flow(t, q, v, retract(s0, s), reference(t)[0], y[end:])
+
+        return stateful_rhs, None
     compiled, info["rhs"] = native.continuous_rhs(loop.ctrl, obs, loop.plant, tau_max, q0, s0)
     if compiled is not None:
         evaluate = loop.traj.evaluate
@@ -193,6 +223,8 @@ def sampled(loop: Loop, grid, rate, substeps, info, report, sensor=None, actuato
         sensor=None if sensor is None else sensor.start(robot),
         actuator=None if actuator is None or actuator.is_identity else actuator.start(robot, h),
     )
+    if is_stateful(period.controller):  # its own series (e.g. a disturbance estimate), every recorded row
+        series.extras = lambda rows: {k: v[::every][:rows] for k, v in period.controller.series().items()}
     make = _flat_watch if loop.flat else _chart_watch
     record, monitor = make(loop, period, series, info, hint)
     core.run(period, refs, loop.x0.q.copy(), loop.x0.v.copy(), h, n_steps, every, record, monitor, report=report)
@@ -256,10 +288,22 @@ def sampled_compiled(loop: Loop, plan, refs, n_steps, h, series: _Series, info, 
     robot, x0 = loop.robot, loop.x0
     rows = series.q.shape[0]
     out = {k: getattr(series, k)[None] for k in ("q", "v", "q_hat", "v_hat", "tau")}
-    res = native.run(plan, robot, refs, x0.q[None], x0.v[None], x0.q_hat[None], loop.theta0[None], n_steps, out=out)
+    stateful = is_stateful(loop.ctrl)  # its series comes back too, and its report from it
+    res = native.run(
+        plan, robot, refs, x0.q[None], x0.v[None], x0.q_hat[None], loop.theta0[None], n_steps, out=out,
+        residual=stateful,
+    )  # fmt: skip
     c = res.counters
     series.n = c["rows"][0]
     series.t[:] = np.arange(rows) * (plan.spec.every * h)
+    if stateful:
+        k = c["diverged_step"][0]
+        samples = n_steps + 1 if k < 0 else k + 1  # the samples the run took (torques computed)
+        run = loop.ctrl.replay(h, res.residual[0, :samples])
+        every = plan.spec.every
+        series.extras = lambda n: {name: v[::every][:n] for name, v in run.series().items()}
+        if (rep := run.report()) is not None:
+            info["controller"] = rep
     for what, rep in (
         ("sensor", native.sensor_report(plan, c, 0)),
         ("actuator", native.actuator_report(plan, robot, c, 0)),
@@ -286,6 +330,8 @@ class _Series:
         self.t = np.empty(rows)
         self.q, self.v, self.q_hat, self.v_hat, self.tau = np.empty((5, rows, robot.nv))
         self.refs = q_ref, v_ref, a_ref
+        #: ``extras(rows)`` → a stateful controller's own series of the recorded rows (or None)
+        self.extras: Any = None
 
     def stamp(self, t: float) -> None:
         """The row count and times of what the Python loop recorded when its last sample was
@@ -317,6 +363,7 @@ class _Series:
             info=info,
             continuous_joints=cont,
             joint_kinds=robot_kinds(robot),
+            extra={} if self.extras is None else self.extras(n),
         )
 
 
