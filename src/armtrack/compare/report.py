@@ -8,7 +8,7 @@ import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 from armtrack.compare.schemes import COMPENSATING, SCHEMES
 from armtrack.io.folder import OutputFolder
@@ -141,7 +141,10 @@ def against_paper(rows: Sequence[dict], robot: str, tuning: str, scenarios: Sequ
     for name in dict.fromkeys(r["scheme"] for r in rows):
         if name not in COMPENSATING:
             continue
-        helps, costs, ties, failed = [], [], [], []
+        helps: list[Any] = []
+        costs: list[Any] = []
+        ties: list[Any] = []
+        failed: list[Any] = []
         for s in scenarios:
             mine, paper = by.get((name, s)), by.get(("paper", s))
             if mine is None or paper is None or paper["status"] != "ok":

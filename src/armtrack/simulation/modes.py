@@ -299,7 +299,7 @@ def sampled_compiled(loop: Loop, plan, refs, n_steps, h, series: _Series, info, 
     if stateful:
         k = c["diverged_step"][0]
         samples = n_steps + 1 if k < 0 else k + 1  # the samples the run took (torques computed)
-        run = loop.ctrl.replay(h, res.residual[0, :samples])
+        run = loop.ctrl.replay(h, res.residual[0, :samples])  # type: ignore[index]
         every = plan.spec.every
         series.extras = lambda n: {name: v[::every][:n] for name, v in run.series().items()}
         if (rep := run.report()) is not None:

@@ -98,7 +98,7 @@ class _Map:
         nq_pos = len(obs.position(s_ref))
         plant = self.plant.start(h, self.substeps)
         # a controller with a state of its own is linearised with that state held at its start value
-        ctrl = HeldState(self.ctrl) if is_stateful(self.ctrl) else self.ctrl.start(h)
+        ctrl = HeldState(self.ctrl) if is_stateful(self.ctrl) else self.ctrl.start(h)  # type: ignore[arg-type]
 
         def error_after(E: np.ndarray) -> np.ndarray:
             q = pin.integrate(model, ref.q, E[:n])

@@ -197,7 +197,8 @@ class _Run(StatefulRun):
 
     def __init__(self, ctrl: AdaptiveBacksteppingController, h: float) -> None:
         super().__init__(ctrl, h)
-        self._Y = self._s = None
+        self._Y: np.ndarray | None = None
+        self._s: np.ndarray | None = None
 
     def torque(self, t, q, v_hat, ref):
         ctrl: AdaptiveBacksteppingController = self.controller  # type: ignore[assignment]
@@ -210,6 +211,8 @@ class _Run(StatefulRun):
 
     def advance(self, t, y, ref, tau, ref_next, v_hat) -> None:
         ctrl: AdaptiveBacksteppingController = self.controller  # type: ignore[assignment]
+        if self._Y is None or self._s is None:
+            raise RuntimeError("advance() before torque(): the Period computes the torque of a sample first")
         self.state = ctrl.project(self.state + self.h * (-ctrl.rates * self._Y.T.dot(self._s)))
         self.t = t + self.h
 

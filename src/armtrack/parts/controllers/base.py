@@ -101,7 +101,7 @@ class LoopedControllerBatch(ControllerBatch):
         for i, run in enumerate(self.runs):
             if getattr(run, "stateful", False):
                 ti = t if np.ndim(t) == 0 else float(t[i])
-                run.advance(ti, conf(Y[i]), _one(ref, i, conf), tau[i], _one(ref_next, i, conf), v_hat[i])
+                run.advance(ti, conf(Y[i]), _one(ref, i, conf), tau[i], _one(ref_next, i, conf), v_hat[i])  # type: ignore[attr-defined]  # a StatefulRun
 
     def keep(self, mask):
         self.runs = [r for r, k in zip(self.runs, mask, strict=True) if k]

@@ -261,14 +261,14 @@ class _Run(StatefulRun):
         r = self._K * (p - self.state[: self._nv])
         self._r, self._drift = r, drift
         self._watch(t, r)
-        return tau - self.controller.compensation(r) if self._compensate else tau
+        return tau - self.controller.compensation(r) if self._compensate else tau  # type: ignore[attr-defined]
 
     def alarm(self) -> str | None:
         """The contact, once the residual crossed a threshold (see :meth:`_watch`)."""
         if self.contact is None:
             return None
         t, j, r = self.contact
-        names = self.controller.robot.joint_names
+        names = self.controller.robot.joint_names  # type: ignore[attr-defined]
         return (
             f"contact on joint '{names[j]}' at t = {t:.3f} s: disturbance-observer residual {r:.3g} N·m beyond "
             f"its threshold {self._threshold[j]:g} N·m"  # type: ignore[index]
@@ -289,7 +289,7 @@ class _Run(StatefulRun):
 
     def advance(self, t, y, ref, tau, ref_next, v_hat) -> None:
         nv, h, beta = self._nv, self.h, self._drift
-        sigma = self.state[:nv] + h * (tau + self._r) + (0.5 * h) * (3.0 * beta - self.state[nv:])
+        sigma = self.state[:nv] + h * (tau + self._r) + (0.5 * h) * (3.0 * beta - self.state[nv:])  # type: ignore[index]
         self.state = np.concatenate([sigma, beta])
         self.t = t + h
 
