@@ -185,7 +185,7 @@ def test_refuses_to_overwrite_without_force(tmp_path: Path, capsys: pytest.Captu
         (["--trajectory", "paper2", "--gains", "K=3"], r"unknown gain 'K' \(did you mean 'K1'\?\)"),
         (["--trajectory", "paper2", "--q0", "0.1;0.2;0.3"], r"q0: 3 values given"),
         (["--trajectory", "paper2", "--lock", "elbow"], r"cannot lock any"),
-        (["--trajectory", "paper2", "--mode", "sampled", "--rate", "30", "--t-final", "1.01"], r"t_final = 1\.01 s"),
+        (["--trajectory", "paper2", "--mode", "sampled", "--rate", "30", "--t-final", "1.05"], r"t_final = 1\.05 s"),
     ],
 )
 def test_errors_are_one_line_with_exit_code_2(

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from armtrack.compare import PRESETS, Study, run_study
+from armtrack.compare import PRESETS, Comparison, run_comparison
 from armtrack.compare.figures import error_figure, positive_trace, rms_map, scheme_styles
 from armtrack.compare.report import cell
 from armtrack.study.boundary import boundary_positions
@@ -28,9 +28,9 @@ from armtrack.study.plots import axis_label, heat_map
 def rows() -> list[dict]:
     # the paper's case 2 starts on its reference (z1(0) = 0); the Kalman filter at the same
     # 30 rad/s diverges on the sampled loop (the verdict's point), tuned it does not
-    study = Study(robots=("paper_arm",), schemes=("paper", "kalman", "backward_difference"),
+    study = Comparison(robots=("paper_arm",), schemes=("paper", "kalman", "backward_difference"),
                   scenarios=(PRESETS["sampled"], PRESETS["torque_limits"]), grid=(30.0, 1000.0), workers=1)  # fmt: skip
-    return run_study(study)
+    return run_comparison(study)
 
 
 def test_the_rms_map_writes_the_tables_entry_in_every_cell(rows) -> None:

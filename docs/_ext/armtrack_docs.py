@@ -95,6 +95,35 @@ COMPONENT_KEYS: dict[tuple[str, str], dict[str, tuple[str, str]]] = {
         "K1": ("N·m·s/rad (N·s/m)", "K1 of eq. (14); 'mdiag:S' = S·diag M(q0)"),
         "form": ("—", "how eq. (14) is computed: 'auto', 'matrix' (CRBA + Coriolis matrix + gravity) or 'rnea' (two RNEA calls)"),
     },
+    ("controller", "friction_feedforward"): {
+        "Lambda1": ("1/s", "Λ1 of eq. (11)"),
+        "K1": ("N·m·s/rad (N·s/m)", "K1 of eq. (14); 'mdiag:S' = S·diag M(q0)"),
+        "damping": ("N·m·s/rad (N·s/m)", f"b fed forward as b q̇_d (default: the model's URDF), {PER_JOINT}"),
+        "friction": ("N·m (N)", f"f_c fed forward as f_c tanh(q̇_d/v_s) (default: the model's URDF), {PER_JOINT}"),
+        "friction_velocity": ("rad/s (m/s)", "v_s of the smooth Coulomb law"),
+    },
+    ("controller", "disturbance_observer"): {
+        "Lambda1": ("1/s", "Λ1 of eq. (11)"),
+        "K1": ("N·m·s/rad (N·s/m)", "K1 of eq. (14); 'mdiag:S' = S·diag M(q0)"),
+        "bandwidth": ("1/s", "ω_d of the momentum residual r (keep it below the observer's L_d)"),
+        "compensate": ("—", "subtract r from eq. (14) (false: detection only)"),
+        "deadband": ("N·m (N)", "the torque subtracts r only beyond this band"),
+        "threshold": ("N·m (N)", f"collision threshold on |r|, {PER_JOINT}; none: no detection"),
+        "detect_after": ("s", "no alarm before this time (the residual's start-up)"),
+    },
+    ("controller", "integral_backstepping"): {
+        "Lambda1": ("1/s", "Λ1 of eq. (11)"),
+        "K1": ("N·m·s/rad (N·s/m)", "K1 of eq. (14); 'mdiag:S' = S·diag M(q0)"),
+        "Lambda_I": ("1/s²", "integral gain: q̇_r = q̇_d − Λ1 z1 − Λ_I ∫z1"),
+        "limits": ("N·m (N)", f"torque limits for the anti-windup (conditional integration), {PER_JOINT}"),
+    },
+    ("controller", "adaptive_backstepping"): {
+        "Lambda1": ("1/s", "Λ1 of eq. (11)"),
+        "K1": ("N·m·s/rad (N·s/m)", "K1 of eq. (14); 'mdiag:S' = S·diag M(q0)"),
+        "gamma": ("—", "adaptation rate of the inertial parameters"),
+        "friction": ("—", "adapt viscous and Coulomb friction too"),
+        "friction_velocity": ("rad/s (m/s)", "v_s of the smooth Coulomb law in the friction columns"),
+    },
     ("controller", "computed_torque"): {
         "K_p": ("1/s²", "position gain of M(q)(q̈_d − K_d ė − K_p z1) + C q̂̇ + G"),
         "K_d": ("1/s", "velocity gain; K_p = ω², K_d = 2ω: critically damped at −ω"),
@@ -134,6 +163,7 @@ COMPONENT_KEYS: dict[tuple[str, str], dict[str, tuple[str, str]]] = {
         "friction_velocity": ("rad/s (m/s)", "v_s of the smooth Coulomb law"),
         "armature": ("kg·m² (kg)", f"rotor inertia added to the diagonal of M, {PER_JOINT}"),
         "disturbance": ("N·m (N)", f"a constant external torque τ_ext, {PER_JOINT}"),
+        "pulses": ("s, s, —, N·m (N)", "external torque pulses: rows [start, duration, joint, torque]"),
     },
     ("plant", "ideal"): {},
     ("sensor", "encoder"): {
