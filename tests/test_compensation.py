@@ -94,6 +94,44 @@ def test_residual_is_a_first_order_filter_of_a_constant_torque(arm):
     assert res.info["controller"]["disturbance_observer"]["bandwidth"] == [w, w]
 
 
+def _start_impulse(arm: Robot, **kw) -> tuple[np.ndarray, np.ndarray, dict]:
+    """∫ r dt and ∫ φ r dt (N·m·s) over the first 0.1 s (10/ω_d) of Case 2 from rest, ω_d = 100,
+    L_d = 300, 1 kHz, the rigid arm and an exact model (τ_d = 0)."""
+    h = 1e-3
+    ctrl = DisturbanceObserverController(arm, bandwidth=100.0, **kw)
+    res = simulate(arm, paper_case(2), ctrl, LinearVelocityObserver(arm, 300.0), t_final=0.1, mode="sampled")
+    r = res.extra["tau_d_hat"]
+    phi = np.array([ctrl.fade(t) for t in res.t])[:, None]
+    return h * r.sum(axis=0), h * (phi * r).sum(axis=0), res.info
+
+
+def test_the_residual_carries_the_observers_start_momentum(arm):
+    """With τ_d = 0 the residual is the filtered e of eq. (5.2), e = −d/dt[M̂ ṽ] + …, so its
+    integral over the observer's start transient is the momentum M(q₀) ṽ(0) (ṽ(0) = q̇(0) − q̂̇(0)
+    = −q̇_d(0), since q̂(0) = q(0)): M(0) (−1, −1) of the paper's closed form, within 3 %."""
+    m1 = m2 = 5.0
+    l1, lc1, lc2, i1, i2 = 0.5, 0.25, 0.25, 0.104, 0.104
+    m11 = m1 * lc1**2 + i1 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2) + i2
+    m12 = m2 * l1 * lc2 + m2 * lc2**2 + i2
+    m22 = m2 * lc2**2 + i2
+    expected = -np.array([m11 + m12, m12 + m22])  # M(q = 0) ṽ(0), ṽ(0) = −q̇_d(0) = −(1, 1) rad/s
+    impulse, _, _ = _start_impulse(arm, compensate=False)
+    assert np.allclose(impulse, expected, rtol=0.03)
+
+
+def test_fade_in_leaves_out_the_start_impulse(arm):
+    """Compensated without a fade, the torque takes the whole start momentum (within 3 %); faded
+    in over T_f = 10/ω_d, under 10 % of it; the faded rule runs in Python (no compiled form)."""
+    _, applied, info = _start_impulse(arm)
+    momentum = _start_impulse(arm, compensate=False)[0]
+    assert np.allclose(applied, momentum, rtol=0.03)
+    _, faded, info = _start_impulse(arm, fade_in=0.1)
+    assert np.all(np.abs(faded) < 0.1 * np.abs(momentum))
+    assert info["sample_period"]["implementation"] == "python"
+    ctrl = DisturbanceObserverController(arm, fade_in=0.1)
+    assert [ctrl.fade(t) for t in (-1.0, 0.0, 0.05, 0.1, 1.0)] == [0.0, 0.0, 0.5, 1.0, 1.0]
+
+
 def test_compensation_removes_the_offset_of_a_constant_torque(arm):
     """Eq. (14) at rest under a constant torque d has the offset (I + K1 Λ1) z1 = d (closed form,
     q̂̇ = q̇ = 0 at the equilibrium); the disturbance observer and the integral remove it."""
@@ -270,6 +308,7 @@ def test_torque_pulses_and_their_file_form(arm):
         (lambda a: DisturbanceObserverController(a, bandwidth=-1.0), "bandwidth must be > 0"),
         (lambda a: DisturbanceObserverController(a, threshold=[1.0, 2.0, 3.0]), r"threshold must have shape \(2,\)"),
         (lambda a: DisturbanceObserverController(a, bandwidth=2000.0).start(1e-3), "bandwidth × period = 2 > 1"),
+        (lambda a: DisturbanceObserverController(a, fade_in=-0.1), "fade_in"),
         (lambda a: IntegralBacksteppingController(a, limits="max"), "limits must be 'urdf'"),
         (lambda a: IntegralBacksteppingController(a, limits=[1.0, -1.0]), "must be > 0"),
         (lambda a: AdaptiveBacksteppingController(a, gamma=-1.0), "gamma must be a finite number ≥ 0"),

@@ -15,6 +15,10 @@ drives, derived in docs/derivations.md (section "Disturbance observer"). It is u
 * compensation: τ = τ₁₄ − dz_δ(r) (``compensate = true``, the default), eq. (14) plus the
   estimate, where dz_δ(r)_j = sign(r_j) max(|r_j| − δ_j, 0) leaves out the part of r within the
   ``deadband`` δ (N·m; default 0: all of r), the residual's own noise from a quantised q;
+  with ``fade_in`` T_f > 0 (s) the compensation is φ(t) dz_δ(r), φ the smoothstep 3x² − 2x³,
+  x = clip(t / T_f, 0, 1): the residual's response to the observer's start error (a momentum
+  M̂(q₀) (q̂̇(0) − q̇(0)) that r feeds back as a torque impulse, docs/derivations.md §5.1) is
+  left out while it lasts;
 * collision detection: joint j is in contact when |r_j| exceeds ``threshold[j]`` (N·m); the
   first such sample (time, joint, residual) is in ``result.info["controller"]``;
 * the payload at rest: :func:`payload_mass` fits a mass at a point of a frame to the residual.
@@ -63,6 +67,9 @@ class DisturbanceObserverController(StatefulController):
             per joint; None: no detection.
         detect_after: the time (s) from which the threshold is watched (the observer's start
             transient, where q̂̇ has not yet met q̇, is not a contact).
+        fade_in: T_f (s), ≥ 0: the compensation is faded in as φ(t) = 3x² − 2x³, x = t / T_f
+            clipped to [0, 1] (0: no fade); t from the run's first sample. A Python-only rule:
+            a controller with T_f > 0 has no compiled form.
     """
 
     PARAMETERS = declare(
@@ -73,6 +80,7 @@ class DisturbanceObserverController(StatefulController):
         deadband=Kind.PER_JOINT,
         threshold=Kind.PER_JOINT,
         detect_after=Kind.NUMBER,
+        fade_in=Kind.NUMBER,
     )
 
     def __init__(
@@ -86,6 +94,7 @@ class DisturbanceObserverController(StatefulController):
         deadband: float | np.ndarray = 0.0,
         threshold: float | np.ndarray | None = None,
         detect_after: float = 0.0,
+        fade_in: float = 0.0,
     ) -> None:
         names = robot.joint_names
         self.law = BacksteppingController(robot, Lambda1, K1, form="matrix")
@@ -113,6 +122,9 @@ class DisturbanceObserverController(StatefulController):
         self.detect_after = _validation.real(
             detect_after, "DisturbanceObserverController: detect_after", "a time ≥ 0 in s", minimum=0.0, strict=False
         )
+        self.fade_in = _validation.real(
+            fade_in, "DisturbanceObserverController: fade_in", "a time ≥ 0 in s", minimum=0.0, strict=False
+        )
         self.state_size = 2 * robot.nv
         self._model, self._data = robot.model, robot.model.createData()
 
@@ -136,13 +148,21 @@ class DisturbanceObserverController(StatefulController):
 
     def torque_with(self, t, q, v_hat, ref, state):
         tau = self.law.torque(t, q, v_hat, ref)
-        return tau - self.compensation(self.residual(q, v_hat, state)) if self.compensate else tau
+        return tau - self.compensation(self.residual(q, v_hat, state), t) if self.compensate else tau
 
-    def compensation(self, r: np.ndarray) -> np.ndarray:
-        """dz_δ(r) ``(nv,)`` (N·m): the part of the residual r beyond the dead band δ."""
-        if not np.any(self.deadband):
-            return r
-        return np.sign(r) * np.maximum(np.abs(r) - self.deadband, 0.0)
+    def fade(self, t: float) -> float:
+        """φ(t) = 3x² − 2x³, x = clip(t / T_f, 0, 1) (1 without a fade-in): the compensation's
+        weight at t (s) from the run's first sample."""
+        if self.fade_in <= 0.0:
+            return 1.0
+        x = min(max(t / self.fade_in, 0.0), 1.0)
+        return x * x * (3.0 - 2.0 * x)
+
+    def compensation(self, r: np.ndarray, t: float = float("inf")) -> np.ndarray:
+        """φ(t) dz_δ(r) ``(nv,)`` (N·m): the part of the residual r beyond the dead band δ, faded
+        in over T_f (t in s from the run's first sample; the default: after the fade)."""
+        out = r if not np.any(self.deadband) else np.sign(r) * np.maximum(np.abs(r) - self.deadband, 0.0)
+        return out if self.fade_in <= 0.0 else self.fade(t) * out
 
     def state_derivative(self, t, q, v_hat, ref, state, tau):
         d_sigma = tau + self.drift(q, v_hat) + self.residual(q, v_hat, state)
@@ -171,7 +191,7 @@ class DisturbanceObserverController(StatefulController):
         a subclass that changes the rule. The compiled run records r at every sample, and
         :meth:`replay` turns that series into the run's report and ``result.extra``."""
         methods = ("torque_with", "state_step", "start", "initial_state", "residual", "drift", "momentum")
-        if changes_rule(self, DisturbanceObserverController, *methods):
+        if self.fade_in > 0.0 or changes_rule(self, DisturbanceObserverController, *methods):
             return None
         law = self.law
         return DisturbanceObserverForm(
@@ -196,6 +216,8 @@ class DisturbanceObserverController(StatefulController):
             "compensate": self.compensate,
             "deadband": self.deadband.tolist(),
         }
+        if self.fade_in > 0.0:
+            d["fade_in"] = self.fade_in
         if self.threshold is not None:
             d["threshold"] = self.threshold.tolist()
         return d
@@ -242,6 +264,7 @@ class _Run(StatefulRun):
         self.last = np.zeros(ctrl.robot.nv)
         self.contact: tuple[float, int, float] | None = None
         self._threshold, self._compensate, self._after = ctrl.threshold, ctrl.compensate, ctrl.detect_after
+        self._t0: float | None = None
 
     def torque(self, t: float, q: np.ndarray, v_hat: np.ndarray, ref: Reference) -> np.ndarray:
         model, data = self._model, self._data
@@ -254,6 +277,7 @@ class _Run(StatefulRun):
         drift = C.T.dot(v_hat) - G
         if self.state is None:
             self.state = np.concatenate([p, drift])
+            self._t0 = t
         z1 = q - ref.q if self._flat else pin.difference(model, ref.q, q)
         v_r = ref.v - self._L1(z1)
         s = v_hat - v_r
@@ -261,7 +285,9 @@ class _Run(StatefulRun):
         r = self._K * (p - self.state[: self._nv])
         self._r, self._drift = r, drift
         self._watch(t, r)
-        return tau - self.controller.compensation(r) if self._compensate else tau  # type: ignore[attr-defined]
+        if not self._compensate:
+            return tau
+        return tau - self.controller.compensation(r, t - self._t0)  # type: ignore[attr-defined,operator]
 
     def alarm(self) -> str | None:
         """The contact, once the residual crossed a threshold (see :meth:`_watch`)."""
