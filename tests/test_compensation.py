@@ -80,12 +80,15 @@ def test_per_run_form_is_the_rule_and_batch_is_per_run(arm, index):
 
 
 def test_residual_is_a_first_order_filter_of_a_constant_torque(arm):
-    """With q̂̇ = q̇ and a constant external torque d, rₖ = (1 − (1 − ω h)ᵏ) d to O(h²)."""
+    """With q̂̇ = q̇, a reference at rest and a constant external torque d, the first stage is
+    r₁,ₖ = (1 − (1 − ω h)ᵏ) d (closed form; the model on the reference differs from the arm's by
+    O(z1) terms, z1 ≤ |d|/(1 + K1 Λ1) here); the second stage, filtered once more, lags it."""
     d = np.array([3.0, -1.5])
     h, w = 1e-3, 40.0
+    hold = Sinusoid(offset=[0.3, 0.2], amplitude=0.0, frequency=0.1)
     ctrl = DisturbanceObserverController(arm, bandwidth=w, compensate=False)
     res = simulate(
-        arm, paper_case(2), ctrl, TrueVelocity(arm), t_final=0.2, mode="sampled",
+        arm, hold, ctrl, TrueVelocity(arm), t_final=0.2, mode="sampled", q0=arm.to_configuration([0.3, 0.2]),
         plant=PinocchioPlant(arm, damping=0.0, friction=0.0, disturbance=d),
     )  # fmt: skip
     k = np.arange(len(res.t))[:, None]
@@ -121,13 +124,12 @@ def test_the_residual_carries_the_observers_start_momentum(arm):
 
 def test_fade_in_leaves_out_the_start_impulse(arm):
     """Compensated without a fade, the torque takes the whole start momentum (within 3 %); faded
-    in over T_f = 10/ω_d, under 10 % of it; the faded rule runs in Python (no compiled form)."""
-    _, applied, info = _start_impulse(arm)
+    in over T_f = 10/ω_d, under 10 % of it."""
+    _, applied, _ = _start_impulse(arm)
     momentum = _start_impulse(arm, compensate=False)[0]
     assert np.allclose(applied, momentum, rtol=0.03)
-    _, faded, info = _start_impulse(arm, fade_in=0.1)
+    _, faded, _ = _start_impulse(arm, fade_in=0.1)
     assert np.all(np.abs(faded) < 0.1 * np.abs(momentum))
-    assert info["sample_period"]["implementation"] == "python"
     ctrl = DisturbanceObserverController(arm, fade_in=0.1)
     assert [ctrl.fade(t) for t in (-1.0, 0.0, 0.05, 0.1, 1.0)] == [0.0, 0.0, 0.5, 1.0, 1.0]
 

@@ -74,7 +74,7 @@ OTHER: dict[tuple[str, str], dict] = {
     ("controller", "slotine_li"): {"Lambda": 3.0, "K_D": 20.0},
     ("controller", "friction_feedforward"): {"Lambda1": 3.0, "K1": 20.0, "damping": 0.05, "friction": 0.3},
     ("controller", "disturbance_observer"): dict(
-        Lambda1=3.0, K1=20.0, bandwidth=80.0, deadband=0.02, threshold=0.5, detect_after=0.01
+        Lambda1=3.0, K1=20.0, bandwidth=80.0, deadband=0.02, threshold=0.5, detect_after=0.01, fade_in=0.05
     ),
     ("controller", "integral_backstepping"): {"Lambda1": 3.0, "K1": 20.0, "Lambda_I": 2.0, "limits": 80.0},
     ("controller", "adaptive_backstepping"): {"Lambda1": 3.0, "K1": 20.0, "gamma": 2.0, "friction": False},

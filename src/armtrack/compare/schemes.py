@@ -255,10 +255,18 @@ SCHEMES: dict[str, Scheme] = {
 
 #: the compensating schemes (eq. 14 plus an estimate of what it does not model), compared beside
 #: the velocity sources when named (``--schemes … disturbance_observer`` or the group
-#: ``compensation``); ω tunes the observer's L_d; the disturbance observer's L_d = 0.3 ω and
-#: ω_d = 0.1 ω (ω_d above about L_d makes the loop oscillate, and the residual carries
-#: ω_d M̂ L_d times the encoder's step: docs/derivations.md, section 5.1; with L_d = ω, ω_d = 0.3 ω
-#: the paper arm's encoder scenario was 1.68× the paper scheme's, with these 0.99×)
+#: ``compensation``); ω tunes the observer's L_d. The disturbance observer's L_d = 0.5 ω,
+#: ω_d = 0.07 ω and a fade-in T_f = 70/ω (5/ω_d). What changed and why (docs/derivations.md,
+#: section 5.1; docs/compare.md has the tables): its residual now evaluates the model's inertial
+#: terms on the reference (with q̂̇ in them, quantisation noise has a non-zero mean in
+#: Ĉ(q, q̂̇)ᵀ q̂̇ and in M̂(qₖ) Δq̂̇, a torque bias ∝ L_d² that made L_d = ω cost 21× on the Panda's
+#: encoder cell; 2.1× with q̇_d there, 1.03× with the whole model on the reference), at the
+#: period's midpoint (at tₖ the model terms lag the held torque by h/2: 2× the paper arm's sampled
+#: error), through a second filter stage (the noise's high frequencies fall by another ω_d/ω)
+#: and faded in (the residual returns the observer's start error M̂(q₀) ṽ(0) as a torque
+#: impulse: 1.2× the paper's ideal error on the Panda). L_d = ω with these fits the encoder cells
+#: (1.04×, 1.09×) but not the paper arm's realistic one (0.13×, with one sample of delay each
+#: way); 0.5 ω, 0.07 ω fits both. The earlier rules: L_d = 0.3 ω, ω_d = 0.1 ω, no fade, one stage.
 COMPENSATING: dict[str, Scheme] = {
     s.name: s
     for s in (
@@ -267,7 +275,7 @@ COMPENSATING: dict[str, Scheme] = {
             "backstepping − momentum disturbance estimate + linear observer",
             {"type": "disturbance_observer", "Lambda1": "case:Lambda1", "K1": "case:K1"},
             {"type": "linear"},
-            {"observer.L_d": "0.3*w", "controller.bandwidth": "0.1*w"},
+            {"observer.L_d": "0.5*w", "controller.bandwidth": "0.07*w", "controller.fade_in": "70/w"},
         ),
         Scheme(
             "friction_feedforward",

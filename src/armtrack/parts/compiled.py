@@ -112,10 +112,11 @@ class PDGravityForm(_Form):
 
 @dataclass(frozen=True, eq=False)
 class DisturbanceObserverForm(_Form):
-    """Eq. (14) (matrix form) minus a generalized-momentum residual r = bandwidth ⊙ (M q̂̇ − σ):
-    Λ1 (1/s), K1 (N·m·s/rad) ``(nv, nv)``, bandwidth ω_d ``(nv,)`` (1/s), compensate (subtract r
-    beyond the dead band from τ), deadband δ ``(nv,)`` (N·m). Its state σ, β_prev is the run's
-    (sampled loop only)."""
+    """Eq. (14) (RNEA form) minus the second stage r₂ of a disturbance observer's residual
+    (DisturbanceObserverController's sampled rule): Λ1 (1/s), K1 (N·m·s/rad) ``(nv, nv)``,
+    bandwidth ω_d ``(nv,)`` (1/s), compensate (subtract r₂ beyond the dead band, faded in, from
+    τ), deadband δ ``(nv,)`` (N·m), fade_in T_f (s, 0: none). Its state (q̂̇, τ, Ĝ of the last
+    sample, r₁, r₂) is the run's (sampled loop only)."""
 
     ARRAYS = (("Lambda1", 2), ("K1", 2), ("bandwidth", 1), ("deadband", 1))
     model: pin.Model
@@ -124,6 +125,7 @@ class DisturbanceObserverForm(_Form):
     bandwidth: np.ndarray
     compensate: bool
     deadband: np.ndarray
+    fade_in: float = 0.0
 
 
 ControlLawForm = BacksteppingForm | SlotineLiForm | ComputedTorqueForm | PDGravityForm

@@ -52,19 +52,22 @@ struct PDGravityForm {
   Model model;
   Mat K_p, K_d;
 };
-// Eq. (14) in its matrix form minus the generalized-momentum residual of a disturbance observer
-// (DisturbanceObserverController) with the observer's q̂̇ in place of q̇:
-//   p̂ = M(q) q̂̇,  β = C(q, q̂̇)ᵀ q̂̇ − G(q),  r = bandwidth ⊙ (p̂ − σ),
-//   τ = M q̈_d + C(q, q̂̇) q̇_r + G − z1 − K1 s − dz(r)   (without the − dz(r) unless `compensate`),
-//   dz(r)_j = sign(r_j) max(|r_j| − deadband_j, 0)   (r beyond the dead band),
-//   σ ← σ + h (τ + r) + (h/2) (3 β − β_prev),  β_prev ← β   (τ as delivered; σ = p̂, β_prev = β at
-//   the first sample). A sampled-loop form only (its state is integrated in Python in continuous time).
+// Eq. (14) in its RNEA form minus the second stage of a disturbance observer's residual
+// (DisturbanceObserverController's sampled rule), with the observer's q̂̇ in place of q̇:
+//   u_k = rnea(q_m, v_m, (q̂̇_k − q̂̇_{k−1})/h) − G(q_m) + (G(q_k) + G(q_{k−1}))/2 − τ_{k−1},
+//   q_m = q_d ⊕ (−h/2 q̇_d + h²/8 q̈_d), v_m = q̇_d − h/2 q̈_d (the reference at the midpoint),
+//   r1 ← r1 + h bandwidth ⊙ (u − r1),  r2 ← r2 + h bandwidth ⊙ (r1 − r2)  (0 at the first sample),
+//   τ = M q̈_d + C(q, q̂̇) q̇_r + G − z1 − K1 s − φ(t) dz(r2)   (without the last term unless `compensate`),
+//   dz(r)_j = sign(r_j) max(|r_j| − deadband_j, 0),  φ = 3x² − 2x³, x = clip(t / fade_in, 0, 1)
+//   (φ = 1 for fade_in = 0), t = k h from the run's first sample; τ_{k−1} as delivered.
+// A sampled-loop form only (its state is integrated in Python in continuous time).
 struct DisturbanceObserverForm {
   Model model;
   Mat Lambda1, K1;
   Vec bandwidth;  // (nv) 1/s
   bool compensate;
-  Vec deadband;  // (nv) N·m
+  Vec deadband;          // (nv) N·m
+  double fade_in = 0.0;  // s
 };
 using ControlLaw = std::variant<BacksteppingForm, SlotineLiForm, ComputedTorqueForm, PDGravityForm,
                                 DisturbanceObserverForm>;

@@ -72,7 +72,8 @@ void bind_forms(nb::module_& mod) {
   bind_form(mod, "DisturbanceObserverForm", "eq. (14) minus a momentum residual",
             f("model", &DisturbanceObserverForm::model), f("Lambda1", &DisturbanceObserverForm::Lambda1),
             f("K1", &DisturbanceObserverForm::K1), f("bandwidth", &DisturbanceObserverForm::bandwidth),
-            f("compensate", &DisturbanceObserverForm::compensate), f("deadband", &DisturbanceObserverForm::deadband));
+            f("compensate", &DisturbanceObserverForm::compensate), f("deadband", &DisturbanceObserverForm::deadband),
+            f("fade_in", &DisturbanceObserverForm::fade_in));
   bind_form(mod, "TorqueLimitedForm", "a law behind effort limits", f("controller", &TorqueLimitedForm::controller),
             f("limits", &TorqueLimitedForm::limits));
   bind_form(mod, "LinearObserverForm", "eq. (15)", f("model", &LinearObserverForm::model),

@@ -62,7 +62,8 @@ Period::Period(const Setup& s)
                  &delta_, &theta_rec_, &sv_, &sv_next_, &acc_, &th_, &s_tan_, &delayed_})
     x->setZero(nv_);
   for (Vec* x : {&q_meas_, &q_stage_, &q_, &state_, &next_, &q_d_, &q_next_, &y_prev_}) x->setZero(nq_);
-  for (Vec* x : {&dob_k_, &dob_dead_, &sigma_, &beta_, &beta_prev_, &p_, &r_}) x->setZero(nv_);
+  for (Vec* x : {&dob_k_, &dob_dead_, &dob_v_prev_, &dob_tau_prev_, &dob_g_prev_, &dob_g_, &r_, &r2_}) x->setZero(nv_);
+  dob_qm_.setZero(nq_);
   c_u_ = 0.5 / std::sqrt(2.0);
   if (s.plant) has_friction_ = (s.plant->damping.array() != 0.0).any() || (s.plant->friction.array() != 0.0).any();
   if (s.actuator && s.actuator->rate_limit) rate_step_ = *s.actuator->rate_limit * settings_.h;
@@ -105,6 +106,8 @@ void Period::configure(const ControllerForm& ctrl, const ObserverForm& obs) {
                           dob_compensate_ = f.compensate;
                           dob_dead_ = f.deadband;
                           dob_has_dead_ = (f.deadband.array() != 0.0).any();
+                          dob_fade_ = f.fade_in;
+                          form_ = TorqueForm::rnea;  // eq. (14) in two RNEA calls
                         }},
              law);
   obs_ = static_cast<Obs>(obs.index());
@@ -206,7 +209,7 @@ const Vec& Period::torque(const Vec& y, const Vec& q_d, const CRef& v_d, const C
     g2_.apply(s_, tmp_);
     u_ -= tmp_;
   } else if (law_ == Law::disturbance_observer) {
-    dob_torque(y, v_d, a_d);
+    dob_torque(y, q_d, v_d, a_d);
   } else {
     other_torque(y, v_d, a_d);
   }
@@ -214,49 +217,56 @@ const Vec& Period::torque(const Vec& y, const Vec& q_d, const CRef& v_d, const C
   return u_;
 }
 
-// DisturbanceObserverController's per-run form, term by term: one CRBA, Coriolis matrix and
-// gravity at (y, q̂̇) serve eq. (14), the momentum p̂ and the drift β.
-void Period::dob_torque(const Vec& y, const CRef& v_d, const CRef& a_d) {
-  pinocchio::crba(cm_, cdata_, CRef(y));
-  cdata_.M.triangularView<Eigen::StrictlyLower>() = cdata_.M.transpose().triangularView<Eigen::StrictlyLower>();
-  pinocchio::computeCoriolisMatrix(cm_, cdata_, CRef(y), CRef(v_hat_));
-  pinocchio::computeGeneralizedGravity(cm_, cdata_, CRef(y));
-  p_.noalias() = cdata_.M * v_hat_;
-  beta_.noalias() = cdata_.C.transpose() * v_hat_;
-  beta_ -= cdata_.g;
-  if (!dob_started_) {  // σ = p̂, β_prev = β at the first sample
-    sigma_ = p_;
-    beta_prev_ = beta_;
-    dob_started_ = true;
+// DisturbanceObserverController's per-run form, term by term: eq. (14) in its two RNEA calls,
+// the residual's increment in one RNEA and two gravity calls, its two stages, the compensation.
+void Period::dob_torque(const Vec& y, const Vec& q_d, const CRef& v_d, const CRef& a_d) {
+  const double h = settings_.h;
+  dob_g_ = pinocchio::computeGeneralizedGravity(cm_, cdata_, CRef(y));
+  if (!dob_started_) {  // r1 = r2 = 0 at the first sample
+    r_.setZero();
+    r2_.setZero();
+  } else {
+    step_ = -0.5 * h * v_d + (0.125 * h * h) * a_d;
+    integ(cm_, flat_c_, q_d, step_, dob_qm_);
+    arg1_ = v_d - (0.5 * h) * a_d;
+    arg2_ = (v_hat_ - dob_v_prev_) / h;
+    tmp_ = pinocchio::rnea(cm_, cdata_, CRef(dob_qm_), CRef(arg1_), CRef(arg2_));
+    tmp_ -= pinocchio::computeGeneralizedGravity(cm_, cdata_, CRef(dob_qm_));
+    tmp_ += 0.5 * (dob_g_ + dob_g_prev_);
+    tmp_ -= dob_tau_prev_;
+    r_ += (h * dob_k_).cwiseProduct(tmp_ - r_);
+    r2_ += (h * dob_k_).cwiseProduct(r_ - r2_);
   }
   g1_.apply(z1_, tmp_);
   v_r_ = v_d - tmp_;
   s_ = v_hat_ - v_r_;
-  u_.noalias() = cdata_.M * a_d;
-  tmp_.noalias() = cdata_.C * v_r_;
-  u_ += tmp_;
-  u_ += cdata_.g;
+  model_torque(y, a_d);
   u_ -= z1_;
   g2_.apply(s_, tmp_);
   u_ -= tmp_;
-  r_ = dob_k_.cwiseProduct(p_ - sigma_);
   if (!dob_compensate_) return;
-  if (!dob_has_dead_) {
-    u_ -= r_;
-    return;
+  double phi = 1.0;
+  if (dob_fade_ > 0.0) {  // 3x² − 2x³, x = clip(t / T_f, 0, 1)
+    const double x = std::min(std::max(static_cast<double>(dob_n_) * h / dob_fade_, 0.0), 1.0);
+    phi = x * x * (3.0 - 2.0 * x);
   }
   for (Eigen::Index j = 0; j < nv_; ++j) {  // sign(r) max(|r| − δ, 0), as numpy
-    const double sign = r_[j] > 0.0 ? 1.0 : (r_[j] < 0.0 ? -1.0 : 0.0);
-    tmp_[j] = sign * std::max(std::abs(r_[j]) - dob_dead_[j], 0.0);
+    double c = r2_[j];
+    if (dob_has_dead_) {
+      const double sign = c > 0.0 ? 1.0 : (c < 0.0 ? -1.0 : 0.0);
+      c = sign * std::max(std::abs(c) - dob_dead_[j], 0.0);
+    }
+    u_[j] -= dob_fade_ > 0.0 ? phi * c : c;
   }
-  u_ -= tmp_;
 }
 
-// σ ← σ + h (τ + r) + (h/2) (3 β − β_prev), β_prev ← β (two-step Adams–Bashforth on the drift).
+// The state after the sample: q̂̇, τ as delivered and G(q) of this sample (r1, r2 are kept).
 void Period::dob_advance(const Vec& tau) {
-  const double h = settings_.h;
-  sigma_ = sigma_ + h * (tau + r_) + (0.5 * h) * (3.0 * beta_ - beta_prev_);
-  beta_prev_ = beta_;
+  dob_v_prev_ = v_hat_;
+  dob_tau_prev_ = tau;
+  dob_g_prev_ = dob_g_;
+  dob_started_ = true;
+  ++dob_n_;
 }
 
 // M(y) q̈_d + C(y, q̂̇) q̇_r + G(y) of eq. (14) into u_, in the RNEA or the matrix form.
@@ -466,6 +476,7 @@ void Period::run(const RunIn& in, RunOut& out) {
   x_.setZero();
   last_.setZero();
   dob_started_ = false;
+  dob_n_ = 0;
   out.rows = 0;
   out.diverged_step = -1;
   const double dt = settings_.h / settings_.substeps;

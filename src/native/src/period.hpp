@@ -99,7 +99,7 @@ class Period {
   void model_torque(const Vec& y, const CRef& a_d);
   void other_torque(const Vec& y, const CRef& v_d, const CRef& a_d);
   // The disturbance observer's law (forms.hpp) into u_ and its residual into r_ (z1 computed).
-  void dob_torque(const Vec& y, const CRef& v_d, const CRef& a_d);
+  void dob_torque(const Vec& y, const Vec& q_d, const CRef& v_d, const CRef& a_d);
   // Its state's rule over one period with τ held.
   void dob_advance(const Vec& tau);
   const Vec& actuate(long k, RunOut& out);
@@ -129,7 +129,10 @@ class Period {
   Vec clip_;      // the controller's own limits (TorqueLimited), empty = none
   Vec dob_k_, dob_dead_;  // the disturbance observer's bandwidth (nv, 1/s) and dead band (nv, N·m)
   bool dob_compensate_ = false, dob_started_ = false, dob_has_dead_ = false;
-  Vec sigma_, beta_, beta_prev_, p_, r_;  // its state σ, β_prev; β, p̂ and r of the last sample
+  double dob_fade_ = 0.0;  // its fade-in time (s)
+  long dob_n_ = 0;         // samples since the run's first
+  // its state (q̂̇, τ, G of the last sample) and the stages r1 (r_), r2 of this sample; G(q_k), q_m
+  Vec dob_v_prev_, dob_tau_prev_, dob_g_prev_, dob_g_, r_, r2_, dob_qm_;
   // observer
   Obs obs_ = Obs::linear;
   bool exact_ = false;

@@ -1,37 +1,47 @@
 """The paper's law (14) with a momentum-based disturbance observer on the velocity estimate q̂̇.
 
 The controller's model of the arm is M̂ q̈ + Ĉ q̇ + Ĝ = τ + τ_d, with τ_d ``(nv,)`` (N·m) the
-torque it does not model: friction, model error, an external push. With the generalized
-momentum p̂ = M̂(q) q̂̇ (the observer's q̂̇ in place of q̇) the residual of De Luca and Mattone
-(2003) is
+torque it does not model: friction, model error, an external push. The residual of De Luca and
+Mattone (2003) is τ_d seen through a first-order low-pass K_O/(s + K_O), K_O = diag(ω_d) the
+bandwidth (1/s); with the observer's q̂̇ in place of q̇ it also carries the terms that the
+observer's error drives (docs/derivations.md, section 5.1). The model's inertial terms are
+evaluated on the reference (q_d, q̇_d) and its gravity at the measured q (why: below). In
+continuous time, with the momentum p̂ = M̂(q_d) q̂̇ and Ṁ̂_d = Ĉ_d + Ĉ_dᵀ, Ĉ_d = Ĉ(q_d, q̇_d)
+(no acceleration is needed: d/dt p̂ − Ṁ̂_d q̂̇ = M̂(q_d) q̂̈):
 
-    r(t) = K_O (p̂(t) − σ(t)),    σ̇ = τ + Ĉ(q, q̂̇)ᵀ q̂̇ − Ĝ(q) + r,    σ(0) = p̂(0)
+    r₁ = K_O (p̂ − σ),   σ̇ = τ + Ṁ̂_d q̂̇ − Ĉ_d q̇_d − Ĝ(q) + r₁,   σ(0) = M̂(q₀) q̂̇(0)
+    ṙ₂ = K_O (r₁ − r₂),  r₂(0) = 0                                   (a second filter stage)
 
-with K_O = diag(ω_d) the observer's bandwidth (1/s). With q̂̇ = q̇ it is the first-order filter
-ṙ = K_O (τ_d − r) of the lumped disturbance, whatever the motion (no acceleration is needed,
-because Ṁ = Ĉ + Ĉᵀ); with the estimate, r also carries K_O M̂ (q̂̇ − q̇) and the terms it
-drives, derived in docs/derivations.md (section "Disturbance observer"). It is used three ways:
+so ṙ₁ = K_O (M̂(q_d) q̂̈ + Ĉ_d q̇_d + Ĝ(q) − τ − r₁): τ_d plus what the observer's error and the
+model's change between q_d and q add (r₁(0) ≠ 0 when q₀ ≠ q_d(0): σ(0) knows no reference).
 
-* compensation: τ = τ₁₄ − dz_δ(r) (``compensate = true``, the default), eq. (14) plus the
-  estimate, where dz_δ(r)_j = sign(r_j) max(|r_j| − δ_j, 0) leaves out the part of r within the
-  ``deadband`` δ (N·m; default 0: all of r), the residual's own noise from a quantised q;
-  with ``fade_in`` T_f > 0 (s) the compensation is φ(t) dz_δ(r), φ the smoothstep 3x² − 2x³,
-  x = clip(t / T_f, 0, 1): the residual's response to the observer's start error (a momentum
-  M̂(q₀) (q̂̇(0) − q̇(0)) that r feeds back as a torque impulse, docs/derivations.md §5.1) is
-  left out while it lasts;
-* collision detection: joint j is in contact when |r_j| exceeds ``threshold[j]`` (N·m); the
+Sampled (period h; τₖ₋₁ the torque delivered over [tₖ₋₁, tₖ), held): the same first stage
+in its increment form, with the model evaluated on the reference at the period's midpoint
+(q_m = q_d ⊕ (−h/2 q̇_d + h²/8 q̈_d), v_m = q̇_d − h/2 q̈_d at tₖ) and the gravity at the
+measured q averaged over the period:
+
+    uₖ = rnea(q_m, v_m, (q̂̇ₖ − q̂̇ₖ₋₁)/h) − Ĝ(q_m) + ½ (Ĝ(qₖ) + Ĝ(qₖ₋₁)) − τₖ₋₁     (N·m)
+    r₁,ₖ = r₁,ₖ₋₁ + ω_d h (uₖ − r₁,ₖ₋₁),   r₂,ₖ = r₂,ₖ₋₁ + ω_d h (r₁,ₖ − r₂,ₖ₋₁)
+
+(r₁ = r₂ = 0 at the first sample). uₖ is M̂ q̈ + Ĉ q̇ + Ĝ − τ with q̈ the observer's
+acceleration over the period: τ_d and the observer's error terms. The reference in the model
+terms keeps the encoder's noise out of products with itself (Ĉ(q, q̂̇)ᵀ q̂̇ and M̂(qₖ) Δq̂̇ have
+a non-zero mean under quantisation); what it leaves out, the model's change between q_d and q,
+is part of τ_d; the midpoint puts the model terms where the held torque acts. One RNEA call and
+two of gravity per sample; ω_d h ≤ 1 is required. It is used three ways:
+
+* compensation: τ = τ₁₄ − φ(t) dz_δ(r₂) (``compensate = true``, the default), eq. (14) minus
+  the second stage (quantisation noise at high frequency falls by another ω_d/ω), where
+  dz_δ(r)_j = sign(r_j) max(|r_j| − δ_j, 0) leaves out the part within the ``deadband`` δ
+  (N·m; default 0), and φ(t) = 3x² − 2x³, x = clip(t / T_f, 0, 1), fades it in over
+  ``fade_in`` T_f (s; default 0: φ = 1): the residual's response to the observer's start error
+  (a momentum M̂(q₀) (q̇(0) − q̂̇(0)) that r returns as a torque impulse) is left out;
+* collision detection: joint j is in contact when |r₁,j| exceeds ``threshold[j]`` (N·m); the
   first such sample (time, joint, residual) is in ``result.info["controller"]``;
 * the payload at rest: :func:`payload_mass` fits a mass at a point of a frame to the residual.
 
-Sampled form (period h), with τₖ the torque delivered over the period (held, so its integral is
-exact) and the model's drift βₖ = Ĉ(qₖ, q̂̇ₖ)ᵀ q̂̇ₖ − Ĝ(qₖ) integrated by the two-step
-Adams–Bashforth rule (the rectangle rule's error, h²/2 β̇ per period, is a bias of (h/2) β̇ in r,
-of the order of the torques that set a 1 kHz loop's tracking error):
-
-    σₖ₊₁ = σₖ + h (τₖ + rₖ) + (h/2) (3 βₖ − βₖ₋₁),    rₖ = K_O (p̂ₖ − σₖ)
-
-so rₖ₊₁ = (1 − ω_d h) rₖ + ω_d h τ_d + O(h³); ω_d h ≤ 1 is required (1 is the dead-beat
-estimate). The state is s = [σ, βₖ₋₁] ``(2 nv,)``; continuous mode integrates σ̇ and holds β.
+The state ``(5 nv + 1,)``: sampled, [q̂̇ₖ₋₁, τₖ₋₁, Ĝ(qₖ₋₁), r₁, r₂, h] (the last entry 0
+before the first sample); continuous, [0, 0, 0, σ, r₂, 0] (σ where r₁ is in the sampled form).
 """
 
 from __future__ import annotations
@@ -51,25 +61,23 @@ from armtrack.robot import Robot
 
 
 class DisturbanceObserverController(StatefulController):
-    r"""Eq. (14) minus the momentum residual r (see the module); state [σ, β_prev] ``(2 nv,)``.
+    r"""Eq. (14) minus the residual's second stage (see the module); state ``(5 nv + 1,)``.
 
-        τ = M̂ q̈_d + Ĉ(q, q̂̇) q̇_r − z1 − K1 (q̂̇ − q̇_r) + Ĝ − r          (14) − r
-        r = K_O (M̂(q) q̂̇ − σ)
+        τ = M̂ q̈_d + Ĉ(q, q̂̇) q̇_r − z1 − K1 (q̂̇ − q̇_r) + Ĝ − φ(t) dz_δ(r₂)      (14) − r₂
 
     Args:
         robot: the controller's model of the arm (M̂, Ĉ, Ĝ).
         Lambda1, K1: the gains of eq. (14) (as :class:`BacksteppingController`).
-        bandwidth: ω_d (1/s), one number or one per joint, > 0.
-        compensate: subtract r from the torque (False: observe and detect only).
-        deadband: δ (N·m), one number or one per joint, ≥ 0: the torque subtracts dz_δ(r), r
-            beyond δ (the residual itself, its detection and its series are r).
-        threshold: |r_j| above which joint j is reported in contact (N·m), one number or one
+        bandwidth: ω_d (1/s), one number or one per joint, > 0 (both stages).
+        compensate: subtract r₂ from the torque (False: observe and detect only).
+        deadband: δ (N·m), one number or one per joint, ≥ 0: the torque subtracts dz_δ(r₂), r₂
+            beyond δ (the residual itself, its detection and its series are unchanged).
+        threshold: |r₁,j| above which joint j is reported in contact (N·m), one number or one
             per joint; None: no detection.
         detect_after: the time (s) from which the threshold is watched (the observer's start
             transient, where q̂̇ has not yet met q̇, is not a contact).
         fade_in: T_f (s), ≥ 0: the compensation is faded in as φ(t) = 3x² − 2x³, x = t / T_f
-            clipped to [0, 1] (0: no fade); t from the run's first sample. A Python-only rule:
-            a controller with T_f > 0 has no compiled form.
+            clipped to [0, 1] (0: no fade); t the run's time (0 at its first sample).
     """
 
     PARAMETERS = declare(
@@ -96,87 +104,109 @@ class DisturbanceObserverController(StatefulController):
         detect_after: float = 0.0,
         fade_in: float = 0.0,
     ) -> None:
-        names = robot.joint_names
+        names, where = robot.joint_names, "DisturbanceObserverController"
         self.law = BacksteppingController(robot, Lambda1, K1, form="matrix")
         self.robot, self.Lambda1, self.K1 = robot, self.law.Lambda1, self.law.K1
         self.bandwidth = _validation.per_joint(bandwidth, robot.nv, "bandwidth", labels=names)
         if np.any(self.bandwidth <= 0):
-            raise ConfigError(
-                f"DisturbanceObserverController: bandwidth must be > 0 (1/s), got {self.bandwidth.tolist()}"
-            )
+            raise ConfigError(f"{where}: bandwidth must be > 0 (1/s), got {self.bandwidth.tolist()}")
         if not isinstance(compensate, bool):
-            raise ConfigError(f"DisturbanceObserverController: compensate must be true or false, got {compensate!r}")
+            raise ConfigError(f"{where}: compensate must be true or false, got {compensate!r}")
         self.compensate = compensate
         self.deadband = _validation.per_joint(deadband, robot.nv, "deadband", labels=names)
         if not np.all(self.deadband >= 0):
-            raise ConfigError(
-                f"DisturbanceObserverController: deadband must be ≥ 0 (N·m), got {self.deadband.tolist()}"
-            )
+            raise ConfigError(f"{where}: deadband must be ≥ 0 (N·m), got {self.deadband.tolist()}")
         self.threshold = (
             None if threshold is None else _validation.per_joint(threshold, robot.nv, "threshold", labels=names)
         )
         if self.threshold is not None and np.any(self.threshold <= 0):
-            raise ConfigError(
-                f"DisturbanceObserverController: threshold must be > 0 (N·m), got {self.threshold.tolist()}"
-            )
+            raise ConfigError(f"{where}: threshold must be > 0 (N·m), got {self.threshold.tolist()}")
         self.detect_after = _validation.real(
-            detect_after, "DisturbanceObserverController: detect_after", "a time ≥ 0 in s", minimum=0.0, strict=False
+            detect_after, f"{where}: detect_after", "a time ≥ 0 in s", minimum=0.0, strict=False
         )
-        self.fade_in = _validation.real(
-            fade_in, "DisturbanceObserverController: fade_in", "a time ≥ 0 in s", minimum=0.0, strict=False
-        )
-        self.state_size = 2 * robot.nv
+        self.fade_in = _validation.real(fade_in, f"{where}: fade_in", "a time ≥ 0 in s", minimum=0.0, strict=False)
+        self.state_size = 5 * robot.nv + 1
         self._model, self._data = robot.model, robot.model.createData()
+        self._flat = robot.nq == robot.nv
 
     # ------------------------------------------------------------------ the rule, once
     def momentum(self, q: np.ndarray, v_hat: np.ndarray) -> np.ndarray:
-        """p̂ = M̂(q) q̂̇ ``(nv,)`` (N·m·s)."""
+        """M̂(q) q̂̇ ``(nv,)`` (N·m·s) (p̂ at q = q_d)."""
         return self.law.mass_matrix(q).dot(v_hat)
 
-    def residual(self, q: np.ndarray, v_hat: np.ndarray, state: np.ndarray) -> np.ndarray:
-        """r = K_O (p̂ − σ) ``(nv,)`` (N·m): the estimate of τ_d."""
-        return self.bandwidth * (self.momentum(q, v_hat) - state[: self.robot.nv])
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Ĝ(q) ``(nv,)`` (N·m)."""
+        return pin.computeGeneralizedGravity(self._model, self._data, q).copy()
 
-    def drift(self, q: np.ndarray, v_hat: np.ndarray) -> np.ndarray:
-        """Ĉ(q, q̂̇)ᵀ q̂̇ − Ĝ(q) ``(nv,)`` (N·m): the model's part of ṗ besides τ."""
-        model, data = self._model, self._data
-        C = pin.computeCoriolisMatrix(model, data, q, v_hat)
-        return C.T.dot(v_hat) - pin.computeGeneralizedGravity(model, data, q)
+    def increment(self, q: np.ndarray, v_hat: np.ndarray, ref: Reference, state: np.ndarray, h: float) -> np.ndarray:
+        """uₖ ``(nv,)`` (N·m) of the sampled form from the state of the previous sample (module)."""
+        nv, model, data = self.robot.nv, self._model, self._data
+        step = -0.5 * h * ref.v + (0.125 * h * h) * ref.a
+        q_m = ref.q + step if self._flat else pin.integrate(model, ref.q, step)
+        v_m = ref.v - (0.5 * h) * ref.a
+        u = pin.rnea(model, data, q_m, v_m, (v_hat - state[:nv]) / h).copy()
+        u -= pin.computeGeneralizedGravity(model, data, q_m)
+        return u + 0.5 * (self.gravity(q) + state[2 * nv : 3 * nv]) - state[nv : 2 * nv]
+
+    def stages(
+        self, q: np.ndarray, v_hat: np.ndarray, ref: Reference, state: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(r₁, r₂) ``(nv,)`` each (N·m) at this sample from the state of the previous one
+        (sampled form; zeros at the first sample, whose state's last entry is 0)."""
+        nv, h = self.robot.nv, float(state[-1])
+        if h <= 0.0:
+            return np.zeros(nv), np.zeros(nv)
+        wh = self.bandwidth * h
+        r1_prev, r2_prev = state[3 * nv : 4 * nv], state[4 * nv : 5 * nv]
+        r1 = r1_prev + wh * (self.increment(q, v_hat, ref, state, h) - r1_prev)
+        return r1, r2_prev + wh * (r1 - r2_prev)
 
     def initial_state(self, q, v_hat):
-        return np.concatenate([self.momentum(q, v_hat), self.drift(q, v_hat)])
+        nv = self.robot.nv
+        state = np.zeros(self.state_size)
+        state[3 * nv : 4 * nv] = self.momentum(q, v_hat)  # σ(0) = p̂(0) of the continuous form
+        return state
 
     def torque_with(self, t, q, v_hat, ref, state):
         tau = self.law.torque(t, q, v_hat, ref)
-        return tau - self.compensation(self.residual(q, v_hat, state), t) if self.compensate else tau
+        if not self.compensate:
+            return tau
+        nv = self.robot.nv
+        r2 = self.stages(q, v_hat, ref, state)[1] if state[-1] > 0.0 else state[4 * nv : 5 * nv]
+        return tau - self.compensation(r2, t)
 
     def fade(self, t: float) -> float:
         """φ(t) = 3x² − 2x³, x = clip(t / T_f, 0, 1) (1 without a fade-in): the compensation's
-        weight at t (s) from the run's first sample."""
+        weight at the run's time t (s)."""
         if self.fade_in <= 0.0:
             return 1.0
         x = min(max(t / self.fade_in, 0.0), 1.0)
         return x * x * (3.0 - 2.0 * x)
 
     def compensation(self, r: np.ndarray, t: float = float("inf")) -> np.ndarray:
-        """φ(t) dz_δ(r) ``(nv,)`` (N·m): the part of the residual r beyond the dead band δ, faded
-        in over T_f (t in s from the run's first sample; the default: after the fade)."""
+        """φ(t) dz_δ(r) ``(nv,)`` (N·m): the part of the estimate r beyond the dead band δ, faded
+        in over T_f (t the run's time in s; the default: after the fade)."""
         out = r if not np.any(self.deadband) else np.sign(r) * np.maximum(np.abs(r) - self.deadband, 0.0)
         return out if self.fade_in <= 0.0 else self.fade(t) * out
 
     def state_derivative(self, t, q, v_hat, ref, state, tau):
-        d_sigma = tau + self.drift(q, v_hat) + self.residual(q, v_hat, state)
-        return np.concatenate([d_sigma, np.zeros(self.robot.nv)])
+        """[0, 0, 0, σ̇, ṙ₂, 0] of the continuous form (module)."""
+        nv, model, data, out = self.robot.nv, self._model, self._data, np.zeros(self.state_size)
+        C_d = pin.computeCoriolisMatrix(model, data, ref.q, ref.v).copy()
+        r1 = self.bandwidth * (self.momentum(ref.q, v_hat) - state[3 * nv : 4 * nv])
+        drift = (C_d + C_d.T).dot(v_hat) - C_d.dot(ref.v) - self.gravity(q)
+        out[3 * nv : 4 * nv] = tau + drift + r1
+        out[4 * nv : 5 * nv] = self.bandwidth * (r1 - state[4 * nv : 5 * nv])
+        return out
 
     def state_step(self, t, q, v_hat, ref, state, tau, h):
-        nv, beta = self.robot.nv, self.drift(q, v_hat)
-        sigma = state[:nv] + h * (tau + self.residual(q, v_hat, state)) + (0.5 * h) * (3.0 * beta - state[nv:])
-        return np.concatenate([sigma, beta])
+        r1, r2 = self.stages(q, v_hat, ref, state)
+        return np.concatenate([v_hat, tau, self.gravity(q), r1, r2, [h]])
 
     # ------------------------------------------------------------------ per-run form
     def start(self, h: float) -> StatefulRun:
-        """One run at period h (s): M̂, Ĉ and Ĝ evaluated once per sample for the law and the
-        residual together (the same numbers as the rule above); refuses ω_d h > 1."""
+        """One run at period h (s): the stages computed once per sample for the torque, the
+        report and (in :meth:`_Run.advance`) the state's step; refuses ω_d h > 1."""
         worst = float(np.max(self.bandwidth)) * h
         if worst > 1.0 + 1e-12:
             raise ConfigError(
@@ -187,20 +217,21 @@ class DisturbanceObserverController(StatefulController):
 
     def native_form(self) -> DisturbanceObserverForm | None:
         """The law and the residual for the compiled sample period (sampled loop; continuous mode
-        integrates the state in Python): Λ1, K1 ``(nv, nv)``, ω_d ``(nv,)``, compensate. None in
-        a subclass that changes the rule. The compiled run records r at every sample, and
-        :meth:`replay` turns that series into the run's report and ``result.extra``."""
-        methods = ("torque_with", "state_step", "start", "initial_state", "residual", "drift", "momentum")
-        if self.fade_in > 0.0 or changes_rule(self, DisturbanceObserverController, *methods):
+        integrates the state in Python): Λ1, K1 ``(nv, nv)``, ω_d ``(nv,)``, compensate, δ
+        ``(nv,)``, T_f. None in a subclass that changes the rule. The compiled run records r₁ at
+        every sample, and :meth:`replay` turns that series into the run's report and
+        ``result.extra``."""
+        methods = ("torque_with", "state_step", "start", "initial_state", "stages", "increment", "compensation")
+        if changes_rule(self, DisturbanceObserverController, *methods):
             return None
         law = self.law
         return DisturbanceObserverForm(
             model=law._model, Lambda1=law._L1, K1=law._K, bandwidth=self.bandwidth, compensate=self.compensate,
-            deadband=self.deadband,
+            deadband=self.deadband, fade_in=self.fade_in,
         )  # fmt: skip
 
     def replay(self, h: float, residual: np.ndarray) -> StatefulRun:
-        """A run of period h (s) whose residual at samples k = 0, 1, … was ``residual``
+        """A run of period h (s) whose residual r₁ at samples k = 0, 1, … was ``residual``
         ``(samples, nv)`` (N·m; a compiled run's): its peak, last value, first contact and series,
         as the Python run would have watched them (the same :meth:`_Run._watch`)."""
         run = _Run(self, h)
@@ -245,49 +276,28 @@ class DisturbanceObserverController(StatefulController):
 
 
 class _Run(StatefulRun):
-    """Per-run form: one evaluation of M̂, Ĉ(q, q̂̇), Ĝ per sample serves eq. (14), the residual
-    and (in :meth:`advance`) the state's step; it tracks the residual's peak and the first
-    sample over the threshold."""
+    """Per-run form: the stages once per sample serve the torque, the watch and (in
+    :meth:`advance`) the state's step; it tracks r₁'s peak and the first sample over the
+    threshold."""
 
     def __init__(self, ctrl: DisturbanceObserverController, h: float) -> None:
         super().__init__(ctrl, h)
-        law = ctrl.law
-        self._model, self._data = ctrl.robot.model, ctrl.robot.model.createData()
-        self._L1, self._K1, self._K = law._L1x, law._Kx, ctrl.bandwidth
-        self._flat = ctrl.robot.nq == ctrl.robot.nv
-        self._full = law._crba_is_full
         self._nv = ctrl.robot.nv
-        self._drift = np.zeros(ctrl.robot.nv)
-        self._r = np.zeros(ctrl.robot.nv)
+        self._r1 = self._r2 = np.zeros(self._nv)
         self.peak: np.ndarray | None = None
         self._trace: list[np.ndarray] = []
-        self.last = np.zeros(ctrl.robot.nv)
+        self.last = np.zeros(self._nv)
         self.contact: tuple[float, int, float] | None = None
-        self._threshold, self._compensate, self._after = ctrl.threshold, ctrl.compensate, ctrl.detect_after
-        self._t0: float | None = None
+        self._threshold, self._after = ctrl.threshold, ctrl.detect_after
 
     def torque(self, t: float, q: np.ndarray, v_hat: np.ndarray, ref: Reference) -> np.ndarray:
-        model, data = self._model, self._data
-        M = pin.crba(model, data, q)
-        if not self._full:
-            M = np.triu(M) + np.triu(M, 1).T
-        C = pin.computeCoriolisMatrix(model, data, q, v_hat)
-        G = pin.computeGeneralizedGravity(model, data, q)
-        p = M.dot(v_hat)
-        drift = C.T.dot(v_hat) - G
+        ctrl: DisturbanceObserverController = self.controller  # type: ignore[assignment]
         if self.state is None:
-            self.state = np.concatenate([p, drift])
-            self._t0 = t
-        z1 = q - ref.q if self._flat else pin.difference(model, ref.q, q)
-        v_r = ref.v - self._L1(z1)
-        s = v_hat - v_r
-        tau = M.dot(ref.a) + C.dot(v_r) + G - z1 - self._K1(s)
-        r = self._K * (p - self.state[: self._nv])
-        self._r, self._drift = r, drift
-        self._watch(t, r)
-        if not self._compensate:
-            return tau
-        return tau - self.controller.compensation(r, t - self._t0)  # type: ignore[attr-defined,operator]
+            self.state = ctrl.initial_state(q, v_hat)
+        self._r1, self._r2 = ctrl.stages(q, v_hat, ref, self.state)
+        self._watch(t, self._r1)
+        tau = ctrl.law.torque(t, q, v_hat, ref)
+        return tau - ctrl.compensation(self._r2, t) if ctrl.compensate else tau
 
     def alarm(self) -> str | None:
         """The contact, once the residual crossed a threshold (see :meth:`_watch`)."""
@@ -301,7 +311,7 @@ class _Run(StatefulRun):
         )
 
     def series(self) -> dict[str, np.ndarray]:
-        """``tau_d_hat``: r at every sample ``(samples, nv)`` (N·m)."""
+        """``tau_d_hat``: the residual r₁ at every sample ``(samples, nv)`` (N·m)."""
         return {"tau_d_hat": np.array(self._trace).reshape(len(self._trace), self._nv)}
 
     def _watch(self, t: float, r: np.ndarray) -> None:
@@ -314,10 +324,9 @@ class _Run(StatefulRun):
             self.contact = (float(t), j, float(r[j]))
 
     def advance(self, t, y, ref, tau, ref_next, v_hat) -> None:
-        nv, h, beta = self._nv, self.h, self._drift
-        sigma = self.state[:nv] + h * (tau + self._r) + (0.5 * h) * (3.0 * beta - self.state[nv:])  # type: ignore[index]
-        self.state = np.concatenate([sigma, beta])
-        self.t = t + h
+        ctrl: DisturbanceObserverController = self.controller  # type: ignore[assignment]
+        self.state = np.concatenate([v_hat, tau, ctrl.gravity(y), self._r1, self._r2, [self.h]])
+        self.t = t + self.h
 
 
 def payload_mass(
