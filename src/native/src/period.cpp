@@ -64,6 +64,7 @@ Period::Period(const Setup& s)
   for (Vec* x : {&q_meas_, &q_stage_, &q_, &state_, &next_, &q_d_, &q_next_, &y_prev_}) x->setZero(nq_);
   for (Vec* x : {&dob_k_, &dob_dead_, &dob_v_prev_, &dob_tau_prev_, &dob_g_prev_, &dob_g_, &r_, &r2_}) x->setZero(nv_);
   dob_qm_.setZero(nq_);
+  dob_qbar_.setZero(nq_);
   c_u_ = 0.5 / std::sqrt(2.0);
   if (s.plant) has_friction_ = (s.plant->damping.array() != 0.0).any() || (s.plant->friction.array() != 0.0).any();
   if (s.actuator && s.actuator->rate_limit) rate_step_ = *s.actuator->rate_limit * settings_.h;
@@ -222,12 +223,13 @@ const Vec& Period::torque(const Vec& y, const Vec& q_d, const CRef& v_d, const C
 void Period::dob_torque(const Vec& y, const Vec& q_d, const CRef& v_d, const CRef& a_d) {
   const double h = settings_.h;
   dob_g_ = pinocchio::computeGeneralizedGravity(cm_, cdata_, CRef(y));
-  if (!dob_started_) {  // r1 = r2 = 0 at the first sample
+  if (!dob_started_) {  // r1 = r2 = 0 and q̄ = q at the first sample
     r_.setZero();
     r2_.setZero();
+    dob_qbar_ = y;
   } else {
-    step_ = -0.5 * h * v_d + (0.125 * h * h) * a_d;
-    integ(cm_, flat_c_, q_d, step_, dob_qm_);
+    step_ = (-0.5 * h) * dob_v_prev_;
+    integ(cm_, flat_c_, dob_qbar_, step_, dob_qm_);
     arg1_ = v_d - (0.5 * h) * a_d;
     arg2_ = (v_hat_ - dob_v_prev_) / h;
     tmp_ = pinocchio::rnea(cm_, cdata_, CRef(dob_qm_), CRef(arg1_), CRef(arg2_));
@@ -260,8 +262,13 @@ void Period::dob_torque(const Vec& y, const Vec& q_d, const CRef& v_d, const CRe
   }
 }
 
-// The state after the sample: q̂̇, τ as delivered and G(q) of this sample (r1, r2 are kept).
-void Period::dob_advance(const Vec& tau) {
+// The state after the sample: q̂̇, τ as delivered and G(q) of this sample (r1, r2 are kept), and
+// q̄ ← q̄ ⊕ h (q̂̇ + γ (y ⊖ q̄)).
+void Period::dob_advance(const Vec& y, const Vec& tau) {
+  diff(cm_, flat_c_, dob_qbar_, y, tmp_);
+  step_ = settings_.h * (v_hat_ + kDobSmoothing * tmp_);
+  integ(cm_, flat_c_, dob_qbar_, step_, dob_qm_);
+  dob_qbar_ = dob_qm_;
   dob_v_prev_ = v_hat_;
   dob_tau_prev_ = tau;
   dob_g_prev_ = dob_g_;
@@ -494,7 +501,7 @@ void Period::run(const RunIn& in, RunOut& out) {
     if (k == n_steps) break;
     if (exact_) q_next_ = q_ref.row(k + 1).transpose();
     advance(y, q_d_, q_next_, tau);
-    if (law_ == Law::disturbance_observer) dob_advance(tau);
+    if (law_ == Law::disturbance_observer) dob_advance(y, tau);
     for (int i = 0; i < settings_.substeps; ++i) rk4(tau, dt);
     if (!inside()) {
       out.diverged_step = k;

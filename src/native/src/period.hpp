@@ -101,7 +101,7 @@ class Period {
   // The disturbance observer's law (forms.hpp) into u_ and its residual into r_ (z1 computed).
   void dob_torque(const Vec& y, const Vec& q_d, const CRef& v_d, const CRef& a_d);
   // Its state's rule over one period with τ held.
-  void dob_advance(const Vec& tau);
+  void dob_advance(const Vec& y, const Vec& tau);
   const Vec& actuate(long k, RunOut& out);
   // The observer's rule over one period: y and τ held, q_d and q_next the reference's q at
   // both ends (the exact rule's), e = y ⊖ q̂ from the last estimate().
@@ -132,7 +132,9 @@ class Period {
   double dob_fade_ = 0.0;  // its fade-in time (s)
   long dob_n_ = 0;         // samples since the run's first
   // its state (q̂̇, τ, G of the last sample) and the stages r1 (r_), r2 of this sample; G(q_k), q_m
-  Vec dob_v_prev_, dob_tau_prev_, dob_g_prev_, dob_g_, r_, r2_, dob_qm_;
+  Vec dob_v_prev_, dob_tau_prev_, dob_g_prev_, dob_g_, r_, r2_, dob_qm_, dob_qbar_;
+  // γ (1/s) of the smoothed configuration q̄ (DisturbanceObserverController's SMOOTHING)
+  static constexpr double kDobSmoothing = 5.0;
   // observer
   Obs obs_ = Obs::linear;
   bool exact_ = false;

@@ -4,31 +4,32 @@ The controller's model of the arm is M̂ q̈ + Ĉ q̇ + Ĝ = τ + τ_d, with τ_
 torque it does not model: friction, model error, an external push. The residual of De Luca and
 Mattone (2003) is τ_d seen through a first-order low-pass K_O/(s + K_O), K_O = diag(ω_d) the
 bandwidth (1/s); with the observer's q̂̇ in place of q̇ it also carries the terms that the
-observer's error drives (docs/derivations.md, section 5.1). The model's inertial terms are
-evaluated on the reference (q_d, q̇_d) and its gravity at the measured q (why: below). In
-continuous time, with the momentum p̂ = M̂(q_d) q̂̇ and Ṁ̂_d = Ĉ_d + Ĉ_dᵀ, Ĉ_d = Ĉ(q_d, q̇_d)
-(no acceleration is needed: d/dt p̂ − Ṁ̂_d q̂̇ = M̂(q_d) q̂̈):
+observer's error drives (docs/derivations.md, section 5.1). In continuous time, with the
+momentum p̂ = M̂(q) q̂̇ (no acceleration is needed: dM̂/dt = Ĉ + Ĉᵀ, with q̂̇ for q̇):
 
-    r₁ = K_O (p̂ − σ),   σ̇ = τ + Ṁ̂_d q̂̇ − Ĉ_d q̇_d − Ĝ(q) + r₁,   σ(0) = M̂(q₀) q̂̇(0)
+    r₁ = K_O (p̂ − σ),   σ̇ = τ + (Ĉ + Ĉᵀ)(q, q̂̇) q̂̇ − Ĉ(q, q̇_d) q̇_d − Ĝ(q) + r₁,   σ(0) = p̂(0)
     ṙ₂ = K_O (r₁ − r₂),  r₂(0) = 0                                   (a second filter stage)
 
-so ṙ₁ = K_O (M̂(q_d) q̂̈ + Ĉ_d q̇_d + Ĝ(q) − τ − r₁): τ_d plus what the observer's error and the
-model's change between q_d and q add (r₁(0) ≠ 0 when q₀ ≠ q_d(0): σ(0) knows no reference).
+so ṙ₁ = K_O (M̂(q) q̂̈ + Ĉ(q, q̇_d) q̇_d + Ĝ(q) − τ − r₁) up to the change of Ṁ̂ between q̇ and
+q̂̇: τ_d, what the observer's error adds, and Ĉ(q, q̇) q̇ − Ĉ(q, q̇_d) q̇_d (zero on the reference).
 
-Sampled (period h; τₖ₋₁ the torque delivered over [tₖ₋₁, tₖ), held): the same first stage
-in its increment form, with the model evaluated on the reference at the period's midpoint
-(q_m = q_d ⊕ (−h/2 q̇_d + h²/8 q̈_d), v_m = q̇_d − h/2 q̈_d at tₖ) and the gravity at the
-measured q averaged over the period:
+Sampled (period h; τₖ₋₁ the torque delivered over [tₖ₋₁, tₖ), held): the first stage in its
+increment form, the model's inertial terms at the period's midpoint on a smoothed
+configuration q̄ and the reference's velocity, its gravity at the measured q averaged over the
+period:
 
-    uₖ = rnea(q_m, v_m, (q̂̇ₖ − q̂̇ₖ₋₁)/h) − Ĝ(q_m) + ½ (Ĝ(qₖ) + Ĝ(qₖ₋₁)) − τₖ₋₁     (N·m)
+    uₖ = rnea(q̄_m, v_m, (q̂̇ₖ − q̂̇ₖ₋₁)/h) − Ĝ(q̄_m) + ½ (Ĝ(qₖ) + Ĝ(qₖ₋₁)) − τₖ₋₁      (N·m)
     r₁,ₖ = r₁,ₖ₋₁ + ω_d h (uₖ − r₁,ₖ₋₁),   r₂,ₖ = r₂,ₖ₋₁ + ω_d h (r₁,ₖ − r₂,ₖ₋₁)
+    q̄ₖ₊₁ = q̄ₖ ⊕ h (q̂̇ₖ + γ (qₖ ⊖ q̄ₖ)),   q̄₀ = q₀,   γ = 5 1/s
 
-(r₁ = r₂ = 0 at the first sample). uₖ is M̂ q̈ + Ĉ q̇ + Ĝ − τ with q̈ the observer's
-acceleration over the period: τ_d and the observer's error terms. The reference in the model
-terms keeps the encoder's noise out of products with itself (Ĉ(q, q̂̇)ᵀ q̂̇ and M̂(qₖ) Δq̂̇ have
-a non-zero mean under quantisation); what it leaves out, the model's change between q_d and q,
-is part of τ_d; the midpoint puts the model terms where the held torque acts. One RNEA call and
-two of gravity per sample; ω_d h ≤ 1 is required. It is used three ways:
+with q̄_m = q̄ₖ ⊕ (−h/2) q̂̇ₖ₋₁ and v_m = q̇_d − h/2 q̈_d at tₖ (r₁ = r₂ = 0 at the first
+sample). uₖ is M̂ q̈ + Ĉ q̇ + Ĝ − τ with q̈ the observer's acceleration over the period: τ_d and
+the observer's error terms. Why these arguments: with q̂̇ in the quadratic term, quantisation
+noise has a non-zero mean in Ĉ(q, q̂̇) q̂̇, and M̂(qₖ) with the noisy qₖ is correlated with the
+noise of Δq̂̇ (torque biases ∝ L_d² and L_d σ²/h); q̄, q̂̇ integrated and pulled to q at the slow
+rate γ, carries γ h of the encoder's noise; the midpoint puts the model terms where the held
+torque acts (at tₖ they lag it by h/2). One RNEA call and two of gravity per sample;
+ω_d h ≤ 1 is required. It is used three ways:
 
 * compensation: τ = τ₁₄ − φ(t) dz_δ(r₂) (``compensate = true``, the default), eq. (14) minus
   the second stage (quantisation noise at high frequency falls by another ω_d/ω), where
@@ -40,8 +41,8 @@ two of gravity per sample; ω_d h ≤ 1 is required. It is used three ways:
   first such sample (time, joint, residual) is in ``result.info["controller"]``;
 * the payload at rest: :func:`payload_mass` fits a mass at a point of a frame to the residual.
 
-The state ``(5 nv + 1,)``: sampled, [q̂̇ₖ₋₁, τₖ₋₁, Ĝ(qₖ₋₁), r₁, r₂, h] (the last entry 0
-before the first sample); continuous, [0, 0, 0, σ, r₂, 0] (σ where r₁ is in the sampled form).
+The state ``(5 nv + nq + 1,)``: sampled, [q̂̇ₖ₋₁, τₖ₋₁, Ĝ(qₖ₋₁), r₁, r₂, q̄ₖ, h] (h = 0 before
+the first sample); continuous, [0, 0, 0, σ, r₂, q₀, 0] (σ where r₁ is in the sampled form).
 """
 
 from __future__ import annotations
@@ -59,9 +60,12 @@ from armtrack.parts.parameters import Kind, declare
 from armtrack.reference import Reference
 from armtrack.robot import Robot
 
+#: γ (1/s): the rate at which the smoothed configuration q̄ is pulled to the measured q
+SMOOTHING = 5.0
+
 
 class DisturbanceObserverController(StatefulController):
-    r"""Eq. (14) minus the residual's second stage (see the module); state ``(5 nv + 1,)``.
+    r"""Eq. (14) minus the residual's second stage (see the module); state ``(5 nv + nq + 1,)``.
 
         τ = M̂ q̈_d + Ĉ(q, q̂̇) q̇_r − z1 − K1 (q̂̇ − q̇_r) + Ĝ − φ(t) dz_δ(r₂)      (14) − r₂
 
@@ -125,7 +129,7 @@ class DisturbanceObserverController(StatefulController):
             detect_after, f"{where}: detect_after", "a time ≥ 0 in s", minimum=0.0, strict=False
         )
         self.fade_in = _validation.real(fade_in, f"{where}: fade_in", "a time ≥ 0 in s", minimum=0.0, strict=False)
-        self.state_size = 5 * robot.nv + 1
+        self.state_size = 5 * robot.nv + robot.nq + 1
         self._model, self._data = robot.model, robot.model.createData()
         self._flat = robot.nq == robot.nv
 
@@ -141,12 +145,19 @@ class DisturbanceObserverController(StatefulController):
     def increment(self, q: np.ndarray, v_hat: np.ndarray, ref: Reference, state: np.ndarray, h: float) -> np.ndarray:
         """uₖ ``(nv,)`` (N·m) of the sampled form from the state of the previous sample (module)."""
         nv, model, data = self.robot.nv, self._model, self._data
-        step = -0.5 * h * ref.v + (0.125 * h * h) * ref.a
-        q_m = ref.q + step if self._flat else pin.integrate(model, ref.q, step)
+        v_prev, q_bar = state[:nv], state[5 * nv : -1]
+        q_m = q_bar - (0.5 * h) * v_prev if self._flat else pin.integrate(model, q_bar, -0.5 * h * v_prev)
         v_m = ref.v - (0.5 * h) * ref.a
-        u = pin.rnea(model, data, q_m, v_m, (v_hat - state[:nv]) / h).copy()
+        u = pin.rnea(model, data, q_m, v_m, (v_hat - v_prev) / h).copy()
         u -= pin.computeGeneralizedGravity(model, data, q_m)
         return u + 0.5 * (self.gravity(q) + state[2 * nv : 3 * nv]) - state[nv : 2 * nv]
+
+    def smoothed(self, q: np.ndarray, v_hat: np.ndarray, state: np.ndarray, h: float) -> np.ndarray:
+        """q̄ₖ₊₁ = q̄ₖ ⊕ h (q̂̇ₖ + γ (qₖ ⊖ q̄ₖ)) ``(nq,)`` (q̄₀ = q₀ before the first step)."""
+        q_bar = state[5 * self.robot.nv : -1]
+        if self._flat:
+            return q_bar + h * (v_hat + SMOOTHING * (q - q_bar))
+        return pin.integrate(self._model, q_bar, h * (v_hat + SMOOTHING * pin.difference(self._model, q_bar, q)))
 
     def stages(
         self, q: np.ndarray, v_hat: np.ndarray, ref: Reference, state: np.ndarray
@@ -165,6 +176,7 @@ class DisturbanceObserverController(StatefulController):
         nv = self.robot.nv
         state = np.zeros(self.state_size)
         state[3 * nv : 4 * nv] = self.momentum(q, v_hat)  # σ(0) = p̂(0) of the continuous form
+        state[5 * nv : -1] = q  # q̄₀ = q₀ of the sampled form
         return state
 
     def torque_with(self, t, q, v_hat, ref, state):
@@ -190,18 +202,18 @@ class DisturbanceObserverController(StatefulController):
         return out if self.fade_in <= 0.0 else self.fade(t) * out
 
     def state_derivative(self, t, q, v_hat, ref, state, tau):
-        """[0, 0, 0, σ̇, ṙ₂, 0] of the continuous form (module)."""
+        """[0, 0, 0, σ̇, ṙ₂, 0, 0] of the continuous form (module)."""
         nv, model, data, out = self.robot.nv, self._model, self._data, np.zeros(self.state_size)
-        C_d = pin.computeCoriolisMatrix(model, data, ref.q, ref.v).copy()
-        r1 = self.bandwidth * (self.momentum(ref.q, v_hat) - state[3 * nv : 4 * nv])
-        drift = (C_d + C_d.T).dot(v_hat) - C_d.dot(ref.v) - self.gravity(q)
-        out[3 * nv : 4 * nv] = tau + drift + r1
+        C = pin.computeCoriolisMatrix(model, data, q, v_hat).copy()
+        c_d = pin.computeCoriolisMatrix(model, data, q, ref.v).dot(ref.v)
+        r1 = self.bandwidth * (self.momentum(q, v_hat) - state[3 * nv : 4 * nv])
+        out[3 * nv : 4 * nv] = tau + (C + C.T).dot(v_hat) - c_d - self.gravity(q) + r1
         out[4 * nv : 5 * nv] = self.bandwidth * (r1 - state[4 * nv : 5 * nv])
         return out
 
     def state_step(self, t, q, v_hat, ref, state, tau, h):
         r1, r2 = self.stages(q, v_hat, ref, state)
-        return np.concatenate([v_hat, tau, self.gravity(q), r1, r2, [h]])
+        return np.concatenate([v_hat, tau, self.gravity(q), r1, r2, self.smoothed(q, v_hat, state, h), [h]])
 
     # ------------------------------------------------------------------ per-run form
     def start(self, h: float) -> StatefulRun:
@@ -221,7 +233,7 @@ class DisturbanceObserverController(StatefulController):
         ``(nv,)``, T_f. None in a subclass that changes the rule. The compiled run records r₁ at
         every sample, and :meth:`replay` turns that series into the run's report and
         ``result.extra``."""
-        methods = ("torque_with", "state_step", "start", "initial_state", "stages", "increment", "compensation")
+        methods = ("torque_with", "state_step", "start", "initial_state", "stages", "increment", "smoothed")
         if changes_rule(self, DisturbanceObserverController, *methods):
             return None
         law = self.law
@@ -325,7 +337,8 @@ class _Run(StatefulRun):
 
     def advance(self, t, y, ref, tau, ref_next, v_hat) -> None:
         ctrl: DisturbanceObserverController = self.controller  # type: ignore[assignment]
-        self.state = np.concatenate([v_hat, tau, ctrl.gravity(y), self._r1, self._r2, [self.h]])
+        q_bar = ctrl.smoothed(y, v_hat, self.state, self.h)  # type: ignore[arg-type]
+        self.state = np.concatenate([v_hat, tau, ctrl.gravity(y), self._r1, self._r2, q_bar, [self.h]])
         self.t = t + self.h
 
 
