@@ -332,28 +332,61 @@ def test_compare_knows_the_compensating_schemes():
     assert [s.name for s in resolve_schemes(["disturbance_observer"])] == ["disturbance_observer"]
 
 
-def test_collision_on_the_panda_within_10_ms_and_no_false_alarm():
-    """14-bit encoders, the compare Panda's reference: a 10 N·m, 50 ms pulse on joint 6 crosses a
-    1.5 N·m threshold within 10 ms; before it (3 s of normal tracking after the 1 s start) no
-    joint crosses its threshold (docs/figures/collision_panda.py measures 60 s)."""
+def _panda_detection_run(reference: str, t_final: float, pulses=None, **kw):
+    """The compare Panda (its gains), the linear observer at L_d = 100, the residual at
+    ω_d = 100 1/s without compensation, 14-bit encoders, 1 kHz, the rigid-body plant."""
     from armtrack.compare.robots import CASES
     from armtrack.parts.sensors.encoder import Encoder
 
     case = CASES["panda"]()
     robot = case.robot
-    traj, q0, _, _ = case.reference("evaluation")
-    threshold = [9.0, 21.0, 13.0, 13.0, 0.8, 1.5, 0.1]
-    ctrl = DisturbanceObserverController(
-        robot, case.Lambda1, case.K1, bandwidth=100.0, compensate=False, threshold=threshold, detect_after=1.0
-    )
-    res = simulate(
-        robot, traj, ctrl, LinearVelocityObserver(robot, 100.0), t_final=4.1, mode="sampled",
+    traj, q0, _, _ = case.reference(reference)
+    ctrl = DisturbanceObserverController(robot, case.Lambda1, case.K1, bandwidth=100.0, compensate=False, **kw)
+    return simulate(
+        robot, traj, ctrl, LinearVelocityObserver(robot, 100.0), t_final=t_final, mode="sampled",
         q0=robot.to_configuration(q0), sensor=Encoder.bits(14),
-        plant=PinocchioPlant(robot, damping=0.0, friction=0.0, pulses=[[4.0, 0.05, 5, 10.0]]),
+        plant=PinocchioPlant(robot, damping=0.0, friction=0.0, pulses=pulses),
     )  # fmt: skip
-    hit = res.info["controller"]["collision"]
-    assert hit["detected"] and hit["joint"] == "panda_joint6"
-    assert 4.0 <= hit["time"] <= 4.010
+
+
+def test_collision_on_the_panda_within_10_ms_and_no_false_alarm():
+    """The issue's goal, 14-bit encoders: Σ and the threshold (twice the largest rᵀ Σ⁻¹ r) come
+    from 60 s of normal tracking on the *tuning* reference; on the evaluation reference, 60 s of
+    normal tracking raise no alarm, and a 10 N·m, 50 ms pulse on joint 4 or on joint 6 is
+    detected within 10 ms and isolated to its joint. Per joint, joint 4's residual cannot: its
+    noise peak (r ∝ M̂ L_d ω_d times the encoder's error, M̂₄₄ ≈ 1 kg·m²) exceeds what the pulse
+    builds in 10 ms."""
+    from armtrack.parts.controllers.disturbance_observer import noise_covariance
+
+    calibration = _panda_detection_run("tuning", 60.0)
+    sigma = noise_covariance(calibration, after=1.0)
+    r = calibration.extra["tau_d_hat"][calibration.t >= 1.0]
+    threshold = 2.0 * float(np.max(np.einsum("ki,ij,kj->k", r, np.linalg.inv(sigma), r)))
+    watch = dict(noise_covariance=sigma, threshold=threshold, detect_after=1.0)
+    normal = _panda_detection_run("evaluation", 60.0, **watch)
+    assert normal.info["controller"]["collision"]["detected"] is False
+    for joint in (3, 5):
+        res = _panda_detection_run("evaluation", 5.1, [[5.0, 0.05, joint, 10.0]], **watch)
+        hit = res.info["controller"]["collision"]
+        assert hit["detected"] and hit["joint"] == f"panda_joint{joint + 1}"
+        assert 5.0 <= hit["time"] <= 5.010
+    noise_peak = np.abs(normal.extra["tau_d_hat"][normal.t >= 1.0, 3]).max()
+    pulse = _panda_detection_run("evaluation", 5.1, [[5.0, 0.05, 3, 10.0]])
+    assert pulse.extra["tau_d_hat"][5010, 3] < noise_peak  # per joint, joint 4 is not seen in 10 ms
+
+
+def test_whitened_detection_refuses_what_it_cannot_use(arm):
+    from armtrack.parts.controllers.disturbance_observer import noise_covariance
+
+    with pytest.raises(ConfigError, match="threshold is one number"):
+        DisturbanceObserverController(arm, noise_covariance=np.eye(2), threshold=[1.0, 2.0])
+    with pytest.raises(ConfigError, match="symmetric positive definite"):
+        DisturbanceObserverController(arm, noise_covariance=[[1.0, 2.0], [2.0, 1.0]], threshold=3.0)
+    with pytest.raises(ConfigError, match=r"\(2, 2\) matrix"):
+        DisturbanceObserverController(arm, noise_covariance=np.eye(3), threshold=3.0)
+    plain = simulate(arm, paper_case(2), BacksteppingController(arm), LinearVelocityObserver(arm), t_final=0.1)
+    with pytest.raises(ConfigError, match="no disturbance-observer residual"):
+        noise_covariance(plain)
 
 
 def test_adaptive_parameters_converge_under_persistent_excitation(arm):

@@ -105,11 +105,17 @@ COMPONENT_KEYS: dict[tuple[str, str], dict[str, tuple[str, str]]] = {
     ("controller", "disturbance_observer"): {
         "Lambda1": ("1/s", "Λ1 of eq. (11)"),
         "K1": ("N·m·s/rad (N·s/m)", "K1 of eq. (14); 'mdiag:S' = S·diag M(q0)"),
-        "bandwidth": ("1/s", "ω_d of the momentum residual r (keep it below the observer's L_d)"),
-        "compensate": ("—", "subtract r from eq. (14) (false: detection only)"),
-        "deadband": ("N·m (N)", "the torque subtracts r only beyond this band"),
-        "threshold": ("N·m (N)", f"collision threshold on |r|, {PER_JOINT}; none: no detection"),
+        "bandwidth": ("1/s", "ω_d of both stages of the residual (keep it below the observer's L_d)"),
+        "compensate": ("—", "subtract the second stage r₂ from eq. (14) (false: detection only)"),
+        "deadband": ("N·m (N)", "the torque subtracts r₂ only beyond this band"),
+        "threshold": (
+            "N·m (N), or —",
+            f"collision threshold on |r₁|, {PER_JOINT}; with noise_covariance one bound on rᵀ Σ⁻¹ r; "
+            "none: no detection",
+        ),
         "detect_after": ("s", "no alarm before this time (the residual's start-up)"),
+        "fade_in": ("s", "the compensation fades in over this time (0: at once)"),
+        "noise_covariance": ("(N·m)²", "Σ of r₁ in normal tracking, rows (nv × nv): whitened detection"),
     },
     ("controller", "integral_backstepping"): {
         "Lambda1": ("1/s", "Λ1 of eq. (11)"),

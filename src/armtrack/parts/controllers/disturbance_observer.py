@@ -37,8 +37,14 @@ torque acts (at tₖ they lag it by h/2). One RNEA call and two of gravity per s
   (N·m; default 0), and φ(t) = 3x² − 2x³, x = clip(t / T_f, 0, 1), fades it in over
   ``fade_in`` T_f (s; default 0: φ = 1): the residual's response to the observer's start error
   (a momentum M̂(q₀) (q̇(0) − q̂̇(0)) that r returns as a torque impulse) is left out;
-* collision detection: joint j is in contact when |r₁,j| exceeds ``threshold[j]`` (N·m); the
-  first such sample (time, joint, residual) is in ``result.info["controller"]``;
+* collision detection: joint j is in contact when |r₁,j| exceeds ``threshold[j]`` (N·m); or,
+  given the residual's ``noise_covariance`` Σ ``(nv, nv)`` ((N·m)², from a run of normal
+  tracking: :func:`noise_covariance`), when the whitened statistic r₁ᵀ Σ⁻¹ r₁ exceeds the single
+  ``threshold`` (dimensionless), the joint then being the j of the likeliest single push a e_j,
+  the largest (Σ⁻¹ r₁)_j² / (Σ⁻¹)_jj (the
+  noise of r₁ is about M̂ times that of an acceleration, correlated across joints: whitened, a
+  push on a heavy joint also counts through the light joints it moves). The first such sample
+  (time, joint, residual) is in ``result.info["controller"]``;
 * the payload at rest: :func:`payload_mass` fits a mass at a point of a frame to the residual.
 
 The state ``(5 nv + nq + 1,)``: sampled, [q̂̇ₖ₋₁, τₖ₋₁, Ĝ(qₖ₋₁), r₁, r₂, q̄ₖ, h] (h = 0 before
@@ -55,6 +61,8 @@ from armtrack.errors import ConfigError
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, Gain, GainLike
 from armtrack.parts.compiled import DisturbanceObserverForm, changes_rule
 from armtrack.parts.controllers.backstepping import BacksteppingController
+from armtrack.parts.controllers.detection import checked_covariance, noise_covariance
+from armtrack.parts.controllers.payload import payload_mass
 from armtrack.parts.controllers.stateful import StatefulController, StatefulRun
 from armtrack.parts.parameters import Kind, declare
 from armtrack.reference import Reference
@@ -82,6 +90,8 @@ class DisturbanceObserverController(StatefulController):
             transient, where q̂̇ has not yet met q̇, is not a contact).
         fade_in: T_f (s), ≥ 0: the compensation is faded in as φ(t) = 3x² − 2x³, x = t / T_f
             clipped to [0, 1] (0: no fade); t the run's time (0 at its first sample).
+        noise_covariance: Σ ``(nv, nv)`` ((N·m)², symmetric positive definite) of r₁ in normal
+            tracking; with it, ``threshold`` is one number, the bound on r₁ᵀ Σ⁻¹ r₁.
     """
 
     PARAMETERS = declare(
@@ -93,6 +103,7 @@ class DisturbanceObserverController(StatefulController):
         threshold=Kind.PER_JOINT,
         detect_after=Kind.NUMBER,
         fade_in=Kind.NUMBER,
+        noise_covariance=Kind.ROWS,
     )
 
     def __init__(
@@ -107,6 +118,7 @@ class DisturbanceObserverController(StatefulController):
         threshold: float | np.ndarray | None = None,
         detect_after: float = 0.0,
         fade_in: float = 0.0,
+        noise_covariance: np.ndarray | None = None,
     ) -> None:
         names, where = robot.joint_names, "DisturbanceObserverController"
         self.law = BacksteppingController(robot, Lambda1, K1, form="matrix")
@@ -120,11 +132,21 @@ class DisturbanceObserverController(StatefulController):
         self.deadband = _validation.per_joint(deadband, robot.nv, "deadband", labels=names)
         if not np.all(self.deadband >= 0):
             raise ConfigError(f"{where}: deadband must be ≥ 0 (N·m), got {self.deadband.tolist()}")
-        self.threshold = (
-            None if threshold is None else _validation.per_joint(threshold, robot.nv, "threshold", labels=names)
-        )
-        if self.threshold is not None and np.any(self.threshold <= 0):
-            raise ConfigError(f"{where}: threshold must be > 0 (N·m), got {self.threshold.tolist()}")
+        self.noise_covariance, self._whiten = checked_covariance(noise_covariance, robot.nv, where)
+        if self.noise_covariance is not None:
+            if threshold is None or np.ndim(threshold) != 0:
+                raise ConfigError(
+                    f"{where}: with noise_covariance, threshold is one number (the bound on rᵀ Σ⁻¹ r), "
+                    f"got {threshold!r}"
+                )
+            threshold = np.array([float(threshold)])
+        else:
+            threshold = (
+                None if threshold is None else _validation.per_joint(threshold, robot.nv, "threshold", labels=names)
+            )
+        self.threshold = threshold
+        if self.threshold is not None and not np.all(self.threshold > 0):
+            raise ConfigError(f"{where}: threshold must be > 0, got {self.threshold.tolist()}")
         self.detect_after = _validation.real(
             detect_after, f"{where}: detect_after", "a time ≥ 0 in s", minimum=0.0, strict=False
         )
@@ -201,6 +223,17 @@ class DisturbanceObserverController(StatefulController):
         out = r if not np.any(self.deadband) else np.sign(r) * np.maximum(np.abs(r) - self.deadband, 0.0)
         return out if self.fade_in <= 0.0 else self.fade(t) * out
 
+    def exceeds(self, r: np.ndarray) -> int | None:
+        """The joint in contact by the residual r₁ ``(nv,)`` (N·m), or None (see the module)."""
+        if self.threshold is None:
+            return None
+        if self._whiten is None:
+            a = np.abs(r)
+            return int(np.argmax(a / self.threshold)) if np.any(a > self.threshold) else None
+        inv, diag = self._whiten
+        w = inv @ r  # Σ⁻¹ r; the joint j of the likeliest single push a e_j: max (Σ⁻¹ r)_j² / (Σ⁻¹)_jj
+        return int(np.argmax(w * w / diag)) if float(r @ w) > self.threshold[0] else None
+
     def state_derivative(self, t, q, v_hat, ref, state, tau):
         """[0, 0, 0, σ̇, ṙ₂, 0, 0] of the continuous form (module)."""
         nv, model, data, out = self.robot.nv, self._model, self._data, np.zeros(self.state_size)
@@ -247,8 +280,19 @@ class DisturbanceObserverController(StatefulController):
         ``(samples, nv)`` (N·m; a compiled run's): its peak, last value, first contact and series,
         as the Python run would have watched them (the same :meth:`_Run._watch`)."""
         run = _Run(self, h)
-        for k, r in enumerate(np.asarray(residual, dtype=float)):
-            run._watch(k * h, r)
+        r = np.asarray(residual, dtype=float).reshape(-1, self.robot.nv)
+        if len(r) == 0:
+            return run
+        run._trace, run.peak, run.last = list(r), np.abs(r).max(axis=0), r[-1]
+        if self.threshold is not None:  # the first sample over the threshold, as _watch finds it
+            if self._whiten is None:
+                over = np.any(np.abs(r) > self.threshold, axis=1)
+            else:
+                over = np.einsum("ki,ij,kj->k", r, self._whiten[0], r) > self.threshold[0]
+            over &= np.arange(len(r)) * h >= self.detect_after
+            if over.any():
+                k = int(np.argmax(over))
+                run._watch(k * h, r[k], record=False)
         return run
 
     def describe(self) -> dict:
@@ -263,6 +307,8 @@ class DisturbanceObserverController(StatefulController):
             d["fade_in"] = self.fade_in
         if self.threshold is not None:
             d["threshold"] = self.threshold.tolist()
+        if self.noise_covariance is not None:
+            d["noise_covariance"] = self.noise_covariance.tolist()
         return d
 
     def report(self, run: StatefulRun) -> dict | None:
@@ -278,6 +324,7 @@ class DisturbanceObserverController(StatefulController):
             hit = run.contact
             out["collision"] = {
                 "threshold": self.threshold.tolist(),
+                "statistic": "whitened" if self.noise_covariance is not None else "per joint",
                 "watched_from": self.detect_after,
                 "detected": hit is not None,
                 "time": None if hit is None else hit[0],
@@ -316,24 +363,29 @@ class _Run(StatefulRun):
         if self.contact is None:
             return None
         t, j, r = self.contact
-        names = self.controller.robot.joint_names  # type: ignore[attr-defined]
-        return (
-            f"contact on joint '{names[j]}' at t = {t:.3f} s: disturbance-observer residual {r:.3g} N·m beyond "
-            f"its threshold {self._threshold[j]:g} N·m"  # type: ignore[index]
+        ctrl = self.controller
+        names = ctrl.robot.joint_names  # type: ignore[attr-defined]
+        beyond = (
+            f"r ᵀ Σ⁻¹ r beyond its threshold {self._threshold[0]:g}"  # type: ignore[index]
+            if ctrl.noise_covariance is not None  # type: ignore[attr-defined]
+            else f"beyond its threshold {self._threshold[j]:g} N·m"  # type: ignore[index]
         )
+        return f"contact on joint '{names[j]}' at t = {t:.3f} s: disturbance-observer residual {r:.3g} N·m, {beyond}"
 
     def series(self) -> dict[str, np.ndarray]:
         """``tau_d_hat``: the residual r₁ at every sample ``(samples, nv)`` (N·m)."""
         return {"tau_d_hat": np.array(self._trace).reshape(len(self._trace), self._nv)}
 
-    def _watch(self, t: float, r: np.ndarray) -> None:
-        self._trace.append(r)
-        a = np.abs(r)
-        self.peak = a if self.peak is None else np.maximum(self.peak, a)
-        self.last = r
-        if self._threshold is not None and self.contact is None and t >= self._after and np.any(a > self._threshold):
-            j = int(np.argmax(a / self._threshold))
-            self.contact = (float(t), j, float(r[j]))
+    def _watch(self, t: float, r: np.ndarray, record: bool = True) -> None:
+        if record:
+            self._trace.append(r)
+            a = np.abs(r)
+            self.peak = a if self.peak is None else np.maximum(self.peak, a)
+            self.last = r
+        if self.contact is None and t >= self._after:
+            j = self.controller.exceeds(r)  # type: ignore[attr-defined]
+            if j is not None:
+                self.contact = (float(t), j, float(r[j]))
 
     def advance(self, t, y, ref, tau, ref_next, v_hat) -> None:
         ctrl: DisturbanceObserverController = self.controller  # type: ignore[assignment]
@@ -342,44 +394,4 @@ class _Run(StatefulRun):
         self.t = t + self.h
 
 
-def payload_mass(
-    robot: Robot, frame: str, q: np.ndarray, residual: np.ndarray, *, point: np.ndarray | None = None
-) -> float:
-    """The mass m (kg) of a payload at ``point`` ``(3,)`` (m, in the frame ``frame``; default its
-    origin) that explains the residual r ``(nv,)`` (N·m) measured at rest at q ``(nq,)``:
-
-        r = m a,   a = J_c(q)ᵀ g₀,   m̂ = aᵀ r / aᵀ a
-
-    with J_c ``(3, nv)`` the point's translational Jacobian in the world frame and g₀ the
-    model's gravity (m/s²); the payload's weight m g₀ acts at the point, the controller's model
-    does not know it (docs/derivations.md, section 5.1). ``residual`` may also be ``(k, nv)``
-    at k postures ``q`` ``(k, nq)``: one least-squares fit over all.
-
-    Raises:
-        ConfigError: an unknown frame (with the closest names), or postures where gravity
-            exerts no torque through the point (aᵀ a = 0).
-    """
-    from armtrack._validation import did_you_mean
-
-    model = robot.model
-    if not model.existFrame(frame):
-        names = [f.name for f in model.frames]
-        raise ConfigError(f"payload_mass: no frame '{frame}' in robot '{robot.name}'{did_you_mean(frame, names)}")
-    fid = model.getFrameId(frame)
-    data = model.createData()
-    c = np.zeros(3) if point is None else _validation.vector(point, 3, "point")
-    qs, rs = np.atleast_2d(q), np.atleast_2d(residual)
-    a_all = []
-    for qk in qs:
-        J = pin.computeFrameJacobian(model, data, qk, fid, pin.LOCAL_WORLD_ALIGNED)
-        arm = data.oMf[fid].rotation @ c
-        J_c = J[:3] - pin.skew(arm) @ J[3:]
-        a_all.append(J_c.T @ model.gravity.linear)
-    a = np.concatenate(a_all)
-    aa = float(a @ a)
-    if aa == 0.0:
-        raise ConfigError(f"payload_mass: gravity exerts no torque through frame '{frame}' at these postures")
-    return float(a @ rs.reshape(-1) / aa)
-
-
-__all__ = ["DisturbanceObserverController", "payload_mass"]
+__all__ = ["DisturbanceObserverController", "noise_covariance", "payload_mass"]
