@@ -54,7 +54,8 @@ struct PDGravityForm {
 };
 // Eq. (14) in its RNEA form minus the second stage of a disturbance observer's residual
 // (DisturbanceObserverController's sampled rule), with the observer's q̂̇ in place of q̇:
-//   u_k = rnea(q_m, v_m, (q̂̇_k − q̂̇_{k−1})/h) − G(q_m) + (G(q_k) + G(q_{k−1}))/2 − τ_{k−1},
+//   u_k = rnea₀(q_m, v_m, (q̂̇_k − q̂̇_{k−1})/h) + (G(q_k) + G(q_{k−1}))/2 − τ_{k−1}
+//   (rnea₀: the model without gravity, M a + c(v, v)),
 //   q_m = q̄_k ⊕ (−h/2 q̂̇_{k−1}), v_m = q̇_d − h/2 q̈_d (the period's midpoint),
 //   q̄_{k+1} = q̄_k ⊕ h (q̂̇_k + γ (q_k ⊖ q̄_k)), q̄_0 = q_0, γ = 5 1/s (a smoothed configuration),
 //   r1 ← r1 + h bandwidth ⊙ (u − r1),  r2 ← r2 + h bandwidth ⊙ (r1 − r2)  (0 at the first sample),

@@ -53,9 +53,16 @@ long clip(Vec& x, const Vec& limit) {
 
 }  // namespace
 
+// A copy of the model m with zero gravity.
+static pinocchio::Model without_gravity(const pinocchio::Model& m) {
+  pinocchio::Model out = m;
+  out.gravity.setZero();
+  return out;
+}
+
 Period::Period(const Setup& s)
     : setup_(s), pm_(*s.plant_model), cm_(*s.ctrl_model), om_(*s.obs_model), settings_(s.settings), pdata_(pm_),
-      cdata_(cm_), odata_(om_), nv_(pm_.nv), nq_(pm_.nq), neutral_(pinocchio::neutral(pm_)),
+      cdata_(cm_), odata_(om_), dob_model_(without_gravity(cm_)), dob_data_(dob_model_), nv_(pm_.nv), nq_(pm_.nq), neutral_(pinocchio::neutral(pm_)),
       flat_p_(is_vector_space(pm_)), flat_c_(is_vector_space(cm_)), flat_o_(is_vector_space(om_)) {
   for (Vec* x : {&theta_, &meas_, &e_, &v_hat_, &z1_, &v_r_, &s_, &u_, &w_, &tau_, &last_, &arg1_, &arg2_, &dx_,
                  &step_, &total_, &a1_, &a2_, &a3_, &a4_, &v2_, &v3_, &v4_, &tau_net_, &zero_, &tmp_, &x_, &v_,
@@ -219,7 +226,8 @@ const Vec& Period::torque(const Vec& y, const Vec& q_d, const CRef& v_d, const C
 }
 
 // DisturbanceObserverController's per-run form, term by term: eq. (14) in its two RNEA calls,
-// the residual's increment in one RNEA and two gravity calls, its two stages, the compensation.
+// the residual's increment in one RNEA (without gravity) and one gravity call, its two stages,
+// the compensation.
 void Period::dob_torque(const Vec& y, const Vec& q_d, const CRef& v_d, const CRef& a_d) {
   const double h = settings_.h;
   dob_g_ = pinocchio::computeGeneralizedGravity(cm_, cdata_, CRef(y));
@@ -232,8 +240,7 @@ void Period::dob_torque(const Vec& y, const Vec& q_d, const CRef& v_d, const CRe
     integ(cm_, flat_c_, dob_qbar_, step_, dob_qm_);
     arg1_ = v_d - (0.5 * h) * a_d;
     arg2_ = (v_hat_ - dob_v_prev_) / h;
-    tmp_ = pinocchio::rnea(cm_, cdata_, CRef(dob_qm_), CRef(arg1_), CRef(arg2_));
-    tmp_ -= pinocchio::computeGeneralizedGravity(cm_, cdata_, CRef(dob_qm_));
+    tmp_ = pinocchio::rnea(dob_model_, dob_data_, CRef(dob_qm_), CRef(arg1_), CRef(arg2_));
     tmp_ += 0.5 * (dob_g_ + dob_g_prev_);
     tmp_ -= dob_tau_prev_;
     r_ += (h * dob_k_).cwiseProduct(tmp_ - r_);

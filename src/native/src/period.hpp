@@ -116,6 +116,10 @@ class Period {
   const pinocchio::Model &pm_, &cm_, &om_;
   const LoopSettings settings_;
   pinocchio::Data pdata_, cdata_, odata_;
+  // the controller's model without gravity and its data: rnea gives M a + c(v, v) in one call
+  // (the disturbance observer's residual)
+  pinocchio::Model dob_model_;
+  pinocchio::Data dob_data_;
   Eigen::Index nv_, nq_;
   Vec neutral_;
   bool flat_p_, flat_c_, flat_o_;

@@ -18,7 +18,7 @@ increment form, the model's inertial terms at the period's midpoint on a smoothe
 configuration q̄ and the reference's velocity, its gravity at the measured q averaged over the
 period:
 
-    uₖ = rnea(q̄_m, v_m, (q̂̇ₖ − q̂̇ₖ₋₁)/h) − Ĝ(q̄_m) + ½ (Ĝ(qₖ) + Ĝ(qₖ₋₁)) − τₖ₋₁      (N·m)
+    uₖ = rnea₀(q̄_m, v_m, (q̂̇ₖ − q̂̇ₖ₋₁)/h) + ½ (Ĝ(qₖ) + Ĝ(qₖ₋₁)) − τₖ₋₁      (N·m)
     r₁,ₖ = r₁,ₖ₋₁ + ω_d h (uₖ − r₁,ₖ₋₁),   r₂,ₖ = r₂,ₖ₋₁ + ω_d h (r₁,ₖ − r₂,ₖ₋₁)
     q̄ₖ₊₁ = q̄ₖ ⊕ h (q̂̇ₖ + γ (qₖ ⊖ q̄ₖ)),   q̄₀ = q₀,   γ = 5 1/s
 
@@ -28,7 +28,8 @@ the observer's error terms. Why these arguments: with q̂̇ in the quadratic ter
 noise has a non-zero mean in Ĉ(q, q̂̇) q̂̇, and M̂(qₖ) with the noisy qₖ is correlated with the
 noise of Δq̂̇ (torque biases ∝ L_d² and L_d σ²/h); q̄, q̂̇ integrated and pulled to q at the slow
 rate γ, carries γ h of the encoder's noise; the midpoint puts the model terms where the held
-torque acts (at tₖ they lag it by h/2). One RNEA call and two of gravity per sample;
+torque acts (at tₖ they lag it by h/2); rnea₀ is RNEA on the model without gravity
+(M̂ a + ĉ(v, v)). One RNEA call and one of gravity per sample;
 ω_d h ≤ 1 is required. It is used three ways:
 
 * compensation: τ = τ₁₄ − φ(t) dz_δ(r₂) (``compensate = true``, the default), eq. (14) minus
@@ -153,6 +154,9 @@ class DisturbanceObserverController(StatefulController):
         self.fade_in = _validation.real(fade_in, f"{where}: fade_in", "a time ≥ 0 in s", minimum=0.0, strict=False)
         self.state_size = 5 * robot.nv + robot.nq + 1
         self._model, self._data = robot.model, robot.model.createData()
+        self._model0 = pin.Model(robot.model)  # the model without gravity: rnea = M̂ a + ĉ(v, v)
+        self._model0.gravity = pin.Motion.Zero()
+        self._data0 = self._model0.createData()
         self._flat = robot.nq == robot.nv
 
     # ------------------------------------------------------------------ the rule, once
@@ -166,12 +170,11 @@ class DisturbanceObserverController(StatefulController):
 
     def increment(self, q: np.ndarray, v_hat: np.ndarray, ref: Reference, state: np.ndarray, h: float) -> np.ndarray:
         """uₖ ``(nv,)`` (N·m) of the sampled form from the state of the previous sample (module)."""
-        nv, model, data = self.robot.nv, self._model, self._data
+        nv, model = self.robot.nv, self._model
         v_prev, q_bar = state[:nv], state[5 * nv : -1]
         q_m = q_bar - (0.5 * h) * v_prev if self._flat else pin.integrate(model, q_bar, -0.5 * h * v_prev)
         v_m = ref.v - (0.5 * h) * ref.a
-        u = pin.rnea(model, data, q_m, v_m, (v_hat - v_prev) / h).copy()
-        u -= pin.computeGeneralizedGravity(model, data, q_m)
+        u = pin.rnea(self._model0, self._data0, q_m, v_m, (v_hat - v_prev) / h).copy()  # M̂ a + ĉ, no Ĝ
         return u + 0.5 * (self.gravity(q) + state[2 * nv : 3 * nv]) - state[nv : 2 * nv]
 
     def smoothed(self, q: np.ndarray, v_hat: np.ndarray, state: np.ndarray, h: float) -> np.ndarray:
@@ -283,7 +286,7 @@ class DisturbanceObserverController(StatefulController):
         r = np.asarray(residual, dtype=float).reshape(-1, self.robot.nv)
         if len(r) == 0:
             return run
-        run._trace, run.peak, run.last = list(r), np.abs(r).max(axis=0), r[-1]
+        run._trace, run.peak, run.last = r, np.abs(r).max(axis=0), r[-1]  # type: ignore[assignment]
         if self.threshold is not None:  # the first sample over the threshold, as _watch finds it
             if self._whiten is None:
                 over = np.any(np.abs(r) > self.threshold, axis=1)
@@ -374,7 +377,7 @@ class _Run(StatefulRun):
 
     def series(self) -> dict[str, np.ndarray]:
         """``tau_d_hat``: the residual r₁ at every sample ``(samples, nv)`` (N·m)."""
-        return {"tau_d_hat": np.array(self._trace).reshape(len(self._trace), self._nv)}
+        return {"tau_d_hat": np.asarray(self._trace).reshape(len(self._trace), self._nv)}
 
     def _watch(self, t: float, r: np.ndarray, record: bool = True) -> None:
         if record:
