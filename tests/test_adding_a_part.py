@@ -37,6 +37,21 @@ def the_module() -> str:
     return code
 
 
+def tomls() -> dict[str, str]:
+    """The page's TOML blocks by the file name their first line gives (``# NAME.toml: …``)."""
+    out = {}
+    for block in fenced("toml"):
+        name = re.match(r"# (\S+\.toml):", block)
+        assert name, f"a TOML block of the page does not start with '# NAME.toml:': {block[:60]!r}"
+        out[name.group(1)] = block
+    return out
+
+
+def commands() -> list[str]:
+    """Every command of the page's bash blocks, in page order."""
+    return [line for block in fenced("bash") for line in block.strip().split("\n")]
+
+
 def the_registry_line() -> tuple[str, str]:
     """(name, "module:Class") of the page's registry line."""
     (line,) = [b for b in fenced("python") if re.fullmatch(r'\s*"\w+": "[\w.]+:\w+",\s*', b)]
@@ -74,26 +89,44 @@ def alpha_beta(y: np.ndarray, h: float, alpha: float, beta: float) -> np.ndarray
 def test_the_page_has_one_module_one_registry_line_one_file_and_its_commands() -> None:
     assert "class AlphaBetaObserver(Observer)" in the_module()
     assert the_registry_line() == ("alpha_beta", "armtrack.parts.observers.alpha_beta:AlphaBetaObserver")
-    (toml,) = fenced("toml")
-    assert 'type = "alpha_beta"' in toml
-    commands = fenced("bash")[0].split("\n")
-    assert commands[0].startswith("armtrack run alpha_beta.toml") and commands[1].startswith("armtrack track")
+    files = tomls()
+    assert list(files) == ["alpha_beta.toml", "alpha_beta_sweep.toml", "alpha_beta_compare.toml"]
+    assert 'type = "alpha_beta"' in files["alpha_beta.toml"]
+    assert '"observer.beta"' in files["alpha_beta_sweep.toml"]
+    assert 'type = "alpha_beta"' in files["alpha_beta_compare.toml"]
+    verbs = [shlex.split(c)[1] for c in commands()]
+    assert verbs == ["run", "track", "sweep", "compare"], verbs
     assert "adding-a-part" in (ROOT / "docs" / "index.md").read_text(encoding="utf-8")
 
 
 @pytest.mark.slow
 def test_the_experiment_file_and_the_commands_of_the_page_run(registered: tuple[str, type], tmp_path: Path) -> None:
     _, cls = registered
-    (toml,) = fenced("toml")
-    (tmp_path / "alpha_beta.toml").write_text(toml, encoding="utf-8")
-    for line in fenced("bash")[0].strip().split("\n"):
+    for name, text in tomls().items():
+        (tmp_path / name).write_text(text, encoding="utf-8")
+    for line in commands():
         argv = shlex.split(line)
         assert argv[0] == "armtrack"
+        if argv[1] in ("sweep", "compare"):  # one process: the registry line is patched in this one only
+            argv += ["--workers", "1"]
         assert main(argv[1:]) == 0, line
     run = json.loads((tmp_path / "armtrack-out" / "alpha_beta" / "summary.json").read_text(encoding="utf-8"))
     assert json.dumps(run).count("AlphaBetaObserver") >= 1
     track = (tmp_path / "armtrack-out" / "alpha_beta_track" / "summary.json").read_text(encoding="utf-8")
     assert '"alpha": 0.4' in track and '"beta": 0.08' in track
+
+    # the sweep ran the file at each β, and the comparison scored the tracker in both scenarios
+    import pandas as pd
+
+    sweep = pd.read_parquet(tmp_path / "armtrack-out" / "alpha_beta_sweep" / "results.parquet")
+    assert sorted(sweep["observer.beta"]) == [0.05, 0.1, 0.2] and set(sweep["status"]) == {"ok"}
+    assert np.all(np.isfinite(sweep["rms_tracking_error"]))
+    table = json.loads((tmp_path / "armtrack-out" / "alpha_beta_compare" / "comparison.json").read_text("utf-8"))
+    rows = [r for r in table["rows"] if r["scheme"] == "alpha_beta"]
+    assert {(r["scenario"], r["tuning"]) for r in rows} == {
+        (s, c) for s in ("sampled", "encoder") for c in ("same_bandwidth", "tuned")
+    }
+    assert all(np.isfinite(r["rms_error"]) and r["rms_error"] < 0.05 for r in rows), rows
 
     # the estimate of the file's run is the α–β recursion on its samples (no sensor stage: y = q)
     exp = load_experiment(tmp_path / "alpha_beta.toml")
@@ -134,3 +167,17 @@ def test_the_generic_forms_test_covers_the_new_observer(registered: tuple[str, t
     assert ("observer", name) in forms.registered()
     assert forms.other_parameters("observer", name) == {"alpha": 0.75, "beta": pytest.approx(0.15)}
     forms.test_per_run_batch_and_compiled_forms_agree(arm, "observer", name, which)
+
+
+@pytest.mark.slow
+def test_a_sweep_whose_runs_cannot_build_the_part_exits_7_with_the_reason(
+    registered: tuple[str, type], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A part registered at run time only (not in the package's registry file) is unknown to the
+    worker processes: every run stops on an error, and the sweep says so instead of exiting 0."""
+    for name, text in tomls().items():
+        (tmp_path / name).write_text(text, encoding="utf-8")
+    code = main(["sweep", "alpha_beta_sweep.toml", "--out", "armtrack-out/spawned", "--workers", "2", "--no-progress"])
+    assert code == 7
+    err = capsys.readouterr().err
+    assert "3 run(s) stopped on an error" in err and "unknown observer 'alpha_beta'" in err

@@ -26,7 +26,7 @@ def _no_python_remedy(text: str) -> None:
 
 
 def test_exit_codes_are_distinct_and_documented(capsys) -> None:
-    assert len(set(EXIT_CODES)) == len(EXIT_CODES) == 8
+    assert len(set(EXIT_CODES)) == len(EXIT_CODES) == 9
     with pytest.raises(SystemExit):
         main(["--help"])
     out = capsys.readouterr().out

@@ -119,7 +119,7 @@ def test_a_brief_unstable_passage_that_recovers_exits_0(tmp_path: Path, capsys) 
 def test_exit_codes_are_documented_in_help() -> None:
     text = build_parser().format_help()
     assert "    6  track/run: the sampled loop was predicted unstable (ρ ≥ 1) and the run's error grows" in text
-    assert set(EXIT_CODES) == {0, 1, 2, 3, 4, 5, 6, 130}
+    assert set(EXIT_CODES) == {0, 1, 2, 3, 4, 5, 6, 7, 130}
 
 
 def test_certify_refuses_a_reference_outside_the_limits(slide_arm_urdf: Path, tmp_path: Path, capsys) -> None:

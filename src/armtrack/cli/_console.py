@@ -27,6 +27,7 @@ EXIT_DIVERGED = 3
 EXIT_NOT_CERTIFIED = 4
 EXIT_WRITE_FAILED = 5
 EXIT_GROWING = 6
+EXIT_RUNS_FAILED = 7
 EXIT_INTERRUPTED = 130
 EXIT_CODES = {
     EXIT_OK: "success (certify: the report was written, certified or not, unless --strict)",
@@ -37,6 +38,8 @@ EXIT_CODES = {
     EXIT_WRITE_FAILED: "an output could not be written (e.g. a full disk); no file was left half-written",
     EXIT_GROWING: "track/run: the sampled loop was predicted unstable (ρ ≥ 1) and the run's error grows; "
     "the results were written and the verdict printed",
+    EXIT_RUNS_FAILED: "sweep: some runs stopped on an error (not a divergence); the other results were written, "
+    "the error messages are printed and in results.parquet's message column",
     EXIT_INTERRUPTED: "interrupted (Ctrl-C)",
 }
 

@@ -14,6 +14,7 @@ import logging
 import sys
 from pathlib import Path
 
+from armtrack.cli._console import EXIT_RUNS_FAILED
 from armtrack.errors import ConfigError
 
 _log = logging.getLogger(__name__)
@@ -94,7 +95,22 @@ def run(args: argparse.Namespace) -> int:
         f"{done.robot_seconds:g} robot-s, {done.robot_seconds_per_second:.1f} robot-s/s"
     )
     print(f"wrote {out / 'results.parquet'} and {out / 'study.json'}")
-    return 0
+    return _errors_reported(out, done.status_counts.get("error", 0))
+
+
+def _errors_reported(out: Path, n_errors: int) -> int:
+    """The exit code after a sweep: EXIT_RUNS_FAILED (and the distinct messages on stderr, at most
+    three) when runs stopped on an error, which is a setup to fix, not a result like a divergence."""
+    if not n_errors:
+        return 0
+    import pandas as pd
+
+    rows = pd.read_parquet(out / "results.parquet", columns=["status", "message"])
+    messages = rows.loc[rows["status"] == "error", "message"].drop_duplicates().tolist()
+    print(f"error: {n_errors} run(s) stopped on an error; the first distinct message(s):", file=sys.stderr)
+    for message in messages[:3]:
+        print(f"  {message}", file=sys.stderr)
+    return EXIT_RUNS_FAILED
 
 
 def _plot(args: argparse.Namespace) -> int:

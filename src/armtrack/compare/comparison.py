@@ -18,7 +18,7 @@ the executor or the number of workers.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -167,21 +167,8 @@ def _first_phase(c: Comparison) -> list[Chunk]:
 
 
 def _session(c: Comparison, most: int):
-    """The executor's session, or this process for one local worker."""
-    if c.executor == "local" and c.workers == 1:
-        return _InProcess()
+    """The executor's session (one local worker: this process)."""
     return make_executor(c.executor, workers=c.workers, scheduler=c.scheduler).session(most)
-
-
-class _InProcess:
-    def __enter__(self) -> _InProcess:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        return None
-
-    def map(self, task: Callable[[Any], Any], items: Iterable[Any]):
-        return (task(item) for item in items)
 
 
 def _run(session: Any, chunks: Sequence[Chunk], progress: Callable[[float], Any]) -> dict[tuple, dict]:

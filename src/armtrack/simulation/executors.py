@@ -12,7 +12,9 @@ on the executor or the number of workers.
 
 * :class:`LocalExecutor` — a pool of ``workers`` processes (default: every core this process
   may use), started with ``spawn``; the workers ignore SIGINT, and on Ctrl-C the parent
-  terminates them, so only the chunks in flight are lost.
+  terminates them, so only the chunks in flight are lost. ``workers=1`` runs the tasks in this
+  process, one after the other (no pool to start; a debugger or a part registered at run time
+  sees them).
 * :class:`DaskExecutor` — ``dask.distributed``: a :class:`~distributed.Client` connected to
   ``scheduler`` (``tcp://host:8786``) or to a :class:`~distributed.LocalCluster` of
   ``workers`` processes on 127.0.0.1. Each chunk is one task. A worker keeps the robots it
@@ -56,6 +58,7 @@ class LocalExecutor:
 
     def __init__(self, workers: int | None = None, tasks: int | None = None) -> None:
         self.workers = worker_count(workers, tasks=tasks)
+        self.in_process = workers is not None and self.workers == 1  # asked for one: this process
 
     def describe(self) -> dict[str, object]:
         return {"executor": self.name, "workers": self.workers}
@@ -69,6 +72,9 @@ class LocalExecutor:
     def session(self, most: int | None = None) -> Iterator[_PoolSession]:
         """One pool of processes for several :meth:`map` calls in a row (e.g. the two phases of a
         comparison), started once; ``most``: no more processes than that many items."""
+        if self.in_process:
+            yield _InProcessSession()
+            return
         n = self.workers if most is None else min(self.workers, max(1, most))
         with _environment(SINGLE_THREAD_ENV):
             pool = multiprocessing.get_context("spawn").Pool(n, _ignore_sigint)
@@ -145,6 +151,15 @@ class _PoolSession:
     def map(self, task: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Any]:
         """``task(item)`` for every item, yielded as they finish."""
         yield from self.pool.imap_unordered(task, items)
+
+
+class _InProcessSession:
+    """:meth:`LocalExecutor.session` of one worker: ``map`` in this process, in order."""
+
+    def map(self, task: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Any]:
+        """``task(item)`` for every item, one after the other."""
+        for item in items:
+            yield task(item)
 
 
 class _ClientSession:
