@@ -1,6 +1,9 @@
 """Every fenced shell block and Python snippet of the README and of the documentation pages runs,
-in page order (issue 13, §4; issue 23, item 7): the README's blocks twice in a row (a newcomer
-runs its commands again), each documentation page's once.
+in page order (issue 13, §4; issue 23, item 7), each block twice in a row (a newcomer runs its
+commands again: nothing a first run wrote may stop the second). A page's block that drives
+franky-sim runs once: each drive follows the simulated arm's clock (docs/drive.md's block takes
+about three minutes on a busy 2-core machine), and it writes through the same output folder,
+with ``--force``, as every command run twice here.
 
 The README's blocks run as the user runs them, each command in a process of its own. The pages'
 ``armtrack`` commands run in this process through :func:`armtrack.cli.main` (the same parser and
@@ -194,16 +197,21 @@ def test_every_block_of_the_readme_runs_twice_in_order(tmp_path: Path) -> None:
     _nothing_written_outside_armtrack_out(README, tmp_path)
 
 
+def _drives(block: Block) -> bool:
+    """Whether the block drives franky-sim (in real time)."""
+    return block.lang in SHELL and any("--franka-sim" in c for c in block.commands())
+
+
 def _realtime(page: Path):
     """A page whose blocks drive franky-sim runs in the group of the other drives (one at a time)."""
-    drives = any("--franka-sim" in c for b in runnable(page) if b.lang in SHELL for c in b.commands())
+    drives = any(_drives(b) for b in runnable(page))
     marks = [pytest.mark.xdist_group("realtime")] if drives else []
     return pytest.param(page, marks=marks, id=page.name)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("page", [_realtime(p) for p in PAGES[1:]])
-def test_every_block_of_the_page_runs_in_order(page: Path, tmp_path: Path, monkeypatch) -> None:
+def test_every_block_of_the_page_runs_twice_in_order(page: Path, tmp_path: Path, monkeypatch) -> None:
     shutil.copytree(ROOT / "examples", tmp_path / "examples")
     name = page.relative_to(ROOT).as_posix()
     todo = [b for b in runnable(page) if (name, b.code.strip()) not in RUN_ELSEWHERE]
@@ -211,7 +219,8 @@ def test_every_block_of_the_page_runs_in_order(page: Path, tmp_path: Path, monke
         pytest.skip(f"{page.name} has no block to run")
     monkeypatch.chdir(tmp_path)
     for block in todo:
-        first = _run_in_process(block) if block.lang in SHELL else _run_subprocess(block, tmp_path)
+        for _ in range(1 if _drives(block) else 2):
+            first = _run_in_process(block) if block.lang in SHELL else _run_subprocess(block, tmp_path)
         if page == DOCS / "paper.md" and block.code.strip() == "armtrack paper":
             check_paper_table(page, first[0])
     if page == DOCS / "compare.md":

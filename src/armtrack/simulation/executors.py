@@ -69,7 +69,7 @@ class LocalExecutor:
             yield from session.map(task, items)
 
     @contextlib.contextmanager
-    def session(self, most: int | None = None) -> Iterator[_PoolSession]:
+    def session(self, most: int | None = None) -> Iterator[_PoolSession | _InProcessSession]:
         """One pool of processes for several :meth:`map` calls in a row (e.g. the two phases of a
         comparison), started once; ``most``: no more processes than that many items."""
         if self.in_process:
