@@ -43,7 +43,7 @@ def _stateful(arm: Robot) -> list:
     return [
         DisturbanceObserverController(arm, bandwidth=20.0, threshold=50.0),
         IntegralBacksteppingController(arm, Lambda_I=2.0, limits=[30.0, 10.0]),
-        AdaptiveBacksteppingController(arm, gamma=0.5, friction_velocity=0.05),
+        AdaptiveBacksteppingController(arm, gamma=0.5, friction_velocity=0.05, leakage=2.0),
     ]
 
 
@@ -315,6 +315,7 @@ def test_torque_pulses_and_their_file_form(arm):
         (lambda a: IntegralBacksteppingController(a, limits=[1.0, -1.0]), "must be > 0"),
         (lambda a: AdaptiveBacksteppingController(a, gamma=-1.0), "gamma must be a finite number ≥ 0"),
         (lambda a: AdaptiveBacksteppingController(a, friction_velocity=0.0), "friction_velocity must be > 0"),
+        (lambda a: AdaptiveBacksteppingController(a, leakage=-1.0), "leakage must be a finite number ≥ 0"),
         (lambda a: BacksteppingFrictionFeedforward(a, damping="urdf"), "'model'"),
     ],
 )
@@ -421,3 +422,21 @@ def test_adaptive_parameters_converge_under_persistent_excitation(arm):
     err = np.linalg.norm(res.tracking_error, axis=1)
     first, last = (np.sqrt(np.mean(err[(res.t >= lo) & (res.t < hi)] ** 2)) for lo, hi in ((1.0, 6.0), (15.0, 20.0)))
     assert last < first / 2, (first, last)
+
+
+def test_leakage_stops_the_adaptive_drift_of_a_sampled_loop(arm):
+    """Exact model, 1 kHz, L_d = 1000, Case 2: the gradient law alone drifts (the hold's lag and
+    the observer's error correlate with the regressor) to over 10× eq. (14)'s error; with the
+    σ-modification (σ = 10 1/s) it stays within 1.1× of it, and θ̂ ends nearer the true θ⁰."""
+    kw = dict(t_final=5.0, mode="sampled")
+    obs = LinearVelocityObserver(arm, 1000.0)
+    paper = simulate(arm, paper_case(2), BacksteppingController(arm), obs, **kw).metrics(2.5).rms_tracking_error
+    runs = {}
+    for sigma in (0.0, 10.0):
+        ctrl = AdaptiveBacksteppingController(arm, leakage=sigma)
+        res = simulate(arm, paper_case(2), ctrl, obs, **kw)
+        theta = np.asarray(res.info["controller"]["parameters_end"])
+        runs[sigma] = (res.metrics(2.5).rms_tracking_error, np.linalg.norm(theta - ctrl.nominal))
+    assert runs[0.0][0] > 10.0 * paper
+    assert runs[10.0][0] < 1.1 * paper
+    assert runs[10.0][1] < runs[0.0][1]

@@ -129,6 +129,7 @@ COMPONENT_KEYS: dict[tuple[str, str], dict[str, tuple[str, str]]] = {
         "gamma": ("—", "adaptation rate of the inertial parameters"),
         "friction": ("—", "adapt viscous and Coulomb friction too"),
         "friction_velocity": ("rad/s (m/s)", "v_s of the smooth Coulomb law in the friction columns"),
+        "leakage": ("1/s", "σ-modification: the update leaks towards the model's parameters at this rate"),
     },
     ("controller", "computed_torque"): {
         "K_p": ("1/s²", "position gain of M(q)(q̈_d − K_d ė − K_p z1) + C q̂̇ + G"),

@@ -15,7 +15,7 @@ Friction adds per joint b_j q̇_r,j + f_c,j tanh(q̇_r,j / v_s) (on q̇_r, known
 the columns of identify's damping and friction). With θ = [π, b, f_c] ``(p,)``,
 
     τ   = Y_a(q, q̂̇, q̇_r, q̈_r) θ̂ − z1 − K1 (q̂̇ − q̇_r)            (14) with the model θ̂
-    θ̂̇  = −Γ Y_aᵀ (q̂̇ − q̇_r)                                     gradient law on ŝ = q̂̇ − q̇_r
+    θ̂̇  = −Γ Y_aᵀ (q̂̇ − q̇_r) − σ (θ̂ − θ⁰)                        gradient law on ŝ = q̂̇ − q̇_r
     θ̂  ← Π(θ̂)                                                    after every step
 
 Π projects onto the physically consistent set: each body's pseudo-inertia J(π_b) ``(4, 4)``
@@ -24,7 +24,11 @@ one batched ``eigvalsh`` per sample, an ``eigh`` only for a body outside), frict
 to ≥ 0. The Lyapunov argument (with q̇ it is Slotine–Li's) and what q̂̇ costs are in
 docs/derivations.md (section "Adaptive backstepping"). Γ = γ diag(g_i²), g_i a scale of each
 parameter (its nominal magnitude, at least 1e-2 of its kind's largest), so that one γ (1/(N·m·s))
-adapts masses and inertias at comparable rates.
+adapts masses and inertias at comparable rates. σ ≥ 0 (1/s, ``leakage``; default 0) is the
+σ-modification of Ioannou and Kokotović: a leak towards the model's parameters θ⁰ that bounds
+θ̂ when the error ŝ carries what no θ explains (in a sampled loop, the hold's lag and the
+observer's error correlate with the regressor and the plain gradient drifts); it trades the
+convergence θ̂ → θ for that bound (at rest θ̂ settles where Γ Y_aᵀ ŝ = −σ (θ̂ − θ⁰)).
 """
 
 from __future__ import annotations
@@ -82,10 +86,16 @@ class AdaptiveBacksteppingController(StatefulController):
         gamma: γ > 0, the adaptation gain (scaled per parameter, see the module); 0 freezes θ̂.
         friction: adapt b and f_c per joint (columns q̇_r and tanh(q̇_r / v_s)).
         friction_velocity: v_s (rad/s) of the Coulomb columns.
+        leakage: σ ≥ 0 (1/s), the σ-modification's leak towards the model's parameters θ⁰.
     """
 
     PARAMETERS = declare(
-        Lambda1=Kind.GAIN, K1=Kind.MASS_GAIN, gamma=Kind.NUMBER, friction=Kind.BOOL, friction_velocity=Kind.NUMBER
+        Lambda1=Kind.GAIN,
+        K1=Kind.MASS_GAIN,
+        gamma=Kind.NUMBER,
+        friction=Kind.BOOL,
+        friction_velocity=Kind.NUMBER,
+        leakage=Kind.NUMBER,
     )
 
     def __init__(
@@ -97,6 +107,7 @@ class AdaptiveBacksteppingController(StatefulController):
         gamma: float = 1.0,
         friction: bool = True,
         friction_velocity: float = DEFAULT_VELOCITY_SCALE,
+        leakage: float = 0.0,
     ) -> None:
         if isinstance(gamma, bool) or not np.isfinite(gamma) or gamma < 0:
             raise ConfigError(f"AdaptiveBacksteppingController: gamma must be a finite number ≥ 0, got {gamma!r}")
@@ -106,6 +117,11 @@ class AdaptiveBacksteppingController(StatefulController):
             raise ConfigError(
                 f"AdaptiveBacksteppingController: friction_velocity must be > 0 (rad/s), got {friction_velocity!r}"
             )
+        if isinstance(leakage, bool) or not np.isfinite(leakage) or leakage < 0:
+            raise ConfigError(
+                f"AdaptiveBacksteppingController: leakage must be a finite number ≥ 0 (1/s), got {leakage!r}"
+            )
+        self.leakage = float(leakage)
         model = robot.model
         self.robot, self.gamma, self.friction, self.v_s = robot, float(gamma), friction, float(friction_velocity)
         self.Lambda1, self.K1 = Gain.of(Lambda1, robot.nv, "Lambda1"), Gain.of(K1, robot.nv, "K1")
@@ -151,7 +167,12 @@ class AdaptiveBacksteppingController(StatefulController):
 
     def state_derivative(self, t, q, v_hat, ref, state, tau):
         _z1, v_r, s, a_r = self._errors(q, v_hat, ref)
-        return -self.rates * self.regressor(q, v_hat, v_r, a_r).T.dot(s)
+        return self.update(self.regressor(q, v_hat, v_r, a_r), s, state)
+
+    def update(self, Y: np.ndarray, s: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """θ̂̇ = −Γ Y_aᵀ ŝ − σ (θ̂ − θ⁰) ``(p,)`` from Y_a ``(nv, p)``, ŝ ``(nv,)`` and θ̂ ``(p,)``."""
+        grad = -self.rates * Y.T.dot(s)
+        return grad - self.leakage * (theta - self.nominal) if self.leakage > 0.0 else grad
 
     def state_step(self, t, q, v_hat, ref, state, tau, h):
         return self.project(state + h * self.state_derivative(t, q, v_hat, ref, state, tau))
@@ -185,6 +206,7 @@ class AdaptiveBacksteppingController(StatefulController):
             "gamma": self.gamma,
             "friction": self.friction,
             "friction_velocity": self.v_s,
+            "leakage": self.leakage,
             "parameters": self.state_size,
         }
 
@@ -213,7 +235,7 @@ class _Run(StatefulRun):
         ctrl: AdaptiveBacksteppingController = self.controller  # type: ignore[assignment]
         if self._Y is None or self._s is None:
             raise RuntimeError("advance() before torque(): the Period computes the torque of a sample first")
-        self.state = ctrl.project(self.state + self.h * (-ctrl.rates * self._Y.T.dot(self._s)))
+        self.state = ctrl.project(self.state + self.h * ctrl.update(self._Y, self._s, self.state))
         self.t = t + self.h
 
 
