@@ -233,7 +233,7 @@ class _Run(StatefulRun):
 
     def advance(self, t, y, ref, tau, ref_next, v_hat) -> None:
         ctrl: AdaptiveBacksteppingController = self.controller  # type: ignore[assignment]
-        if self._Y is None or self._s is None:
+        if self._Y is None or self._s is None or self.state is None:
             raise RuntimeError("advance() before torque(): the Period computes the torque of a sample first")
         self.state = ctrl.project(self.state + self.h * ctrl.update(self._Y, self._s, self.state))
         self.t = t + self.h
