@@ -81,7 +81,7 @@ if(NOT nanobind_FOUND OR NOT PINOCCHIO_INCLUDE_DIR OR NOT EIGEN_INCLUDE_DIR OR N
 endif()
 armtrack_build_note(TRUE "")
 
-nanobind_add_module(_armtrack_native NB_STATIC src/period.cpp src/loop.cpp src/serialize.cpp src/module.cpp)
+nanobind_add_module(_armtrack_native NB_STATIC src/period.cpp src/compensation.cpp src/loop.cpp src/serialize.cpp src/module.cpp)
 target_include_directories(_armtrack_native SYSTEM PRIVATE "${PINOCCHIO_INCLUDE_DIR}" "${EIGEN_INCLUDE_DIR}")
 target_link_libraries(_armtrack_native PRIVATE "${PINOCCHIO_LIBRARY}" "${BOOST_SERIALIZATION_LIBRARY}")
 # The definitions Pinocchio's own CMake package gives its users.
@@ -92,7 +92,7 @@ target_compile_definitions(_armtrack_native PRIVATE PINOCCHIO_ENABLE_TEMPLATE_IN
 # compiles in seconds; -O3 for its own arithmetic. No -march=native: Eigen's alignment would then
 # differ from the library's (a crash, not a speed-up).
 target_compile_options(_armtrack_native PRIVATE -O2)
-set_source_files_properties(src/period.cpp PROPERTIES COMPILE_OPTIONS "-O3")
+set_source_files_properties(src/period.cpp src/compensation.cpp PROPERTIES COMPILE_OPTIONS "-O3")
 # At run time the libraries are those of the installed `pin` wheel, next to this module in
 # site-packages.
 set_target_properties(_armtrack_native PROPERTIES INSTALL_RPATH "$ORIGIN/cmeel.prefix/lib" BUILD_WITH_INSTALL_RPATH OFF)

@@ -66,15 +66,51 @@ struct DisturbanceObserverForm {
   bool compensate;
   Vec deadband;  // (nv) N·m
 };
+// Integral backstepping (IntegralBacksteppingController): eq. (14) in its matrix form with the
+// integral ξ (nv, rad·s) of z1 in the reference velocity,
+//   q̇_r = q̇_d − Λ1 z1 − Λ_I ξ,  τ = M q̈_d + C(q, q̂̇) q̇_r + G − z1 − K1 s,
+//   ξ ← ξ + h ξ̇,  ξ̇_j = 0 where |u_j| ≥ limits_j and u_j z1_j < 0 (conditional integration), else z1_j
+// (u the commanded τ; ξ = 0 at the first sample; no limits: always integrate). A sampled-loop form only.
+struct IntegralBacksteppingForm {
+  Model model;
+  Mat Lambda1, K1, Lambda_I;  // Λ_I (nv, nv) 1/s²
+  std::optional<Vec> limits;  // (nv) N·m; none = integrate always
+};
+// Adaptive backstepping (AdaptiveBacksteppingController): eq. (14) on the adapted model θ̂ (p)
+// through the joint-torque regressor Y(q, w, α) (computeJointTorqueRegressor), with
+//   q̇_r = q̇_d − Λ1 z1,  s = q̂̇ − q̇_r,  q̈_r = q̈_d − Λ1 (q̂̇ − q̇_d),
+//   Y_a = [2 Y(q, (q̂̇ + q̇_r)/(2√2), q̈_r/2) − Y(q, (q̂̇ − q̇_r)/2, 0), diag(q̇_r), diag(tanh(q̇_r / v_s))]
+//   (the friction columns only with `friction`),  τ = Y_a θ̂ − z1 − K1 s,
+//   θ̂ ← Π(θ̂ − h rates ⊙ (Y_aᵀ s)),  θ̂ = nominal at the first sample,
+// Π: each body's pseudo-inertia J (4×4) with its eigenvalues raised to at least floor_b (where the
+// smallest is below it), then the friction parameters ≥ 0. A sampled-loop form only.
+struct AdaptiveBacksteppingForm {
+  Model model;
+  Mat Lambda1, K1;
+  bool friction;
+  double friction_velocity;  // v_s, rad/s
+  Vec nominal;               // θ̂(0) (p): 10 per body (Pinocchio's order), then b, f_c (nv each)
+  Vec rates;                 // γ g_i² (p), 1/(N·m·s) times the parameters' units squared
+  Vec floor;                 // (bodies) the pseudo-inertias' eigenvalue floors
+};
 using ControlLaw = std::variant<BacksteppingForm, SlotineLiForm, ComputedTorqueForm, PDGravityForm,
-                                DisturbanceObserverForm>;
+                                DisturbanceObserverForm, IntegralBacksteppingForm, AdaptiveBacksteppingForm>;
 // A law behind effort limits: τ_j = clip(τ_j, ±limits_j).
 struct TorqueLimitedForm {
   ControlLaw controller;
   Vec limits;
 };
+// A law plus the friction model's torque on the reference velocity (FrictionCompensated):
+//   τ = τ_law + damping ⊙ q̇_d + friction ⊙ tanh(q̇_d / friction_velocity)
+// (the plant's and the identification's smooth law, evaluated on q̇_d, not on q̂̇).
+struct FrictionFeedforwardForm {
+  ControlLaw controller;
+  Vec damping, friction;     // (nv) N·m·s/rad, N·m
+  double friction_velocity;  // v_s, rad/s
+};
 using ControllerForm = std::variant<BacksteppingForm, SlotineLiForm, ComputedTorqueForm, PDGravityForm,
-                                    TorqueLimitedForm, DisturbanceObserverForm>;
+                                    TorqueLimitedForm, DisturbanceObserverForm, FrictionFeedforwardForm,
+                                    IntegralBacksteppingForm, AdaptiveBacksteppingForm>;
 
 // ---------------------------------------------------------------------- observers
 // State: q̂ (nq) and, for the second-order observers, a velocity part (nv).

@@ -31,6 +31,17 @@ void square(const char* what, const Mat& m, Eigen::Index nv, bool optional = fal
                                 std::to_string(m.cols()) + ")");
 }
 
+// The adaptive form's sizes: p = 10 per body (+ 2 nv with friction) parameters, one floor per body.
+void check_adaptive(const AdaptiveBacksteppingForm& f, Eigen::Index nv) {
+  square("AdaptiveBacksteppingForm.Lambda1", f.Lambda1, nv);
+  square("AdaptiveBacksteppingForm.K1", f.K1, nv);
+  const Eigen::Index bodies = f.model.model->njoints - 1, p = 10 * bodies + (f.friction ? 2 * nv : 0);
+  sized("AdaptiveBacksteppingForm.nominal", f.nominal.size(), p);
+  sized("AdaptiveBacksteppingForm.rates", f.rates.size(), p);
+  sized("AdaptiveBacksteppingForm.floor", f.floor.size(), bodies);
+  if (!(f.friction_velocity > 0)) throw std::invalid_argument("AdaptiveBacksteppingForm: friction_velocity > 0");
+}
+
 void check_law(const ControlLaw& law, Eigen::Index nv) {
   std::visit(
       [nv](const auto& f) {
@@ -46,12 +57,38 @@ void check_law(const ControlLaw& law, Eigen::Index nv) {
           square("DisturbanceObserverForm.K1", f.K1, nv);
           sized("DisturbanceObserverForm.bandwidth", f.bandwidth.size(), nv);
           sized("DisturbanceObserverForm.deadband", f.deadband.size(), nv);
+        } else if constexpr (std::is_same_v<T, IntegralBacksteppingForm>) {
+          square("IntegralBacksteppingForm.Lambda1", f.Lambda1, nv);
+          square("IntegralBacksteppingForm.K1", f.K1, nv);
+          square("IntegralBacksteppingForm.Lambda_I", f.Lambda_I, nv);
+          if (f.limits) sized("IntegralBacksteppingForm.limits", f.limits->size(), nv);
+        } else if constexpr (std::is_same_v<T, AdaptiveBacksteppingForm>) {
+          check_adaptive(f, nv);
         } else {
           square("K_p", f.K_p, nv);
           square("K_d", f.K_d, nv);
         }
       },
       law);
+}
+
+bool has_own_state(const ControlLaw& law) {
+  return std::holds_alternative<DisturbanceObserverForm>(law) || std::holds_alternative<IntegralBacksteppingForm>(law) ||
+         std::holds_alternative<AdaptiveBacksteppingForm>(law);
+}
+
+// The law a wrapper (limits, friction feed-forward) holds, or the form itself.
+ControlLaw law_of(const ControllerForm& form) {
+  return std::visit(
+      [](const auto& f) -> ControlLaw {
+        using T = std::decay_t<decltype(f)>;
+        if constexpr (std::is_same_v<T, TorqueLimitedForm> || std::is_same_v<T, FrictionFeedforwardForm>) {
+          return f.controller;
+        } else {
+          return f;
+        }
+      },
+      form);
 }
 
 void check_observer(const ObserverForm& obs, Eigen::Index nv, bool sampled) {
@@ -82,17 +119,27 @@ void check_observer(const ObserverForm& obs, Eigen::Index nv, bool sampled) {
 }  // namespace
 
 const Model& model_of(const ControllerForm& form) {
-  if (const auto* lim = std::get_if<TorqueLimitedForm>(&form))
-    return std::visit([](const auto& f) -> const Model& { return f.model; }, lim->controller);
+  const auto inner = [](const ControlLaw& law) -> const Model& {
+    return std::visit([](const auto& f) -> const Model& { return f.model; }, law);
+  };
+  if (const auto* lim = std::get_if<TorqueLimitedForm>(&form)) return inner(lim->controller);
+  if (const auto* ff = std::get_if<FrictionFeedforwardForm>(&form)) return inner(ff->controller);
   return std::visit(
       [](const auto& f) -> const Model& {
-        if constexpr (std::is_same_v<std::decay_t<decltype(f)>, TorqueLimitedForm>) {
+        using T = std::decay_t<decltype(f)>;
+        if constexpr (std::is_same_v<T, TorqueLimitedForm> || std::is_same_v<T, FrictionFeedforwardForm>) {
           throw std::logic_error("unreachable");
         } else {
           return f.model;
         }
       },
       form);
+}
+
+Eigen::Index controller_state_size(const ControllerForm& form) {
+  if (const auto* f = std::get_if<IntegralBacksteppingForm>(&form)) return f->Lambda1.rows();
+  if (const auto* f = std::get_if<AdaptiveBacksteppingForm>(&form)) return f->nominal.size();
+  return 0;
 }
 
 const Model& model_of(const ObserverForm& form) {
@@ -103,19 +150,19 @@ void check_forms(const Setup& setup, const ControllerForm& ctrl, const ObserverF
   const Eigen::Index nv = setup.plant_model->nv;
   if (model_of(ctrl).model.get() != setup.ctrl_model.get() || model_of(obs).model.get() != setup.obs_model.get())
     throw std::invalid_argument("the runs' controllers (or observers) run on different models; one model each");
-  if (const auto* lim = std::get_if<TorqueLimitedForm>(&ctrl)) {
-    check_law(lim->controller, nv);
-    sized("TorqueLimitedForm.limits", lim->limits.size(), nv);
-  } else {
-    std::visit(
-        [nv](const auto& f) {
-          if constexpr (!std::is_same_v<std::decay_t<decltype(f)>, TorqueLimitedForm>) check_law(f, nv);
-        },
-        ctrl);
+  const ControlLaw law = law_of(ctrl);
+  check_law(law, nv);
+  if (const auto* lim = std::get_if<TorqueLimitedForm>(&ctrl)) sized("TorqueLimitedForm.limits", lim->limits.size(), nv);
+  if (const auto* ff = std::get_if<FrictionFeedforwardForm>(&ctrl)) {
+    sized("FrictionFeedforwardForm.damping", ff->damping.size(), nv);
+    sized("FrictionFeedforwardForm.friction", ff->friction.size(), nv);
+    if (!(ff->friction_velocity > 0)) throw std::invalid_argument("FrictionFeedforwardForm: friction_velocity > 0");
+    if (has_own_state(law)) throw std::invalid_argument("FrictionFeedforwardForm: wraps a law without a state");
   }
   check_observer(obs, nv, sampled);
-  if (!sampled && std::holds_alternative<DisturbanceObserverForm>(ctrl))
-    throw std::invalid_argument("DisturbanceObserverForm: a sampled-loop form (continuous mode integrates its state)");
+  if (!sampled && has_own_state(law))
+    throw std::invalid_argument("a controller with a state of its own: a sampled-loop form (continuous mode "
+                                "integrates its state in Python)");
 }
 
 void run_batch(const Setup& setup, const RunIn* in, RunOut* out, long n_runs, int threads) {
@@ -177,7 +224,7 @@ OnlineStep::OnlineStep(const Setup& setup, const ControllerForm& ctrl, const Obs
     : impl_(std::make_unique<Impl>(setup, n, q_ref, v_ref, a_ref)), nq_(setup.ctrl_model->nq) {
   if (std::holds_alternative<TrueVelocityForm>(obs))
     throw std::invalid_argument("OnlineStep: a true-velocity observer needs the plant's q̇, which an online loop lacks");
-  if (std::holds_alternative<DisturbanceObserverForm>(ctrl))
+  if (has_own_state(law_of(ctrl)))
     throw std::invalid_argument("OnlineStep: a controller with a state of its own runs online in Python");
   impl_->period.configure(ctrl, obs);
 }

@@ -5,11 +5,13 @@
 //   estimate   q̂̇_k from y_k and the observer state (forms.hpp: eq. 15, dirty derivative,
 //              backward difference, Kalman, high-gain, true velocity, model-based)
 //   torque     u_k from y_k, q̂̇_k and the reference (eq. 14, Slotine–Li, computed torque,
-//              PD + gravity, eq. 14 minus a disturbance observer's residual; optionally clipped
-//              at the controller's own limits)
+//              PD + gravity, eq. 14 minus a disturbance observer's residual, integral and
+//              adaptive backstepping; optionally plus a friction feed-forward on q̇_d or
+//              clipped at the controller's own limits)
 //   actuate    w = u_{max(k−d_a, 0)},  r = clip(w, τ_{k−1} ± ρ h),  τ_k = clip(r, ±τ_max)
 //   observer   its discrete rule over [t_k, t_k+1) (the measurement and τ_k held), then a
-//              stateful controller's (the disturbance observer's σ)
+//              stateful controller's (the disturbance observer's σ, the integral ξ, the
+//              adapted parameters θ̂)
 //   plant      (q, q̇)_{k+1}: `substeps` RK4 steps of q̈ = ABA(q, q̇, τ_k − τ_f(q̇) + τ_ext), τ held,
 //              τ_f(q̇) = b q̇ + f_c tanh(q̇ / v_s)  (viscous + smooth Coulomb friction);
 //              ABA in Pinocchio's WORLD convention (about 13 % faster than LOCAL, the Python
@@ -71,7 +73,15 @@ struct RunOut {
   // a stateful controller's series at every sample k = 0 … n_steps ((n_steps+1, nv)): the
   // disturbance observer's residual r_k (N·m); nullptr = not recorded
   double* residual = nullptr;
+  // a compensating controller's state after its last period (controller_state_size numbers: the
+  // integral ξ, the adapted θ̂), nullptr = not returned; the periods it advanced, and of those the
+  // periods in which the integral held a joint (conditional integration)
+  double* controller_state = nullptr;
+  long controller_steps = 0, controller_events = 0;
 };
+
+// The size of the state a run returns in RunOut::controller_state for this form (0: none).
+Eigen::Index controller_state_size(const ControllerForm& form);
 
 // Runs many sampled loops on `threads` threads (each run on one thread; results independent of the count).
 void run_batch(const Setup& setup, const RunIn* in, RunOut* out, long n_runs, int threads);

@@ -73,6 +73,20 @@ void bind_forms(nb::module_& mod) {
             f("model", &DisturbanceObserverForm::model), f("Lambda1", &DisturbanceObserverForm::Lambda1),
             f("K1", &DisturbanceObserverForm::K1), f("bandwidth", &DisturbanceObserverForm::bandwidth),
             f("compensate", &DisturbanceObserverForm::compensate), f("deadband", &DisturbanceObserverForm::deadband));
+  bind_form(mod, "IntegralBacksteppingForm", "eq. (14) with an integral of z1, conditional integration",
+            f("model", &IntegralBacksteppingForm::model), f("Lambda1", &IntegralBacksteppingForm::Lambda1),
+            f("K1", &IntegralBacksteppingForm::K1), f("Lambda_I", &IntegralBacksteppingForm::Lambda_I),
+            f("limits", &IntegralBacksteppingForm::limits));
+  bind_form(mod, "AdaptiveBacksteppingForm", "eq. (14) on parameters adapted through the regressor",
+            f("model", &AdaptiveBacksteppingForm::model), f("Lambda1", &AdaptiveBacksteppingForm::Lambda1),
+            f("K1", &AdaptiveBacksteppingForm::K1), f("friction", &AdaptiveBacksteppingForm::friction),
+            f("friction_velocity", &AdaptiveBacksteppingForm::friction_velocity),
+            f("nominal", &AdaptiveBacksteppingForm::nominal), f("rates", &AdaptiveBacksteppingForm::rates),
+            f("floor", &AdaptiveBacksteppingForm::floor));
+  bind_form(mod, "FrictionFeedforwardForm", "a law plus friction fed forward on the reference velocity",
+            f("controller", &FrictionFeedforwardForm::controller), f("damping", &FrictionFeedforwardForm::damping),
+            f("friction", &FrictionFeedforwardForm::friction),
+            f("friction_velocity", &FrictionFeedforwardForm::friction_velocity));
   bind_form(mod, "TorqueLimitedForm", "a law behind effort limits", f("controller", &TorqueLimitedForm::controller),
             f("limits", &TorqueLimitedForm::limits));
   bind_form(mod, "LinearObserverForm", "eq. (15)", f("model", &LinearObserverForm::model),
@@ -156,7 +170,7 @@ void add_stages(Setup& s, const std::optional<PinocchioPlantForm>& plant, const 
 // The per-run inputs and outputs of a batch, as views into the caller's arrays.
 struct Arrays {
   InArray q_ref, v_ref, a_ref, noise, q0, v0, q_hat0, theta0;
-  Array q, v, q_hat, v_hat, tau, x_end, v_end, state_end, residual;
+  Array q, v, q_hat, v_hat, tau, x_end, v_end, state_end, residual, controller_state;
 };
 
 void bind_runs(const Setup& setup, Arrays& a, long n_runs, bool shared_ref, long n_steps,
@@ -175,6 +189,8 @@ void bind_runs(const Setup& setup, Arrays& a, long n_runs, bool shared_ref, long
   double *otau = ptr(a.tau, n * rows * nv, "tau"), *se = ptr(a.state_end, n * (nq + nv), "state_end");
   double *xe = ptr(a.x_end, n * nv, "x_end"), *ve = ptr(a.v_end, n * nv, "v_end");
   double* res = ptr(a.residual, n * s * nv, "residual", true);
+  const size_t p = static_cast<size_t>(controller_state_size(ctrls[0]));
+  double* cs = ptr(a.controller_state, n * p, "controller_state", true);
   in.resize(n);
   out.resize(n);
   for (size_t i = 0; i < n; ++i) {
@@ -194,11 +210,12 @@ void bind_runs(const Setup& setup, Arrays& a, long n_runs, bool shared_ref, long
     ro.v_end = ve + i * nv;
     ro.state_end = se + i * (nq + nv);
     ro.residual = res == nullptr ? nullptr : res + i * s * nv;
+    ro.controller_state = cs == nullptr ? nullptr : cs + i * p;
   }
 }
 
 nb::dict counters(const std::vector<RunOut>& out) {
-  nb::list rows, div, samples, sat, sat_e, rate, err;
+  nb::list rows, div, samples, sat, sat_e, rate, err, steps, events;
   for (const RunOut& o : out) {
     rows.append(o.rows);
     div.append(o.diverged_step);
@@ -207,6 +224,8 @@ nb::dict counters(const std::vector<RunOut>& out) {
     sat_e.append(o.saturated_entries);
     rate.append(o.rate_limited_samples);
     err.append(o.sensor_max_error);
+    steps.append(o.controller_steps);
+    events.append(o.controller_events);
   }
   nb::dict d;
   d["rows"] = rows;
@@ -216,6 +235,8 @@ nb::dict counters(const std::vector<RunOut>& out) {
   d["saturated_entries"] = sat_e;
   d["rate_limited_samples"] = rate;
   d["sensor_max_error"] = err;
+  d["controller_steps"] = steps;
+  d["controller_events"] = events;
   return d;
 }
 
@@ -238,13 +259,13 @@ void bind_entry_points(nb::module_& mod) {
          const std::optional<ActuatorForm>& actuator, const LoopSettings& settings, long n_runs, bool shared_ref,
          long n_steps, InArray q_ref, InArray v_ref, InArray a_ref, InArray noise, InArray q0, InArray v0,
          InArray q_hat0, InArray theta0, Array q, Array v, Array q_hat, Array v_hat, Array tau, Array x_end,
-         Array v_end, Array state_end, Array residual, int threads) {
+         Array v_end, Array state_end, Array residual, Array controller_state, int threads) {
         if (n_runs < 1 || n_steps < 0) throw std::invalid_argument("n_runs ≥ 1 and n_steps ≥ 0 are required");
         if (controllers.empty() || observers.empty()) throw std::invalid_argument("no controller or observer form");
         Setup setup = make_setup(plant.model, model_of(controllers[0]), model_of(observers[0]), settings);
         add_stages(setup, plant, sensor, actuator);
         Arrays a{q_ref, v_ref,  a_ref, noise, q0,    v0,    q_hat0,    theta0,
-                 q,     v,      q_hat, v_hat, tau,   x_end, v_end, state_end, residual};
+                 q,     v,      q_hat, v_hat, tau,   x_end, v_end, state_end, residual, controller_state};
         std::vector<RunIn> in;
         std::vector<RunOut> out;
         bind_runs(setup, a, n_runs, shared_ref, n_steps, controllers, observers, in, out);
@@ -259,11 +280,12 @@ void bind_entry_points(nb::module_& mod) {
       nb::arg("q_ref"), nb::arg("v_ref"), nb::arg("a_ref"), nb::arg("noise"), nb::arg("q0"), nb::arg("v0"),
       nb::arg("q_hat0"), nb::arg("theta0"), nb::arg("q"), nb::arg("v"), nb::arg("q_hat"), nb::arg("v_hat"),
       nb::arg("tau"), nb::arg("x_end"), nb::arg("v_end"), nb::arg("state_end"), nb::arg("residual"),
-      nb::arg("threads"),
+      nb::arg("controller_state"), nb::arg("threads"),
       "Runs n_runs sampled loops (one per thread at a time; one controller and observer form for all runs or "
       "one per run) and writes the recorded rows into q, v, q_hat, v_hat, tau ((n_runs, rows, nv)) and, when "
-      "residual is not empty, a disturbance observer's residual at every sample ((n_runs, n_steps + 1, nv)); "
-      "returns the per-run counters.");
+      "residual is not empty, a disturbance observer's residual at every sample ((n_runs, n_steps + 1, nv)) "
+      "and, when controller_state is not empty, a compensating controller's state after the run ((n_runs, "
+      "its size): the integral, the adapted parameters); returns the per-run counters.");
   nb::class_<NativeOnline>(mod, "OnlineStep")
       .def(
           "__init__",

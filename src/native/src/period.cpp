@@ -71,9 +71,11 @@ Period::Period(const Setup& s)
 void Period::configure(const ControllerForm& ctrl, const ObserverForm& obs) {
   const auto* limited = std::get_if<TorqueLimitedForm>(&ctrl);
   clip_ = limited != nullptr ? limited->limits : Vec();
+  configure_feedforward(std::get_if<FrictionFeedforwardForm>(&ctrl));
   const ControlLaw law = std::visit(
       [](const auto& f) -> ControlLaw {
-        if constexpr (std::is_same_v<std::decay_t<decltype(f)>, TorqueLimitedForm>) {
+        using T = std::decay_t<decltype(f)>;
+        if constexpr (std::is_same_v<T, TorqueLimitedForm> || std::is_same_v<T, FrictionFeedforwardForm>) {
           return f.controller;
         } else {
           return f;
@@ -105,7 +107,8 @@ void Period::configure(const ControllerForm& ctrl, const ObserverForm& obs) {
                           dob_compensate_ = f.compensate;
                           dob_dead_ = f.deadband;
                           dob_has_dead_ = (f.deadband.array() != 0.0).any();
-                        }},
+                        },
+                        [&](const auto& f) { configure_compensation(f); }},  // integral, adaptive
              law);
   obs_ = static_cast<Obs>(obs.index());
   exact_ = false;
@@ -207,9 +210,12 @@ const Vec& Period::torque(const Vec& y, const Vec& q_d, const CRef& v_d, const C
     u_ -= tmp_;
   } else if (law_ == Law::disturbance_observer) {
     dob_torque(y, v_d, a_d);
+  } else if (law_ >= Law::integral_backstepping) {
+    compensation_torque(y, v_d, a_d);
   } else {
     other_torque(y, v_d, a_d);
   }
+  if (comp_.feedforward) add_feedforward(v_d);
   if (clip_.size() > 0) clip(u_, clip_);
   return u_;
 }
@@ -316,7 +322,7 @@ void Period::other_torque(const Vec& y, const CRef& v_d, const CRef& a_d) {
       g2_.apply(arg2_, tmp_);
       u_ -= tmp_;
       break;
-    case Law::backstepping:
+    default:  // backstepping and the laws of their own (torque())
       break;
   }
 }
@@ -466,7 +472,9 @@ void Period::run(const RunIn& in, RunOut& out) {
   x_.setZero();
   last_.setZero();
   dob_started_ = false;
+  start_compensation();
   out.rows = 0;
+  out.controller_steps = out.controller_events = 0;
   out.diverged_step = -1;
   const double dt = settings_.h / settings_.substeps;
   const ConstRowMap q_ref(in.q_ref, n_steps + 1, nq_), v_ref(in.v_ref, n_steps + 1, nv_),
@@ -484,6 +492,7 @@ void Period::run(const RunIn& in, RunOut& out) {
     if (exact_) q_next_ = q_ref.row(k + 1).transpose();
     advance(y, q_d_, q_next_, tau);
     if (law_ == Law::disturbance_observer) dob_advance(tau);
+    compensation_advance(out);
     for (int i = 0; i < settings_.substeps; ++i) rk4(tau, dt);
     if (!inside()) {
       out.diverged_step = k;
@@ -494,6 +503,7 @@ void Period::run(const RunIn& in, RunOut& out) {
   Eigen::Map<Vec>(out.v_end, nv_) = v_;
   Eigen::Map<Vec>(out.state_end, nq_) = state_;
   Eigen::Map<Vec>(out.state_end + nq_, nv_) = sv_;
+  write_compensation(out);
 }
 
 void Period::online_start(const Vec& q_hat0) {

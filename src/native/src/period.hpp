@@ -48,13 +48,38 @@ struct Gain {
   }
 };
 
+// The compensating controllers' gains, state and work vectors (their arithmetic: compensation.cpp).
+struct Compensation {
+  Gain gain_i;                 // Λ_I (integral)
+  Vec limits;                  // τ_max for the conditional integration, empty = integrate always
+  Vec xi, rate;                // ξ (nv) and ξ̇ of the last sample
+  bool frozen = false;         // a joint of the last sample stopped integrating
+  bool friction = false;       // adaptive: b and f_c among the parameters
+  double v_s = 1.0;            // adaptive: v_s of the Coulomb columns (rad/s)
+  Vec nominal, rates, floor;   // adaptive: θ̂(0) (p), γ g² (p), the bodies' eigenvalue floors
+  Vec theta, grad, tanh_r;     // θ̂ (p), Y_aᵀ s (p), tanh(q̇_r / v_s) (nv)
+  Mat Y;                       // Y_a (nv, p)
+  Eigen::Index bodies = 0;
+  bool feedforward = false;    // friction feed-forward on q̇_d
+  Vec damping, coulomb;        // its b, f_c (nv)
+  double ff_v_s = 1.0;         // its v_s (rad/s)
+};
+
 // Pinocchio's algorithms are called with the argument types its library instantiates
 // (Eigen::Ref<const VectorXd> for the dynamics, VectorXd for the configuration operations), so
 // this unit links to them instead of instantiating them again (build time and memory).
 using CRef = Eigen::Ref<const Vec>;
 
 // The laws and observers of forms.hpp, as the period dispatches on them.
-enum class Law { backstepping, slotine_li, computed_torque, pd_gravity, disturbance_observer };
+enum class Law {
+  backstepping,
+  slotine_li,
+  computed_torque,
+  pd_gravity,
+  disturbance_observer,
+  integral_backstepping,
+  adaptive_backstepping
+};
 enum class Obs { linear, dirty_derivative, backward_difference, kalman, high_gain, true_velocity, model_based };
 
 class Period {
@@ -77,10 +102,11 @@ class Period {
   // The continuous right-hand side (ContinuousRhs) at y = (x, q̇, s), from q0 and q̂0.
   Eigen::Index tangent_size() const { return has_velocity_part() ? 2 * nv_ : nv_; }
   bool has_continuous_form() const {
-    return obs_ != Obs::kalman && obs_ != Obs::backward_difference && law_ != Law::disturbance_observer;
+    return obs_ != Obs::kalman && obs_ != Obs::backward_difference && !stateful();
   }
-  // Whether the controller has a state of its own (the disturbance observer's σ, β_prev).
-  bool stateful() const { return law_ == Law::disturbance_observer; }
+  // Whether the controller has a state of its own (the disturbance observer's σ, β_prev; the
+  // integral ξ; the adapted θ̂).
+  bool stateful() const { return law_ >= Law::disturbance_observer; }
   void continuous_rhs(const Vec& q0, const Vec& q_hat0, const double* y, const double* th_d, const double* v_d,
                       const double* a_d, double* ydot);
   // What continuous mode records at y (ContinuousRhs::record): q̂̇, τ and q̂ as θ0 + x − (q ⊖ q̂).
@@ -102,6 +128,19 @@ class Period {
   void dob_torque(const Vec& y, const CRef& v_d, const CRef& a_d);
   // Its state's rule over one period with τ held.
   void dob_advance(const Vec& tau);
+  // The compensating controllers (compensation.cpp): their gains from a form, their state at
+  // the start of a run and after it, their laws into u_ (z1 computed) and their rules over a
+  // period; the friction feed-forward on q̇_d added to u_.
+  void configure_compensation(const IntegralBacksteppingForm& f);
+  void configure_compensation(const AdaptiveBacksteppingForm& f);
+  void configure_feedforward(const FrictionFeedforwardForm* f);
+  void start_compensation();
+  void compensation_torque(const Vec& y, const CRef& v_d, const CRef& a_d);
+  void compensation_advance(RunOut& out);
+  void write_compensation(RunOut& out) const;
+  void add_feedforward(const CRef& v_d);
+  void adaptive_regressor(const Vec& y, const Vec& a_r);
+  void project(Vec& theta);
   const Vec& actuate(long k, RunOut& out);
   // The observer's rule over one period: y and τ held, q_d and q_next the reference's q at
   // both ends (the exact rule's), e = y ⊖ q̂ from the last estimate().
@@ -130,6 +169,7 @@ class Period {
   Vec dob_k_, dob_dead_;  // the disturbance observer's bandwidth (nv, 1/s) and dead band (nv, N·m)
   bool dob_compensate_ = false, dob_started_ = false, dob_has_dead_ = false;
   Vec sigma_, beta_, beta_prev_, p_, r_;  // its state σ, β_prev; β, p̂ and r of the last sample
+  Compensation comp_;  // integral and adaptive backstepping, friction feed-forward
   // observer
   Obs obs_ = Obs::linear;
   bool exact_ = false;
