@@ -21,6 +21,7 @@ from armtrack.models.friction import FrictionModel
 from armtrack.models.identified import load_identified
 from armtrack.parts.controllers import BacksteppingController, FrictionCompensated
 from armtrack.reference import Reference
+from armtrack.simulation import native
 from armtrack.trajectories import FourierSeries
 
 # on one worker (`make test` distributes with --dist loadgroup, one test at a time otherwise):
@@ -149,8 +150,15 @@ def test_model_identified_feeds_the_friction_forward(paper, paper_folder):
     )
     assert np.allclose(ctrl.torque(0.0, q, v_hat, ref), expected, atol=1e-12)
     res = exp.simulate()
-    assert res.info["sample_period"]["implementation"] == "python"
-    assert "FrictionCompensated has no compiled form" in res.info["sample_period"]["reason"]
+    with native.disabled():
+        python = exp.simulate()
+    assert python.info["sample_period"]["implementation"] == "python"
+    if native.module() is None:  # without the extension the Python path runs, and says why
+        assert res.info["sample_period"]["implementation"] == "python"
+        return
+    # the compiled form (the law's plus the same τ_f on q̇_d) gives the Python run's numbers
+    assert res.info["sample_period"]["implementation"] == "compiled"
+    assert float(np.max(np.abs(res.q - python.q))) <= 1e-12
 
 
 def test_welded_links_stay_as_the_urdf_says(panda, tmp_path):

@@ -17,6 +17,7 @@ import pytest
 
 from armtrack import Robot
 from armtrack.errors import ConfigError
+from armtrack.models.friction import FrictionModel
 from armtrack.parts import compiled
 from armtrack.parts.actuators import Actuator
 from armtrack.parts.controllers import (
@@ -26,8 +27,11 @@ from armtrack.parts.controllers import (
     SlotineLiController,
     TorqueLimited,
 )
+from armtrack.parts.controllers.adaptive import AdaptiveBacksteppingController
 from armtrack.parts.controllers.backstepping import FORMS
 from armtrack.parts.controllers.disturbance_observer import DisturbanceObserverController
+from armtrack.parts.controllers.feedforward import BacksteppingFrictionFeedforward, FrictionCompensated
+from armtrack.parts.controllers.integral import IntegralBacksteppingController
 from armtrack.parts.observers import (
     BackwardDifferenceObserver,
     DirtyDerivativeObserver,
@@ -72,6 +76,9 @@ def _parts(robot: Robot) -> list[tuple[object, object]]:
         PDGravityController(robot),
         TorqueLimited(ctrl, [60.0, 20.0]),
         DisturbanceObserverController(robot, bandwidth=[40.0, 60.0], compensate=False),
+        BacksteppingFrictionFeedforward(robot, damping=0.1, friction=[0.2, 0.3], friction_velocity=0.05),
+        IntegralBacksteppingController(robot, Lambda_I=2.0, limits=[60.0, 20.0]),
+        AdaptiveBacksteppingController(robot, gamma=2.0),
         LinearVelocityObserver(robot, discretization="exact"),
         DirtyDerivativeObserver(robot),
         BackwardDifferenceObserver(robot, 1000.0),
@@ -184,9 +191,87 @@ def test_subclasses_that_change_the_rule_have_no_compiled_form(paper: Robot) -> 
         def step(self, t, q, ref, state, tau, dt, ref_next, *, v_hat=None):
             return state
 
+    class Leaky(IntegralBacksteppingController):
+        def integrand(self, z1, u):
+            return 0.5 * super().integrand(z1, u)
+
+    class Unprojected(AdaptiveBacksteppingController):
+        def project(self, theta):
+            return theta
+
+    class Doubled(BacksteppingFrictionFeedforward):
+        def torque(self, t, q, v_hat, ref):
+            return 2.0 * super().torque(t, q, v_hat, ref)
+
     assert Halved(paper).native_form() is None
     assert Lagging(paper, 1000.0, 1e3, 1e-8).native_form(1e-3) is None
     assert TorqueLimited(Halved(paper), [60.0, 20.0]).native_form() is None
+    assert Leaky(paper).native_form() is None
+    assert Unprojected(paper).native_form() is None
+    assert Doubled(paper).native_form() is None
+    assert FrictionCompensated(Halved(paper), FrictionModel((0.1, 0.1), (0.2, 0.2))).native_form() is None
+
+
+def test_wrappers_hold_only_a_plain_law(paper: Robot) -> None:
+    """Limits and the friction feed-forward wrap eq. (14), Slotine–Li, computed torque or PD +
+    gravity; around each other or around a law with a state the run stays in Python."""
+    friction = FrictionModel((0.1, 0.1), (0.2, 0.2))
+    limited = TorqueLimited(BacksteppingController(paper), [60.0, 20.0])
+    integral = IntegralBacksteppingController(paper)
+    assert isinstance(
+        FrictionCompensated(SlotineLiController(paper), friction).native_form(), compiled.FrictionFeedforwardForm
+    )
+    assert FrictionCompensated(limited, friction).native_form() is None
+    assert FrictionCompensated(integral, friction).native_form() is None
+    assert TorqueLimited(integral, [60.0, 20.0]).native_form() is None
+    assert TorqueLimited(AdaptiveBacksteppingController(paper), [60.0, 20.0]).native_form() is None
+    assert TorqueLimited(BacksteppingFrictionFeedforward(paper), [60.0, 20.0]).native_form() is None
+    law = BacksteppingController(paper).native_form()
+    with pytest.raises(
+        ConfigError, match="FrictionFeedforwardForm wraps one of the control laws, got TorqueLimitedForm"
+    ):
+        compiled.FrictionFeedforwardForm(
+            controller=limited.native_form(), damping=np.zeros(2), friction=np.zeros(2), friction_velocity=0.01
+        )
+    assert (
+        compiled.FrictionFeedforwardForm(
+            controller=law, damping=np.zeros(2), friction=np.zeros(2), friction_velocity=0.01
+        ).controller
+        is law
+    )
+
+
+@needs_module
+def test_a_compensating_form_of_the_wrong_size_is_refused(paper: Robot) -> None:
+    """The adaptive form's parameters must be 10 per body (+ 2 per joint with friction); the
+    integral's limits one per joint; a stateful law has no continuous or online compiled form."""
+    from armtrack.trajectories import paper_case
+
+    n = 10
+    refs = paper_case(2).evaluate_many(np.arange(n + 1) * 1e-3)
+    z = np.zeros((1, 2))
+    adaptive = AdaptiveBacksteppingController(paper)
+    for ctrl, bad, message in (
+        (adaptive, {"nominal": np.zeros(23)}, r"AdaptiveBacksteppingForm.nominal: expected 24 numbers, got 23"),
+        (adaptive, {"floor": np.zeros(3)}, r"AdaptiveBacksteppingForm.floor: expected 2 numbers, got 3"),
+        (IntegralBacksteppingController(paper), {"limits": np.ones(3)},
+         r"IntegralBacksteppingForm.limits: expected 2 numbers, got 3"),
+    ):  # fmt: skip
+        plan, why = native.choose(
+            paper, [ctrl], [LinearVelocityObserver(paper)], PinocchioPlant.ideal(paper), None, None, 1e-3, 1, 1, 1e3
+        )
+        assert why is None
+        plan.controllers = [dataclasses.replace(plan.controllers[0], **bad)]
+        with pytest.raises(ValueError, match=message):
+            native.run(plan, paper, refs, z, z, z, z, n)
+    obs = LinearVelocityObserver(paper).native_form(None)
+    for ctrl in (adaptive, IntegralBacksteppingController(paper)):
+        c = native.to_native(mod, ctrl.native_form())
+        p = native.to_native(mod, PinocchioPlant.ideal(paper).native_form())
+        with pytest.raises(ValueError, match="a controller with a state of its own: a sampled-loop form"):
+            mod.ContinuousRhs(p, c, native.to_native(mod, obs), None, np.zeros(2), np.zeros(2))
+        step, info = native.online_step(ctrl, LinearVelocityObserver(paper), 1e-3, *refs)
+        assert step is None and "has a state of its own" in info["reason"]
 
 
 def test_sampled_data_filters_have_no_continuous_form_and_refuse_another_period(paper: Robot) -> None:

@@ -126,7 +126,41 @@ class DisturbanceObserverForm(_Form):
     deadband: np.ndarray
 
 
+@dataclass(frozen=True, eq=False)
+class IntegralBacksteppingForm(_Form):
+    """Eq. (14) (matrix form) on q̇_r = q̇_d − Λ1 z1 − Λ_I ξ with the integral ξ of z1: Λ1 (1/s),
+    K1 (N·m·s/rad), Λ_I (1/s²) ``(nv, nv)``; limits τ_max ``(nv,)`` (N·m) of the conditional
+    integration, or None (integrate always). Its state ξ is the run's (sampled loop only)."""
+
+    ARRAYS = (("Lambda1", 2), ("K1", 2), ("Lambda_I", 2), ("limits", 1))
+    model: pin.Model
+    Lambda1: np.ndarray
+    K1: np.ndarray
+    Lambda_I: np.ndarray
+    limits: np.ndarray | None
+
+
+@dataclass(frozen=True, eq=False)
+class AdaptiveBacksteppingForm(_Form):
+    """Eq. (14) on the adapted parameters θ̂ ``(p,)`` through the joint-torque regressor:
+    Λ1 (1/s), K1 (N·m·s/rad) ``(nv, nv)``; friction (b and f_c among the parameters) and its v_s
+    (rad/s); nominal θ̂(0) ``(p,)``, the adaptation rates γ g_i² ``(p,)`` and each body's
+    pseudo-inertia eigenvalue floor ``(bodies,)``. Its state θ̂ is the run's (sampled loop only)."""
+
+    ARRAYS = (("Lambda1", 2), ("K1", 2), ("nominal", 1), ("rates", 1), ("floor", 1))
+    model: pin.Model
+    Lambda1: np.ndarray
+    K1: np.ndarray
+    friction: bool
+    friction_velocity: float
+    nominal: np.ndarray
+    rates: np.ndarray
+    floor: np.ndarray
+
+
 ControlLawForm = BacksteppingForm | SlotineLiForm | ComputedTorqueForm | PDGravityForm
+#: the control laws a wrapper form (limits, friction feed-forward) may hold
+PLAIN_LAWS = (BacksteppingForm, SlotineLiForm, ComputedTorqueForm, PDGravityForm)
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,12 +173,42 @@ class TorqueLimitedForm(_Form):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not isinstance(self.controller, (BacksteppingForm, SlotineLiForm, ComputedTorqueForm, PDGravityForm)):
+        if not isinstance(self.controller, PLAIN_LAWS):
             raise ConfigError(f"TorqueLimitedForm wraps one of the control laws, got {type(self.controller).__name__}")
 
 
+@dataclass(frozen=True, eq=False)
+class FrictionFeedforwardForm(_Form):
+    """A law plus the friction model on q̇_d: damping b (N·m·s/rad), friction f_c (N·m) ``(nv,)``,
+    friction_velocity v_s (rad/s) of τ_f = b ⊙ q̇_d + f_c ⊙ tanh(q̇_d / v_s)."""
+
+    ARRAYS = (("damping", 1), ("friction", 1))
+    controller: ControlLawForm
+    damping: np.ndarray
+    friction: np.ndarray
+    friction_velocity: float
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not isinstance(self.controller, PLAIN_LAWS):
+            raise ConfigError(
+                f"FrictionFeedforwardForm wraps one of the control laws, got {type(self.controller).__name__}"
+            )
+
+
+#: the forms whose controller has a state of its own, advanced by the compiled sampled loop
+STATEFUL_FORMS = (DisturbanceObserverForm, IntegralBacksteppingForm, AdaptiveBacksteppingForm)
+
 ControllerForm = (
-    BacksteppingForm | SlotineLiForm | ComputedTorqueForm | PDGravityForm | TorqueLimitedForm | DisturbanceObserverForm
+    BacksteppingForm
+    | SlotineLiForm
+    | ComputedTorqueForm
+    | PDGravityForm
+    | TorqueLimitedForm
+    | DisturbanceObserverForm
+    | FrictionFeedforwardForm
+    | IntegralBacksteppingForm
+    | AdaptiveBacksteppingForm
 )
 
 
@@ -272,6 +336,9 @@ FORMS: tuple[type[_Form], ...] = (
     PDGravityForm,
     TorqueLimitedForm,
     DisturbanceObserverForm,
+    FrictionFeedforwardForm,
+    IntegralBacksteppingForm,
+    AdaptiveBacksteppingForm,
     LinearObserverForm,
     DirtyDerivativeForm,
     BackwardDifferenceForm,

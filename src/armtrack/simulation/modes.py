@@ -288,10 +288,13 @@ def sampled_compiled(loop: Loop, plan, refs, n_steps, h, series: _Series, info, 
     robot, x0 = loop.robot, loop.x0
     rows = series.q.shape[0]
     out = {k: getattr(series, k)[None] for k in ("q", "v", "q_hat", "v_hat", "tau")}
-    stateful = is_stateful(loop.ctrl)  # its series comes back too, and its report from it
+    stateful = is_stateful(loop.ctrl)  # its series or its final state comes back too, its report from it
+    # a per-sample series (the disturbance observer's residual, replayed), or the state at the end
+    replayed = stateful and hasattr(loop.ctrl, "replay")
+    size = int(loop.ctrl.state_size) if stateful and not replayed else 0  # type: ignore[attr-defined]
     res = native.run(
         plan, robot, refs, x0.q[None], x0.v[None], x0.q_hat[None], loop.theta0[None], n_steps, out=out,
-        residual=stateful,
+        residual=replayed, controller_state=size,
     )  # fmt: skip
     c = res.counters
     series.n = c["rows"][0]
@@ -299,9 +302,14 @@ def sampled_compiled(loop: Loop, plan, refs, n_steps, h, series: _Series, info, 
     if stateful:
         k = c["diverged_step"][0]
         samples = n_steps + 1 if k < 0 else k + 1  # the samples the run took (torques computed)
-        run = loop.ctrl.replay(h, res.residual[0, :samples])  # type: ignore[index]
-        every = plan.spec.every
-        series.extras = lambda n: {name: v[::every][:n] for name, v in run.series().items()}
+        if replayed:
+            run = loop.ctrl.replay(h, res.residual[0, :samples])  # type: ignore[index]
+            every = plan.spec.every
+            series.extras = lambda n: {name: v[::every][:n] for name, v in run.series().items()}
+        else:
+            run = loop.ctrl.compiled_run(  # type: ignore[attr-defined]
+                h, res.controller_state[0], c["controller_steps"][0], c["controller_events"][0]  # type: ignore[index]
+            )
         if (rep := run.report()) is not None:
             info["controller"] = rep
     for what, rep in (

@@ -9,7 +9,9 @@ compiled form through its public ``native_form()`` method, one of the frozen dat
 and fields; :func:`to_native` turns one into the other):
 
 * controller: backstepping (eq. 14, matrix and RNEA forms), Slotine–Li, computed torque,
-  PD + gravity, any of them behind :class:`TorqueLimited`;
+  PD + gravity, any of them behind :class:`TorqueLimited` or plus a friction feed-forward
+  (:class:`FrictionCompensated`); the compensating controllers with a state of their own
+  (disturbance observer, integral and adaptive backstepping; sampled loop only);
 * observer: linear (eq. 15, Euler or exact rule), dirty derivative, backward difference,
   Kalman, high-gain, true velocity, model-based;
 * plant: :meth:`PinocchioPlant.native_form` (damping, smooth Coulomb friction, armature, a
@@ -42,8 +44,9 @@ import pinocchio as pin
 from armtrack.parts.compiled import (
     ActuatorForm,
     BacksteppingForm,
-    DisturbanceObserverForm,
+    STATEFUL_FORMS,
     EncoderForm,
+    FrictionFeedforwardForm,
     PinocchioPlantForm,
     TorqueLimitedForm,
     TrueVelocityForm,
@@ -101,12 +104,16 @@ def _native_model(mod: ModuleType, model: pin.Model) -> Any:
     return native
 
 
+#: the forms that wrap a control law (its ``controller`` field)
+_WRAPPERS = (TorqueLimitedForm, FrictionFeedforwardForm)
+
+
 def _model_of(form: Any) -> pin.Model:
-    return form.controller.model if isinstance(form, TorqueLimitedForm) else form.model
+    return form.controller.model if isinstance(form, _WRAPPERS) else form.model
 
 
 def _torque_form(form: Any) -> str | None:
-    law = form.controller if isinstance(form, TorqueLimitedForm) else form
+    law = form.controller if isinstance(form, _WRAPPERS) else form
     return law.form if isinstance(law, BacksteppingForm) else None
 
 
@@ -214,7 +221,7 @@ def online_step(controller, observer, h: float, q_ref: np.ndarray, v_ref: np.nda
         return None, describe(None, f"{type(part).__name__} has no compiled form")
     if isinstance(obs, TrueVelocityForm):
         return None, describe(None, "a true-velocity observer needs the plant's velocity, which an online loop lacks")
-    if isinstance(ctrl, DisturbanceObserverForm):
+    if isinstance(ctrl, STATEFUL_FORMS):
         return None, describe(None, f"{type(controller).__name__} has a state of its own, advanced in Python online")
     refs = [np.ascontiguousarray(r, dtype=float) for r in (q_ref, v_ref, a_ref)]
     step = mod.OnlineStep(to_native(mod, ctrl), to_native(mod, obs), float(h), *refs)
@@ -256,6 +263,9 @@ class Runs:
     counters: dict
     #: a disturbance observer's residual at every sample ``(N, n_steps + 1, nv)`` (N·m), or None
     residual: np.ndarray | None = None
+    #: a compensating controller's state after the run ``(N, its size)`` (the integral ξ, the
+    #: adapted θ̂), or None
+    controller_state: np.ndarray | None = None
 
 
 def run(
@@ -271,6 +281,7 @@ def run(
     out=None,
     runs: slice | None = None,
     residual: bool = False,
+    controller_state: int = 0,
 ) -> Runs:
     """Run N sampled loops in C++.
 
@@ -283,6 +294,8 @@ def run(
         out: optional dict of preallocated ``(N, rows, nv)`` arrays q, v, q_hat, v_hat, tau.
         runs: which of the plan's per-run controllers/observers these N runs are (default all).
         residual: record a disturbance observer's residual at every sample (``Runs.residual``).
+        controller_state: the size of a compensating controller's state to return after the run
+            (``Runs.controller_state``; 0: none).
     """
     nq, nv = robot.nq, robot.nv
     # C-ordered float64 inputs, read only in C++ (no copy where they already are)
@@ -300,13 +313,14 @@ def run(
         out = {k: np.empty((n, rows, nv)) for k in ("q", "v", "q_hat", "v_hat", "tau")}
     x_end, v_end, state_end = np.empty((n, nv)), np.empty((n, nv)), np.empty((n, nq + nv))
     res = np.zeros((n, n_steps + 1, nv)) if residual else np.empty(0)
+    cs = np.zeros((n, controller_state)) if controller_state else np.empty(0)
     counters = plan.mod.run(
         forms["plant"], per_run(forms["controllers"]), per_run(forms["observers"]), forms["sensor"],
         forms["actuator"], plan.spec, n, q_d.ndim == 2, n_steps, q_d, v_d, a_d, noise, q0, v0, q_hat0, theta0,
-        out["q"], out["v"], out["q_hat"], out["v_hat"], out["tau"], x_end, v_end, state_end, res, int(threads),
+        out["q"], out["v"], out["q_hat"], out["v_hat"], out["tau"], x_end, v_end, state_end, res, cs, int(threads),
     )  # fmt: skip
     return Runs(**out, x_end=x_end, v_end=v_end, state_end=state_end, counters=counters,
-                residual=res if residual else None)  # fmt: skip
+                residual=res if residual else None, controller_state=cs if controller_state else None)  # fmt: skip
 
 
 def _noise(sensor, robot, n_samples: int) -> np.ndarray:

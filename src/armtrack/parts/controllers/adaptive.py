@@ -35,6 +35,7 @@ import pinocchio as pin
 from armtrack.errors import ConfigError
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, Gain, GainLike
 from armtrack.models.friction import DEFAULT_VELOCITY_SCALE
+from armtrack.parts.compiled import AdaptiveBacksteppingForm, changes_rule
 from armtrack.parts.controllers.stateful import StatefulController, StatefulRun
 from armtrack.parts.gain_ops import gain_product
 from armtrack.parts.parameters import Kind, declare
@@ -176,6 +177,20 @@ class AdaptiveBacksteppingController(StatefulController):
     # ------------------------------------------------------------------ per-run form
     def start(self, h: float) -> StatefulRun:
         return _Run(self, h)
+
+    def native_form(self) -> AdaptiveBacksteppingForm | None:
+        """The law, the gradient step and the projection for the compiled sample period (sampled
+        loop; continuous mode integrates θ̂ in Python): Λ1, K1 ``(nv, nv)``, friction and v_s, θ̂(0)
+        (``nominal``), the rates γ g_i² and the bodies' eigenvalue floors. None in a subclass that
+        changes the rule. The compiled run returns θ̂ after its last period (the report's
+        ``parameters_end``)."""
+        methods = ("regressor", "_errors", "torque_with", "state_step", "project", "start", "initial_state")
+        if changes_rule(self, AdaptiveBacksteppingController, *methods):
+            return None
+        return AdaptiveBacksteppingForm(
+            model=self._model, Lambda1=self.Lambda1.matrix, K1=self.K1.matrix, friction=self.friction,
+            friction_velocity=self.v_s, nominal=self.nominal, rates=self.rates, floor=self.floor,
+        )  # fmt: skip
 
     def describe(self) -> dict:
         return {

@@ -17,6 +17,7 @@ import armtrack._validation as _validation
 from armtrack.errors import ConfigError
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, Gain, GainLike
 from armtrack.models.friction import DEFAULT_VELOCITY_SCALE, FrictionModel
+from armtrack.parts.compiled import PLAIN_LAWS, FrictionFeedforwardForm, changes_rule
 from armtrack.parts.controllers.backstepping import BacksteppingController
 from armtrack.parts.controllers.base import Controller, ControllerRun
 from armtrack.parts.parameters import Kind, declare
@@ -31,8 +32,10 @@ class FrictionCompensated(Controller):
         controller: the torque law (e.g. :class:`~armtrack.parts.controllers.BacksteppingController`).
         friction: b, f_c (one per joint) and v_s; its joint count must be the controller's.
 
-    It has no compiled form yet: a run with it takes the Python sample period, and
-    ``result.info["sample_period"]`` says so.
+    Its compiled form (:meth:`native_form`) is the wrapped law's plus the same τ_f(q̇_d), when
+    the wrapped law has one of its own and no state (eq. 14, Slotine–Li, computed torque, PD +
+    gravity); otherwise a run takes the Python sample period and ``result.info["sample_period"]``
+    says why.
     """
 
     def __init__(self, controller: Controller, friction: FrictionModel) -> None:
@@ -50,6 +53,19 @@ class FrictionCompensated(Controller):
 
     def start(self, h: float) -> ControllerRun:
         return _Run(self.controller.start(h), self.friction)
+
+    def native_form(self) -> FrictionFeedforwardForm | None:
+        """The wrapped law's compiled form plus b, f_c ``(nv,)`` and v_s of τ_f(q̇_d), or None when
+        the wrapped law has none, is itself a wrapper or has a state (or in a subclass that changes
+        the rule)."""
+        inner = self.controller.native_form()
+        if not isinstance(inner, PLAIN_LAWS) or changes_rule(self, FrictionCompensated, "torque", "start"):
+            return None
+        f = self.friction
+        return FrictionFeedforwardForm(
+            controller=inner, damping=np.asarray(f.damping), friction=np.asarray(f.coulomb),
+            friction_velocity=f.velocity_scale,
+        )  # fmt: skip
 
     def describe(self) -> dict:
         return {**self.controller.describe(), "friction_feedforward": self.friction.to_dict()}

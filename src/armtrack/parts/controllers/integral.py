@@ -24,6 +24,7 @@ import pinocchio as pin
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
 from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, Gain, GainLike
+from armtrack.parts.compiled import IntegralBacksteppingForm, changes_rule
 from armtrack.parts.controllers.backstepping import BacksteppingController
 from armtrack.parts.controllers.stateful import StatefulController, StatefulRun
 from armtrack.parts.gain_ops import gain_product
@@ -105,6 +106,26 @@ class IntegralBacksteppingController(StatefulController):
 
     def start(self, h: float) -> StatefulRun:
         return _Run(self, h)
+
+    def native_form(self) -> IntegralBacksteppingForm | None:
+        """The law and the conditional integration for the compiled sample period (sampled loop;
+        continuous mode integrates ξ in Python): Λ1, K1, Λ_I ``(nv, nv)``, τ_max ``(nv,)`` or None.
+        None in a subclass that changes the rule. The compiled run returns ξ after its last period
+        and the periods with a joint held, which :meth:`compiled_run` turns into the report."""
+        methods = ("torque_with", "integrand", "state_derivative", "state_step", "start", "initial_state", "_z1")
+        if changes_rule(self, IntegralBacksteppingController, *methods):
+            return None
+        return IntegralBacksteppingForm(
+            model=self.robot.model, Lambda1=self.law._L1, K1=self.law._K, Lambda_I=self.Lambda_I.matrix,
+            limits=self.limits,
+        )  # fmt: skip
+
+    def compiled_run(self, h: float, state: np.ndarray, steps: int, events: int) -> StatefulRun:
+        """A run of period h (s) whose compiled form ended with ξ = ``state`` ``(nv,)`` after
+        ``steps`` periods, ``events`` of them with a joint held: what :meth:`report` reads."""
+        run = _Run(self, h)
+        run.state, run.samples, run.frozen = np.array(state, dtype=float), int(steps), int(events)
+        return run
 
     def describe(self) -> dict:
         return {

@@ -8,7 +8,7 @@ import numpy as np
 
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
-from armtrack.parts.compiled import DisturbanceObserverForm, TorqueLimitedForm, changes_rule
+from armtrack.parts.compiled import PLAIN_LAWS, TorqueLimitedForm, changes_rule
 from armtrack.parts.controllers.base import Controller
 from armtrack.reference import Reference
 
@@ -47,8 +47,8 @@ class TorqueLimited(Controller):
     def native_form(self) -> TorqueLimitedForm | None:
         """The wrapped law's compiled form behind the limits, or None when it has none."""
         inner = self.controller.native_form()
-        if inner is None or isinstance(inner, (TorqueLimitedForm, DisturbanceObserverForm)):
-            return None  # a law with a state of its own (the disturbance observer) stays in Python
+        if not isinstance(inner, PLAIN_LAWS):
+            return None  # a wrapper, or a law with a state of its own (compensation), stays in Python
         if changes_rule(self, TorqueLimited, "torque", "start"):
             return None
         return TorqueLimitedForm(controller=inner, limits=self.limits)

@@ -68,6 +68,15 @@ class StatefulController(Controller):
         """This controller and its state over one sampled run of period h (s)."""
         return StatefulRun(self, h)
 
+    def compiled_run(self, h: float, state: np.ndarray, steps: int, events: int) -> StatefulRun:
+        """The run of period h (s) that the compiled sample period made: its state ``state``
+        after its last period, ``steps`` periods advanced, ``events`` the controller's own count
+        (e.g. the periods an integral was held); what :meth:`report` reads. Default: a fresh
+        run (:meth:`start`) holding that state."""
+        run = self.start(h)
+        run.state, run.t = np.array(state, dtype=float), steps * h
+        return run
+
     def report(self, run: StatefulRun) -> dict | None:
         """What a run did, for ``result.info["controller"]`` (default: :meth:`report_state` of its
         last state)."""
