@@ -1,6 +1,10 @@
 """The compiled forms of the other controllers and observers against their Python forms.
 
-Slotine–Li, computed torque, PD + gravity and a torque-limited backstepping law; the Kalman,
+Slotine–Li, computed torque, PD + gravity and a torque-limited backstepping law; the
+compensating controllers (friction feed-forward on q̇_d around eq. 14 and around Slotine–Li,
+integral backstepping with conditional integration at the actuator's limits, adaptive
+backstepping with its projection; the last two with a state of their own, so sampled and batch
+runs only, their reports compared too); the Kalman,
 backward-difference, high-gain, true-velocity and model-based observers (tests/test_native.py
 covers eq. 14 with the linear observer and the dirty derivative). Each scheme runs the same
 call twice, compiled (the default when the extension is built) and with the compiled path
@@ -21,15 +25,20 @@ import numpy as np
 import pytest
 
 from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate
+from armtrack.models.friction import FrictionModel
 from armtrack.online import Tracker
 from armtrack.parts.actuators import Actuator
 from armtrack.parts.controllers import (
     ComputedTorqueController,
     Controller,
+    FrictionCompensated,
     PDGravityController,
     SlotineLiController,
     TorqueLimited,
 )
+from armtrack.parts.controllers.adaptive import AdaptiveBacksteppingController
+from armtrack.parts.controllers.feedforward import BacksteppingFrictionFeedforward
+from armtrack.parts.controllers.integral import IntegralBacksteppingController
 from armtrack.parts.observers import (
     BackwardDifferenceObserver,
     DirtyDerivativeObserver,
@@ -123,9 +132,32 @@ SCHEMES: dict[str, Callable[[Arm], tuple[Controller, Observer]]] = {
     "high_gain": lambda a: (TorqueLimited(_backstepping(a), a.limits), HighGainObserver(a.robot, 1 / 30)),
     "true_velocity": lambda a: (_backstepping(a), TrueVelocity(a.robot)),
     "model_based": lambda a: (_backstepping(a), ModelBasedObserver(a.robot, 60.0, 900.0)),
+    "friction_feedforward": lambda a: (
+        BacksteppingFrictionFeedforward(a.robot, 2.0, a.K1, damping=0.1, friction=0.3, friction_velocity=0.05),
+        LinearVelocityObserver(a.robot, 30.0),
+    ),
+    "friction_feedforward_slotine_li": lambda a: (
+        FrictionCompensated(SlotineLiController(a.robot, 2.0, a.K1), _friction(a, 0.05, 0.2, 0.02)),
+        LinearVelocityObserver(a.robot, 30.0, discretization="exact"),
+    ),
+    # anti-windup at the actuator's limits (the stages' are lower on the paper arm's second joint)
+    "integral": lambda a: (
+        IntegralBacksteppingController(a.robot, 2.0, a.K1, Lambda_I=2.0, limits=a.actuator.torque_limits(a.robot)),
+        LinearVelocityObserver(a.robot, 30.0),
+    ),
+    "adaptive": lambda a: (
+        AdaptiveBacksteppingController(a.robot, 2.0, a.K1, gamma=2.0),
+        LinearVelocityObserver(a.robot, 30.0),
+    ),
 }
+#: the schemes whose controller has a state of its own (no continuous or online compiled form)
+STATEFUL = ("integral", "adaptive")
 #: the schemes whose observer has a continuous-time form
-CONTINUOUS = [s for s in SCHEMES if s not in ("kalman", "backward_difference", "slotine_li_exact_rule")]
+CONTINUOUS = [s for s in SCHEMES if s not in ("kalman", "backward_difference", "slotine_li_exact_rule", *STATEFUL)]
+
+
+def _friction(a: Arm, b: float, f_c: float, v_s: float) -> FrictionModel:
+    return FrictionModel((b,) * a.robot.nv, (f_c,) * a.robot.nv, v_s)
 
 
 def both(fn):
@@ -216,7 +248,7 @@ def _track(a: Arm, scheme: str, skip: set[int]):
     return tracker
 
 
-@pytest.mark.parametrize("scheme", [s for s in SCHEMES if s != "true_velocity"])
+@pytest.mark.parametrize("scheme", [s for s in SCHEMES if s not in ("true_velocity", *STATEFUL)])
 @pytest.mark.parametrize("arm", ["paper", "panda"])
 def test_online_step_equals_the_python_step(arm: str, scheme: str, request) -> None:
     """The compiled Tracker step, missed samples included (the observer advances over the gap)."""
@@ -270,3 +302,50 @@ def test_continuous_rhs_within_the_solvers_own_round_off_spread(paper: Arm, sche
     # torque limits makes its spread the largest: 4.3e-6 rad on the paper arm)
     assert spread["q"] < 1e-5
     assert_close(got, want, spread)
+
+
+@pytest.mark.parametrize("scheme", STATEFUL)
+@pytest.mark.parametrize("arm", ["paper", "panda"])
+def test_a_compensating_controllers_state_and_report_equal_the_python_run(arm: str, scheme: str, request) -> None:
+    """With every stage: the integral ξ and the share of periods a joint was held, the adapted
+    parameters θ̂ at the end, as the Python run reports them (ξ to 1e-12 rad·s, θ̂ to 1e-9 of its
+    size); the anti-windup did hold a joint on the paper arm, whose second joint saturates."""
+    a = request.getfixturevalue(arm)
+    got, want = both(lambda: _sampled(a, scheme, True))
+    assert got.info["sample_period"]["implementation"] == "compiled"
+    rep, ref = got.info["controller"], want.info["controller"]
+    assert set(rep) == set(ref)
+    if scheme == "integral":
+        assert rep["frozen_fraction"] == ref["frozen_fraction"]
+        assert float(np.abs(np.subtract(rep["integral"], ref["integral"])).max()) <= TOL_Q
+        if arm == "paper":
+            assert ref["frozen_fraction"] > 0.0
+    else:
+        np.testing.assert_array_equal(rep["parameters_start"], ref["parameters_start"])
+        end, end_ref = np.array(rep["parameters_end"]), np.array(ref["parameters_end"])
+        assert float(np.abs(end - end_ref).max()) <= 1e-9 * max(1.0, float(np.abs(end_ref).max()))
+        assert not np.array_equal(end_ref, ref["parameters_start"])  # the parameters did adapt
+
+
+def test_the_adaptive_projection_acts_in_the_compared_run(paper: Arm, monkeypatch) -> None:
+    """The Python reference of the adaptive scheme (ideal loop, paper arm) projects its
+    parameters: a body's pseudo-inertia eigenvalue is raised and a friction value clipped at 0 in
+    many periods, so the compiled projection is exercised by the equality above."""
+    from armtrack.parts.controllers.adaptive import pseudo_inertias
+
+    counts = {"inertia": 0, "friction": 0}
+    project = AdaptiveBacksteppingController.project
+
+    def counting(self, theta):
+        n = 10 * self.nb
+        counts["inertia"] += int(
+            np.any(np.linalg.eigvalsh(pseudo_inertias(theta[:n].reshape(self.nb, 10)))[:, 0] < self.floor)
+        )
+        counts["friction"] += int(np.any(theta[n:] < 0))
+        return project(self, theta)
+
+    monkeypatch.setattr(AdaptiveBacksteppingController, "project", counting)
+    got, want = both(lambda: _sampled(paper, "adaptive", False))
+    assert counts["inertia"] > 100 and counts["friction"] > 10, counts
+    assert got.info["sample_period"]["implementation"] == "compiled"
+    assert_close(got, want)

@@ -308,7 +308,10 @@ def sampled_compiled(loop: Loop, plan, refs, n_steps, h, series: _Series, info, 
             series.extras = lambda n: {name: v[::every][:n] for name, v in run.series().items()}
         else:
             run = loop.ctrl.compiled_run(  # type: ignore[attr-defined]
-                h, res.controller_state[0], c["controller_steps"][0], c["controller_events"][0]  # type: ignore[index]
+                h,
+                res.controller_state[0],
+                c["controller_steps"][0],
+                c["controller_events"][0],  # type: ignore[index]
             )
         if (rep := run.report()) is not None:
             info["controller"] = rep

@@ -42,9 +42,9 @@ import numpy as np
 import pinocchio as pin
 
 from armtrack.parts.compiled import (
+    STATEFUL_FORMS,
     ActuatorForm,
     BacksteppingForm,
-    STATEFUL_FORMS,
     EncoderForm,
     FrictionFeedforwardForm,
     PinocchioPlantForm,
