@@ -9,7 +9,12 @@ this module from the code as it stood before the restructuring (its commit is in
 CPU, numpy and Pinocchio), every 50th sample to round-off elsewhere. Regenerate only when a
 change of the numbers is intended and explained::
 
-    python tests/golden/generate.py          # writes tests/golden/golden.npz
+    python tests/golden/generate.py                  # writes tests/golden/golden.npz
+    python tests/golden/generate.py --add CASE ...   # adds (or rewrites) only these cases
+
+A case added after the file was written (a new part) is stored with ``--add``: its entries are
+computed by the code that adds it, every other entry stays as it was (``meta["added"]`` records
+the commit each added case was computed at).
 """
 
 from __future__ import annotations
@@ -105,6 +110,17 @@ EXPERIMENTS: dict[str, dict] = {
     "paper_computed_torque": _paper(controller={"type": "computed_torque"}),
     "paper_pd_gravity": _paper(controller={"type": "pd_gravity"}),
     "paper_slotine_li": _paper(controller={"type": "slotine_li"}),
+    # the compensating controllers (added with their compiled forms; stored from both paths)
+    "paper_friction_feedforward": _paper(
+        controller={"type": "friction_feedforward", "damping": 0.05, "friction": 0.3, "friction_velocity": 0.05},
+        plant=FRICTION,
+    ),
+    "paper_integral_backstepping": _paper(
+        controller={"type": "integral_backstepping", "Lambda_I": 2.0, "limits": [80.0, 20.0]},
+        plant=FRICTION,
+        actuator={"limits": [80.0, 20.0]},
+    ),
+    "paper_adaptive_backstepping": _paper(controller={"type": "adaptive_backstepping", "gamma": 2.0}, plant=FRICTION),
     "paper_substeps": _paper(simulation={"mode": "sampled", "rate": 500.0, "t_final": 2.0, "substeps": 2}),
     "paper_mujoco": _paper(plant={"type": "mujoco"}, simulation={"mode": "sampled", "rate": 1000.0, "t_final": 1.0}),
     "panda_sampled": _panda(gains={"Lambda1": 5.0, "K1": "mdiag:30", "L_d": 40.0}),
@@ -283,22 +299,50 @@ def thin(arr: np.ndarray) -> np.ndarray:
     return arr[..., ::STRIDE, :]
 
 
-def main() -> None:
+def _head() -> str:
+    return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=HERE).stdout.strip()
+
+
+def _stored_except(only: list[str]) -> tuple[dict[str, np.ndarray], dict[str, str], dict]:
+    """The stored entries of every case but ``only``, their hashes and the stored meta; refuses
+    another platform (the stored hashes hold on the one that wrote them)."""
+    unknown = sorted(set(only) - {c for c, _ in cases()})
+    if unknown:
+        raise SystemExit(f"unknown case(s) {unknown}; the cases are {sorted({c for c, _ in cases()})}")
+    stored = np.load(GOLDEN)
+    meta = json.loads(str(stored["__meta__"]))
+    if meta["platform"] != platform_key():
+        raise SystemExit(f"{GOLDEN} was written on {meta['platform']}, not this platform; regenerate it whole")
+    keep = [k for k in stored.files if k != "__meta__" and k.split("/")[1] not in only]
+    return {k: stored[k] for k in keep}, {k: meta["sha256"][k] for k in keep}, meta
+
+
+def main(only: list[str] | None = None) -> None:
+    """Write every case into :data:`GOLDEN`; with ``only`` (case names), add or replace just those
+    cases' entries and keep every other entry, and the file's commit, as stored."""
     import warnings
 
     warnings.simplefilter("ignore")
     arrays: dict[str, np.ndarray] = {}
     hashes: dict[str, str] = {}
+    meta: dict = {"commit": _head(), "stride": STRIDE, "platform": platform_key()}
+    if only:
+        arrays, hashes, stored = _stored_except(only)
+        meta = {**stored, "added": {**stored.get("added", {}), **dict.fromkeys(only, _head())}}
     for case, python in cases():
+        if only and case not in only:
+            continue
         print(f"{case} ({'python' if python else 'compiled'})", file=sys.stderr)
         for key, arr in compute(case, python).items():
             arrays[key] = thin(arr)
             hashes[key] = digest(arr)
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=HERE).stdout.strip()
-    meta = {"commit": commit, "stride": STRIDE, "platform": platform_key(), "sha256": hashes}
+    meta["sha256"] = hashes
     np.savez_compressed(GOLDEN, __meta__=np.array(json.dumps(meta)), **arrays)
     print(f"wrote {GOLDEN} ({GOLDEN.stat().st_size / 1e3:.0f} kB, {len(arrays)} arrays)", file=sys.stderr)
 
 
 if __name__ == "__main__":
-    main()
+    args = sys.argv[1:]
+    if args and args[0] != "--add":
+        raise SystemExit("usage: python tests/golden/generate.py [--add CASE ...]")
+    main(args[1:] if args else None)
