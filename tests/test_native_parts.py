@@ -349,3 +349,13 @@ def test_the_adaptive_projection_acts_in_the_compared_run(paper: Arm, monkeypatc
     assert counts["inertia"] > 100 and counts["friction"] > 10, counts
     assert got.info["sample_period"]["implementation"] == "compiled"
     assert_close(got, want)
+
+
+@pytest.mark.parametrize("name", ["friction_feedforward", "integral_backstepping", "adaptive_backstepping"])
+def test_track_says_the_compensating_controller_took_the_compiled_path(name: str, tmp_path, capsys) -> None:
+    from armtrack.cli import main
+
+    args = ["-v", "track", "--robot", "paper_arm", "--trajectory", "paper2", "--mode", "sampled", "--t-final", "0.2"]
+    assert main([*args, "--controller", name, "--out", str(tmp_path / name)]) == 0
+    debug = [line for line in capsys.readouterr().err.splitlines() if line.startswith("debug: sample period: ")]
+    assert len(debug) == 1 and debug[0].startswith("debug: sample period: compiled ("), debug
