@@ -10,8 +10,9 @@
   held over the period) with the same controller and observer written in Python
   (:func:`mujoco_loop`); only when ``mujoco`` is installed;
 * ``parts`` — a sampled run of every other scheme whose parts have compiled forms (the
-  controllers and observers of a comparison, :data:`PART_SCHEMES`), compiled against the same
-  run on the Python sample period, interleaved; key ``ratio_vs_python``;
+  controllers and observers of a comparison and the compensating controllers: friction
+  feed-forward, integral and adaptive backstepping, :data:`PART_SCHEMES`), compiled against the
+  same run on the Python sample period, interleaved; key ``ratio_vs_python``;
 * ``compensation`` — the sample period with the disturbance observer (eq. 14 minus the
   momentum residual, :class:`~armtrack.parts.controllers.disturbance_observer.DisturbanceObserverController`)
   against the paper scheme's (eq. 14 with eq. 15), both sampled runs on the compiled period,
@@ -27,9 +28,13 @@ import numpy as np
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
+from armtrack.bench.setups import FRICTION
 from armtrack.bench.timing import interleaved, stats
 from armtrack.parts.controllers import ComputedTorqueController, PDGravityController, SlotineLiController, TorqueLimited
+from armtrack.parts.controllers.adaptive import AdaptiveBacksteppingController
 from armtrack.parts.controllers.disturbance_observer import DisturbanceObserverController
+from armtrack.parts.controllers.feedforward import BacksteppingFrictionFeedforward
+from armtrack.parts.controllers.integral import IntegralBacksteppingController
 from armtrack.parts.observers import (
     BackwardDifferenceObserver,
     DirtyDerivativeObserver,
@@ -225,6 +230,16 @@ PART_SCHEMES = {
     "high_gain": lambda s: (TorqueLimited(s.controller(), s.robot.effort_limits), HighGainObserver(s.robot, 1 / 30)),
     "true_velocity": lambda s: (s.controller(), TrueVelocity(s.robot)),
     "model_based": lambda s: (s.controller(), ModelBasedObserver(s.robot, 60.0, 900.0)),
+    # the compensating controllers with eq. (15) (the friction that of the bench's friction rows)
+    "friction_feedforward": lambda s: (
+        BacksteppingFrictionFeedforward(s.robot, s.Lambda1, s.K1, **FRICTION),
+        s.observer(),
+    ),
+    "integral_backstepping": lambda s: (
+        IntegralBacksteppingController(s.robot, s.Lambda1, s.K1, Lambda_I=1.0, limits=s.robot.effort_limits),
+        s.observer(),
+    ),
+    "adaptive_backstepping": lambda s: (AdaptiveBacksteppingController(s.robot, s.Lambda1, s.K1), s.observer()),
 }
 
 

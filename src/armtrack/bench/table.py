@@ -94,7 +94,7 @@ def _compiled_table(results: dict[str, Any]) -> list[str]:
         )
     for r in results.get("parts", []):
         lines.append(
-            f"  parts {r['robot']:<10} {r['scheme']:<20} {r['implementation']:<9} {r['compiled_s']:.3f} s, python path "
+            f"  parts {r['robot']:<10} {r['scheme']:<22} {r['implementation']:<9} {r['compiled_s']:.3f} s, python path "
             f"{r['python_s']:.3f} s, ratio_vs_python {r['ratio_vs_python']:.3f} "
             f"[{r['ratio_vs_python_min']:.2f}–{r['ratio_vs_python_max']:.2f}]"
         )
