@@ -291,7 +291,7 @@ def sampled_compiled(loop: Loop, plan, refs, n_steps, h, series: _Series, info, 
     stateful = is_stateful(loop.ctrl)  # its series or its final state comes back too, its report from it
     # a per-sample series (the disturbance observer's residual, replayed), or the state at the end
     replayed = stateful and hasattr(loop.ctrl, "replay")
-    size = int(loop.ctrl.state_size) if stateful and not replayed else 0  # type: ignore[attr-defined]
+    size = int(loop.ctrl.state_size) if stateful and not replayed else 0
     res = native.run(
         plan, robot, refs, x0.q[None], x0.v[None], x0.q_hat[None], loop.theta0[None], n_steps, out=out,
         residual=replayed, controller_state=size,
@@ -307,12 +307,8 @@ def sampled_compiled(loop: Loop, plan, refs, n_steps, h, series: _Series, info, 
             every = plan.spec.every
             series.extras = lambda n: {name: v[::every][:n] for name, v in run.series().items()}
         else:
-            run = loop.ctrl.compiled_run(  # type: ignore[attr-defined]
-                h,
-                res.controller_state[0],
-                c["controller_steps"][0],
-                c["controller_events"][0],  # type: ignore[index]
-            )
+            state = res.controller_state[0]  # type: ignore[index]
+            run = loop.ctrl.compiled_run(h, state, c["controller_steps"][0], c["controller_events"][0])
         if (rep := run.report()) is not None:
             info["controller"] = rep
     for what, rep in (
