@@ -47,7 +47,8 @@ Field<T, M> f(const char* name, M T::*member) {
   return {name, member};
 }
 
-void bind_forms(nb::module_& mod) {
+// The enums, the model and the controllers' forms.
+void bind_controller_forms(nb::module_& mod) {
   nb::enum_<TorqueForm>(mod, "TorqueForm", "BacksteppingController's form of eq. (14)'s model part")
       .value("matrix", TorqueForm::matrix)
       .value("rnea", TorqueForm::rnea);
@@ -89,6 +90,10 @@ void bind_forms(nb::module_& mod) {
             f("friction_velocity", &FrictionFeedforwardForm::friction_velocity));
   bind_form(mod, "TorqueLimitedForm", "a law behind effort limits", f("controller", &TorqueLimitedForm::controller),
             f("limits", &TorqueLimitedForm::limits));
+}
+
+// The observers', plant's, sensor's and actuator's forms and the loop's settings.
+void bind_observer_forms(nb::module_& mod) {
   bind_form(mod, "LinearObserverForm", "eq. (15)", f("model", &LinearObserverForm::model),
             f("L_d", &LinearObserverForm::L_d), f("discretization", &LinearObserverForm::discretization),
             f("exact_gain", &LinearObserverForm::exact_gain));
@@ -251,7 +256,8 @@ struct NativeRhs {
   size_t nv = 0, size = 0;
 };
 
-void bind_entry_points(nb::module_& mod) {
+// run: many sampled loops.
+void bind_run(nb::module_& mod) {
   mod.def(
       "run",
       [](const PinocchioPlantForm& plant, const std::vector<ControllerForm>& controllers,
@@ -286,6 +292,10 @@ void bind_entry_points(nb::module_& mod) {
       "residual is not empty, a disturbance observer's residual at every sample ((n_runs, n_steps + 1, nv)) "
       "and, when controller_state is not empty, a compensating controller's state after the run ((n_runs, "
       "its size): the integral, the adapted parameters); returns the per-run counters.");
+}
+
+// OnlineStep: the measurement half of the period for an outside clock.
+void bind_online(nb::module_& mod) {
   nb::class_<NativeOnline>(mod, "OnlineStep")
       .def(
           "__init__",
@@ -313,6 +323,10 @@ void bind_entry_points(nb::module_& mod) {
           },
           nb::arg("k"), nb::arg("q"), nb::arg("tau"), nb::arg("v_hat"), nb::arg("q_hat"),
           "Sample k: writes u_k into tau, q̂̇_k into v_hat and the observer's q̂ into q_hat.");
+}
+
+// ContinuousRhs: the closed loop as an ODE's right-hand side.
+void bind_continuous(nb::module_& mod) {
   nb::class_<NativeRhs>(mod, "ContinuousRhs")
       .def(
           "__init__",
@@ -358,6 +372,9 @@ void bind_entry_points(nb::module_& mod) {
           nb::arg("tau"), nb::arg("q_hat"),
           "At m recorded states Y (m, size) and the reference there: q̂̇, τ (clipped) and q̂ (unwrapped, "
           "θ0 + x − (q ⊖ q̂)) into v_hat, tau, q_hat (m, nv).");
+}
+
+void bind_floor(nb::module_& mod) {
   mod.def(
       "floor_seconds",
       [](const Model& m, const Vec& q, const Vec& v, const Vec& tau, long n) {
@@ -376,6 +393,10 @@ NB_MODULE(_armtrack_native, mod) {
   // Trackers (and their models) held by a driver's callback may still be alive when the
   // interpreter exits; that is not a leak worth a message on every exit.
   nb::set_leak_warnings(false);
-  bind_forms(mod);
-  bind_entry_points(mod);
+  bind_controller_forms(mod);
+  bind_observer_forms(mod);
+  bind_run(mod);
+  bind_online(mod);
+  bind_continuous(mod);
+  bind_floor(mod);
 }

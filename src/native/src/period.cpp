@@ -110,6 +110,10 @@ void Period::configure(const ControllerForm& ctrl, const ObserverForm& obs) {
                         },
                         [&](const auto& f) { configure_compensation(f); }},  // integral, adaptive
              law);
+  configure_observer(obs);
+}
+
+void Period::configure_observer(const ObserverForm& obs) {
   obs_ = static_cast<Obs>(obs.index());
   exact_ = false;
   std::visit(overloaded{[&](const LinearObserverForm& f) {

@@ -114,6 +114,8 @@ class Period {
                          const double* v_d, const double* a_d, double* v_hat, double* tau, double* q_hat);
 
  private:
+  // The observer's rule and gains (configure's second half).
+  void configure_observer(const ObserverForm& obs);
   bool has_velocity_part() const { return obs_ == Obs::kalman || obs_ == Obs::high_gain || obs_ == Obs::model_based; }
   // The loop at y = (x, q̇, s) and the reference at t: q, the observer state, q_d, q̂̇ and τ (clipped).
   void continuous_state(const Vec& q0, const Vec& q_hat0, const double* y, const double* th_d, const double* v_d,
