@@ -70,6 +70,11 @@ def test_quick_bench_writes_every_section(quick_run) -> None:
         assert cont["rhs"] in ("compiled", "python")
     for row in results["mujoco"]:  # present when mujoco is installed
         assert row["ratio_vs_mujoco"] > 0 and row["max_difference"] < 1e-6
+    for robot in ("paper arm", "panda"):  # every scheme with compiled parts, the compensating ones included
+        schemes = {r["scheme"] for r in results["parts"] if r["robot"] == robot}
+        assert {"slotine_li", "friction_feedforward", "integral_backstepping", "adaptive_backstepping"} <= schemes
+    for row in results["parts"]:
+        assert row["ratio_vs_python"] > 0 and row["max_difference"] < 1e-9
     assert [r["robot"] for r in results["compensation"]] == ["paper arm", "panda"]
     for row in results["compensation"]:  # the disturbance observer's period beside the paper scheme's
         assert row["ratio_vs_paper"] > 0 and row["implementation"] == row["paper_implementation"]
