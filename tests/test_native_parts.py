@@ -359,3 +359,31 @@ def test_track_says_the_compensating_controller_took_the_compiled_path(name: str
     assert main([*args, "--controller", name, "--out", str(tmp_path / name)]) == 0
     debug = [line for line in capsys.readouterr().err.splitlines() if line.startswith("debug: sample period: ")]
     assert len(debug) == 1 and debug[0].startswith("debug: sample period: compiled ("), debug
+
+
+@pytest.mark.parametrize(
+    "controller",
+    [
+        {"type": "friction_feedforward", "damping": 0.05, "friction": 0.2},
+        {"type": "integral_backstepping", "Lambda_I": 1.0, "limits": "urdf"},
+        {"type": "adaptive_backstepping", "gamma": 0.5},
+    ],
+    ids=lambda c: c["type"],
+)
+def test_compensating_forms_on_continuous_joints(controller: dict) -> None:
+    """The Kinova's continuous joints (nq = 9 > nv = 6): z1 = q_d ⊖ q and the regressor on the
+    configuration, the compiled forms as the Python ones to 1e-12 rad."""
+    from armtrack.experiment import experiment_from_dict
+
+    exp = experiment_from_dict({
+        "robot": {"example": "kinova"},
+        "trajectory": {"family": "sinusoid", "amplitude": 0.2, "frequency": 0.5},
+        "controller": {**controller, "Lambda1": 2.0, "K1": "mdiag:10"},
+        "observer": {"type": "linear", "L_d": 30.0},
+        "initial_state": {"q0": "offset:0.05"},
+        "simulation": {"mode": "sampled", "rate": 1000.0, "t_final": 0.5},
+    })  # fmt: skip
+    assert exp.robot.nq > exp.robot.nv
+    got, want = both(exp.simulate)
+    assert got.info["sample_period"]["implementation"] == "compiled"
+    assert_close(got, want)
