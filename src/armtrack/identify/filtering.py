@@ -147,6 +147,13 @@ def prepare(
     return Prepared(t[keep], q_f[keep], v[keep], a[keep], tau_f[keep], coulomb, info)
 
 
+def coulomb_columns(prepared: Prepared, v_s) -> np.ndarray:
+    """The friction columns ``(N, nv)`` for v_s ``(nv,)`` per joint (or one number): column j is
+    the filtered tanh(q̇_j / v_s,j); every v_s must be among those ``prepared`` was asked for."""
+    scales = np.broadcast_to(np.asarray(v_s, dtype=float), (prepared.v.shape[1],))
+    return np.column_stack([prepared.coulomb[float(x)][:, j] for j, x in enumerate(scales)])
+
+
 def _info(rate, gaps, torque_shift, band, f_c, edge, step, samples) -> dict[str, Any]:
     """How a log was prepared (JSON-ready; stored in identification.json's ``filter``)."""
     return {
@@ -199,4 +206,4 @@ def _uniform(log: MotionLog) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     return t, q, tau, gaps
 
 
-__all__ = ["Prepared", "choose_cutoff", "excitation_band", "prepare"]
+__all__ = ["Prepared", "choose_cutoff", "coulomb_columns", "excitation_band", "prepare"]

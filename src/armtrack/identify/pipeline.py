@@ -6,9 +6,10 @@
    on the samples of all logs, stacked; its base parameters (:mod:`~armtrack.identify.base`)
    give Y_B, and a motion that does not excite them all is refused
    (:func:`~armtrack.identify.estimate.check_excitation`);
-3. with ``friction_velocity = "auto"``, the Coulomb law's v_s is the one of
+3. with ``friction_velocity = "auto"``, the Coulomb law's v_s, per joint, are those of
    :data:`~armtrack.identify.regressor.FRICTION_VELOCITIES` whose OLS fit leaves the least
-   residual, Σ_j RMS(r_j)² / RMS(τ_j)² (a real joint's dry friction is not exactly f_c tanh(q̇/v_s),
+   residual, Σ_j RMS(r_j)² / RMS(τ_j)² (:mod:`~armtrack.identify.friction_search`: a real joint's
+   dry friction is not exactly f_c tanh(q̇/v_s), its rise around rest differs from joint to joint,
    and the law's sharpness matters at the velocity reversals);
 4. OLS, then WLS with each joint weighted by its OLS residual, then (the default) the
    physically consistent fit on WLS's reduced problem (:mod:`~armtrack.identify.consistent`);
@@ -29,7 +30,8 @@ from armtrack.errors import ConfigError, UnsupportedRobotError
 from armtrack.identify.base import base_parameters
 from armtrack.identify.consistent import MARGIN, Consistency, check_consistency, consistent_fit, parameter_scale
 from armtrack.identify.estimate import check_excitation, joint_weights, least_squares, triangular_factor
-from armtrack.identify.filtering import Prepared, prepare
+from armtrack.identify.filtering import Prepared, coulomb_columns, prepare
+from armtrack.identify.friction_search import choose_velocity_scales
 from armtrack.identify.log import MotionLog
 from armtrack.identify.regressor import FRICTION_VELOCITIES, ModelTerms, Regressor
 from armtrack.identify.result import Identification
@@ -137,13 +139,13 @@ def identify(
                 f"{list(robot.joint_names)}"
             )
     terms = settings.terms
-    auto = terms.friction_velocity == "auto"
+    auto = isinstance(terms.friction_velocity, str)
     candidates = FRICTION_VELOCITIES if auto and terms.friction else (DEFAULT_VELOCITY_SCALE,) if auto else None
-    v_s = terms.friction_velocity if candidates is None else candidates[0]
-    regressor, fixed = model_of(robot, replace(terms, friction_velocity=v_s))
+    v_s = terms.velocity_scales(robot.nv) if candidates is None else np.full(robot.nv, candidates[0])
+    regressor, fixed = model_of(robot, replace(terms, friction_velocity=tuple(v_s)))
     continuous = np.array([j.kind == "continuous" for j in robot.joints])
     prepared = [prepare(log, cutoff=settings.cutoff, band=band or settings.band, continuous=continuous,
-                        derivatives=settings.derivatives, friction_velocity=candidates or v_s,
+                        derivatives=settings.derivatives, friction_velocity=candidates or np.unique(v_s),
                         torque_shift=settings.torque_shift) for log in logs]  # fmt: skip
     t_prep = time.perf_counter()
     base = base_parameters(regressor)
@@ -151,7 +153,7 @@ def identify(
     search = None
     if candidates is not None and len(candidates) > 1:
         v_s, search = _choose_friction_velocity(rows, base, candidates)
-        regressor = Regressor(robot, replace(terms, friction_velocity=v_s), body_links=regressor.body_links)
+        regressor = Regressor(robot, replace(terms, friction_velocity=tuple(v_s)), body_links=regressor.body_links)
         rows.set_coulomb(v_s)
     Yb = rows.Y[:, base.independent]
     kappa = check_excitation(Yb[rows.keep], base, ", ".join(log.source for log in logs))
@@ -177,11 +179,11 @@ class _Rows:
     k nv + j: joint j at sample k), and which rows the fit uses: those whose joint moves at
     least ``min_velocity`` (rad/s)."""
 
-    def __init__(self, regressor: Regressor, robot: Robot, prepared: Sequence[Prepared], v_s: float, min_velocity):
+    def __init__(self, regressor: Regressor, robot: Robot, prepared: Sequence[Prepared], v_s, min_velocity):
         blocks, taus, times, end = [], [], [], 0.0
         for p in prepared:
             q = np.stack([robot.to_configuration(th) for th in p.q]) if robot.has_continuous_joints else p.q
-            blocks.append(regressor.matrix(q, p.v, p.a, p.coulomb[v_s]))
+            blocks.append(regressor.matrix(q, p.v, p.a, coulomb_columns(p, v_s)))
             taus.append(p.tau.reshape(-1))
             times.append(p.t - p.t[0] + end)
             end = times[-1][-1] + (p.t[1] - p.t[0] if len(p.t) > 1 else 0.0)
@@ -191,9 +193,13 @@ class _Rows:
         self.keep = speed >= min_velocity
         self.joints = np.tile(np.arange(self.nv), len(self.t))[self.keep]
 
-    def set_coulomb(self, v_s: float) -> None:
-        """Y's friction columns (in place) for the velocity scale v_s."""
-        C = np.concatenate([p.coulomb[v_s] for p in self.prepared])
+    def coulomb(self, v_s: float) -> np.ndarray:
+        """Every joint's friction column for the velocity scale v_s ``(N, nv)``, all logs."""
+        return np.concatenate([p.coulomb[v_s] for p in self.prepared])
+
+    def set_coulomb(self, v_s) -> None:
+        """Y's friction columns (in place) for the velocity scales v_s ``(nv,)``."""
+        C = np.concatenate([coulomb_columns(p, v_s) for p in self.prepared])
         for j in range(self.nv):
             k = self.regressor.term_index("friction", j)
             if k is not None:
@@ -204,21 +210,12 @@ class _Rows:
         return least_squares(Yb[self.keep], self.tau[self.keep], self.joints, self.nv, weights)
 
 
-def _choose_friction_velocity(rows: _Rows, base, candidates) -> tuple[float, dict]:
-    """The v_s of ``candidates`` whose OLS fit (on the rows used) leaves the least
-    Σ_j RMS(r_j)² / RMS(τ_j)² over *all* rows, the slow ones included: v_s shapes the law near
-    rest, which is where the rows left out of the fit are (see the module)."""
-    nv = rows.nv
-    tau = rows.tau.reshape(-1, nv)
-    scale = np.mean(tau**2, axis=0)
-    scores = []
-    for v_s in candidates:
-        rows.set_coulomb(v_s)
-        Yb = rows.Y[:, base.independent]
-        residual = (rows.tau - Yb @ rows.fit(Yb, None).beta).reshape(-1, nv)
-        scores.append(float(np.sum(np.mean(residual**2, axis=0) / np.maximum(scale, 1e-300))))
-    best = candidates[int(np.argmin(scores))]
-    return best, {"candidates": list(candidates), "scores": scores, "chosen": best}
+def _choose_friction_velocity(rows: _Rows, base, candidates) -> tuple[tuple[float, ...], dict]:
+    """v_s per joint among ``candidates`` (:mod:`~armtrack.identify.friction_search`)."""
+    position = {int(k): i for i, k in enumerate(base.independent)}
+    columns = [position.get(rows.regressor.term_index("friction", j)) for j in range(rows.nv)]
+    coulomb = {v_s: rows.coulomb(v_s) for v_s in candidates}
+    return choose_velocity_scales(rows.Y[:, base.independent], rows.tau, rows.keep, columns, coulomb, candidates)
 
 
 def _standard(regressor, base, fit, Yb, rows: _Rows, fixed, settings) -> tuple[np.ndarray, Consistency]:

@@ -45,21 +45,42 @@ class ModelTerms:
         friction: viscous damping b and Coulomb friction f_c per joint.
         armature: rotor inertia I_a per joint.
         offset: a constant torque per joint.
-        friction_velocity: v_s (rad/s) of f_c tanh(q̇ / v_s), > 0, or ``"auto"``: the identification
-            chooses it (:data:`FRICTION_VELOCITIES`, the one whose fit leaves the least residual).
+        friction_velocity: v_s (rad/s) of f_c tanh(q̇ / v_s), > 0: one for every joint, a tuple with
+            one per joint ``(nv,)``, or ``"auto"``: the identification chooses one per joint
+            (among :data:`FRICTION_VELOCITIES`, those whose fit leaves the least residual).
     """
 
     friction: bool = True
     armature: bool = True
     offset: bool = False
-    friction_velocity: float | str = "auto"
+    friction_velocity: float | tuple[float, ...] | str = "auto"
 
     def __post_init__(self) -> None:
         v_s = self.friction_velocity
-        if v_s == "auto":
+        if isinstance(v_s, str) and v_s == "auto":
             return
-        if isinstance(v_s, bool) or not isinstance(v_s, (int, float)) or not np.isfinite(v_s) or v_s <= 0:
-            raise ConfigError(f"friction_velocity must be a positive speed in rad/s or 'auto', got {v_s!r}")
+        values = v_s if isinstance(v_s, tuple) and v_s else (v_s,)
+        for x in values:
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not np.isfinite(x) or x <= 0:
+                raise ConfigError(
+                    f"friction_velocity must be a positive speed in rad/s (one, or a tuple with one per joint) or "
+                    f"'auto', got {v_s!r}"
+                )
+        if isinstance(v_s, tuple):
+            object.__setattr__(self, "friction_velocity", tuple(float(x) for x in v_s))
+
+    def velocity_scales(self, nv: int) -> np.ndarray:
+        """v_s per joint ``(nv,)`` (rad/s).
+
+        Raises:
+            ConfigError: ``"auto"`` (resolved by identify()), or a tuple whose length is not ``nv``.
+        """
+        v_s = self.friction_velocity
+        if isinstance(v_s, str):
+            raise ConfigError("the regressor needs numbers for friction_velocity; 'auto' is resolved by identify()")
+        if isinstance(v_s, tuple) and len(v_s) != nv:
+            raise ConfigError(f"friction_velocity has {len(v_s)} values for {nv} joints; give one, or one per joint")
+        return np.broadcast_to(np.asarray(v_s, dtype=float), (nv,)).copy()
 
     @property
     def joint_terms(self) -> tuple[str, ...]:
@@ -75,11 +96,11 @@ class Regressor:
         body_links: the name used for each body (its URDF child link, else the joint).
         nominal: π of the robot as loaded ``(p,)``: URDF inertias, URDF damping and friction,
             the model's armature, zero offsets.
+        v_s: the Coulomb law's velocity scale per joint ``(nv,)`` (rad/s).
     """
 
     def __init__(self, robot: Robot, terms: ModelTerms = ModelTerms(), body_links: tuple[str, ...] | None = None):
-        if terms.friction_velocity == "auto":
-            raise ConfigError("the regressor needs a number for friction_velocity; 'auto' is resolved by identify()")
+        self.v_s = terms.velocity_scales(robot.nv)
         self.robot, self.terms = robot, terms
         model = robot.model
         self.model, self.data = model, model.createData()
@@ -125,7 +146,7 @@ class Regressor:
         for k in range(n):
             Y[k, :, : self.n_inertial] = pin.computeJointTorqueRegressor(model, data, q[k], v[k], a[k])
         diag = np.arange(nv)
-        friction = np.tanh(v / self.terms.friction_velocity) if coulomb is None else coulomb
+        friction = np.tanh(v / self.v_s) if coulomb is None else coulomb
         columns = {"damping": v, "friction": friction, "armature": a, "offset": np.ones_like(v)}
         for i, term in enumerate(self.terms.joint_terms):
             Y[:, diag, self.n_inertial + i * nv + diag] = columns[term]

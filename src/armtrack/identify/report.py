@@ -92,7 +92,7 @@ def to_dict(ident: Identification, validation: Validation | None = None) -> dict
         "joints": {j: {k: float(terms[k][i]) for k in terms} for i, j in enumerate(robot.joint_names)},
         "friction_model": {
             "law": "b q̇ + f_c tanh(q̇ / v_s)",
-            "velocity_scale": reg.terms.friction_velocity,
+            "velocity_scale": reg.v_s.tolist(),
             "velocity_scale_search": ident.friction_velocity_search,
         },
         "links": {
@@ -164,9 +164,8 @@ def summary_lines(ident: Identification, validation: Validation | None = None) -
             f"{f['cutoff_hz']:.3g} Hz; {f['rate_hz']:g} Hz decimated ×{f['decimation']} to {f['samples']} samples"
         )
     if ident.friction_velocity_search is not None:
-        lines.append(
-            f"Coulomb law f_c tanh(q̇/v_s): v_s = {ident.regressor.terms.friction_velocity:.3g} rad/s (least residual)"
-        )
+        v_s = ", ".join(f"{x:.3g}" for x in ident.regressor.v_s)
+        lines.append(f"Coulomb law f_c tanh(q̇/v_s): v_s = {v_s} rad/s per joint (least residual)")
     c = ident.consistency
     lines.append(f"physically consistent: {'yes' if c.ok else 'NO'} (solver: {c.solver})")
     terms = ident.joint_terms()

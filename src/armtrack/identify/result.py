@@ -20,7 +20,7 @@ import numpy as np
 
 from armtrack.identify.base import BaseParameters
 from armtrack.identify.consistent import Consistency
-from armtrack.identify.filtering import prepare
+from armtrack.identify.filtering import coulomb_columns, prepare
 from armtrack.identify.log import MotionLog
 from armtrack.identify.regressor import JOINT_TERMS, Regressor
 from armtrack.models.friction import FrictionModel
@@ -112,7 +112,7 @@ class Identification:
     def friction_model(self) -> FrictionModel:
         """The identified b and f_c with the fit's v_s."""
         terms = self.joint_terms()
-        return FrictionModel(tuple(terms["damping"]), tuple(terms["friction"]), self.regressor.terms.friction_velocity)
+        return FrictionModel(tuple(terms["damping"]), tuple(terms["friction"]), _scales(self.regressor.v_s))
 
     def own_links(self) -> np.ndarray:
         """Each moving link's own identified 10 parameters ``(nb, 10)`` (π_b − F_b)."""
@@ -132,14 +132,20 @@ class Identification:
         info = self.filters[0]
         cutoff = info.get("cutoff_hz")
         continuous = np.array([j.kind == "continuous" for j in self.robot.joints])
-        v_s = self.regressor.terms.friction_velocity
+        v_s = self.regressor.v_s
         p = prepare(log, cutoff=cutoff, continuous=continuous, derivatives=self.settings.derivatives,
-                    friction_velocity=v_s, torque_shift=self.settings.torque_shift)  # fmt: skip
+                    friction_velocity=np.unique(v_s), torque_shift=self.settings.torque_shift)  # fmt: skip
         q = np.stack([self.robot.to_configuration(th) for th in p.q]) if self.robot.has_continuous_joints else p.q
-        nominal = self.predict(q, p.v, p.a, nominal=True, coulomb=p.coulomb[v_s])
+        coulomb = coulomb_columns(p, v_s)
+        nominal = self.predict(q, p.v, p.a, nominal=True, coulomb=coulomb)
         return Validation(
-            log.source, p.t, p.tau, self.predict(q, p.v, p.a, coulomb=p.coulomb[v_s]), nominal, self.robot.joint_names
+            log.source, p.t, p.tau, self.predict(q, p.v, p.a, coulomb=coulomb), nominal, self.robot.joint_names
         )
+
+
+def _scales(v_s: np.ndarray) -> float | tuple[float, ...]:
+    """v_s ``(nv,)`` as FrictionModel takes it: one number when every joint has the same."""
+    return float(v_s[0]) if np.all(v_s == v_s[0]) else tuple(float(x) for x in v_s)
 
 
 __all__ = ["Identification", "Validation"]

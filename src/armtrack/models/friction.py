@@ -4,7 +4,8 @@ identification (:mod:`armtrack.identify`):
     τ_f(q̇) = b ⊙ q̇ + f_c ⊙ tanh(q̇ / v_s)
 
 with b ``(nv,)`` the viscous damping (N·m·s/rad), f_c ``(nv,)`` the Coulomb friction level
-(N·m) and v_s the velocity scale of the smooth sign (rad/s). It is the law of
+(N·m) and v_s the velocity scale of the smooth sign (rad/s): one number, or one per joint
+``(nv,)`` (an identified arm's joints need not share it). It is the law of
 :class:`~armtrack.parts.plants.PinocchioPlant` (same v_s by default, :data:`DEFAULT_VELOCITY_SCALE`);
 the identification fits b and f_c with that v_s, so a model identified on an arm predicts
 the torque its friction takes away, and the controller can feed it forward on q̇_d.
@@ -30,14 +31,15 @@ class FrictionModel:
     Attributes:
         damping: b, one value per joint (N·m·s/rad), ≥ 0.
         coulomb: f_c, one value per joint (N·m), ≥ 0.
-        velocity_scale: v_s (rad/s), > 0.
+        velocity_scale: v_s (rad/s), > 0: one number, or one per joint (a tuple ``(nv,)``).
     """
 
     damping: tuple[float, ...]
     coulomb: tuple[float, ...]
-    velocity_scale: float = DEFAULT_VELOCITY_SCALE
+    velocity_scale: float | tuple[float, ...] = DEFAULT_VELOCITY_SCALE
     _b: np.ndarray = field(init=False, repr=False, compare=False)
     _fc: np.ndarray = field(init=False, repr=False, compare=False)
+    _vs: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         b, fc = _nonnegative(self.damping, "damping"), _nonnegative(self.coulomb, "coulomb")
@@ -45,16 +47,15 @@ class FrictionModel:
             raise ConfigError(
                 f"FrictionModel: damping has {b.size} values and coulomb {fc.size}; give one per joint to both"
             )
-        v_s = self.velocity_scale
-        if isinstance(v_s, bool) or not isinstance(v_s, (int, float)) or not np.isfinite(v_s) or v_s <= 0:
-            raise ConfigError(f"FrictionModel: velocity_scale must be a positive speed in rad/s, got {v_s!r}")
+        v_s = _velocity_scale(self.velocity_scale, b.size)
         object.__setattr__(self, "damping", tuple(b.tolist()))
         object.__setattr__(self, "coulomb", tuple(fc.tolist()))
-        object.__setattr__(self, "velocity_scale", float(v_s))
-        b.setflags(write=False)
-        fc.setflags(write=False)
+        object.__setattr__(self, "velocity_scale", float(v_s) if v_s.ndim == 0 else tuple(v_s.tolist()))
+        for arr in (b, fc, v_s):
+            arr.setflags(write=False)
         object.__setattr__(self, "_b", b)
         object.__setattr__(self, "_fc", fc)
+        object.__setattr__(self, "_vs", v_s)
 
     @classmethod
     def zero(cls, nv: int) -> FrictionModel:
@@ -73,7 +74,7 @@ class FrictionModel:
 
     def torque(self, v: np.ndarray) -> np.ndarray:
         """τ_f(q̇) = b ⊙ q̇ + f_c ⊙ tanh(q̇ / v_s), for q̇ ``(nv,)`` or ``(N, nv)`` (rad/s); N·m."""
-        return self._b * v + self._fc * np.tanh(v / self.velocity_scale)
+        return self._b * v + self._fc * np.tanh(v / self._vs)
 
     def check_size(self, nv: int, what: str) -> None:
         """Raise :class:`ConfigError` unless the model has ``nv`` joints (``what`` names the other side)."""
@@ -86,8 +87,31 @@ class FrictionModel:
             "law": "b q̇ + f_c tanh(q̇ / v_s)",
             "damping": list(self.damping),
             "coulomb": list(self.coulomb),
-            "velocity_scale": self.velocity_scale,
+            "velocity_scale": list(self.velocity_scale) if isinstance(self.velocity_scale, tuple) else self.velocity_scale,
         }
+
+
+def _velocity_scale(value: object, nv: int) -> np.ndarray:
+    """v_s as a 0-d array (one number) or ``(nv,)`` (one per joint), every entry finite and > 0."""
+    bad = ConfigError(
+        f"FrictionModel: velocity_scale must be a positive speed in rad/s, or one per joint ({nv}), got {value!r}"
+    )
+    if isinstance(value, bool):
+        raise bad
+    if isinstance(value, (int, float)):
+        arr = np.array(float(value))
+    elif isinstance(value, (list, tuple, np.ndarray)) and not any(isinstance(x, bool) for x in np.ravel(value)):
+        try:
+            arr = np.array(value, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise bad from None
+        if arr.size != nv:
+            raise bad
+    else:
+        raise bad
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise bad
+    return arr
 
 
 def _nonnegative(values: Sequence[float] | np.ndarray, name: str) -> np.ndarray:
