@@ -92,6 +92,10 @@ def main(out: Path) -> None:
     for name, e in (("identified", d["identified"]), ("nominal URDF", d["nominal"])):
         overall, per_joint = 100 * e["overall_relative_rms_error"], np.round(100 * np.array(e["relative_rms_error"]), 2)
         print(f"{name:>13}: torque RMS error on the other motion {overall:.2f} % overall, per joint {per_joint.tolist()} %")
+    moving = d["moving_samples"]
+    print(f"  on the samples where the joint moves (≥ {settings.min_velocity:g} rad/s; share "
+          f"{np.round(moving['share'], 3).tolist()}): per joint {np.round(100 * np.array(moving['identified']), 2).tolist()} %")
+    print(f"  Coulomb law's v_s per joint: {np.round(result.regressor.v_s, 4).tolist()} rad/s")
     terms = result.joint_terms()
     for key, truth in (("damping", DAMPING), ("friction", FRICTION), ("armature", ARMATURE)):
         print(f"  {key}: identified {np.round(terms[key], 3).tolist()}, true {truth}")

@@ -89,24 +89,29 @@ class IdentifySettings:
 
 
 def require_urdf(robot: Robot) -> None:
-    """Raise :class:`UnsupportedRobotError` unless ``robot`` was loaded from a URDF (the
-    identification writes its result back into that file)."""
-    if robot.urdf_path is None:
+    """Raise :class:`UnsupportedRobotError` unless ``robot`` was loaded from a URDF or an MJCF
+    file (the identification writes its result back into that file)."""
+    if robot.urdf_path is None and robot.mjcf_path is None:
         raise UnsupportedRobotError(
-            f"robot '{robot.name}' was not loaded from a URDF; armtrack identify writes the identified model back "
-            "into the robot's URDF: give --urdf or --robot"
+            f"robot '{robot.name}' was not loaded from a URDF or an MJCF file; armtrack identify writes the "
+            "identified model back into the robot's file: give --urdf, --mjcf or --robot"
         )
 
 
 def model_of(robot: Robot, terms: ModelTerms) -> tuple[Regressor, np.ndarray]:
-    """The regressor of ``robot`` (bodies named by their URDF links) and the welded links'
-    parameters F ``(nb, 10)`` (the body's nominal parameters minus its own link's).
+    """The regressor of ``robot`` (bodies named by their URDF links or MJCF bodies) and the welded
+    links' parameters F ``(nb, 10)`` (the body's nominal parameters minus its own link's).
 
     Raises:
-        UnsupportedRobotError: the robot was not loaded from a URDF (the result is written into one).
+        UnsupportedRobotError: the robot was loaded from neither file (the result is written into one).
     """
     require_urdf(robot)
-    links = moving_links(robot.urdf_path, robot.joint_names)
+    if robot.urdf_path is not None:
+        links = moving_links(robot.urdf_path, robot.joint_names)
+    else:
+        from armtrack.identify.mjcf import moving_bodies
+
+        links = moving_bodies(robot.mjcf_path, robot.joint_names)
     regressor = Regressor(robot, terms, body_links=tuple(link.link or link.joint for link in links))
     nominal = regressor.nominal[: regressor.n_inertial].reshape(regressor.nb, 10)
     fixed = nominal - np.stack([link.own for link in links])

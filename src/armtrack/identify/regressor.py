@@ -63,8 +63,8 @@ class ModelTerms:
         for x in values:
             if isinstance(x, bool) or not isinstance(x, (int, float)) or not np.isfinite(x) or x <= 0:
                 raise ConfigError(
-                    f"friction_velocity must be a positive speed in rad/s (one, or a tuple with one per joint) or "
-                    f"'auto', got {v_s!r}"
+                    f"friction_velocity must be a positive speed in rad/s or 'auto' (or a tuple of one speed per "
+                    f"joint), got {v_s!r}"
                 )
         if isinstance(v_s, tuple):
             object.__setattr__(self, "friction_velocity", tuple(float(x) for x in v_s))

@@ -3,7 +3,11 @@
 ``DIR/identified.urdf``
     the input URDF with every moving link's ``<inertial>`` and every moving joint's
     ``<dynamics damping friction>`` replaced (:mod:`armtrack.identify.urdf`); it loads in
-    armtrack (``Robot.from_urdf``, with all its checks) and in plain Pinocchio.
+    armtrack (``Robot.from_urdf``, with all its checks) and in plain Pinocchio;
+``DIR/identified.xml`` (instead, for a robot loaded from MJCF)
+    the input MJCF with every moving body's ``<inertial>`` and every moving joint's
+    ``damping``, ``frictionloss`` and ``armature`` replaced (:mod:`armtrack.identify.mjcf`); it
+    loads in MuJoCo and in armtrack (``Robot.from_mjcf``);
 ``DIR/identification.json``
     the robot (file, SHA-256, locked joints, joints), per joint ``damping``, ``friction``,
     ``armature`` (URDF has no element for it) and ``offset``, the friction law and its v_s, every
@@ -29,20 +33,21 @@ from armtrack.identify.urdf import write_identified_urdf
 from armtrack.io import outputs as _outputs
 from armtrack.io import provenance
 from armtrack.io.formats import dumps
-from armtrack.models.identified import FORMAT, IDENTIFICATION_JSON, IDENTIFIED_URDF
+from armtrack.models.identified import FORMAT, IDENTIFICATION_JSON, IDENTIFIED_MJCF, IDENTIFIED_URDF
 
 #: the figures of an identification folder, by stem
 FIGURES = ("torque_validation", "torque_fit", "parameters")
 
 
-def output_files(fmt: str = "png", validated: bool = True) -> tuple[str, ...]:
-    """The names ``armtrack identify`` writes into its folder."""
+def output_files(fmt: str = "png", validated: bool = True, mjcf: bool = False) -> tuple[str, ...]:
+    """The names ``armtrack identify`` writes into its folder (``mjcf``: the robot came from MJCF)."""
     torque = "torque_validation" if validated else "torque_fit"
-    return (IDENTIFIED_URDF, IDENTIFICATION_JSON, f"{torque}.{fmt}", f"parameters.{fmt}")
+    model = IDENTIFIED_MJCF if mjcf else IDENTIFIED_URDF
+    return (model, IDENTIFICATION_JSON, f"{torque}.{fmt}", f"parameters.{fmt}")
 
 
 def _all_files(fmt: str) -> list[str]:
-    return sorted({*output_files(fmt, True), *output_files(fmt, False)})
+    return sorted({*output_files(fmt, True), *output_files(fmt, False), IDENTIFIED_MJCF})
 
 
 def check_outputs(out: str | Path, *, overwrite: bool, fmt: str = "png") -> Path:
@@ -76,23 +81,25 @@ def to_dict(ident: Identification, validation: Validation | None = None) -> dict
     ]
     own = ident.own_links()
     c = ident.consistency
+    source = _source(robot)
+    kind = "urdf" if robot.urdf_path is not None else "mjcf"
     return {
         "format": FORMAT,
         "robot": {
             "name": robot.name,
-            "urdf": str(robot.urdf_path),
-            "urdf_sha256": provenance.file_sha256(robot.urdf_path),
+            kind: str(source),
+            f"{kind}_sha256": provenance.file_sha256(source),
             "locked": dict(robot.locked),
             "joint_names": list(robot.joint_names),
             "links": list(reg.body_links),
         },
-        "identified_urdf": IDENTIFIED_URDF,
+        f"identified_{kind}": IDENTIFIED_URDF if kind == "urdf" else IDENTIFIED_MJCF,
         "method": ident.settings.method,
         "model_terms": list(reg.terms.joint_terms),
         "joints": {j: {k: float(terms[k][i]) for k in terms} for i, j in enumerate(robot.joint_names)},
         "friction_model": {
             "law": "b q̇ + f_c tanh(q̇ / v_s)",
-            "velocity_scale": reg.v_s.tolist(),
+            "velocity_scale": ident.friction_model().to_dict()["velocity_scale"],  # one number, or one per joint
             "velocity_scale_search": ident.friction_velocity_search,
         },
         "links": {
@@ -115,8 +122,38 @@ def to_dict(ident: Identification, validation: Validation | None = None) -> dict
         "weights": dict(zip(robot.joint_names, ident.weights.tolist(), strict=True)),
         "validation": None if validation is None else validation.to_dict(),
         "timings_s": ident.timings,
-        provenance.KEY: provenance.provenance(robot.urdf_path),
+        provenance.KEY: provenance.provenance(source),
     }
+
+
+def _source(robot) -> Path:
+    """The robot's own file: its URDF, else its MJCF."""
+    return Path(robot.urdf_path if robot.urdf_path is not None else robot.mjcf_path)
+
+
+def identified_text(ident: Identification) -> tuple[str, str]:
+    """(file name, text) of the identified model: the robot's URDF or MJCF with the identified
+    inertias and joint terms written in."""
+    robot = ident.robot
+    text = _source(robot).read_text(encoding="utf-8-sig")
+    terms = ident.joint_terms()
+    own = dict(zip(ident.regressor.body_links, ident.own_links(), strict=True))
+    if robot.urdf_path is not None:
+        dynamics = {
+            j: (float(terms["damping"][i]), float(terms["friction"][i])) for i, j in enumerate(robot.joint_names)
+        }
+        return IDENTIFIED_URDF, write_identified_urdf(text, own, dynamics)
+    from armtrack.identify.mjcf import joint_positions, write_identified_mjcf
+
+    offsets = joint_positions(robot.mjcf_path, robot.joint_names)
+    bodies = {
+        link: (own[link], offsets[j]) for link, j in zip(ident.regressor.body_links, robot.joint_names, strict=True)
+    }
+    joints = {
+        j: tuple(float(terms[k][i]) for k in ("damping", "friction", "armature"))
+        for i, j in enumerate(robot.joint_names)
+    }
+    return IDENTIFIED_MJCF, write_identified_mjcf(text, bodies, joints)
 
 
 def write(ident: Identification, out: str | Path | _outputs.OutputFolder, *, validation: Validation | None = None,
@@ -130,17 +167,12 @@ def write(ident: Identification, out: str | Path | _outputs.OutputFolder, *, val
     from armtrack.identify import figures as figures_module
     from armtrack.plotting import write_figure
 
-    text = Path(ident.robot.urdf_path).read_text(encoding="utf-8-sig")
-    terms = ident.joint_terms()
-    links = {link: own for link, own in zip(ident.regressor.body_links, ident.own_links(), strict=True)}
-    dynamics = {
-        j: (float(terms["damping"][i]), float(terms["friction"][i])) for i, j in enumerate(ident.robot.joint_names)
-    }
-    names = list(output_files(fmt, validation is not None))
+    model_name, model_text = identified_text(ident)
+    names = list(output_files(fmt, validation is not None, mjcf=model_name == IDENTIFIED_MJCF))
     held = isinstance(out, _outputs.OutputFolder)
     opened = contextlib.nullcontext(out) if held else open_outputs(out, overwrite=overwrite, fmt=fmt)
     with opened as folder, folder.transaction():
-        folder.write_text(IDENTIFIED_URDF, write_identified_urdf(text, links, dynamics))
+        folder.write_text(model_name, model_text)
         folder.write_text(IDENTIFICATION_JSON, dumps(to_dict(ident, validation), indent=2) + "\n")
         if not figures:
             return names[:2]

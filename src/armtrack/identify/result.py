@@ -35,6 +35,8 @@ class Validation:
         source: the log.
         t: sample times ``(N,)`` (s); measured, predicted, nominal: τ ``(N, nv)`` (N·m).
         joint_names: the joints.
+        moving: ``(N, nv)``, where the joint moves at least the fit's ``min_velocity`` (the
+            errors are on every sample; ``to_dict`` adds them on these alone).
     """
 
     source: str
@@ -43,9 +45,12 @@ class Validation:
     predicted: np.ndarray
     nominal: np.ndarray
     joint_names: tuple[str, ...]
+    moving: np.ndarray | None = None
 
     @staticmethod
-    def _errors(pred: np.ndarray, meas: np.ndarray) -> dict[str, Any]:
+    def _errors(pred: np.ndarray, meas: np.ndarray, mask: np.ndarray | None = None) -> dict[str, Any]:
+        if mask is not None:  # the other samples count as exact: each joint's sums over its moving samples
+            pred, meas = np.where(mask, pred, 0.0), np.where(mask, meas, 0.0)
         rms = np.sqrt(np.mean((pred - meas) ** 2, axis=0))
         scale = np.sqrt(np.mean(meas**2, axis=0))
         return {
@@ -64,7 +69,11 @@ class Validation:
             "identified": ident,
             "nominal": nom,
             "worst_joint_relative_rms_error": max(ident["relative_rms_error"]),
-        }
+            "moving_samples": None if self.moving is None else {
+                "share": self.moving.mean(axis=0).tolist(),
+                "identified": self._errors(self.predicted, self.measured, self.moving)["relative_rms_error"],
+            },
+        }  # fmt: skip
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,7 +148,13 @@ class Identification:
         coulomb = coulomb_columns(p, v_s)
         nominal = self.predict(q, p.v, p.a, nominal=True, coulomb=coulomb)
         return Validation(
-            log.source, p.t, p.tau, self.predict(q, p.v, p.a, coulomb=coulomb), nominal, self.robot.joint_names
+            log.source,
+            p.t,
+            p.tau,
+            self.predict(q, p.v, p.a, coulomb=coulomb),
+            nominal,
+            self.robot.joint_names,
+            np.abs(p.v) >= self.settings.min_velocity,
         )
 
 

@@ -87,7 +87,7 @@ class FrictionModel:
             "law": "b q̇ + f_c tanh(q̇ / v_s)",
             "damping": list(self.damping),
             "coulomb": list(self.coulomb),
-            "velocity_scale": list(self.velocity_scale) if isinstance(self.velocity_scale, tuple) else self.velocity_scale,
+            "velocity_scale": list(v_s) if isinstance(v_s := self.velocity_scale, tuple) else v_s,
         }
 
 

@@ -1,7 +1,9 @@
 """An identification folder (written by ``armtrack identify``) read back as a model of the arm.
 
 The folder holds ``identified.urdf`` (the input URDF with every moving link's ``<inertial>``
-and every moving joint's ``<dynamics damping friction>`` replaced by the identified values)
+and every moving joint's ``<dynamics damping friction>`` replaced by the identified values; for
+a robot loaded from MJCF, ``identified.xml``, the input MJCF with the bodies' ``<inertial>`` and
+the joints' ``damping``, ``frictionloss`` and ``armature`` replaced)
 and ``identification.json`` (everything else: the locked joints the identification ran with,
 the rotor inertias, which URDF has no element for, and the friction law's velocity scale).
 :func:`load_identified` gives
@@ -27,6 +29,8 @@ from armtrack.models.friction import FrictionModel
 
 #: the two files of an identification folder
 IDENTIFIED_URDF = "identified.urdf"
+#: the identified model of a robot loaded from MJCF
+IDENTIFIED_MJCF = "identified.xml"
 IDENTIFICATION_JSON = "identification.json"
 #: the ``format`` entry of identification.json
 FORMAT = "armtrack-identification"
@@ -69,11 +73,11 @@ def read_identification(folder: str | Path) -> dict:
             f"identification folder not found: {folder} (resolved to {folder.resolve()}); give the --out DIR of "
             "an earlier armtrack identify"
         )
-    for name in (IDENTIFICATION_JSON, IDENTIFIED_URDF):
+    for name in (IDENTIFICATION_JSON, model_file(folder).name):
         if not (folder / name).is_file():
             raise ArmtrackFileNotFoundError(
-                f"{folder} has no {name}; an identification folder holds {IDENTIFIED_URDF} and {IDENTIFICATION_JSON} "
-                "(written by armtrack identify --out DIR)"
+                f"{folder} has no {name}; an identification folder holds {IDENTIFIED_URDF} (or {IDENTIFIED_MJCF}) and "
+                f"{IDENTIFICATION_JSON} (written by armtrack identify --out DIR)"
             )
     path = folder / IDENTIFICATION_JSON
     if path.stat().st_size > MAX_JSON_BYTES:
@@ -105,16 +109,25 @@ def load_identified(folder: str | Path) -> IdentifiedModel:
         raise ConfigError(
             f"{folder / IDENTIFICATION_JSON}: 'robot' needs 'joint_names' (a list) and 'locked' (a table)"
         )
-    robot = Robot.from_urdf(folder / IDENTIFIED_URDF, locked_joints=locked, name=robot_info.get("name"))
+    path = model_file(folder)
+    load = Robot.from_mjcf if path.name == IDENTIFIED_MJCF else Robot.from_urdf
+    robot = load(path, locked_joints=locked, name=robot_info.get("name"))
     if list(robot.joint_names) != names:
         raise ConfigError(
-            f"{folder}: {IDENTIFIED_URDF} moves {list(robot.joint_names)} but {IDENTIFICATION_JSON} lists {names}; "
+            f"{folder}: {path.name} moves {list(robot.joint_names)} but {IDENTIFICATION_JSON} lists {names}; "
             "the two files come from different identifications"
         )
     values = {key: [_entry(joints, j, key, folder) for j in names] for key in ("damping", "friction", "armature")}
     v_s = info.get("friction_model", {}).get("velocity_scale")
     friction = FrictionModel(tuple(values["damping"]), tuple(values["friction"]), velocity_scale=v_s)
     return IdentifiedModel(robot.with_armature(values["armature"]), friction, folder, info)
+
+
+def model_file(folder: Path) -> Path:
+    """The folder's identified model: ``identified.xml`` when it has one (a robot loaded from MJCF),
+    else ``identified.urdf``."""
+    mjcf = Path(folder) / IDENTIFIED_MJCF
+    return mjcf if mjcf.is_file() else Path(folder) / IDENTIFIED_URDF
 
 
 def _entry(joints: dict, joint: str, key: str, folder: Path) -> float:
@@ -127,4 +140,11 @@ def _entry(joints: dict, joint: str, key: str, folder: Path) -> float:
     return float(value)
 
 
-__all__ = ["IDENTIFICATION_JSON", "IDENTIFIED_URDF", "IdentifiedModel", "load_identified", "read_identification"]
+__all__ = [
+    "IDENTIFICATION_JSON",
+    "IDENTIFIED_MJCF",
+    "IDENTIFIED_URDF",
+    "IdentifiedModel",
+    "load_identified",
+    "read_identification",
+]

@@ -149,8 +149,10 @@ class MujocoPlant(Plant):
             raise MissingDependencyError("MujocoPlant needs MuJoCo: pip install 'armtrack[mujoco]' (or mujoco)")
         if integrator not in INTEGRATORS:
             raise UnknownNameError(f"unknown MuJoCo integrator {integrator!r}; valid: {', '.join(INTEGRATORS)}")
-        if robot.urdf_path is None:
-            raise URDFParseError(f"robot '{robot.name}' was not loaded from a URDF; MuJoCo needs the URDF file")
+        if robot.urdf_path is None and robot.mjcf_path is None:
+            raise URDFParseError(
+                f"robot '{robot.name}' was loaded from neither a URDF nor an MJCF file; MuJoCo needs the robot's file"
+            )
         self.robot = robot
         self.integrator = integrator
         self.contacts = bool(contacts)

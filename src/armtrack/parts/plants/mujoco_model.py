@@ -38,10 +38,14 @@ COMPILER = {
 
 
 def compile_urdf(robot: Robot, *, contacts: bool, joint_limits: bool) -> mujoco.MjModel:
-    """The URDF of ``robot`` compiled by MuJoCo with its locked joints welded (module docstring)."""
-    text = prepared_urdf(Path(robot.urdf_path), robot.package_dirs, keep_collision=contacts)
+    """The URDF of ``robot`` compiled by MuJoCo with its locked joints welded (module docstring);
+    a robot loaded from MJCF (:meth:`Robot.from_mjcf`) is its own MJCF file, compiled as it is."""
+    source = robot.urdf_path if robot.urdf_path is not None else robot.mjcf_path
     try:
-        spec = mujoco.MjSpec.from_string(text)
+        if robot.urdf_path is not None:
+            spec = mujoco.MjSpec.from_string(prepared_urdf(Path(source), robot.package_dirs, keep_collision=contacts))
+        else:
+            spec = mujoco.MjSpec.from_file(str(source))
         for eq in list(spec.equalities):
             spec.delete(eq)
         for name, value in robot.locked.items():
@@ -53,7 +57,7 @@ def compile_urdf(robot: Robot, *, contacts: bool, joint_limits: bool) -> mujoco.
                 joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
         return spec.compile()
     except ValueError as exc:
-        raise URDFParseError(f"MuJoCo could not compile {robot.urdf_path}: {exc}") from exc
+        raise URDFParseError(f"MuJoCo could not compile {source}: {exc}") from exc
 
 
 def prepared_urdf(path: Path, package_dirs: Sequence[Path], *, keep_collision: bool) -> str:
@@ -107,7 +111,7 @@ def joint_addresses(model: mujoco.MjModel, robot: Robot) -> tuple[np.ndarray, np
     names = [model.joint(i).name for i in range(model.njnt)]
     if sorted(names) != sorted(robot.joint_names):
         raise PlantMismatchError(
-            f"MuJoCo's model of {robot.urdf_path} has the joints {names}, Pinocchio's {list(robot.joint_names)}; "
+            f"MuJoCo's model of {robot.urdf_path or robot.mjcf_path} has the joints {names}, Pinocchio's {list(robot.joint_names)}; "
             "both must move the same joints"
         )
     ids = [names.index(n) for n in robot.joint_names]
