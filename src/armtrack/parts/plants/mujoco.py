@@ -284,7 +284,8 @@ class MujocoPlant(Plant):
         for k in range(states):
             q = robot.random_configuration(rng)
             v = rng.uniform(-1.0, 1.0, robot.nv) * np.minimum(robot.velocity_limits, 2.0)
-            M_pin = robot.mass_matrix(q) + np.diag(self.armature)
+            # the robot's own armature (an MJCF file's, or identified) is in its M(q) already
+            M_pin = robot.mass_matrix(q) + np.diag(self.armature - np.asarray(robot.model.armature))
             b_pin = robot.inverse_dynamics(q, v, np.zeros(robot.nv))
             M_mj, b_mj = self.mass_matrix(q), self.bias(q, v)
             passive = self._data.qfrc_passive[self._dof_adr]
