@@ -17,12 +17,13 @@ from armtrack.cli import main
 from armtrack.errors import ArmtrackFileNotFoundError, UnsupportedRobotError, URDFParseError
 from armtrack.identify import IdentifySettings, MotionLog, identify
 from armtrack.identify.mjcf import moving_bodies
+from armtrack.identify.regressor import INERTIAL
 from armtrack.models.identified import load_identified
 from armtrack.models.mjcf import paper_arm_mjcf
 from armtrack.trajectories import FourierSeries
 
 mujoco = pytest.importorskip("mujoco")
-from armtrack.parts.plants.mujoco import MujocoPlant
+from armtrack.parts.plants.mujoco import MujocoPlant  # noqa: E402 - after the skip
 
 pytestmark = pytest.mark.xdist_group("identify_mjcf")
 
@@ -92,7 +93,7 @@ def test_the_log_gives_the_true_joint_terms(cycle):
 
 
 def test_the_written_file_loads_in_mujoco_with_the_fit(cycle):
-    out, result, _ = cycle
+    out, _, _ = cycle
     info = json.loads((out / "identification.json").read_text())
     assert info["identified_mjcf"] == "identified.xml" and "mjcf_sha256" in info["robot"]
     model = mujoco.MjModel.from_xml_path(str(out / "identified.xml"))
@@ -109,7 +110,7 @@ def test_the_written_file_loads_in_mujoco_with_the_fit(cycle):
         R = R.reshape(3, 3)
         # the paper arm's joints sit at their body's origin: joint frame = body frame
         written = pin.Inertia(model.body_mass[b], model.body_ipos[b], R @ np.diag(model.body_inertia[b]) @ R.T)
-        fitted = np.array([pi[f"{body}.{k}"] for k in ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")])
+        fitted = np.array([pi[f"{body}.{k}"] for k in INERTIAL])
         assert np.allclose(written.toDynamicParameters(), fitted, rtol=1e-9, atol=1e-12)
 
 
@@ -174,5 +175,5 @@ def test_unnamed_moving_body_is_refused(tmp_path):
     path = tmp_path / "unnamed.xml"
     path.write_text(paper_arm_mjcf().read_text().replace('<body name="link2" pos="0 0.5 0">', '<body pos="0 0.5 0">'))
     robot = Robot.from_mjcf(path)
-    with pytest.raises(URDFParseError, match="unnamed <body>.*name it"):
+    with pytest.raises(URDFParseError, match=r"unnamed <body>.*name it"):
         moving_bodies(path, robot.joint_names)

@@ -111,7 +111,8 @@ def joint_addresses(model: mujoco.MjModel, robot: Robot) -> tuple[np.ndarray, np
     names = [model.joint(i).name for i in range(model.njnt)]
     if sorted(names) != sorted(robot.joint_names):
         raise PlantMismatchError(
-            f"MuJoCo's model of {robot.urdf_path or robot.mjcf_path} has the joints {names}, Pinocchio's {list(robot.joint_names)}; "
+            f"MuJoCo's model of {robot.urdf_path or robot.mjcf_path} has the joints {names}, Pinocchio's "
+            f"{list(robot.joint_names)}; "
             "both must move the same joints"
         )
     ids = [names.index(n) for n in robot.joint_names]
