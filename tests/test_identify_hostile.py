@@ -109,10 +109,10 @@ def test_shapes_and_joint_names_are_checked(paper):
         identify([log], paper)
 
 
-def test_a_robot_without_a_urdf_is_refused(paper):
-    robot = Robot.from_mjcf(paper_arm_mjcf())
+def test_a_robot_without_a_file_is_refused(paper):
+    robot = Robot(paper.model.copy(), name="in-memory")  # built from a Pinocchio model: no URDF, no MJCF
     t, q, tau = _motion()
-    with pytest.raises(UnsupportedRobotError, match="writes the identified model back into the robot's URDF"):
+    with pytest.raises(UnsupportedRobotError, match="writes the identified model back into the robot's file"):
         identify([MotionLog(t, q, tau, robot.joint_names)], robot)
 
 
