@@ -22,7 +22,6 @@ from armtrack.errors import (
     UnsupportedRobotError,
 )
 from armtrack.identify import IdentifySettings, ModelTerms, MotionLog, identify, read_log
-from armtrack.models.mjcf import paper_arm_mjcf
 
 NAMES = ("joint1", "joint2")
 
