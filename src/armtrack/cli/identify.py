@@ -2,8 +2,9 @@
 
 Reads one or more logs (armtrack's ``trajectory.csv``, the drive's ``drive.csv``, Parquet or any
 CSV with ``t``, ``q[joint]``, ``tau[joint]``), identifies the base parameters, friction and
-rotor inertia of the robot given by ``--robot``/``--urdf`` (with its locks), and writes the
-folder of :mod:`armtrack.identify.report` (``identified.urdf``, ``identification.json``, figures).
+rotor inertia of the robot given by ``--robot``/``--urdf``/``--mjcf`` (with its locks), and writes
+the folder of :mod:`armtrack.identify.report` (``identified.urdf``, or ``identified.xml`` for an
+MJCF robot, ``identification.json``, figures).
 Everything is checked before any work; nothing is replaced without ``--force``.
 """
 
@@ -28,13 +29,16 @@ model: per body Pinocchio's 10 inertial parameters; per joint viscous damping b,
   physically consistent fit (every link a rigid body, b, f_c, I_a ≥ 0), which needs
   pip install 'armtrack[identify]'.
 
-writes identified.urdf, identification.json, torque_validation.png (torque_fit.png without
-  --validate) and parameters.png to --out DIR; give DIR to the loop as [model] identified = "DIR",
-  armtrack track --model DIR or armtrack drive --model DIR.
+writes identified.urdf (identified.xml for an --mjcf robot: its MJCF with the bodies' <inertial>
+  and the joints' damping, frictionloss, armature replaced; needs MuJoCo), identification.json,
+  torque_validation.png (torque_fit.png without --validate) and parameters.png to --out DIR;
+  give DIR to the loop as [model] identified = "DIR", armtrack track --model DIR or armtrack
+  drive --model DIR.
 
 examples:
   armtrack identify armtrack-out/excite/trajectory.csv --robot panda --out armtrack-out/identified
-  armtrack identify drive/drive.csv --urdf drive/robot.urdf --validate check/drive.csv --out identified"""
+  armtrack identify drive/drive.csv --urdf drive/robot.urdf --validate check/drive.csv --out identified
+  armtrack identify run/trajectory.csv --mjcf arm.xml --out identified"""
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -55,7 +59,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-armature", action="store_true", help="no rotor-inertia terms")
     p.add_argument("--offset", action="store_true", help="a constant torque offset per joint")
     p.add_argument("--friction-velocity", metavar="VS", type=_velocity, default="auto",
-                   help="v_s of the Coulomb law f_c tanh(q̇/v_s), rad/s, or auto (default: least residual)")  # fmt: skip
+                   help="v_s of f_c tanh(q̇/v_s), rad/s, or auto (default: per joint, least residual)")  # fmt: skip
     p.add_argument("--min-velocity", metavar="V", type=number, default=0.02,
                    help="fit a joint's equation only where it moves at least V rad/s (0.02; 0 keeps all)")  # fmt: skip
     p.add_argument("--cutoff", metavar="HZ", type=number, help="low-pass cut-off (default: from the band)")
