@@ -45,7 +45,8 @@ class _NormalEquations:
         self.scale = np.maximum(scale, 1e-300)
 
     def replace(self, col: int, joint: int, values: np.ndarray) -> None:
-        """Column ``col`` of Y_B becomes ``values`` on joint ``joint``'s rows (zero elsewhere)."""
+        """Column ``col`` of Y_B becomes ``values`` ``(N,)`` on joint ``joint``'s rows; the column
+        must already be zero on the other joints' rows (as a joint's friction column is)."""
         nv = self.nv
         rows = slice(joint, None, nv)
         x = values / self.d[col]
