@@ -79,7 +79,6 @@ def to_dict(ident: Identification, validation: Validation | None = None) -> dict
         }
         for i in range(base.rank)
     ]
-    own = ident.own_links()
     c = ident.consistency
     source = _source(robot)
     kind = "urdf" if robot.urdf_path is not None else "mjcf"
@@ -102,14 +101,7 @@ def to_dict(ident: Identification, validation: Validation | None = None) -> dict
             "velocity_scale": ident.friction_model().to_dict()["velocity_scale"],  # one number, or one per joint
             "velocity_scale_search": ident.friction_velocity_search,
         },
-        "links": {
-            link: {
-                "mass": float(own[b, 0]),
-                "com": (own[b, 1:4] / own[b, 0]).tolist() if own[b, 0] > 0 else None,
-                "min_pseudo_inertia_eigenvalue": c.min_eigenvalue[b],
-            }
-            for b, link in enumerate(reg.body_links)
-        },
+        "links": _links(ident),
         "consistency": {"ok": c.ok, "solver": c.solver, "margin": ident.settings.margin},
         "standard_parameters": {n: float(x) for n, x in zip(reg.names, ident.pi, strict=True)},
         "rank": base.rank,
@@ -123,6 +115,19 @@ def to_dict(ident: Identification, validation: Validation | None = None) -> dict
         "validation": None if validation is None else validation.to_dict(),
         "timings_s": ident.timings,
         provenance.KEY: provenance.provenance(source),
+    }
+
+
+def _links(ident: Identification) -> dict[str, Any]:
+    """Each moving link's own mass, centre of mass and smallest pseudo-inertia eigenvalue."""
+    own, c = ident.own_links(), ident.consistency
+    return {
+        link: {
+            "mass": float(own[b, 0]),
+            "com": (own[b, 1:4] / own[b, 0]).tolist() if own[b, 0] > 0 else None,
+            "min_pseudo_inertia_eigenvalue": c.min_eigenvalue[b],
+        }
+        for b, link in enumerate(ident.regressor.body_links)
     }
 
 
