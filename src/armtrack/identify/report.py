@@ -108,6 +108,11 @@ def to_dict(ident: Identification, validation: Validation | None = None) -> dict
         "parameters": reg.p,
         "base_parameters": params,
         "condition_number": ident.condition,
+        "fit_rows": {  # a joint's equation at a sample is fitted only where that joint moves this fast
+            "min_velocity": ident.settings.min_velocity,
+            "used": ident.rows_used,
+            "total": int(ident.residual.size),
+        },
         "logs": ident.sources,
         "filter": ident.filters,
         "residual_rms": dict(zip(robot.joint_names, ident.residual_rms().tolist(), strict=True)),
