@@ -20,7 +20,7 @@ import numpy as np
 
 from armtrack.identify.base import BaseParameters
 from armtrack.identify.consistent import Consistency
-from armtrack.identify.filtering import prepare
+from armtrack.identify.filtering import coulomb_columns, prepare
 from armtrack.identify.log import MotionLog
 from armtrack.identify.regressor import JOINT_TERMS, Regressor
 from armtrack.models.friction import FrictionModel
@@ -35,6 +35,8 @@ class Validation:
         source: the log.
         t: sample times ``(N,)`` (s); measured, predicted, nominal: τ ``(N, nv)`` (N·m).
         joint_names: the joints.
+        moving: ``(N, nv)``, where the joint moves at least the fit's ``min_velocity`` (the
+            errors are on every sample; ``to_dict`` adds them on these alone).
     """
 
     source: str
@@ -43,9 +45,12 @@ class Validation:
     predicted: np.ndarray
     nominal: np.ndarray
     joint_names: tuple[str, ...]
+    moving: np.ndarray | None = None
 
     @staticmethod
-    def _errors(pred: np.ndarray, meas: np.ndarray) -> dict[str, Any]:
+    def _errors(pred: np.ndarray, meas: np.ndarray, mask: np.ndarray | None = None) -> dict[str, Any]:
+        if mask is not None:  # the other samples count as exact: each joint's sums over its moving samples
+            pred, meas = np.where(mask, pred, 0.0), np.where(mask, meas, 0.0)
         rms = np.sqrt(np.mean((pred - meas) ** 2, axis=0))
         scale = np.sqrt(np.mean(meas**2, axis=0))
         return {
@@ -64,7 +69,11 @@ class Validation:
             "identified": ident,
             "nominal": nom,
             "worst_joint_relative_rms_error": max(ident["relative_rms_error"]),
-        }
+            "moving_samples": None if self.moving is None else {
+                "share": self.moving.mean(axis=0).tolist(),
+                "identified": self._errors(self.predicted, self.measured, self.moving)["relative_rms_error"],
+            },
+        }  # fmt: skip
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,7 +121,7 @@ class Identification:
     def friction_model(self) -> FrictionModel:
         """The identified b and f_c with the fit's v_s."""
         terms = self.joint_terms()
-        return FrictionModel(tuple(terms["damping"]), tuple(terms["friction"]), self.regressor.terms.friction_velocity)
+        return FrictionModel(tuple(terms["damping"]), tuple(terms["friction"]), _scales(self.regressor.v_s))
 
     def own_links(self) -> np.ndarray:
         """Each moving link's own identified 10 parameters ``(nb, 10)`` (π_b − F_b)."""
@@ -132,14 +141,26 @@ class Identification:
         info = self.filters[0]
         cutoff = info.get("cutoff_hz")
         continuous = np.array([j.kind == "continuous" for j in self.robot.joints])
-        v_s = self.regressor.terms.friction_velocity
+        v_s = self.regressor.v_s
         p = prepare(log, cutoff=cutoff, continuous=continuous, derivatives=self.settings.derivatives,
-                    friction_velocity=v_s, torque_shift=self.settings.torque_shift)  # fmt: skip
+                    friction_velocity=np.unique(v_s), torque_shift=self.settings.torque_shift)  # fmt: skip
         q = np.stack([self.robot.to_configuration(th) for th in p.q]) if self.robot.has_continuous_joints else p.q
-        nominal = self.predict(q, p.v, p.a, nominal=True, coulomb=p.coulomb[v_s])
+        coulomb = coulomb_columns(p, v_s)
+        nominal = self.predict(q, p.v, p.a, nominal=True, coulomb=coulomb)
         return Validation(
-            log.source, p.t, p.tau, self.predict(q, p.v, p.a, coulomb=p.coulomb[v_s]), nominal, self.robot.joint_names
+            log.source,
+            p.t,
+            p.tau,
+            self.predict(q, p.v, p.a, coulomb=coulomb),
+            nominal,
+            self.robot.joint_names,
+            np.abs(p.v) >= self.settings.min_velocity,
         )
+
+
+def _scales(v_s: np.ndarray) -> float | tuple[float, ...]:
+    """v_s ``(nv,)`` as FrictionModel takes it: one number when every joint has the same."""
+    return float(v_s[0]) if np.all(v_s == v_s[0]) else tuple(float(x) for x in v_s)
 
 
 __all__ = ["Identification", "Validation"]
