@@ -47,7 +47,8 @@ Field<T, M> f(const char* name, M T::*member) {
   return {name, member};
 }
 
-void bind_forms(nb::module_& mod) {
+// The enums, the model and the controllers' forms.
+void bind_controller_forms(nb::module_& mod) {
   nb::enum_<TorqueForm>(mod, "TorqueForm", "BacksteppingController's form of eq. (14)'s model part")
       .value("matrix", TorqueForm::matrix)
       .value("rnea", TorqueForm::rnea);
@@ -74,8 +75,26 @@ void bind_forms(nb::module_& mod) {
             f("K1", &DisturbanceObserverForm::K1), f("bandwidth", &DisturbanceObserverForm::bandwidth),
             f("compensate", &DisturbanceObserverForm::compensate), f("deadband", &DisturbanceObserverForm::deadband),
             f("fade_in", &DisturbanceObserverForm::fade_in));
+  bind_form(mod, "IntegralBacksteppingForm", "eq. (14) with an integral of z1, conditional integration",
+            f("model", &IntegralBacksteppingForm::model), f("Lambda1", &IntegralBacksteppingForm::Lambda1),
+            f("K1", &IntegralBacksteppingForm::K1), f("Lambda_I", &IntegralBacksteppingForm::Lambda_I),
+            f("limits", &IntegralBacksteppingForm::limits));
+  bind_form(mod, "AdaptiveBacksteppingForm", "eq. (14) on parameters adapted through the regressor",
+            f("model", &AdaptiveBacksteppingForm::model), f("Lambda1", &AdaptiveBacksteppingForm::Lambda1),
+            f("K1", &AdaptiveBacksteppingForm::K1), f("friction", &AdaptiveBacksteppingForm::friction),
+            f("friction_velocity", &AdaptiveBacksteppingForm::friction_velocity),
+            f("nominal", &AdaptiveBacksteppingForm::nominal), f("rates", &AdaptiveBacksteppingForm::rates),
+            f("floor", &AdaptiveBacksteppingForm::floor));
+  bind_form(mod, "FrictionFeedforwardForm", "a law plus friction fed forward on the reference velocity",
+            f("controller", &FrictionFeedforwardForm::controller), f("damping", &FrictionFeedforwardForm::damping),
+            f("friction", &FrictionFeedforwardForm::friction),
+            f("friction_velocity", &FrictionFeedforwardForm::friction_velocity));
   bind_form(mod, "TorqueLimitedForm", "a law behind effort limits", f("controller", &TorqueLimitedForm::controller),
             f("limits", &TorqueLimitedForm::limits));
+}
+
+// The observers', plant's, sensor's and actuator's forms and the loop's settings.
+void bind_observer_forms(nb::module_& mod) {
   bind_form(mod, "LinearObserverForm", "eq. (15)", f("model", &LinearObserverForm::model),
             f("L_d", &LinearObserverForm::L_d), f("discretization", &LinearObserverForm::discretization),
             f("exact_gain", &LinearObserverForm::exact_gain));
@@ -157,7 +176,7 @@ void add_stages(Setup& s, const std::optional<PinocchioPlantForm>& plant, const 
 // The per-run inputs and outputs of a batch, as views into the caller's arrays.
 struct Arrays {
   InArray q_ref, v_ref, a_ref, noise, q0, v0, q_hat0, theta0;
-  Array q, v, q_hat, v_hat, tau, x_end, v_end, state_end, residual;
+  Array q, v, q_hat, v_hat, tau, x_end, v_end, state_end, residual, controller_state;
 };
 
 void bind_runs(const Setup& setup, Arrays& a, long n_runs, bool shared_ref, long n_steps,
@@ -176,6 +195,8 @@ void bind_runs(const Setup& setup, Arrays& a, long n_runs, bool shared_ref, long
   double *otau = ptr(a.tau, n * rows * nv, "tau"), *se = ptr(a.state_end, n * (nq + nv), "state_end");
   double *xe = ptr(a.x_end, n * nv, "x_end"), *ve = ptr(a.v_end, n * nv, "v_end");
   double* res = ptr(a.residual, n * s * nv, "residual", true);
+  const size_t p = static_cast<size_t>(controller_state_size(ctrls[0]));
+  double* cs = ptr(a.controller_state, n * p, "controller_state", true);
   in.resize(n);
   out.resize(n);
   for (size_t i = 0; i < n; ++i) {
@@ -195,11 +216,12 @@ void bind_runs(const Setup& setup, Arrays& a, long n_runs, bool shared_ref, long
     ro.v_end = ve + i * nv;
     ro.state_end = se + i * (nq + nv);
     ro.residual = res == nullptr ? nullptr : res + i * s * nv;
+    ro.controller_state = cs == nullptr ? nullptr : cs + i * p;
   }
 }
 
 nb::dict counters(const std::vector<RunOut>& out) {
-  nb::list rows, div, samples, sat, sat_e, rate, err;
+  nb::list rows, div, samples, sat, sat_e, rate, err, steps, events;
   for (const RunOut& o : out) {
     rows.append(o.rows);
     div.append(o.diverged_step);
@@ -208,6 +230,8 @@ nb::dict counters(const std::vector<RunOut>& out) {
     sat_e.append(o.saturated_entries);
     rate.append(o.rate_limited_samples);
     err.append(o.sensor_max_error);
+    steps.append(o.controller_steps);
+    events.append(o.controller_events);
   }
   nb::dict d;
   d["rows"] = rows;
@@ -217,6 +241,8 @@ nb::dict counters(const std::vector<RunOut>& out) {
   d["saturated_entries"] = sat_e;
   d["rate_limited_samples"] = rate;
   d["sensor_max_error"] = err;
+  d["controller_steps"] = steps;
+  d["controller_events"] = events;
   return d;
 }
 
@@ -231,7 +257,8 @@ struct NativeRhs {
   size_t nv = 0, size = 0;
 };
 
-void bind_entry_points(nb::module_& mod) {
+// run: many sampled loops.
+void bind_run(nb::module_& mod) {
   mod.def(
       "run",
       [](const PinocchioPlantForm& plant, const std::vector<ControllerForm>& controllers,
@@ -239,13 +266,13 @@ void bind_entry_points(nb::module_& mod) {
          const std::optional<ActuatorForm>& actuator, const LoopSettings& settings, long n_runs, bool shared_ref,
          long n_steps, InArray q_ref, InArray v_ref, InArray a_ref, InArray noise, InArray q0, InArray v0,
          InArray q_hat0, InArray theta0, Array q, Array v, Array q_hat, Array v_hat, Array tau, Array x_end,
-         Array v_end, Array state_end, Array residual, int threads) {
+         Array v_end, Array state_end, Array residual, Array controller_state, int threads) {
         if (n_runs < 1 || n_steps < 0) throw std::invalid_argument("n_runs ≥ 1 and n_steps ≥ 0 are required");
         if (controllers.empty() || observers.empty()) throw std::invalid_argument("no controller or observer form");
         Setup setup = make_setup(plant.model, model_of(controllers[0]), model_of(observers[0]), settings);
         add_stages(setup, plant, sensor, actuator);
         Arrays a{q_ref, v_ref,  a_ref, noise, q0,    v0,    q_hat0,    theta0,
-                 q,     v,      q_hat, v_hat, tau,   x_end, v_end, state_end, residual};
+                 q,     v,      q_hat, v_hat, tau,   x_end, v_end, state_end, residual, controller_state};
         std::vector<RunIn> in;
         std::vector<RunOut> out;
         bind_runs(setup, a, n_runs, shared_ref, n_steps, controllers, observers, in, out);
@@ -260,11 +287,16 @@ void bind_entry_points(nb::module_& mod) {
       nb::arg("q_ref"), nb::arg("v_ref"), nb::arg("a_ref"), nb::arg("noise"), nb::arg("q0"), nb::arg("v0"),
       nb::arg("q_hat0"), nb::arg("theta0"), nb::arg("q"), nb::arg("v"), nb::arg("q_hat"), nb::arg("v_hat"),
       nb::arg("tau"), nb::arg("x_end"), nb::arg("v_end"), nb::arg("state_end"), nb::arg("residual"),
-      nb::arg("threads"),
+      nb::arg("controller_state"), nb::arg("threads"),
       "Runs n_runs sampled loops (one per thread at a time; one controller and observer form for all runs or "
       "one per run) and writes the recorded rows into q, v, q_hat, v_hat, tau ((n_runs, rows, nv)) and, when "
-      "residual is not empty, a disturbance observer's residual at every sample ((n_runs, n_steps + 1, nv)); "
-      "returns the per-run counters.");
+      "residual is not empty, a disturbance observer's residual at every sample ((n_runs, n_steps + 1, nv)) "
+      "and, when controller_state is not empty, a compensating controller's state after the run ((n_runs, "
+      "its size): the integral, the adapted parameters); returns the per-run counters.");
+}
+
+// OnlineStep: the measurement half of the period for an outside clock.
+void bind_online(nb::module_& mod) {
   nb::class_<NativeOnline>(mod, "OnlineStep")
       .def(
           "__init__",
@@ -292,6 +324,10 @@ void bind_entry_points(nb::module_& mod) {
           },
           nb::arg("k"), nb::arg("q"), nb::arg("tau"), nb::arg("v_hat"), nb::arg("q_hat"),
           "Sample k: writes u_k into tau, q̂̇_k into v_hat and the observer's q̂ into q_hat.");
+}
+
+// ContinuousRhs: the closed loop as an ODE's right-hand side.
+void bind_continuous(nb::module_& mod) {
   nb::class_<NativeRhs>(mod, "ContinuousRhs")
       .def(
           "__init__",
@@ -337,6 +373,9 @@ void bind_entry_points(nb::module_& mod) {
           nb::arg("tau"), nb::arg("q_hat"),
           "At m recorded states Y (m, size) and the reference there: q̂̇, τ (clipped) and q̂ (unwrapped, "
           "θ0 + x − (q ⊖ q̂)) into v_hat, tau, q_hat (m, nv).");
+}
+
+void bind_floor(nb::module_& mod) {
   mod.def(
       "floor_seconds",
       [](const Model& m, const Vec& q, const Vec& v, const Vec& tau, long n) {
@@ -355,6 +394,10 @@ NB_MODULE(_armtrack_native, mod) {
   // Trackers (and their models) held by a driver's callback may still be alive when the
   // interpreter exits; that is not a leak worth a message on every exit.
   nb::set_leak_warnings(false);
-  bind_forms(mod);
-  bind_entry_points(mod);
+  bind_controller_forms(mod);
+  bind_observer_forms(mod);
+  bind_run(mod);
+  bind_online(mod);
+  bind_continuous(mod);
+  bind_floor(mod);
 }

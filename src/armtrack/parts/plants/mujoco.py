@@ -149,8 +149,10 @@ class MujocoPlant(Plant):
             raise MissingDependencyError("MujocoPlant needs MuJoCo: pip install 'armtrack[mujoco]' (or mujoco)")
         if integrator not in INTEGRATORS:
             raise UnknownNameError(f"unknown MuJoCo integrator {integrator!r}; valid: {', '.join(INTEGRATORS)}")
-        if robot.urdf_path is None:
-            raise URDFParseError(f"robot '{robot.name}' was not loaded from a URDF; MuJoCo needs the URDF file")
+        if robot.urdf_path is None and robot.mjcf_path is None:
+            raise URDFParseError(
+                f"robot '{robot.name}' was loaded from neither a URDF nor an MJCF file; MuJoCo needs the robot's file"
+            )
         self.robot = robot
         self.integrator = integrator
         self.contacts = bool(contacts)
@@ -282,7 +284,8 @@ class MujocoPlant(Plant):
         for k in range(states):
             q = robot.random_configuration(rng)
             v = rng.uniform(-1.0, 1.0, robot.nv) * np.minimum(robot.velocity_limits, 2.0)
-            M_pin = robot.mass_matrix(q) + np.diag(self.armature)
+            # the robot's own armature (an MJCF file's, or identified) is in its M(q) already
+            M_pin = robot.mass_matrix(q) + np.diag(self.armature - np.asarray(robot.model.armature))
             b_pin = robot.inverse_dynamics(q, v, np.zeros(robot.nv))
             M_mj, b_mj = self.mass_matrix(q), self.bias(q, v)
             passive = self._data.qfrc_passive[self._dof_adr]
