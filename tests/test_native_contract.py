@@ -231,11 +231,14 @@ def test_wrappers_hold_only_a_plain_law(paper: Robot) -> None:
         ConfigError, match="FrictionFeedforwardForm wraps one of the control laws, got TorqueLimitedForm"
     ):
         compiled.FrictionFeedforwardForm(
-            controller=limited.native_form(), damping=np.zeros(2), friction=np.zeros(2), friction_velocity=0.01
+            controller=limited.native_form(),
+            damping=np.zeros(2),
+            friction=np.zeros(2),
+            friction_velocity=np.full(2, 0.01),
         )
     assert (
         compiled.FrictionFeedforwardForm(
-            controller=law, damping=np.zeros(2), friction=np.zeros(2), friction_velocity=0.01
+            controller=law, damping=np.zeros(2), friction=np.zeros(2), friction_velocity=np.full(2, 0.01)
         ).controller
         is law
     )

@@ -62,9 +62,9 @@ def moving_bodies(mjcf: Path, joint_names: tuple[str, ...]) -> list[MovingLink]:
                 f"{mjcf}: joint '{name}' moves an unnamed <body>; name it (<body name=...>) so that the identified "
                 "inertia can be written into it"
             )
-        R = np.zeros(9)
-        mujoco.mju_quat2Mat(R, model.body_iquat[body])
-        R = R.reshape(3, 3)
+        flat = np.zeros(9)
+        mujoco.mju_quat2Mat(flat, model.body_iquat[body])
+        R = flat.reshape(3, 3)
         com = model.body_ipos[body] - model.jnt_pos[jid]
         inertia = pin.Inertia(float(model.body_mass[body]), com, R @ np.diag(model.body_inertia[body]) @ R.T)
         out.append(MovingLink(name, body_name, np.array(inertia.toDynamicParameters())))
@@ -128,7 +128,7 @@ def _named(named: dict, kind: str, name: str) -> _Element:
 
 
 def _inertial_edit(data: bytes, body: _Element, new: str) -> tuple[int, int, str]:
-    child = next((c for c in body.children if c.name == "inertial"), None)
+    child = next((c for c in body.children or () if c.name == "inertial"), None)
     if child is not None:
         return child.start, child.end, new
     if body.children:

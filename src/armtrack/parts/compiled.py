@@ -179,14 +179,14 @@ class TorqueLimitedForm(_Form):
 
 @dataclass(frozen=True, eq=False)
 class FrictionFeedforwardForm(_Form):
-    """A law plus the friction model on q̇_d: damping b (N·m·s/rad), friction f_c (N·m) ``(nv,)``,
-    friction_velocity v_s (rad/s) of τ_f = b ⊙ q̇_d + f_c ⊙ tanh(q̇_d / v_s)."""
+    """A law plus the friction model on q̇_d: damping b (N·m·s/rad), friction f_c (N·m) and
+    friction_velocity v_s (rad/s), each ``(nv,)``, of τ_f = b ⊙ q̇_d + f_c ⊙ tanh(q̇_d ⊘ v_s)."""
 
-    ARRAYS = (("damping", 1), ("friction", 1))
+    ARRAYS = (("damping", 1), ("friction", 1), ("friction_velocity", 1))
     controller: ControlLawForm
     damping: np.ndarray
     friction: np.ndarray
-    friction_velocity: float
+    friction_velocity: np.ndarray
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -85,7 +85,7 @@ void Period::start_compensation() {
 // τ = τ_law + (b ⊙ q̇_d + f_c ⊙ tanh(q̇_d / v_s)) (FrictionCompensated: the law's torque plus
 // FrictionModel.torque(q̇_d)).
 void Period::add_feedforward(const CRef& v_d) {
-  tmp_ = (v_d / comp_.ff_v_s).array().tanh().matrix();
+  tmp_ = (v_d.array() / comp_.ff_v_s.array()).tanh().matrix();
   u_ += comp_.damping.cwiseProduct(v_d) + comp_.coulomb.cwiseProduct(tmp_);
 }
 

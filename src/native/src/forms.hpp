@@ -106,7 +106,7 @@ struct TorqueLimitedForm {
 struct FrictionFeedforwardForm {
   ControlLaw controller;
   Vec damping, friction;     // (nv) N·m·s/rad, N·m
-  double friction_velocity;  // v_s, rad/s
+  Vec friction_velocity;     // v_s (nv), rad/s: one per joint (identify chooses each joint's own)
 };
 using ControllerForm = std::variant<BacksteppingForm, SlotineLiForm, ComputedTorqueForm, PDGravityForm,
                                     TorqueLimitedForm, DisturbanceObserverForm, FrictionFeedforwardForm,

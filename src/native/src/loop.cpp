@@ -156,7 +156,9 @@ void check_forms(const Setup& setup, const ControllerForm& ctrl, const ObserverF
   if (const auto* ff = std::get_if<FrictionFeedforwardForm>(&ctrl)) {
     sized("FrictionFeedforwardForm.damping", ff->damping.size(), nv);
     sized("FrictionFeedforwardForm.friction", ff->friction.size(), nv);
-    if (!(ff->friction_velocity > 0)) throw std::invalid_argument("FrictionFeedforwardForm: friction_velocity > 0");
+    sized("FrictionFeedforwardForm.friction_velocity", ff->friction_velocity.size(), nv);
+    if (!(ff->friction_velocity.array() > 0).all())
+      throw std::invalid_argument("FrictionFeedforwardForm: friction_velocity > 0 in every joint");
     if (has_own_state(law)) throw std::invalid_argument("FrictionFeedforwardForm: wraps a law without a state");
   }
   check_observer(obs, nv, sampled);

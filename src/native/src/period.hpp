@@ -62,7 +62,7 @@ struct Compensation {
   Eigen::Index bodies = 0;
   bool feedforward = false;    // friction feed-forward on q̇_d
   Vec damping, coulomb;        // its b, f_c (nv)
-  double ff_v_s = 1.0;         // its v_s (rad/s)
+  Vec ff_v_s;                  // its v_s (nv), rad/s
 };
 
 // Pinocchio's algorithms are called with the argument types its library instantiates

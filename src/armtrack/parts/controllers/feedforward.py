@@ -55,16 +55,16 @@ class FrictionCompensated(Controller):
         return _Run(self.controller.start(h), self.friction)
 
     def native_form(self) -> FrictionFeedforwardForm | None:
-        """The wrapped law's compiled form plus b, f_c ``(nv,)`` and v_s of τ_f(q̇_d), or None when
+        """The wrapped law's compiled form plus b, f_c, v_s ``(nv,)`` of τ_f(q̇_d), or None when
         the wrapped law has none, is itself a wrapper or has a state (or in a subclass that changes
         the rule)."""
         inner = self.controller.native_form()
         if not isinstance(inner, PLAIN_LAWS) or changes_rule(self, FrictionCompensated, "torque", "start"):
             return None
         f = self.friction
+        v_s = np.broadcast_to(np.asarray(f.velocity_scale, dtype=float), (len(f.damping),))
         return FrictionFeedforwardForm(
-            controller=inner, damping=np.asarray(f.damping), friction=np.asarray(f.coulomb),
-            friction_velocity=f.velocity_scale,
+            controller=inner, damping=np.asarray(f.damping), friction=np.asarray(f.coulomb), friction_velocity=v_s,
         )  # fmt: skip
 
     def describe(self) -> dict:
