@@ -146,9 +146,7 @@ def identify(
     terms = settings.terms
     auto = isinstance(terms.friction_velocity, str)
     candidates = FRICTION_VELOCITIES if auto and terms.friction else (DEFAULT_VELOCITY_SCALE,) if auto else None
-    v_s: tuple[float, ...] | np.ndarray = (
-        terms.velocity_scales(robot.nv) if candidates is None else np.full(robot.nv, candidates[0])
-    )
+    v_s = terms.velocity_scales(robot.nv) if candidates is None else (float(candidates[0]),) * robot.nv
     regressor, fixed = model_of(robot, replace(terms, friction_velocity=tuple(v_s)))
     continuous = np.array([j.kind == "continuous" for j in robot.joints])
     prepared = [prepare(log, cutoff=settings.cutoff, band=band or settings.band, continuous=continuous,
