@@ -18,8 +18,8 @@ from armtrack.errors import ArmtrackFileNotFoundError, UnsupportedRobotError, UR
 from armtrack.identify import IdentifySettings, MotionLog, identify
 from armtrack.identify.mjcf import moving_bodies
 from armtrack.identify.regressor import INERTIAL
-from armtrack.models.identified import load_identified
 from armtrack.models.mjcf import paper_arm_mjcf
+from armtrack.parts.identified import load_identified
 from armtrack.trajectories import FourierSeries
 
 mujoco = pytest.importorskip("mujoco")

@@ -18,8 +18,8 @@ from armtrack.experiment import experiment_from_dict
 from armtrack.identify import IdentifySettings, ModelTerms, MotionLog, identify
 from armtrack.identify import report as id_report
 from armtrack.models.friction import FrictionModel
-from armtrack.models.identified import load_identified
 from armtrack.parts.controllers import BacksteppingController, FrictionCompensated
+from armtrack.parts.identified import load_identified
 from armtrack.reference import Reference
 from armtrack.simulation import native
 from armtrack.trajectories import FourierSeries

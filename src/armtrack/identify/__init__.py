@@ -19,7 +19,7 @@ Typical use::
     log = read_log("trajectory.csv", robot.joint_names)
     result = identify([log], robot)
 
-The folder it writes is read back by :func:`armtrack.models.identified.load_identified`
+The folder it writes is read back by :func:`armtrack.parts.identified.load_identified`
 (``[model] identified = "DIR"``).
 """
 

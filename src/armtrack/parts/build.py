@@ -123,9 +123,9 @@ class Components:
         return model
 
     def identified(self, robot: Robot, base: Path) -> Any:
-        """``[model] identified = "DIR"`` read (:func:`~armtrack.models.identified.load_identified`),
+        """``[model] identified = "DIR"`` read (:func:`~armtrack.parts.identified.load_identified`),
         its joints checked against the plant's ``robot``; None without that key."""
-        from armtrack.models.identified import load_identified
+        from armtrack.parts.identified import load_identified
 
         folder = self.model.get("identified")
         if folder is None:
