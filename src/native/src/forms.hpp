@@ -9,6 +9,7 @@
 #include <Eigen/Dense>
 #include <memory>
 #include <optional>
+#include <type_traits>
 #include <variant>
 
 #include "models.hpp"
@@ -116,6 +117,20 @@ struct FrictionFeedforwardForm {
 using ControllerForm = std::variant<BacksteppingForm, SlotineLiForm, ComputedTorqueForm, PDGravityForm,
                                     TorqueLimitedForm, DisturbanceObserverForm, FrictionFeedforwardForm,
                                     IntegralBacksteppingForm, AdaptiveBacksteppingForm>;
+
+// The law a wrapper (limits, friction feed-forward) holds, or the form itself.
+inline ControlLaw law_of(const ControllerForm& form) {
+  return std::visit(
+      [](const auto& f) -> ControlLaw {
+        using T = std::decay_t<decltype(f)>;
+        if constexpr (std::is_same_v<T, TorqueLimitedForm> || std::is_same_v<T, FrictionFeedforwardForm>) {
+          return f.controller;
+        } else {
+          return f;
+        }
+      },
+      form);
+}
 
 // ---------------------------------------------------------------------- observers
 // State: q̂ (nq) and, for the second-order observers, a velocity part (nv).

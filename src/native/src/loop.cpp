@@ -77,20 +77,6 @@ bool has_own_state(const ControlLaw& law) {
          std::holds_alternative<AdaptiveBacksteppingForm>(law);
 }
 
-// The law a wrapper (limits, friction feed-forward) holds, or the form itself.
-ControlLaw law_of(const ControllerForm& form) {
-  return std::visit(
-      [](const auto& f) -> ControlLaw {
-        using T = std::decay_t<decltype(f)>;
-        if constexpr (std::is_same_v<T, TorqueLimitedForm> || std::is_same_v<T, FrictionFeedforwardForm>) {
-          return f.controller;
-        } else {
-          return f;
-        }
-      },
-      form);
-}
-
 void check_observer(const ObserverForm& obs, Eigen::Index nv, bool sampled) {
   std::visit(
       [nv, sampled](const auto& f) {

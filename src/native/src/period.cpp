@@ -81,16 +81,7 @@ void Period::configure(const ControllerForm& ctrl, const ObserverForm& obs) {
   const auto* limited = std::get_if<TorqueLimitedForm>(&ctrl);
   clip_ = limited != nullptr ? limited->limits : Vec();
   configure_feedforward(std::get_if<FrictionFeedforwardForm>(&ctrl));
-  const ControlLaw law = std::visit(
-      [](const auto& f) -> ControlLaw {
-        using T = std::decay_t<decltype(f)>;
-        if constexpr (std::is_same_v<T, TorqueLimitedForm> || std::is_same_v<T, FrictionFeedforwardForm>) {
-          return f.controller;
-        } else {
-          return f;
-        }
-      },
-      ctrl);
+  const ControlLaw law = law_of(ctrl);
   law_ = static_cast<Law>(law.index());
   std::visit(overloaded{[&](const BacksteppingForm& f) {
                           form_ = f.form;
