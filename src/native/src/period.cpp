@@ -207,13 +207,7 @@ const Vec& Period::estimate(const Vec& y, const CRef& v_d, const Vec& v_plant) {
 const Vec& Period::torque(const Vec& y, const Vec& q_d, const CRef& v_d, const CRef& a_d) {
   diff(cm_, flat_c_, q_d, y, z1_);
   if (law_ == Law::backstepping) {
-    g1_.apply(z1_, tmp_);
-    v_r_ = v_d - tmp_;
-    s_ = v_hat_ - v_r_;
-    model_torque(y, a_d);
-    u_ -= z1_;
-    g2_.apply(s_, tmp_);
-    u_ -= tmp_;
+    backstepping_torque(y, v_d, a_d);
   } else if (law_ == Law::disturbance_observer) {
     dob_torque(y, q_d, v_d, a_d);
   } else if (law_ >= Law::integral_backstepping) {
@@ -247,13 +241,7 @@ void Period::dob_torque(const Vec& y, const Vec& q_d, const CRef& v_d, const CRe
     r_ += (h * dob_k_).cwiseProduct(tmp_ - r_);
     r2_ += (h * dob_k_).cwiseProduct(r_ - r2_);
   }
-  g1_.apply(z1_, tmp_);
-  v_r_ = v_d - tmp_;
-  s_ = v_hat_ - v_r_;
-  model_torque(y, a_d);
-  u_ -= z1_;
-  g2_.apply(s_, tmp_);
-  u_ -= tmp_;
+  backstepping_torque(y, v_d, a_d);
   if (!dob_compensate_) return;
   double phi = 1.0;
   if (dob_fade_ > 0.0) {  // 3x² − 2x³, x = clip(t / T_f, 0, 1)
@@ -282,6 +270,18 @@ void Period::dob_advance(const Vec& y, const Vec& tau) {
   dob_g_prev_ = dob_g_;
   dob_started_ = true;
   ++dob_n_;
+}
+
+// Eq. (14) into u_ (z1 computed): q̇_r = q̇_d − Λ1 z1 (11), s = q̂̇ − q̇_r, and
+// u = M q̈_d + C(y, q̂̇) q̇_r + G − z1 − K1 s.
+void Period::backstepping_torque(const Vec& y, const CRef& v_d, const CRef& a_d) {
+  g1_.apply(z1_, tmp_);
+  v_r_ = v_d - tmp_;
+  s_ = v_hat_ - v_r_;
+  model_torque(y, a_d);
+  u_ -= z1_;
+  g2_.apply(s_, tmp_);
+  u_ -= tmp_;
 }
 
 // M(y) q̈_d + C(y, q̂̇) q̇_r + G(y) of eq. (14) into u_, in the RNEA or the matrix form.

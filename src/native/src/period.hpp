@@ -124,6 +124,8 @@ class Period {
   const Vec& measure(const Vec& q, const double* noise, long k, RunOut& out);
   const Vec& estimate(const Vec& y, const CRef& v_d, const Vec& v_plant);
   const Vec& torque(const Vec& y, const Vec& q_d, const CRef& v_d, const CRef& a_d);
+  // Eq. (14) into u_ (z1 computed).
+  void backstepping_torque(const Vec& y, const CRef& v_d, const CRef& a_d);
   void model_torque(const Vec& y, const CRef& a_d);
   void other_torque(const Vec& y, const CRef& v_d, const CRef& a_d);
   // The disturbance observer's law (forms.hpp) into u_ and its residual into r_ (z1 computed).
