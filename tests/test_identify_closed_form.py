@@ -26,6 +26,7 @@ import pytest
 from armtrack.identify import IdentifySettings, ModelTerms, MotionLog, identify
 from armtrack.models import closed_form
 from armtrack.trajectories import FourierSeries
+from motions import random_fourier_at_rest
 
 L1, G = 0.5, 9.81
 V_S = 0.01
@@ -69,12 +70,7 @@ def closed_form_torque(q, v, a) -> np.ndarray:
 
 
 def excitation() -> FourierSeries:
-    rng = np.random.default_rng(7)
-    k = np.arange(1, 5)
-    a, b = 0.3 * rng.standard_normal((2, 4)), 0.3 * rng.standard_normal((2, 4))
-    a[:, -1] = -(a[:, :-1] @ k[:-1]) / k[-1]
-    b[:, -1] = -(b[:, :-1] @ k[:-1] ** 2) / k[-1] ** 2
-    return FourierSeries(np.array([0.2, -0.3]), a, b, 0.2, periods=2)
+    return random_fourier_at_rest(7, [0.2, -0.3], 0.2, 2)
 
 
 def test_closed_form_regressor_is_the_arm() -> None:

@@ -15,6 +15,7 @@ from armtrack.identify.friction_search import _NormalEquations
 from armtrack.identify.regressor import FRICTION_VELOCITIES
 from armtrack.models.friction import FrictionModel
 from armtrack.trajectories import FourierSeries
+from motions import random_fourier_at_rest
 
 #: each joint's own v_s (rad/s), two of the candidates a factor 10 apart
 V_S = (FRICTION_VELOCITIES[20], FRICTION_VELOCITIES[12])
@@ -22,12 +23,7 @@ DAMPING, COULOMB, ARMATURE = np.array([0.3, 0.2]), np.array([1.0, 0.5]), np.arra
 
 
 def _motion() -> FourierSeries:
-    rng = np.random.default_rng(7)
-    k = np.arange(1, 5)
-    a, b = 0.3 * rng.standard_normal((2, 4)), 0.3 * rng.standard_normal((2, 4))
-    a[:, -1] = -(a[:, :-1] @ k[:-1]) / k[-1]
-    b[:, -1] = -(b[:, :-1] @ k[:-1] ** 2) / k[-1] ** 2
-    return FourierSeries(np.array([0.2, -0.3]), a, b, 0.2, periods=2)
+    return random_fourier_at_rest(7, [0.2, -0.3], 0.2, 2)
 
 
 @pytest.fixture(scope="module")

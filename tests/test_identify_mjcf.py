@@ -21,6 +21,7 @@ from armtrack.identify.regressor import INERTIAL
 from armtrack.models.mjcf import paper_arm_mjcf
 from armtrack.parts.identified import load_identified
 from armtrack.trajectories import FourierSeries
+from motions import random_fourier_at_rest
 
 mujoco = pytest.importorskip("mujoco")
 from armtrack.parts.plants.mujoco import MujocoPlant  # noqa: E402 - after the skip
@@ -47,12 +48,7 @@ def perturbed_mjcf(path) -> None:
 
 
 def _excitation() -> FourierSeries:
-    rng = np.random.default_rng(21)
-    k = np.arange(1, 5)
-    a, b = 0.3 * rng.standard_normal((2, 4)) / k, 0.3 * rng.standard_normal((2, 4)) / k
-    a[:, -1] = -(a[:, :-1] @ k[:-1]) / k[-1]
-    b[:, -1] = -(b[:, :-1] @ k[:-1] ** 2) / k[-1] ** 2
-    return FourierSeries(np.array([0.4, -0.6]), a, b, 0.2, periods=3)
+    return random_fourier_at_rest(21, [0.4, -0.6], 0.2, 3, decaying=True)
 
 
 @pytest.fixture(scope="module")

@@ -13,6 +13,7 @@ import pytest
 from armtrack import BacksteppingController, LinearVelocityObserver, Robot, simulate
 from armtrack.identify import IdentifySettings, MotionLog, identify
 from armtrack.trajectories import FourierSeries, Sinusoid
+from motions import random_fourier_at_rest
 
 pytest.importorskip("mujoco")
 from armtrack.parts.plants.mujoco import MujocoPlant
@@ -43,12 +44,7 @@ def perturbed_urdf(source: str, path) -> None:
 
 
 def _excitation() -> FourierSeries:
-    rng = np.random.default_rng(21)
-    k = np.arange(1, 5)
-    a, b = 0.3 * rng.standard_normal((2, 4)) / k, 0.3 * rng.standard_normal((2, 4)) / k
-    a[:, -1] = -(a[:, :-1] @ k[:-1]) / k[-1]
-    b[:, -1] = -(b[:, :-1] @ k[:-1] ** 2) / k[-1] ** 2
-    return FourierSeries(np.array([0.4, -0.6]), a, b, 0.2, periods=3)
+    return random_fourier_at_rest(21, [0.4, -0.6], 0.2, 3, decaying=True)
 
 
 def _log(paper: Robot, plant, traj, seed: int) -> MotionLog:

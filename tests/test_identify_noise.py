@@ -18,6 +18,7 @@ from armtrack.identify import IdentifySettings, ModelTerms, MotionLog, identify
 from armtrack.identify.consistent import pseudo_inertia
 from armtrack.parts.plants import PinocchioPlant
 from armtrack.trajectories import FourierSeries
+from motions import random_fourier_at_rest
 
 # on one worker (`make test` distributes with --dist loadgroup, one test at a time otherwise):
 # the noisy identification runs once (its module fixtures), not once per worker
@@ -32,12 +33,7 @@ K_SIGMA = 4.0
 
 
 def _excitation() -> FourierSeries:
-    rng = np.random.default_rng(3)
-    k = np.arange(1, 5)
-    a, b = 0.25 * rng.standard_normal((2, 4)), 0.25 * rng.standard_normal((2, 4))
-    a[:, -1] = -(a[:, :-1] @ k[:-1]) / k[-1]
-    b[:, -1] = -(b[:, :-1] @ k[:-1] ** 2) / k[-1] ** 2
-    return FourierSeries(np.array([0.3, -0.4]), a, b, 0.25, periods=5)
+    return random_fourier_at_rest(3, [0.3, -0.4], 0.25, 5, scale=0.25)
 
 
 @pytest.fixture(scope="module")

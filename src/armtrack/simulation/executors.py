@@ -58,7 +58,7 @@ class LocalExecutor:
 
     def __init__(self, workers: int | None = None, tasks: int | None = None) -> None:
         self.workers = worker_count(workers, tasks=tasks)
-        self.in_process = workers is not None and self.workers == 1  # asked for one: this process
+        self.in_process = workers is not None and worker_count(workers) == 1  # asked for one: this process
 
     def describe(self) -> dict[str, object]:
         return {"executor": self.name, "workers": self.workers}
