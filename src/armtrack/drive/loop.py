@@ -140,7 +140,8 @@ class TorqueLoop:
                 self.started = True
             tau = self.tracker.step(t, q, state.dq)
             if self.use_friction:
-                tau = tau + self.friction.torque(self.tracker.reference.v)
+                ref = self.tracker.reference
+                tau = tau + self.friction.torque(ref.v, ref.a)
             g = pin.computeGeneralizedGravity(self.model, self.data, q)
             u, at_limit = shape_command(tau, g, self.u, self.effort, self.limits.max_delta_tau)
             k = self.tracker.n - 1

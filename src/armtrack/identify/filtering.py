@@ -17,10 +17,11 @@ without phase lag:
    of the sampling rate — filtering τ with the filter of q keeps τ(t) and Y(q(t), q̇(t), q̈(t))
    attenuated alike, so the regression sees no filter-induced mismatch inside the band;
 4. q̇ and q̈ are second-order central differences (``numpy.gradient``) of the filtered q; the
-   Coulomb law's regressor column tanh(q̇ / v_s), whose sign changes are sharper than the band,
-   is computed at the full rate and filtered like τ (the "parallel" filtering of the observation
-   matrix: τ and its model see the same filter, so a friction step in τ and in the column stay
-   alike);
+   Coulomb law's regressor column σ((q̇ + T q̈) / v_s), whose sign changes are sharper than the
+   band, is computed at the full rate and filtered like τ (the "parallel" filtering of the
+   observation matrix: τ and its model see the same filter, so a friction step in τ and in the
+   column stay alike), for the v_s asked for and, on demand, for any law
+   (:func:`friction_columns`);
 5. :data:`EDGE_PERIODS`/f_c seconds are dropped at both ends (the filter's transients), and the
    samples are decimated to about :data:`DECIMATED_RATE_FACTOR` f_c, where the filtered noise
    is close to white: that keeps the standard errors of the fit honest and the regression small.
@@ -37,8 +38,9 @@ from typing import Any
 import numpy as np
 
 from armtrack.errors import ConfigError
+from armtrack.identify import fit_rows
 from armtrack.identify.log import MotionLog
-from armtrack.models.friction import DEFAULT_VELOCITY_SCALE
+from armtrack.models.friction import DEFAULT_VELOCITY_SCALE, smooth_sign
 
 #: relative spread of the sample spacing above which a log is resampled on a uniform grid
 JITTER = 0.01
@@ -59,7 +61,10 @@ DECIMATED_RATE_FACTOR = 2.5
 class Prepared:
     """The samples of one log as the regression uses them, each ``(N, nv)`` (t ``(N,)``):
     q, q̇, q̈, τ and ``coulomb``, the filtered tanh(q̇ / v_s) for each v_s asked for (v_s → array);
-    ``info``: how they were obtained (rate, band, cut-off, order, decimation, trimmed time)."""
+    ``info``: how they were obtained (rate, band, cut-off, order, decimation, trimmed time);
+    ``full``: what :func:`friction_columns` needs for any other law — q̇ and q̈ at the full rate
+    ``(T, nv)``, the filter's second-order sections and the slice of the kept samples (None for
+    given derivatives: the samples are then the full rate, unfiltered)."""
 
     t: np.ndarray
     q: np.ndarray
@@ -68,6 +73,7 @@ class Prepared:
     tau: np.ndarray
     coulomb: dict[float, np.ndarray]
     info: dict[str, Any]
+    full: tuple[np.ndarray, np.ndarray, np.ndarray, slice] | None = None
 
 
 def excitation_band(t: np.ndarray, q: np.ndarray, energy: float = BAND_ENERGY) -> float:
@@ -141,17 +147,39 @@ def prepare(
             "are the filter's transients at the ends; record a longer motion"
         )
     info = _info(rate, gaps, torque_shift, band, f_c, edge, step, len(range(*keep.indices(len(t)))))
+    inner = slice(edge, len(t) - edge)
+    info["min_velocity_auto"] = fit_rows.derivation(q[inner], q_f[inner], a[keep], fit_rows.filter_gains(sos, rate))
     coulomb = {
         float(v_s): signal.sosfiltfilt(sos, np.tanh(v / v_s), axis=0)[keep] for v_s in np.atleast_1d(friction_velocity)
     }
-    return Prepared(t[keep], q_f[keep], v[keep], a[keep], tau_f[keep], coulomb, info)
+    return Prepared(t[keep], q_f[keep], v[keep], a[keep], tau_f[keep], coulomb, info, (v, a, sos, keep))
 
 
-def coulomb_columns(prepared: Prepared, v_s) -> np.ndarray:
-    """The friction columns ``(N, nv)`` for v_s ``(nv,)`` per joint (or one number): column j is
-    the filtered tanh(q̇_j / v_s,j); every v_s must be among those ``prepared`` was asked for."""
-    scales = np.broadcast_to(np.asarray(v_s, dtype=float), (prepared.v.shape[1],))
-    return np.column_stack([prepared.coulomb[float(x)][:, j] for j, x in enumerate(scales)])
+def coulomb_columns(prepared: Prepared, v_s, lead=None, ramp=None) -> np.ndarray:
+    """The friction columns ``(N, nv)`` for the law v_s, T, σ ``(nv,)`` per joint (or one value
+    each; T = 0 and tanh when left out): column j is the filtered σ((q̇_j + T_j q̈_j) / v_s,j).
+    The plain law's columns come from those ``prepared`` was asked for, the others are
+    computed (:func:`friction_columns`)."""
+    nv = prepared.v.shape[1]
+    scales = np.broadcast_to(np.asarray(v_s, dtype=float), (nv,))
+    plain = not (np.any(lead) or np.any(ramp))
+    if plain and all(float(x) in prepared.coulomb for x in scales):
+        return np.column_stack([prepared.coulomb[float(x)][:, j] for j, x in enumerate(scales)])
+    zero = np.zeros(nv)
+    return friction_columns(prepared, scales, zero if lead is None else lead, zero if ramp is None else ramp)
+
+
+def friction_columns(prepared: Prepared, v_s, lead, ramp) -> np.ndarray:
+    """The filtered σ((q̇ + T q̈) / v_s) ``(N, nv)`` of the samples, for v_s ``(nv,)`` (rad/s),
+    T ``(nv,)`` (s) and the ramp mask ``(nv,)``: computed at the full rate and filtered like τ
+    (step 4 of the module), or on the samples themselves for given derivatives."""
+    lead, v_s, ramp = np.asarray(lead, dtype=float), np.asarray(v_s, dtype=float), np.asarray(ramp, dtype=bool)
+    if prepared.full is None:
+        return smooth_sign((prepared.v + lead * prepared.a) / v_s, ramp)
+    from scipy import signal
+
+    v, a, sos, keep = prepared.full
+    return signal.sosfiltfilt(sos, smooth_sign((v + lead * a) / v_s, ramp), axis=0)[keep]
 
 
 def _info(rate, gaps, torque_shift, band, f_c, edge, step, samples) -> dict[str, Any]:
@@ -177,6 +205,10 @@ def _given(log: MotionLog, friction_velocity) -> Prepared:
     if log.v is None or log.a is None:
         raise ConfigError(f"{log.source}: derivatives='given' needs v[joint] and a[joint] columns")
     info = {"derivatives": "given (the log's v and a, no filter)", "rate_hz": log.rate, "samples": len(log.t)}
+    zero = np.zeros(log.nv)
+    info["min_velocity_auto"] = fit_rows.derivation(
+        zero[None], zero[None], log.a, {"high_pass": 1.0, "velocity": 0.0, "acceleration": 0.0, "window_s": 0.0}
+    )
     coulomb = {float(v_s): np.tanh(log.v / v_s) for v_s in np.atleast_1d(friction_velocity)}
     return Prepared(log.t, log.q, log.v, log.a, log.tau, coulomb, info)
 
@@ -206,4 +238,4 @@ def _uniform(log: MotionLog) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     return t, q, tau, gaps
 
 
-__all__ = ["Prepared", "choose_cutoff", "coulomb_columns", "excitation_band", "prepare"]
+__all__ = ["Prepared", "choose_cutoff", "coulomb_columns", "excitation_band", "friction_columns", "prepare"]

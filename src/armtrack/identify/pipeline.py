@@ -6,11 +6,11 @@
    on the samples of all logs, stacked; its base parameters (:mod:`~armtrack.identify.base`)
    give Y_B, and a motion that does not excite them all is refused
    (:func:`~armtrack.identify.estimate.check_excitation`);
-3. with ``friction_velocity = "auto"``, the Coulomb law's v_s, per joint, are those of
-   :data:`~armtrack.identify.regressor.FRICTION_VELOCITIES` whose OLS fit leaves the least
-   residual, Σ_j RMS(r_j)² / RMS(τ_j)² (:mod:`~armtrack.identify.friction_search`: a real joint's
-   dry friction is not exactly f_c tanh(q̇/v_s), its rise around rest differs from joint to joint,
-   and the law's sharpness matters at the velocity reversals);
+3. with ``friction_velocity = "auto"``, the Coulomb law f_c σ((q̇ + T q̈) / v_s), per joint: its
+   v_s, lead T and shape σ (tanh or a ramp) are those whose OLS fit leaves the least residual,
+   Σ_j RMS(r_j)² / RMS(τ_j)² (:mod:`~armtrack.identify.friction_search`: a real joint's dry
+   friction is not exactly f_c tanh(q̇/v_s), its rise around rest differs from joint to joint,
+   and the law's sharpness and timing matter at the velocity reversals);
 4. OLS, then WLS with each joint weighted by its OLS residual, then (the default) the
    physically consistent fit on WLS's reduced problem (:mod:`~armtrack.identify.consistent`);
 5. standard errors of β from the (weighted) residual covariance.
@@ -30,10 +30,11 @@ from armtrack.errors import ConfigError, UnsupportedRobotError
 from armtrack.identify.base import base_parameters
 from armtrack.identify.consistent import MARGIN, Consistency, check_consistency, consistent_fit, parameter_scale
 from armtrack.identify.estimate import check_excitation, joint_weights, least_squares, triangular_factor
-from armtrack.identify.filtering import Prepared, coulomb_columns, prepare
-from armtrack.identify.friction_search import choose_velocity_scales
+from armtrack.identify.filtering import Prepared, coulomb_columns, friction_columns, prepare
+from armtrack.identify.fit_rows import row_thresholds
+from armtrack.identify.friction_search import choose_friction_law
 from armtrack.identify.log import MotionLog
-from armtrack.identify.regressor import FRICTION_VELOCITIES, ModelTerms, Regressor
+from armtrack.identify.regressor import FRICTION_LEADS, FRICTION_VELOCITIES, ModelTerms, Regressor
 from armtrack.identify.result import Identification
 from armtrack.identify.urdf import moving_links
 from armtrack.models.friction import DEFAULT_VELOCITY_SCALE
@@ -59,7 +60,9 @@ class IdentifySettings:
         torque_shift: s (s): the logged torque acts at t + s (h/2 for a zero-order hold of period h).
         min_velocity: a joint's equation at a sample enters the fit only when the joint moves at
             least this fast (rad/s): near rest a real joint's dry friction is stiction, not
-            f_c tanh(q̇/v_s), and those samples would bias f_c (Gautier's practice); 0 keeps all.
+            the smooth law, and those samples would bias f_c (Gautier's practice); 0 keeps all;
+            ``"auto"``: per joint and log, from the log's noise and its filter
+            (:mod:`~armtrack.identify.fit_rows`).
     """
 
     method: str = "consistent"
@@ -69,7 +72,7 @@ class IdentifySettings:
     derivatives: str = "filter"
     margin: float = MARGIN
     torque_shift: float = 0.0
-    min_velocity: float = 0.02
+    min_velocity: float | str = 0.02
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -82,8 +85,9 @@ class IdentifySettings:
                 raise ConfigError(f"{name} must be a positive frequency in Hz, got {x!r}")
         if not (isinstance(self.torque_shift, (int, float)) and np.isfinite(self.torque_shift)):
             raise ConfigError(f"torque_shift must be a finite time in s, got {self.torque_shift!r}")
-        if not (isinstance(self.min_velocity, (int, float)) and 0 <= self.min_velocity < np.inf):
-            raise ConfigError(f"min_velocity must be a speed ≥ 0 in rad/s, got {self.min_velocity!r}")
+        v = self.min_velocity
+        if v != "auto" and (isinstance(v, bool) or not (isinstance(v, (int, float)) and 0 <= v < np.inf)):
+            raise ConfigError(f"min_velocity must be a speed ≥ 0 in rad/s or 'auto', got {v!r}")
         if not (isinstance(self.margin, (int, float)) and 0 <= self.margin < 1):
             raise ConfigError(f"margin must lie in [0, 1), got {self.margin!r}")
 
@@ -135,14 +139,7 @@ def identify(
         MissingDependencyError: cvxpy/Clarabel missing for the consistent fit.
     """
     clock = time.perf_counter()
-    if not logs:
-        raise ConfigError("identify needs at least one log")
-    for log in logs:
-        if tuple(log.joint_names) != robot.joint_names:
-            raise ConfigError(
-                f"{log.source}: the log's joints {list(log.joint_names)} are not robot '{robot.name}''s "
-                f"{list(robot.joint_names)}"
-            )
+    _check_logs(logs, robot)
     terms = settings.terms
     auto = isinstance(terms.friction_velocity, str)
     candidates = FRICTION_VELOCITIES if auto and terms.friction else (DEFAULT_VELOCITY_SCALE,) if auto else None
@@ -154,12 +151,12 @@ def identify(
                         torque_shift=settings.torque_shift) for log in logs]  # fmt: skip
     t_prep = time.perf_counter()
     base = base_parameters(regressor)
-    rows = _Rows(regressor, robot, prepared, v_s, settings.min_velocity)
+    rows = _Rows(regressor, robot, prepared, settings.min_velocity)
     search = None
     if candidates is not None and len(candidates) > 1:
-        v_s, search = _choose_friction_velocity(rows, base, candidates)
-        regressor = Regressor(robot, replace(terms, friction_velocity=tuple(v_s)), body_links=regressor.body_links)
-        rows.set_coulomb(v_s)
+        law, search = _choose_friction_law(rows, base, candidates)
+        regressor = Regressor(robot, replace(terms, **law), body_links=regressor.body_links)
+        rows.set_coulomb(regressor)
     Yb = rows.Y[:, base.independent]
     kappa = check_excitation(Yb[rows.keep], base, ", ".join(log.source for log in logs))
     t_reg = time.perf_counter()
@@ -176,35 +173,42 @@ def identify(
         condition=kappa, filters=[p.info for p in prepared], fixed=fixed, consistency=consistency,
         sources=[log.source for log in logs], t=rows.t, nominal_torque=(rows.Y @ regressor.nominal).reshape(-1, nv),
         timings=timings, friction_velocity_search=search, rows_used=int(rows.keep.sum()),
+        row_thresholds=[thr.tolist() for thr in rows.thresholds],
     )  # fmt: skip
 
 
 class _Rows:
     """Y ``(N nv, p)``, τ ``(N nv,)`` and the times ``(N,)`` of all logs, one after the other (row
     k nv + j: joint j at sample k), and which rows the fit uses: those whose joint moves at
-    least ``min_velocity`` (rad/s)."""
+    least ``min_velocity`` (rad/s; ``"auto"``: each log's own per-joint thresholds)."""
 
-    def __init__(self, regressor: Regressor, robot: Robot, prepared: Sequence[Prepared], v_s, min_velocity):
+    def __init__(self, regressor: Regressor, robot: Robot, prepared: Sequence[Prepared], min_velocity):
         blocks, taus, times, end = [], [], [], 0.0
+        law = (regressor.v_s, regressor.lead, regressor.ramp)
         for p in prepared:
             q = np.stack([robot.to_configuration(th) for th in p.q]) if robot.has_continuous_joints else p.q
-            blocks.append(regressor.matrix(q, p.v, p.a, coulomb_columns(p, v_s)))
+            blocks.append(regressor.matrix(q, p.v, p.a, coulomb_columns(p, *law)))
             taus.append(p.tau.reshape(-1))
             times.append(p.t - p.t[0] + end)
             end = times[-1][-1] + (p.t[1] - p.t[0] if len(p.t) > 1 else 0.0)
         self.regressor, self.prepared, self.nv = regressor, prepared, regressor.nv
         self.Y, self.tau, self.t = np.vstack(blocks), np.concatenate(taus), np.concatenate(times)
-        speed = np.abs(np.concatenate([p.v for p in prepared]).reshape(-1))
-        self.keep = speed >= min_velocity
+        self.thresholds = [row_thresholds(p.info, min_velocity, self.nv) for p in prepared]
+        speed = np.concatenate([np.abs(p.v) >= thr for p, thr in zip(prepared, self.thresholds, strict=True)])
+        self.keep = speed.reshape(-1)
         self.joints = np.tile(np.arange(self.nv), len(self.t))[self.keep]
 
     def coulomb(self, v_s: float) -> np.ndarray:
         """Every joint's friction column for the velocity scale v_s ``(N, nv)``, all logs."""
         return np.concatenate([p.coulomb[v_s] for p in self.prepared])
 
-    def set_coulomb(self, v_s) -> None:
-        """Y's friction columns (in place) for the velocity scales v_s ``(nv,)``."""
-        C = np.concatenate([coulomb_columns(p, v_s) for p in self.prepared])
+    def law_columns(self, v_s, lead, ramp) -> np.ndarray:
+        """Every joint's friction column for the law v_s, T, σ ``(nv,)`` each ``(N, nv)``, all logs."""
+        return np.concatenate([friction_columns(p, v_s, lead, ramp) for p in self.prepared])
+
+    def set_coulomb(self, regressor: Regressor) -> None:
+        """Y's friction columns (in place) for ``regressor``'s law (v_s, T, σ per joint)."""
+        C = np.concatenate([coulomb_columns(p, regressor.v_s, regressor.lead, regressor.ramp) for p in self.prepared])
         for j in range(self.nv):
             k = self.regressor.term_index("friction", j)
             if k is not None:
@@ -215,12 +219,31 @@ class _Rows:
         return least_squares(Yb[self.keep], self.tau[self.keep], self.joints, self.nv, weights)
 
 
-def _choose_friction_velocity(rows: _Rows, base, candidates) -> tuple[tuple[float, ...], dict]:
-    """v_s per joint among ``candidates`` (:mod:`~armtrack.identify.friction_search`)."""
+def _check_logs(logs: Sequence[MotionLog], robot: Robot) -> None:
+    """Refuse no log, or a log whose joints are not the robot's."""
+    if not logs:
+        raise ConfigError("identify needs at least one log")
+    for log in logs:
+        if tuple(log.joint_names) != robot.joint_names:
+            raise ConfigError(
+                f"{log.source}: the log's joints {list(log.joint_names)} are not robot '{robot.name}''s "
+                f"{list(robot.joint_names)}"
+            )
+
+
+def _choose_friction_law(rows: _Rows, base, candidates) -> tuple[dict, dict]:
+    """The friction law per joint as ModelTerms fields (v_s, T, σ), and the search's record
+    (:mod:`~armtrack.identify.friction_search`)."""
     position = {int(k): i for i, k in enumerate(base.independent)}
     columns = [position.get(rows.regressor.term_index("friction", j)) for j in range(rows.nv)]
     coulomb = {v_s: rows.coulomb(v_s) for v_s in candidates}
-    return choose_velocity_scales(rows.Y[:, base.independent], rows.tau, rows.keep, columns, coulomb, candidates)
+    Yb = rows.Y[:, base.independent]
+    v_s, lead, ramp, search = choose_friction_law(
+        Yb, rows.tau, rows.keep, columns, coulomb, candidates, FRICTION_LEADS, rows.law_columns
+    )
+    law = {"friction_velocity": tuple(v_s.tolist()), "friction_lead": tuple(lead.tolist()),
+           "friction_shape": tuple("ramp" if r else "tanh" for r in ramp)}  # fmt: skip
+    return law, search
 
 
 def _standard(regressor, base, fit, Yb, rows: _Rows, fixed, settings) -> tuple[np.ndarray, Consistency]:

@@ -7,12 +7,13 @@ Columns of Y ``(nv, p)`` per sample, p = 10 n_b + (terms) · nv:
   of the centre of mass c (kg·m) and the inertia about the body-frame origin (kg·m²), in the
   frame of the joint that moves the body — the frame of its child link in the URDF);
 * per joint j, when asked for: ``damping`` (column q̇_j; b_j in N·m·s/rad), ``friction``
-  (tanh(q̇_j / v_s); the Coulomb level f_c,j in N·m, the smooth law of
-  :class:`~armtrack.parts.plants.PinocchioPlant` and :class:`~armtrack.models.friction.FrictionModel`),
+  (σ((q̇_j + T_j q̈_j) / v_s,j); the Coulomb level f_c,j in N·m, the smooth law of
+  :class:`~armtrack.models.friction.FrictionModel`: σ = tanh and T = 0 by default, the law of
+  :class:`~armtrack.parts.plants.PinocchioPlant`),
   ``armature`` (q̈_j; the rotor inertia I_a,j in kg·m², Pinocchio's ``model.armature``) and
   ``offset`` (1; a constant torque o_j in N·m, e.g. a sensor's bias).
 
-So τ_j = [RNEA(q, q̇, q̈)]_j + b_j q̇_j + f_c,j tanh(q̇_j / v_s) + I_a,j q̈_j + o_j. Stacked over N
+So τ_j = [RNEA(q, q̇, q̈)]_j + b_j q̇_j + f_c,j σ((q̇_j + T_j q̈_j) / v_s,j) + I_a,j q̈_j + o_j. Stacked over N
 samples, Y has N nv rows, sample-major (row k nv + j is joint j at sample k).
 """
 
@@ -24,10 +25,13 @@ import numpy as np
 import pinocchio as pin
 
 from armtrack.errors import ConfigError
+from armtrack.models.friction import FrictionModel, smooth_sign
 from armtrack.robot import Robot
 
 #: the v_s (rad/s) compared when ``friction_velocity = "auto"``: 1e-3.5 … 1e-0.5, ratio 10^0.125
 FRICTION_VELOCITIES = tuple(float(x) for x in np.logspace(-3.5, -0.5, 25))
+#: the friction leads T (s) compared when ``friction_velocity = "auto"``: −10 ms … 20 ms by 2.5 ms
+FRICTION_LEADS = tuple(0.0025 * k for k in range(-4, 9))
 #: the 10 standard parameters of a body, in Pinocchio's order
 INERTIAL = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 #: the per-joint terms a model may have, in column order
@@ -35,6 +39,23 @@ JOINT_TERMS = ("damping", "friction", "armature", "offset")
 #: units of each parameter, for reports
 UNITS = {"m": "kg", "mx": "kg·m", "my": "kg·m", "mz": "kg·m", "damping": "N·m·s/rad", "friction": "N·m",
          "armature": "kg·m²", "offset": "N·m"}  # fmt: skip
+
+
+def _check_entries(value, name: str, expected: str, key: str) -> None:
+    """Each entry of ``value`` (one, or a tuple) checked by FrictionModel as its ``key``."""
+    entries = value if isinstance(value, (list, tuple)) else (value,)
+    try:
+        if not entries:
+            raise ConfigError("empty")
+        for x in entries:
+            FrictionModel((0.0,), (0.0,), **{key: x})
+    except ConfigError:
+        raise ConfigError(f"{name} must be {expected}, or a tuple of one per joint, got {value!r}") from None
+
+
+def _per_joint(value, nv: int):
+    """``value`` as a tuple of nv entries (one value broadcast); a wrong length is left to FrictionModel."""
+    return tuple(value) if isinstance(value, (list, tuple)) else (value,) * nv
 
 
 @dataclass(frozen=True)
@@ -45,18 +66,29 @@ class ModelTerms:
         friction: viscous damping b and Coulomb friction f_c per joint.
         armature: rotor inertia I_a per joint.
         offset: a constant torque per joint.
-        friction_velocity: v_s (rad/s) of f_c tanh(q̇ / v_s), > 0: one for every joint, a tuple with
-            one per joint ``(nv,)``, or ``"auto"``: the identification chooses one per joint
-            (among :data:`FRICTION_VELOCITIES`, those whose fit leaves the least residual).
+        friction_velocity: v_s (rad/s) of f_c σ((q̇ + T q̈) / v_s), > 0: one for every joint, a
+            tuple with one per joint ``(nv,)``, or ``"auto"``: the identification chooses the law
+            per joint, v_s, T and σ (among :data:`FRICTION_VELOCITIES`, :data:`FRICTION_LEADS`
+            and tanh/ramp, those whose fit leaves the least residual; ``friction_lead`` and
+            ``friction_shape`` are then not used).
+        friction_lead: T (s) with a given v_s: one number or one per joint (default 0).
+        friction_shape: σ with a given v_s, ``"tanh"`` (default) or ``"ramp"``, or one per joint.
     """
 
     friction: bool = True
     armature: bool = True
     offset: bool = False
     friction_velocity: float | tuple[float, ...] | str = "auto"
+    friction_lead: float | tuple[float, ...] = 0.0
+    friction_shape: str | tuple[str, ...] = "tanh"
 
     def __post_init__(self) -> None:
         v_s = self.friction_velocity
+        _check_entries(self.friction_lead, "friction_lead", "a finite time in s", "lead")
+        _check_entries(self.friction_shape, "friction_shape", "'tanh' or 'ramp'", "shape")
+        for name in ("friction_lead", "friction_shape"):
+            if isinstance(getattr(self, name), list):
+                object.__setattr__(self, name, tuple(getattr(self, name)))
         if isinstance(v_s, str) and v_s == "auto":
             return
         values = v_s if isinstance(v_s, tuple) and v_s else (v_s,)
@@ -82,6 +114,17 @@ class ModelTerms:
             raise ConfigError(f"friction_velocity has {len(v_s)} values for {nv} joints; give one, or one per joint")
         return np.broadcast_to(np.asarray(v_s, dtype=float), (nv,)).copy()
 
+    def friction_law(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """v_s ``(nv,)`` (rad/s), T ``(nv,)`` (s) and the ramp mask ``(nv,)`` of σ.
+
+        Raises:
+            ConfigError: as :meth:`velocity_scales`, or T or σ of a length other than 1 or ``nv``.
+        """
+        v_s = self.velocity_scales(nv)
+        model = FrictionModel((0.0,) * nv, (0.0,) * nv, tuple(v_s), _per_joint(self.friction_lead, nv),
+                              _per_joint(self.friction_shape, nv))  # fmt: skip
+        return v_s, np.array(model._T, dtype=float), np.array(model._ramp)
+
     @property
     def joint_terms(self) -> tuple[str, ...]:
         on = {"damping": self.friction, "friction": self.friction, "armature": self.armature, "offset": self.offset}
@@ -97,10 +140,12 @@ class Regressor:
         nominal: π of the robot as loaded ``(p,)``: URDF inertias, URDF damping and friction,
             the model's armature, zero offsets.
         v_s: the Coulomb law's velocity scale per joint ``(nv,)`` (rad/s).
+        lead: its lead T per joint ``(nv,)`` (s).
+        ramp: where its σ is the ramp clip(·, −1, 1) rather than tanh ``(nv,)``.
     """
 
     def __init__(self, robot: Robot, terms: ModelTerms = ModelTerms(), body_links: tuple[str, ...] | None = None):
-        self.v_s = terms.velocity_scales(robot.nv)
+        self.v_s, self.lead, self.ramp = terms.friction_law(robot.nv)
         self.robot, self.terms = robot, terms
         model = robot.model
         self.model, self.data = model, model.createData()
@@ -139,14 +184,14 @@ class Regressor:
 
     def matrix(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, coulomb: np.ndarray | None = None) -> np.ndarray:
         """Y stacked over N samples ``(N nv, p)``: q ``(N, nq)`` configurations, v, a ``(N, nv)``;
-        ``coulomb`` ``(N, nv)`` replaces the friction columns tanh(q̇ / v_s) (e.g. filtered like τ)."""
+        ``coulomb`` ``(N, nv)`` replaces the friction columns σ((q̇ + T q̈) / v_s) (e.g. filtered like τ)."""
         n, nv = len(q), self.nv
         Y = np.zeros((n, nv, self.p))
         model, data = self.model, self.data
         for k in range(n):
             Y[k, :, : self.n_inertial] = pin.computeJointTorqueRegressor(model, data, q[k], v[k], a[k])
         diag = np.arange(nv)
-        friction = np.tanh(v / self.v_s) if coulomb is None else coulomb
+        friction = smooth_sign((v + self.lead * a) / self.v_s, self.ramp) if coulomb is None else coulomb
         columns = {"damping": v, "friction": friction, "armature": a, "offset": np.ones_like(v)}
         for i, term in enumerate(self.terms.joint_terms):
             Y[:, diag, self.n_inertial + i * nv + diag] = columns[term]
@@ -172,4 +217,4 @@ class Regressor:
         return out
 
 
-__all__ = ["INERTIAL", "JOINT_TERMS", "ModelTerms", "Regressor"]
+__all__ = ["FRICTION_LEADS", "INERTIAL", "JOINT_TERMS", "ModelTerms", "Regressor"]

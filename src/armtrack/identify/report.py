@@ -33,6 +33,7 @@ from armtrack.identify.urdf import write_identified_urdf
 from armtrack.io import outputs as _outputs
 from armtrack.io import provenance
 from armtrack.io.formats import dumps
+from armtrack.models.friction import LAW_GENERAL
 from armtrack.models.identified import FORMAT, IDENTIFICATION_JSON, IDENTIFIED_MJCF, IDENTIFIED_URDF
 
 #: the figures of an identification folder, by stem
@@ -96,11 +97,7 @@ def to_dict(ident: Identification, validation: Validation | None = None) -> dict
         "method": ident.settings.method,
         "model_terms": list(reg.terms.joint_terms),
         "joints": {j: {k: float(terms[k][i]) for k in terms} for i, j in enumerate(robot.joint_names)},
-        "friction_model": {
-            "law": "b q̇ + f_c tanh(q̇ / v_s)",
-            "velocity_scale": ident.friction_model().to_dict()["velocity_scale"],  # one number, or one per joint
-            "velocity_scale_search": ident.friction_velocity_search,
-        },
+        "friction_model": _friction_model(ident),
         "links": _links(ident),
         "consistency": {"ok": c.ok, "solver": c.solver, "margin": ident.settings.margin},
         "standard_parameters": {n: float(x) for n, x in zip(reg.names, ident.pi, strict=True)},
@@ -110,6 +107,8 @@ def to_dict(ident: Identification, validation: Validation | None = None) -> dict
         "condition_number": ident.condition,
         "fit_rows": {  # a joint's equation at a sample is fitted only where that joint moves this fast
             "min_velocity": ident.settings.min_velocity,
+            "thresholds_rad_s": ident.row_thresholds,  # per log, per joint
+            "derivation": [f.get("min_velocity_auto") for f in ident.filters],  # what "auto" takes, per log
             "used": ident.rows_used,
             "total": int(ident.residual.size),
         },
@@ -193,6 +192,18 @@ def write(ident: Identification, out: str | Path | _outputs.OutputFolder, *, val
     return names
 
 
+def _friction_model(ident: Identification) -> dict:
+    """The friction law: its formula, v_s, T and σ (one value, or one per joint), the search's record."""
+    law = ident.friction_model().to_dict()
+    return {
+        "law": LAW_GENERAL,
+        "velocity_scale": law["velocity_scale"],
+        "lead": law.get("lead", 0.0),
+        "shape": law.get("shape", "tanh"),
+        "velocity_scale_search": ident.friction_velocity_search,
+    }
+
+
 def summary_lines(ident: Identification, validation: Validation | None = None) -> list[str]:
     """What ``armtrack identify`` prints."""
     f = ident.filters[0]
@@ -206,8 +217,14 @@ def summary_lines(ident: Identification, validation: Validation | None = None) -
             f"{f['cutoff_hz']:.3g} Hz; {f['rate_hz']:g} Hz decimated ×{f['decimation']} to {f['samples']} samples"
         )
     if ident.friction_velocity_search is not None:
-        v_s = ", ".join(f"{x:.3g}" for x in ident.regressor.v_s)
-        lines.append(f"Coulomb law f_c tanh(q̇/v_s): v_s = {v_s} rad/s per joint (least residual)")
+        reg = ident.regressor
+        v_s = ", ".join(f"{x:.3g}" for x in reg.v_s)
+        lead = ", ".join(f"{1e3 * x:.3g}" for x in reg.lead)
+        shape = ", ".join("ramp" if r else "tanh" for r in reg.ramp)
+        lines.append(
+            f"Coulomb law f_c σ((q̇ + T q̈)/v_s), per joint (least residual): v_s = {v_s} rad/s; T = {lead} ms; "
+            f"σ = {shape}"
+        )
     c = ident.consistency
     lines.append(f"physically consistent: {'yes' if c.ok else 'NO'} (solver: {c.solver})")
     terms = ident.joint_terms()

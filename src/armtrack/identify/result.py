@@ -21,6 +21,7 @@ import numpy as np
 from armtrack.identify.base import BaseParameters
 from armtrack.identify.consistent import Consistency
 from armtrack.identify.filtering import coulomb_columns, prepare
+from armtrack.identify.fit_rows import row_thresholds
 from armtrack.identify.log import MotionLog
 from armtrack.identify.regressor import JOINT_TERMS, Regressor
 from armtrack.models.friction import FrictionModel
@@ -102,6 +103,7 @@ class Identification:
     timings: dict[str, float] = field(default_factory=dict)
     friction_velocity_search: dict[str, Any] | None = None
     rows_used: int = 0
+    row_thresholds: list[list[float]] = field(default_factory=list)
 
     @property
     def sigma(self) -> np.ndarray:
@@ -119,9 +121,12 @@ class Identification:
         return {k: split[k] for k in JOINT_TERMS}
 
     def friction_model(self) -> FrictionModel:
-        """The identified b and f_c with the fit's v_s."""
-        terms = self.joint_terms()
-        return FrictionModel(tuple(terms["damping"]), tuple(terms["friction"]), _scales(self.regressor.v_s))
+        """The identified b and f_c with the fit's law (v_s, T, σ)."""
+        terms, reg = self.joint_terms(), self.regressor
+        shape = _scales(np.where(reg.ramp, "ramp", "tanh"))
+        return FrictionModel(
+            tuple(terms["damping"]), tuple(terms["friction"]), _scales(reg.v_s), _scales(reg.lead), shape
+        )
 
     def own_links(self) -> np.ndarray:
         """Each moving link's own identified 10 parameters ``(nb, 10)`` (π_b − F_b)."""
@@ -145,7 +150,7 @@ class Identification:
         p = prepare(log, cutoff=cutoff, continuous=continuous, derivatives=self.settings.derivatives,
                     friction_velocity=np.unique(v_s), torque_shift=self.settings.torque_shift)  # fmt: skip
         q = np.stack([self.robot.to_configuration(th) for th in p.q]) if self.robot.has_continuous_joints else p.q
-        coulomb = coulomb_columns(p, v_s)
+        coulomb = coulomb_columns(p, v_s, self.regressor.lead, self.regressor.ramp)
         nominal = self.predict(q, p.v, p.a, nominal=True, coulomb=coulomb)
         return Validation(
             log.source,
@@ -154,13 +159,14 @@ class Identification:
             self.predict(q, p.v, p.a, coulomb=coulomb),
             nominal,
             self.robot.joint_names,
-            np.abs(p.v) >= self.settings.min_velocity,
+            np.abs(p.v) >= row_thresholds(p.info, self.settings.min_velocity, p.v.shape[1]),
         )
 
 
-def _scales(v_s: np.ndarray) -> float | tuple[float, ...]:
-    """v_s ``(nv,)`` as FrictionModel takes it: one number when every joint has the same."""
-    return float(v_s[0]) if np.all(v_s == v_s[0]) else tuple(float(x) for x in v_s)
+def _scales(values: np.ndarray):
+    """v_s, T or σ ``(nv,)`` as FrictionModel takes them: one value when every joint has the same."""
+    items = values.tolist()
+    return items[0] if all(x == items[0] for x in items) else tuple(items)
 
 
 __all__ = ["Identification", "Validation"]

@@ -7,7 +7,8 @@ and gives
   with the same locked joints and ``model.armature`` = the identified I_a, so that M(q) is
   M_file(q) + diag(I_a);
 * the identified joint friction as a :class:`~armtrack.models.friction.FrictionModel`
-  (damping b, Coulomb level f_c, velocity scale v_s), for a feed-forward on q̇_d.
+  (damping b, Coulomb level f_c, and the law's velocity scale v_s, lead T and shape σ; T = 0 and
+  tanh for files written before they were identified), for a feed-forward on q̇_d, q̈_d.
 
 This is where ``[model] identified = "DIR"``, ``armtrack track --model DIR`` and
 ``armtrack drive --model DIR`` read it.
@@ -71,8 +72,9 @@ def load_identified(folder: str | Path) -> IdentifiedModel:
             "the two files come from different identifications"
         )
     values = {key: [_entry(joints, j, key, folder) for j in names] for key in ("damping", "friction", "armature")}
-    v_s = info.get("friction_model", {}).get("velocity_scale")
-    friction = FrictionModel(tuple(values["damping"]), tuple(values["friction"]), velocity_scale=v_s)
+    law = info.get("friction_model", {})
+    friction = FrictionModel(tuple(values["damping"]), tuple(values["friction"]), law.get("velocity_scale"),
+                             lead=law.get("lead", 0.0), shape=law.get("shape", "tanh"))  # fmt: skip
     return IdentifiedModel(robot.with_armature(values["armature"]), friction, folder, info)
 
 

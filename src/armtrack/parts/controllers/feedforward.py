@@ -1,9 +1,10 @@
 """Friction fed forward on the reference velocity, added to any controller's torque.
 
-    τ = τ_law(t, q, q̂̇, ref) + τ_f(q̇_d),   τ_f(q̇_d) = b ⊙ q̇_d + f_c ⊙ tanh(q̇_d / v_s)
+    τ = τ_law(t, q, q̂̇, ref) + τ_f(q̇_d, q̈_d),   τ_f = b ⊙ q̇_d + f_c ⊙ σ((q̇_d + T ⊙ q̈_d) / v_s)
 
 τ_f is the :class:`~armtrack.models.friction.FrictionModel` law evaluated on the reference
-velocity q̇_d ``(nv,)``, never on a measured or estimated velocity, so it adds no feedback and
+velocity and acceleration q̇_d, q̈_d ``(nv,)`` (T, the friction's lead, and the shape σ as identified),
+never on a measured or estimated velocity, so it adds no feedback and
 does not change the closed loop's structure (with q = q_d it cancels the friction torque the
 arm loses, which eq. (14) does not model). This goes beyond the paper's eq. (14); it is how
 an identified friction (``armtrack identify``) reaches the loop.
@@ -34,8 +35,8 @@ class FrictionCompensated(Controller):
 
     Its compiled form (:meth:`native_form`) is the wrapped law's plus the same τ_f(q̇_d), when
     the wrapped law has one of its own and no state (eq. 14, Slotine–Li, computed torque, PD +
-    gravity); otherwise a run takes the Python sample period and ``result.info["sample_period"]``
-    says why.
+    gravity) and the friction law is plain (no lead, σ = tanh); otherwise a run takes the Python sample period and
+    ``result.info["sample_period"]`` says why.
     """
 
     def __init__(self, controller: Controller, friction: FrictionModel) -> None:
@@ -49,17 +50,22 @@ class FrictionCompensated(Controller):
         self.controller, self.friction, self.robot = controller, friction, robot
 
     def torque(self, t: float, q: np.ndarray, v_hat: np.ndarray, ref: Reference) -> np.ndarray:
-        return self.controller.torque(t, q, v_hat, ref) + self.friction.torque(ref.v)
+        return self.controller.torque(t, q, v_hat, ref) + self.friction.torque(ref.v, ref.a)
 
     def start(self, h: float) -> ControllerRun:
         return _Run(self.controller.start(h), self.friction)
 
     def native_form(self) -> FrictionFeedforwardForm | None:
         """The wrapped law's compiled form plus b, f_c, v_s ``(nv,)`` of τ_f(q̇_d), or None when
-        the wrapped law has none, is itself a wrapper or has a state (or in a subclass that changes
-        the rule)."""
+        the wrapped law has none, is itself a wrapper or has a state, the friction law is not the
+        plain b q̇_d + f_c tanh(q̇_d / v_s) (a lead or a ramp: the compiled τ_f has neither), or in
+        a subclass that changes the rule."""
         inner = self.controller.native_form()
-        if not isinstance(inner, PLAIN_LAWS) or changes_rule(self, FrictionCompensated, "torque", "start"):
+        if (
+            not self.friction.is_plain
+            or not isinstance(inner, PLAIN_LAWS)
+            or changes_rule(self, FrictionCompensated, "torque", "start")
+        ):
             return None
         f = self.friction
         v_s = np.broadcast_to(np.asarray(f.velocity_scale, dtype=float), (len(f.damping),))
@@ -126,7 +132,7 @@ class _Run:
         self.run, self.friction = run, friction
 
     def torque(self, t: float, q: np.ndarray, v_hat: np.ndarray, ref: Reference) -> np.ndarray:
-        return self.run.torque(t, q, v_hat, ref) + self.friction.torque(ref.v)
+        return self.run.torque(t, q, v_hat, ref) + self.friction.torque(ref.v, ref.a)
 
 
 __all__ = ["BacksteppingFrictionFeedforward", "FrictionCompensated"]
