@@ -93,7 +93,7 @@ def test_the_written_file_loads_in_mujoco_with_the_fit(cycle):
     info = json.loads((out / "identification.json").read_text())
     assert info["identified_mjcf"] == "identified.xml" and "mjcf_sha256" in info["robot"]
     rows = info["fit_rows"]
-    assert rows["min_velocity"] == 0.02 and 0 < rows["used"] < rows["total"]
+    assert rows["min_velocity"] == "auto" and 0 < rows["used"] < rows["total"]
     model = mujoco.MjModel.from_xml_path(str(out / "identified.xml"))
     pi = info["standard_parameters"]
     for name in ("joint1", "joint2"):

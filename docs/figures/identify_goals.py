@@ -2,7 +2,8 @@
 from the controller's, identified from a 40 s excitation at 1 kHz (18-bit encoders, torque
 noise), predicts the torque of a different 20 s motion; and the time to identify 60 s at 1 kHz.
 
-Run from the repository root (a few minutes):  python docs/figures/identify_goals.py [OUT]
+Run from the repository root (a few minutes):  python docs/figures/identify_goals.py [OUT] [MIN_VELOCITY]
+(MIN_VELOCITY: the fit's rows, a speed in rad/s or auto, the default)
 Writes OUT (default armtrack-out/identify_goals/) with the identification folder and prints the
 numbers quoted in the README.
 
@@ -68,7 +69,7 @@ def log_of(robot: Robot, plant, trajectory, t_final: float, seed: int) -> Motion
                      robot.joint_names, source=f"simulated {type(trajectory).__name__} {t_final:g} s")  # fmt: skip
 
 
-def main(out: Path) -> None:
+def main(out: Path, min_velocity: float | str = "auto") -> None:
     out.mkdir(parents=True, exist_ok=True)
     nominal = Robot.from_example("panda", locked_joints=FINGERS)
     true_urdf(nominal, out / "true_panda.urdf")
@@ -84,18 +85,27 @@ def main(out: Path) -> None:
     check = log_of(nominal, plant, Sinusoid(offset=start, amplitude=0.25, frequency=np.linspace(0.15, 0.4, 7),
                                            phase=np.linspace(0, 2, 7)), 20.0, seed=2)  # fmt: skip
     first40 = MotionLog(excite.t[:40001], excite.q[:40001], excite.tau[:40001], excite.joint_names, source="40 s")
-    settings = IdentifySettings(torque_shift=H / 2)
+    settings = IdentifySettings(torque_shift=H / 2, min_velocity=min_velocity)
     result = identify([first40], nominal, settings, band=series.band)
     validation = result.validate(check)
     id_report.write(result, out / "identified", validation=validation, overwrite=True)
     d = validation.to_dict()
     for name, e in (("identified", d["identified"]), ("nominal URDF", d["nominal"])):
         overall, per_joint = 100 * e["overall_relative_rms_error"], np.round(100 * np.array(e["relative_rms_error"]), 2)
-        print(f"{name:>13}: torque RMS error on the other motion {overall:.2f} % overall, per joint {per_joint.tolist()} %")
+        print(
+            f"{name:>13}: torque RMS error on the other motion {overall:.2f} % overall, per joint {per_joint.tolist()} %"
+        )
     moving = d["moving_samples"]
-    print(f"  on the samples where the joint moves (≥ {settings.min_velocity:g} rad/s; share "
-          f"{np.round(moving['share'], 3).tolist()}): per joint {np.round(100 * np.array(moving['identified']), 2).tolist()} %")
-    print(f"  Coulomb law's v_s per joint: {np.round(result.regressor.v_s, 4).tolist()} rad/s")
+    thresholds = np.round(result.row_thresholds[0], 4).tolist()
+    print(
+        f"  on the samples where the joint moves (≥ {thresholds} rad/s, min_velocity = {min_velocity}; share "
+        f"{np.round(moving['share'], 3).tolist()}): per joint {np.round(100 * np.array(moving['identified']), 2).tolist()} %"
+    )
+    reg = result.regressor
+    print(
+        f"  Coulomb law per joint: v_s {np.round(reg.v_s, 4).tolist()} rad/s, lead {np.round(1e3 * reg.lead, 2).tolist()} "
+        f"ms, shape {['ramp' if r else 'tanh' for r in reg.ramp]}"
+    )
     terms = result.joint_terms()
     for key, truth in (("damping", DAMPING), ("friction", FRICTION), ("armature", ARMATURE)):
         print(f"  {key}: identified {np.round(terms[key], 3).tolist()}, true {truth}")
@@ -110,4 +120,6 @@ def main(out: Path) -> None:
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path("armtrack-out/identify_goals"))
+    # python docs/figures/identify_goals.py [OUT] [MIN_VELOCITY]: the fit's rows, a speed (rad/s) or auto
+    out_dir = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("armtrack-out/identify_goals")
+    main(out_dir, (sys.argv[2] if sys.argv[2] == "auto" else float(sys.argv[2])) if len(sys.argv) > 2 else "auto")

@@ -60,9 +60,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--offset", action="store_true", help="a constant torque offset per joint")
     p.add_argument("--friction-velocity", metavar="VS", type=_velocity, default="auto",
                    help="v_s of f_c tanh(q̇/v_s), rad/s, or auto (default: per joint, least residual)")  # fmt: skip
-    p.add_argument("--min-velocity", metavar="V", type=_min_velocity, default=0.02,
-                   help="fit a joint's equation only where it moves at least V rad/s (0.02; 0 keeps all), or auto "
-                        "(per joint, from the log's noise and the filter's window)")  # fmt: skip
+    p.add_argument("--min-velocity", metavar="V", type=_min_velocity, default="auto",
+                   help="fit a joint's equation only where it moves at least V rad/s (0 keeps all), or auto (the "
+                        "default: per joint, from the log's noise and the filter's window)")  # fmt: skip
     p.add_argument("--cutoff", metavar="HZ", type=number, help="low-pass cut-off (default: from the band)")
     p.add_argument("--excitation", metavar="FILE", type=path,
                    help="the excitation file the logs played (its band H f0 sets the cut-off)")  # fmt: skip

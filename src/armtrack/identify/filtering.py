@@ -169,17 +169,24 @@ def coulomb_columns(prepared: Prepared, v_s, lead=None, ramp=None) -> np.ndarray
     return friction_columns(prepared, scales, zero if lead is None else lead, zero if ramp is None else ramp)
 
 
-def friction_columns(prepared: Prepared, v_s, lead, ramp) -> np.ndarray:
+def friction_columns(prepared: Prepared, v_s, lead, ramp, *, fast: bool = False) -> np.ndarray:
     """The filtered σ((q̇ + T q̈) / v_s) ``(N, nv)`` of the samples, for v_s ``(nv,)`` (rad/s),
     T ``(nv,)`` (s) and the ramp mask ``(nv,)``: computed at the full rate and filtered like τ
-    (step 4 of the module), or on the samples themselves for given derivatives."""
+    (step 4 of the module), or on the samples themselves for given derivatives. ``fast``: the
+    zero-phase filter applied as its gain |H(f)|² on the FFT of the whole log (circular, so it
+    differs from ``sosfiltfilt`` only within the filter's reach of the ends, which are trimmed;
+    about ten times cheaper), for the search's trials; the fit's own columns are not fast."""
     lead, v_s, ramp = np.asarray(lead, dtype=float), np.asarray(v_s, dtype=float), np.asarray(ramp, dtype=bool)
     if prepared.full is None:
         return smooth_sign((prepared.v + lead * prepared.a) / v_s, ramp)
     from scipy import signal
 
     v, a, sos, keep = prepared.full
-    return signal.sosfiltfilt(sos, smooth_sign((v + lead * a) / v_s, ramp), axis=0)[keep]
+    x = smooth_sign((v + lead * a) / v_s, ramp)
+    if not fast:
+        return signal.sosfiltfilt(sos, x, axis=0)[keep]
+    gain = np.abs(signal.sosfreqz(sos, worN=2 * np.pi * np.fft.rfftfreq(len(x)))[1]) ** 2
+    return np.fft.irfft(np.fft.rfft(x, axis=0) * gain[:, None], n=len(x), axis=0)[keep]
 
 
 def _info(rate, gaps, torque_shift, band, f_c, edge, step, samples) -> dict[str, Any]:

@@ -61,7 +61,7 @@ class IdentifySettings:
         min_velocity: a joint's equation at a sample enters the fit only when the joint moves at
             least this fast (rad/s): near rest a real joint's dry friction is stiction, not
             the smooth law, and those samples would bias f_c (Gautier's practice); 0 keeps all;
-            ``"auto"``: per joint and log, from the log's noise and its filter
+            ``"auto"`` (the default): per joint and log, from the log's noise and its filter
             (:mod:`~armtrack.identify.fit_rows`).
     """
 
@@ -72,7 +72,7 @@ class IdentifySettings:
     derivatives: str = "filter"
     margin: float = MARGIN
     torque_shift: float = 0.0
-    min_velocity: float | str = 0.02
+    min_velocity: float | str = "auto"
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -203,8 +203,9 @@ class _Rows:
         return np.concatenate([p.coulomb[v_s] for p in self.prepared])
 
     def law_columns(self, v_s, lead, ramp) -> np.ndarray:
-        """Every joint's friction column for the law v_s, T, σ ``(nv,)`` each ``(N, nv)``, all logs."""
-        return np.concatenate([friction_columns(p, v_s, lead, ramp) for p in self.prepared])
+        """Every joint's friction column for the law v_s, T, σ ``(nv,)`` each ``(N, nv)``, all logs
+        (filtered by FFT: the search's trials)."""
+        return np.concatenate([friction_columns(p, v_s, lead, ramp, fast=True) for p in self.prepared])
 
     def set_coulomb(self, regressor: Regressor) -> None:
         """Y's friction columns (in place) for ``regressor``'s law (v_s, T, σ per joint)."""
