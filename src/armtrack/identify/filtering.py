@@ -173,7 +173,7 @@ def friction_columns(prepared: Prepared, v_s, lead, ramp, *, fast: bool = False)
     """The filtered σ((q̇ + T q̈) / v_s) ``(N, nv)`` of the samples, for v_s ``(nv,)`` (rad/s),
     T ``(nv,)`` (s) and the ramp mask ``(nv,)``: computed at the full rate and filtered like τ
     (step 4 of the module), or on the samples themselves for given derivatives. ``fast``: the
-    zero-phase filter applied as its gain |H(f)|² on the FFT of the whole log (circular, so it
+    zero-phase filter applied as its gain |H(f)|² on the FFT of the whole log (zero-padded, so it
     differs from ``sosfiltfilt`` only within the filter's reach of the ends, which are trimmed;
     about ten times cheaper), for the search's trials; the fit's own columns are not fast."""
     lead, v_s, ramp = np.asarray(lead, dtype=float), np.asarray(v_s, dtype=float), np.asarray(ramp, dtype=bool)
@@ -185,8 +185,11 @@ def friction_columns(prepared: Prepared, v_s, lead, ramp, *, fast: bool = False)
     x = smooth_sign((v + lead * a) / v_s, ramp)
     if not fast:
         return signal.sosfiltfilt(sos, x, axis=0)[keep]
-    gain = np.abs(signal.sosfreqz(sos, worN=2 * np.pi * np.fft.rfftfreq(len(x)))[1]) ** 2
-    return np.fft.irfft(np.fft.rfft(x, axis=0) * gain[:, None], n=len(x), axis=0)[keep]
+    from scipy import fft
+
+    n = fft.next_fast_len(len(x), real=True)  # zero-padded to a fast length (less wrap-around, too)
+    gain = np.abs(signal.sosfreqz(sos, worN=2 * np.pi * np.fft.rfftfreq(n))[1]) ** 2
+    return fft.irfft(fft.rfft(x, n=n, axis=0) * gain[:, None], n=n, axis=0)[: len(x)][keep]
 
 
 def _info(rate, gaps, torque_shift, band, f_c, edge, step, samples) -> dict[str, Any]:

@@ -56,34 +56,35 @@ class _NormalEquations:
     def __init__(self, Yb: np.ndarray, tau: np.ndarray, keep: np.ndarray, nv: int):
         norms = np.linalg.norm(Yb, axis=0)
         self.d = np.where(norms > 0, norms, 1.0)
-        self.A, self.tau, self.keep, self.nv = Yb / self.d, tau, keep, nv
-        Ak = self.A[keep]
+        A, self.tau, self.nv = Yb / self.d, tau, nv
+        Ak = A[keep]
         self.G, self.b = Ak.T @ Ak, Ak.T @ tau[keep]
         scale = np.mean(tau.reshape(-1, nv) ** 2, axis=0)
         self.scale = np.maximum(scale, 1e-300)
         self.n = len(tau) // nv
-        blocks = [(self.A[j::nv], tau[j::nv]) for j in range(nv)]
-        self.H = np.stack([Aj.T @ Aj for Aj, _ in blocks])
-        self.h = np.stack([Aj.T @ tj for Aj, tj in blocks])
-        self.t = np.array([tj @ tj for _, tj in blocks])
+        # each joint's rows, contiguous: A_j, τ_j and the fitted rows' mask as 0/1
+        self.Aj = [np.ascontiguousarray(A[j::nv]) for j in range(nv)]
+        self.tj = [np.ascontiguousarray(tau[j::nv]) for j in range(nv)]
+        self.kj = [keep[j::nv].astype(float) for j in range(nv)]
+        self.H = np.stack([Aj.T @ Aj for Aj in self.Aj])
+        self.h = np.stack([Aj.T @ tj for Aj, tj in zip(self.Aj, self.tj, strict=True)])
+        self.t = np.array([tj @ tj for tj in self.tj])
 
     def replace(self, col: int, joint: int, values: np.ndarray) -> None:
         """Column ``col`` of Y_B becomes ``values`` ``(N,)`` on joint ``joint``'s rows; the column
         must already be zero on the other joints' rows (as a joint's friction column is)."""
-        nv = self.nv
-        rows = slice(joint, None, nv)
+        Aj, tj = self.Aj[joint], self.tj[joint]
         x = values / self.d[col]
-        self.A[rows, col] = x
-        k = self.keep[rows]
-        Ak = self.A[rows][k]
-        g = Ak.T @ x[k]
+        Aj[:, col] = x
+        xk = x * self.kj[joint]
+        g = Aj.T @ xk
         self.G[:, col] = g
         self.G[col, :] = g
-        self.b[col] = float(x[k] @ self.tau[rows][k])
-        g_all = self.A[rows].T @ x
+        self.b[col] = float(xk @ tj)
+        g_all = Aj.T @ x
         self.H[joint, :, col] = g_all
         self.H[joint, col, :] = g_all
-        self.h[joint, col] = float(x @ self.tau[rows])
+        self.h[joint, col] = float(x @ tj)
 
     def beta(self) -> np.ndarray:
         """The OLS fit of the current columns ``(r,)`` (unit-column scale)."""
@@ -97,7 +98,8 @@ class _NormalEquations:
 
     def exact_score(self) -> float:
         """S of the current columns from the residual over all rows (what is reported)."""
-        r = (self.tau - self.A @ self.beta()).reshape(-1, self.nv)
+        beta = self.beta()
+        r = np.column_stack([tj - Aj @ beta for Aj, tj in zip(self.Aj, self.tj, strict=True)])
         return float(np.sum(np.mean(r**2, axis=0) / self.scale))
 
 
