@@ -86,3 +86,94 @@ def test_the_examples_gains_are_stable_on_the_nominal_model_with_a_sample_of_del
     this model as well as against the heavier arm (docs/compare.md)."""
     rms, _ = _run("drive_fr3_dob.toml", fr3_urdf, {"type": "ideal"})
     assert rms < 1e-3
+
+
+# ---------------------------------------------------------------------------------------------
+# The loop linearised at the start posture q0, in plain numpy (independent of armtrack's loop):
+# the arm M q̈ + B q̇ = τ held over each period h (M = M̂(q0) + diag(armature); gravity, which
+# eq. (14) cancels, and the Coriolis terms, zero at rest, drop out), the torque applied `delay`
+# samples late; eq. (14) on M̂(q0) about q_d = const, the observer (15) by forward Euler, and the
+# disturbance observer's two sampled stages with u_k = M̂ (q̂̇_k − q̂̇_{k−1}) / h − τ_{k−1}.
+
+H = 1e-3  # s
+
+
+def _period_map(Mhat, K1, L_d, Lambda1, bandwidth, *, armature=0.0, damping=0.0, delay=1) -> np.ndarray:
+    """The one-period map ``(8 nv, 8 nv)`` of the state (q, q̇, q̂, q̂̇_{k−1}, τ_{k−1}, r₁, r₂, τ
+    in flight); ``bandwidth`` None: eq. (14) alone."""
+    from scipy.linalg import expm
+
+    n = len(Mhat)
+    M = Mhat + np.diag(np.broadcast_to(armature, (n,)))
+    B = damping * np.eye(n)
+    X = np.zeros((3 * n, 3 * n))
+    X[:n, n : 2 * n] = np.eye(n)
+    X[n : 2 * n, n : 2 * n] = -np.linalg.solve(M, B)
+    X[n : 2 * n, 2 * n :] = np.linalg.inv(M)
+    E = expm(X * H)
+    Ad, Bd = E[: 2 * n, : 2 * n], E[: 2 * n, 2 * n :]
+    wh = 0.0 if bandwidth is None else bandwidth * H
+    keep = 0.0 if bandwidth is None else 1.0  # without the observer its stages are held at zero
+
+    def step(s):
+        q, v, q_hat, v_prev, tau_prev, r1, r2, flight = np.split(s, 8)
+        v_hat = L_d * (q - q_hat)
+        tau = -q - K1 @ (v_hat + Lambda1 * q)  # eq. (14) about q_d = const, Ĉ = 0 at rest
+        r1 = keep * (r1 + wh * (Mhat @ (v_hat - v_prev) / H - tau_prev - r1))
+        r2 = keep * (r2 + wh * (r1 - r2))
+        tau = tau - r2
+        x = Ad @ np.concatenate([q, v]) + Bd @ (flight if delay else tau)
+        return np.concatenate([x[:n], x[n:], q_hat + H * v_hat, v_hat, tau, r1, r2, tau])
+
+    return np.stack([step(e) for e in np.eye(8 * n)], axis=1)
+
+
+def _rho_and_mode(A: np.ndarray, n: int) -> tuple[float, np.ndarray]:
+    """The spectral radius and |q| of its mode ``(nv,)``, normalised to its largest entry."""
+    ev, V = np.linalg.eig(A)
+    i = int(np.argmax(np.abs(ev)))
+    q = np.abs(V[:n, i])
+    return float(np.abs(ev[i])), q / q.max()
+
+
+def _gains(fr3_urdf):
+    from armtrack import Robot
+
+    robot = Robot.from_urdf(fr3_urdf)
+    q0 = np.array([0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785])
+    Mhat = robot.mass_matrix(q0)
+    dob = tomllib.loads((EXAMPLES / "drive_fr3_dob.toml").read_text())
+    return robot, q0, Mhat, np.diag(10.0 * np.diag(Mhat)), np.array(dob["controller"]["K1"], dtype=float)
+
+
+def test_the_linearised_loop_is_armtracks_sampled_check_and_shows_what_limits_each_file(fr3_urdf):
+    from armtrack.parts.controllers import BacksteppingController
+    from armtrack.parts.observers import LinearVelocityObserver
+    from armtrack.simulation.stability import check_loop
+    from armtrack.trajectories import Sinusoid
+
+    robot, q0, Mhat, K_paper, K_dob = _gains(fr3_urdf)
+    n = robot.nv
+    # without delay and compensation, the map's ρ is armtrack's sampled-loop check on the model
+    # (linearised about a moving reference; the slow mode of eq. (14) alone sets ρ here)
+    ref = Sinusoid(offset=q0, amplitude=0.1, frequency=0.2, phase=-np.pi / 2)
+    check = check_loop(robot, BacksteppingController(robot, 5.0, K_paper), LinearVelocityObserver(robot, 30.0), ref,
+                       1000.0, t_final=10.0, find_h_max=False)  # fmt: skip
+    rho0, _ = _rho_and_mode(_period_map(Mhat, K_paper, 30.0, 5.0, None, delay=0), n)
+    assert rho0 == pytest.approx(check.rho, abs=2e-4) and rho0 < 1.0
+    print(f"\nρ: drive_fr3.toml's gains, no delay {rho0:.5f} (armtrack's check {check.rho:.5f})", end="")
+    # drive_fr3.toml's gains with the torque one sample late: unstable on the rigid model, in the
+    # mode of joints 1 and 3 (aligned at q0, q2 = 0: M̂'s second-smallest eigenvalue, 0.016 kg·m²)
+    rho, mode = _rho_and_mode(_period_map(Mhat, K_paper, 30.0, 5.0, None), n)
+    print(f", one sample late {rho:.5f}", end="")
+    assert rho > 1.005 and mode[[0, 2]].min() > 0.9 and np.delete(mode, [0, 2]).max() < 0.1
+    # ... and with its disturbance observer at ω_d = 10 1/s on the heavier arm: unstable on the wrist
+    rho, mode = _rho_and_mode(_period_map(Mhat, K_paper, 30.0, 5.0, 10.0, armature=ARMATURE, damping=DAMPING), n)
+    print(f", with the observer at 10 1/s on the heavier arm {rho:.5f}; drive_fr3_dob.toml's", end="")
+    assert rho > 1.0 and mode[6] == 1.0 and mode[:6].max() < 0.1
+    # the example's gains, ω_d = 50 1/s, one sample late: stable on the rigid model and on the
+    # heavier arm, with or without its damping
+    for armature, damping in ((0.0, 0.0), (ARMATURE, DAMPING), (ARMATURE, 0.0)):
+        rho, _ = _rho_and_mode(_period_map(Mhat, K_dob, 100.0, 5.0, 50.0, armature=armature, damping=damping), n)
+        print(f" {rho:.5f}", end="")
+        assert rho < 1.0, (armature, damping, rho)
