@@ -43,11 +43,16 @@ from armtrack.drive.sim import EmbeddedSim
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("realtime")]
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "drive_fr3.toml"
+DOB_EXAMPLE = EXAMPLE.with_name("drive_fr3_dob.toml")
+#: RMS ‖q − q_d‖ over t ≥ 5 s (rad) of the paper scheme alone on the nominal URDF: drive_fr3.toml
+#: without its two friction lines (max_tracking_error 0.5 rad), on this clock: 0.1691 and 0.1693
+#: rad in two runs (docs/drive.md, "The disturbance observer on the nominal URDF")
+PAPER_NOMINAL_RMS = 0.169
 
 
-def _experiment(tmp_path: Path, name: str, **changes) -> Path:
+def _experiment(tmp_path: Path, name: str, example: Path = EXAMPLE, **changes) -> Path:
     """The example with some tables changed (``section={key: value}``), written to tmp_path."""
-    data = tomllib.loads(EXAMPLE.read_text())
+    data = tomllib.loads(example.read_text())
     for section, values in changes.items():
         data.setdefault(section, {}).update(values)
     data["output"] = {"dir": f"out_{name}"}
@@ -117,6 +122,25 @@ def test_drive_tracks_the_example_on_the_simulated_fr3(tmp_path, capsys):
     log = read_log(out / "drive.csv", tuple(f"joint{i}" for i in range(1, 8)))
     q1 = a_drive[:, h_drive.index("q[joint1]")]
     np.testing.assert_allclose(np.interp(a_drive[:, 0], log.t, log.q[:, 0]), q1, atol=1e-3)
+
+
+def test_the_disturbance_observer_tracks_ten_times_better_than_the_paper_scheme(tmp_path):
+    """drive_fr3_dob.toml as it is (10 s, the nominal URDF, no friction values): on the lockstep
+    clock every sample is computed, so the error does not depend on the load; two runs of the
+    same file differed by 0.2 % (6.405e-3 and 6.415e-3 rad with K1_77 = 0.57)."""
+    exp = _experiment(tmp_path, "dob", DOB_EXAMPLE)
+    assert main(["drive", str(exp), "--franka-sim"]) == 0
+    out = tmp_path / "out_dob"
+    drive = json.loads((out / "summary.json").read_text())["drive"]
+    assert drive["aborted"] is None and drive["samples"] == 10001 and drive["skipped_samples"] == 0
+    t, z = _errors(out / "trajectory.csv")
+    after = t >= 5.0
+    rms = float(np.sqrt(np.mean(np.sum(z[after] ** 2, axis=1))))  # trajectory.csv: every 10th sample
+    assert drive["metrics"]["rms_tracking_error"] == pytest.approx(rms, rel=0.01)
+    print(f"\nRMS ‖q − q_d‖ over t ≥ 5 s: {rms:.4e} rad ({PAPER_NOMINAL_RMS / rms:.1f}× better than the paper scheme)")
+    assert rms <= 0.1 * PAPER_NOMINAL_RMS
+    # within the drive's default abort threshold over the whole run, start transient included
+    assert np.linalg.norm(z, axis=1).max() < 0.05
 
 
 def test_drive_with_an_identified_model(tmp_path):
