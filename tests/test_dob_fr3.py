@@ -167,13 +167,30 @@ def test_the_linearised_loop_is_armtracks_sampled_check_and_shows_what_limits_ea
     rho, mode = _rho_and_mode(_period_map(Mhat, K_paper, 30.0, 5.0, None), n)
     print(f", one sample late {rho:.5f}", end="")
     assert rho > 1.005 and mode[[0, 2]].min() > 0.9 and np.delete(mode, [0, 2]).max() < 0.1
-    # ... and with its disturbance observer at ω_d = 10 1/s on the heavier arm: unstable on the wrist
-    rho, mode = _rho_and_mode(_period_map(Mhat, K_paper, 30.0, 5.0, 10.0, armature=ARMATURE, damping=DAMPING), n)
-    print(f", with the observer at 10 1/s on the heavier arm {rho:.5f}; drive_fr3_dob.toml's", end="")
-    assert rho > 1.0 and mode[6] == 1.0 and mode[:6].max() < 0.1
+    # ... and with its disturbance observer at ω_d = 10 and 21 1/s on the heavier arm: unstable,
+    # in a mode of the wrist alone
+    for bandwidth in (10.0, 21.0):
+        heavy = _period_map(Mhat, K_paper, 30.0, 5.0, bandwidth, armature=ARMATURE, damping=DAMPING)
+        rho, mode = _rho_and_mode(heavy, n)
+        print(f", with the observer at {bandwidth:g} 1/s on the heavier arm {rho:.5f}", end="")
+        assert rho > 1.0 and mode[6] == 1.0 and mode[:6].max() < 0.1
+    print("\ndrive_fr3_dob.toml's, ω_d = 50 1/s: rigid, heavier, heavier undamped", end="")
     # the example's gains, ω_d = 50 1/s, one sample late: stable on the rigid model and on the
     # heavier arm, with or without its damping
     for armature, damping in ((0.0, 0.0), (ARMATURE, DAMPING), (ARMATURE, 0.0)):
         rho, _ = _rho_and_mode(_period_map(Mhat, K_dob, 100.0, 5.0, 50.0, armature=armature, damping=damping), n)
         print(f" {rho:.5f}", end="")
         assert rho < 1.0, (armature, damping, rho)
+    # its margins: ω_d = 70 1/s or K1_77 = 1.2 on the rigid model, or twice the rotor inertia,
+    # are unstable (the last stable at ω_d = 30 1/s)
+    twice, stiffer = [2.0 * a for a in ARMATURE], K_dob.copy()
+    stiffer[6, 6] = 1.2
+    margins = {
+        "rigid, 70 1/s": _period_map(Mhat, K_dob, 100.0, 5.0, 70.0),
+        "rigid, K1_77 = 1.2": _period_map(Mhat, stiffer, 100.0, 5.0, 50.0),
+        "twice the rotor inertia, 50 1/s": _period_map(Mhat, K_dob, 100.0, 5.0, 50.0, armature=twice, damping=DAMPING),
+        "twice the rotor inertia, 30 1/s": _period_map(Mhat, K_dob, 100.0, 5.0, 30.0, armature=twice, damping=DAMPING),
+    }
+    rhos = {name: _rho_and_mode(A, n)[0] for name, A in margins.items()}
+    print("; " + ", ".join(f"{name}: {rho:.5f}" for name, rho in rhos.items()))
+    assert list(np.array(list(rhos.values())) > 1.0) == [True, True, True, False]
