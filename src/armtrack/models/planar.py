@@ -16,12 +16,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import yourdfpy
 from lxml import etree
 
 from armtrack.errors import OverwriteError, ShapeError
+
+if TYPE_CHECKING:  # imported where a URDF is written: yourdfpy pulls in trimesh and networkx
+    import yourdfpy  # (1.6 s), which every command and every worker process would pay on start
 
 _LINK_RADIUS = 0.025  # m, visual only
 _COLORS = ((0.20, 0.45, 0.80, 1.0), (0.85, 0.40, 0.15, 1.0), (0.25, 0.65, 0.35, 1.0))
@@ -90,6 +93,8 @@ def planar_arm(
     links = [_base_link()] + [_link(i, m[i], lc[i], inertia[i], lengths_[i]) for i in range(n)]
     limit = (effort_limit, velocity_limit, position_limit)
     joints = [_joint(i, 0.0 if i == 0 else lengths_[i - 1], limit) for i in range(n)]
+    import yourdfpy
+
     robot = yourdfpy.Robot(name=name or f"planar_{n}link", links=links, joints=joints)
     urdf = yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False)
     text = etree.tostring(urdf.write_xml(), pretty_print=True, xml_declaration=True, encoding="utf-8")
@@ -104,6 +109,8 @@ def planar_arm(
 
 def _base_link() -> yourdfpy.Link:
     """The fixed base: a grey 0.1 m cube under the first joint."""
+    import yourdfpy
+
     return yourdfpy.Link(
         name="base_link",
         visuals=[
@@ -120,6 +127,8 @@ def _base_link() -> yourdfpy.Link:
 def _link(i: int, mass: float, lc: float, inertia: float, length: float) -> yourdfpy.Link:
     """Link i + 1 along +y: mass (kg), centre of mass at lc (m), moment of inertia about the
     joint axis (kg·m²), drawn as a cylinder of the link's length (m)."""
+    import yourdfpy
+
     color = _COLORS[i % len(_COLORS)]
     return yourdfpy.Link(
         name=f"link{i + 1}",
@@ -143,6 +152,8 @@ def _link(i: int, mass: float, lc: float, inertia: float, length: float) -> your
 def _joint(i: int, offset: float, limit: tuple[float, float, float]) -> yourdfpy.Joint:
     """Revolute joint i + 1 about x, ``offset`` (m) along the previous link; ``limit`` is
     (effort N·m, velocity rad/s, position rad: the range [−position, position])."""
+    import yourdfpy
+
     effort, velocity, position = limit
     return yourdfpy.Joint(
         name=f"joint{i + 1}",
