@@ -21,13 +21,16 @@ import re
 import stat
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 
 from armtrack.errors import ArmtrackError, ArmtrackFileNotFoundError, ConfigError, NonFiniteError, ShapeError
 
 E = TypeVar("E", bound=ArmtrackError)
+#: a value as the user gave it (a number, a list, an array, a string, None …), before a check here
+#: turns it into what the code needs
+UserValue = Any
 
 
 def vector(x: object, size: int, name: str, *, labels: Sequence[str] | None = None) -> np.ndarray:
@@ -72,7 +75,7 @@ def finite(arr: np.ndarray, name: str, *, labels: Sequence[str] | None = None) -
         )
 
 
-def scalar(x: object, name: str) -> float:
+def scalar(x: UserValue, name: str) -> float:
     """Return ``x`` as a finite float; an array, a string or NaN/inf is refused.
 
     Raises:
@@ -82,7 +85,7 @@ def scalar(x: object, name: str) -> float:
     if isinstance(x, (str, bytes)) or np.ndim(x) != 0:
         raise ShapeError(f"{name} must be a single number, got {x!r}")
     try:
-        value = float(x)  # type: ignore[arg-type]
+        value = float(x)
     except (TypeError, ValueError) as exc:
         raise ShapeError(f"{name} must be a single number, got {x!r}") from exc
     if not np.isfinite(value):
@@ -185,7 +188,9 @@ def real(
     return value
 
 
-def integer(x: object, name: str, *, minimum: int = 0, expected: str | None = None, whole_floats: bool = True) -> int:
+def integer(
+    x: UserValue, name: str, *, minimum: int = 0, expected: str | None = None, whole_floats: bool = True
+) -> int:
     """``x`` as an int ``≥ minimum``: a Python or numpy integer, or (``whole_floats``) a whole
     float such as ``5.0``; never a boolean. A file's counts pass ``whole_floats=False`` (TOML
     writes ``5`` for a count, ``5.0`` is a float).
@@ -198,10 +203,11 @@ def integer(x: object, name: str, *, minimum: int = 0, expected: str | None = No
     if expected is None:
         expected = "a positive integer" if minimum == 1 else f"an integer ≥ {minimum}"
     kinds = (numbers.Real,) if whole_floats else (numbers.Integral,)
-    ok = not is_bool(x) and isinstance(x, kinds) and math.isfinite(x) and int(x) == x and x >= minimum  # type: ignore[arg-type]
+    value: Any = x  # checked as a number below; isinstance narrows x to numbers.Real, which int() does not take
+    ok = not is_bool(x) and isinstance(x, kinds) and math.isfinite(value) and int(value) == value and value >= minimum
     if not ok:
         raise ConfigError(f"{name} must be {expected}, got {describe(x)}")
-    return int(x)  # type: ignore[call-overload]
+    return int(value)
 
 
 def seed(x: object, name: str = "seed") -> int:

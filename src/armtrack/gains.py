@@ -125,9 +125,10 @@ class GainSet:
 
     Each field is a number (× I), a per-joint vector, an ``(n, n)`` matrix or a :class:`Gain`;
     the defaults are the paper's 2, 30, 30. ``GainSet(...)`` keeps them as given (the size n is
-    not known yet: the batch engine validates them against its robot); :meth:`of` and
-    :meth:`coerce` return a validated set whose fields are symmetric positive-definite
-    ``(n, n)`` :class:`Gain` objects, as the Section 4 analysis needs (``.K1.eigmin`` = k_m, …).
+    not known yet: the batch engine validates them against its robot); :meth:`of`,
+    :meth:`validated` and :meth:`coerce` return a :class:`ValidatedGainSet`, whose fields are
+    symmetric positive-definite ``(n, n)`` :class:`Gain` objects, as the Section 4 analysis
+    needs (``.K1.eigmin`` = k_m, …).
     """
 
     Lambda1: GainLike | Gain = PAPER_LAMBDA1
@@ -141,16 +142,16 @@ class GainSet:
         Lambda1: GainLike | Gain = PAPER_LAMBDA1,
         K1: GainLike | Gain = PAPER_K1,
         L_d: GainLike | Gain = PAPER_LD,
-    ) -> GainSet:
+    ) -> ValidatedGainSet:
         """A validated set for n joints, from scalars (``s·I``), vectors (diagonals) or ``(n, n)`` matrices."""
-        return cls(Gain.of(Lambda1, n, "Lambda1"), Gain.of(K1, n, "K1"), Gain.of(L_d, n, "L_d"))
+        return ValidatedGainSet(Gain.of(Lambda1, n, "Lambda1"), Gain.of(K1, n, "K1"), Gain.of(L_d, n, "L_d"))
 
-    def validated(self, n: int) -> GainSet:
+    def validated(self, n: int) -> ValidatedGainSet:
         """This set validated for n joints (fields become :class:`Gain`)."""
         return GainSet.of(n, self.Lambda1, self.K1, self.L_d)
 
     @classmethod
-    def coerce(cls, gains: object, n: int) -> GainSet:
+    def coerce(cls, gains: object, n: int) -> ValidatedGainSet:
         """A validated set from a GainSet, an object with ``.gains`` (e.g. a GainDesign), a
         mapping ``{"Lambda1", "K1", "L_d"}`` or a triple ``(Lambda1, K1, L_d)``.
 
@@ -197,6 +198,25 @@ class GainSet:
             return f"{sym}: eigenvalues in [{_num(g.eigmin)}, {_num(g.eigmax)}]"
 
         return ", ".join(one(sym, g) for sym, g in zip(("Λ1", "K1", "L_d"), self._checked(), strict=True))
+
+
+@dataclass(frozen=True, eq=False)
+class ValidatedGainSet(GainSet):
+    """A :class:`GainSet` validated for n joints (from :meth:`GainSet.of`, :meth:`~GainSet.validated`
+    or :meth:`~GainSet.coerce`): Λ1 (1/s), K1 (N·m·s/rad) and L_d (1/s), each a symmetric
+    positive-definite ``(n, n)`` :class:`Gain`. Equal to a GainSet holding the same gains."""
+
+    Lambda1: Gain
+    K1: Gain
+    L_d: Gain
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, GainSet):
+            return NotImplemented
+        return (self.Lambda1, self.K1, self.L_d) == (other.Lambda1, other.K1, other.L_d)
+
+    def __hash__(self) -> int:
+        return hash((self.Lambda1, self.K1, self.L_d))
 
 
 def _num(x: float) -> str:

@@ -76,7 +76,7 @@ def plot_tracking(
             ax.plot(result.t, result.q_ref[:, i], ":", color=colour, lw=2.0, label=f"{name} {DESIRED_LABEL}")
             ax.plot(result.t, result.q[:, i], "-", color=colour, lw=1.2, label=f"{name} {ACTUAL_LABEL}")
         _finish(ax, axis_label("q", result, selected), title)
-        return ax.figure
+        return _figure_of(ax)
     fig, axes = _panels(len(selected))
     for panel, (i, _) in zip(axes, selected, strict=True):
         panel.plot(result.t, result.q[:, i], "-", color="C0", lw=1.4, label=ACTUAL_LABEL)
@@ -102,7 +102,7 @@ def plot_velocity_error(
             ax.plot(result.t, err[:, i], color=colour, ls=_style(k), lw=1.2, label=result.joint_names[i])
         ax.axhline(0.0, color="0.6", lw=0.6)
         _finish(ax, axis_label("verr", result, selected), title)
-        return ax.figure
+        return _figure_of(ax)
     fig = Figure(figsize=(WIDE, 4.2), layout="constrained")
     early, whole = fig.subplots(1, 2)
     t_end = _transient_end(result.t, err[:, [i for i, _ in selected]])
@@ -157,7 +157,7 @@ def plot_tracking_error(
     _finish(ax, ylabel, None if own else title)
     if own:
         ax.figure.suptitle(title or default)
-    return ax.figure
+    return _figure_of(ax)
 
 
 def plot_torque(
@@ -175,7 +175,7 @@ def plot_torque(
             name = result.joint_names[i]
             ax.plot(result.t, result.tau[:, i], color=colour, ls=_style(k), lw=1.2, drawstyle=style, label=name)
         _finish(ax, axis_label("tau", result, selected), title)
-        return ax.figure
+        return _figure_of(ax)
     fig, axes = _panels(len(selected))
     for panel, (i, _) in zip(axes, selected, strict=True):
         panel.plot(result.t, result.tau[:, i], "-", color="C3", lw=1.2, drawstyle=style)
@@ -228,6 +228,12 @@ def _axes(ax: Axes | None) -> Axes:
     return Figure(figsize=FIGSIZE, layout="constrained").add_subplot()
 
 
+def _figure_of(ax: Axes) -> Figure:
+    """The figure that holds ``ax`` (the top-level one when ``ax`` is in a subfigure)."""
+    fig = ax.figure
+    return fig if isinstance(fig, Figure) else fig.figure
+
+
 def _panels(n: int) -> tuple[Figure, list[Axes]]:
     """A figure of ``n`` panels sharing the time axis: one column up to three, else two."""
     cols = 1 if n <= 3 else 2
@@ -249,7 +255,8 @@ def _figure_done(fig: Figure, axes: list[Axes], title: str, *, legend: bool = Tr
     """Label the time axis under the lowest panel of each column; one legend, one title."""
     lowest: dict[int, Axes] = {}
     for ax in axes:
-        lowest[ax.get_subplotspec().colspan.start] = ax
+        spec = ax.get_subplotspec()
+        lowest[0 if spec is None else spec.colspan.start] = ax
     for ax in lowest.values():
         ax.set_xlabel(T_LABEL)
         ax.tick_params(labelbottom=True)

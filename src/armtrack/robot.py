@@ -38,7 +38,7 @@ from armtrack.models.meshes import visual_geometry
 from armtrack.models.reduction import LockedJoints, check_mimic, kept_entries, reduce_model, reference_from_srdf
 from armtrack.models.units import JointUnits
 from armtrack.models.urdf_load import load_urdf_model
-from armtrack.models.urdf_source import read_urdf_source
+from armtrack.models.urdf_source import UrdfSource, read_urdf_source
 
 
 class Robot:
@@ -66,6 +66,8 @@ class Robot:
         self.urdf_path = urdf_path
         #: the MJCF file of a robot loaded by :meth:`from_mjcf` (else ``None``)
         self.mjcf_path: Path | None = None
+        #: the URDF :meth:`from_urdf` parsed (else ``None``: parsed from ``urdf_path`` when needed)
+        self._urdf_source: UrdfSource | None = None
         self.package_dirs = tuple(Path(p) for p in package_dirs)
         self._full_model = full_model if full_model is not None else model
         self.locked: dict[str, float] = dict(locked or {})
@@ -394,5 +396,5 @@ class Robot:
         """
         if self.urdf_path is None:
             raise ArmtrackFileNotFoundError(f"robot '{self.name}' was not loaded from a URDF; it has no geometry")
-        source = getattr(self, "_urdf_source", None) or read_urdf_source(self.urdf_path)
+        source = self._urdf_source or read_urdf_source(self.urdf_path)
         return visual_geometry(self._full_model, source, self.package_dirs, self.locked, self._q_locked_full)

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from armtrack.gains import GainSet, _num
+from armtrack.gains import ValidatedGainSet, _num
 
 from .conditions import Conditions, required_k_m
 from .constants import RobotConstants
@@ -26,7 +26,7 @@ class Certificate:
     robot: str
     joint_names: tuple[str, ...]
     constants: RobotConstants
-    gains: GainSet
+    gains: ValidatedGainSet
     trajectory: str
     t_final: float
     initial_state: dict | None

@@ -9,7 +9,7 @@ import numpy as np
 
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError
-from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, PAPER_LD, Gain, GainLike, GainSet, _num
+from armtrack.gains import PAPER_K1, PAPER_LAMBDA1, PAPER_LD, Gain, GainLike, GainSet, ValidatedGainSet, _num
 from armtrack.robot import Robot
 from armtrack.simulation.simulate import InitialState, initial_state
 from armtrack.trajectories import Trajectory, paper_case
@@ -152,7 +152,7 @@ def _checked_start(
 def _certificate(
     robot: Robot,
     constants: RobotConstants,
-    gains: GainSet,
+    gains: ValidatedGainSet,
     reference: tuple[str, float, float],
     V0: float,
     start: tuple[dict | None, dict | None],
@@ -194,7 +194,9 @@ def _resolved_constants(
     return constants
 
 
-def _initial_V(robot: Robot, trajectory: Trajectory, gains: GainSet, x0: InitialState) -> tuple[float, dict, dict]:
+def _initial_V(
+    robot: Robot, trajectory: Trajectory, gains: ValidatedGainSet, x0: InitialState
+) -> tuple[float, dict, dict]:
     """V0 of eq. (16) at the initial state, the state in joint coordinates and the errors z1, z2, q̃̇
     (eqs. 7, 10, 15), each ``(nv,)``."""
     z1, z2, qt = error_coordinates(robot, trajectory, gains.Lambda1, gains.L_d, x0.q, x0.v, x0.q_hat)

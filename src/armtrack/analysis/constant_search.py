@@ -83,8 +83,8 @@ def tensor_norm(T: np.ndarray, x0: np.ndarray | None = None) -> tuple[float, np.
         if norm == 0.0:
             return float(s[0]), x
         x_new /= norm
-        converged = abs(norm - sigma) <= _POWER_TOL * max(norm, 1e-300)
-        x, sigma = x_new, norm
+        converged = abs(norm - sigma) <= _POWER_TOL * max(float(norm), 1e-300)
+        x, sigma = x_new, float(norm)
         if converged:
             break
     s_final = float(np.linalg.norm(np.tensordot(x, T, axes=1), 2))

@@ -160,7 +160,7 @@ def resolve_region(robot: Robot, region: tuple[object, object] | Region | None =
                 notes.append(f"{j.name}: {what}, searched over [−{r:g}, {r:g}]")
         return Region(lo, hi, source, tuple(notes))
     try:
-        lower, upper = region  # type: ignore[misc]
+        lower, upper = region
     except (TypeError, ValueError) as exc:
         raise ConfigError(
             f"region must be (lower, upper), two arrays of {robot.nv} joint coordinates, got {region!r}"

@@ -29,7 +29,7 @@ from scipy.optimize import minimize_scalar
 
 import armtrack._validation as _validation
 from armtrack.errors import ConditionError, ConfigError
-from armtrack.gains import Gain, _num
+from armtrack.gains import Gain, GainSet, ValidatedGainSet, _num
 from armtrack.parts.controllers import BacksteppingController
 from armtrack.parts.observers import LinearVelocityObserver
 from armtrack.robot import Robot
@@ -38,7 +38,7 @@ from armtrack.trajectories import Trajectory
 
 from .certificate import Certificate
 from .certification import certify
-from .conditions import GainSet, check_conditions, required_k_m, required_l_m
+from .conditions import check_conditions, required_k_m, required_l_m
 from .constants import DEFAULT_SAMPLES, RobotConstants, robot_constants
 from .sampled import SampledCheck, sampled_loop_check
 
@@ -66,7 +66,7 @@ class GainDesign:
 
     robot: Robot = field(repr=False)
     trajectory: Trajectory = field(repr=False)
-    gains: GainSet
+    gains: ValidatedGainSet
     certificate: Certificate = field(repr=False)
     radius: float
     radius_kind: str
@@ -223,7 +223,7 @@ def _best_within(constants: RobotConstants, lam: float, v_M: float, max_gain: fl
 
 
 def _stable_sampled_loop(
-    robot: Robot, trajectory: Trajectory, gains: GainSet, rate: float, t_final: float, discretization: str
+    robot: Robot, trajectory: Trajectory, gains: ValidatedGainSet, rate: float, t_final: float, discretization: str
 ) -> SampledCheck:
     """The sampled-loop check of the designed gains at ``rate`` (Hz); refused when ρ ≥ 1."""
     sampled = sampled_loop_check(

@@ -32,6 +32,7 @@ import numpy as np
 
 import armtrack._validation as _validation
 from armtrack.errors import ConfigError, DivergenceError
+from armtrack.gains import GainSet, ValidatedGainSet
 from armtrack.io import progress as _progress
 from armtrack.parts.controllers import BacksteppingController
 from armtrack.parts.observers import LinearVelocityObserver
@@ -39,7 +40,7 @@ from armtrack.robot import Robot
 from armtrack.simulation import simulate
 from armtrack.trajectories import Trajectory
 
-from .conditions import GainSet, lyapunov_V
+from .conditions import lyapunov_V
 
 DEFAULT_DISTANCES = (0.1, 0.3, 1.0, 3.0, 10.0)
 #: a run whose log‖z1‖ decays faster than this over its second half (1/s) is "still converging"
@@ -73,7 +74,7 @@ class EmpiricalRegion:
     """
 
     robot: str
-    gains: GainSet = field(repr=False)
+    gains: ValidatedGainSet = field(repr=False)
     distances: np.ndarray
     V0: np.ndarray = field(repr=False)
     converged: np.ndarray = field(repr=False)
@@ -84,8 +85,9 @@ class EmpiricalRegion:
     t_final: float
     mode: str
     seed: int
-    converging: np.ndarray | None = field(default=None, repr=False)
-    rate: np.ndarray | None = field(default=None, repr=False)
+    # None (the default) is filled in by __post_init__: no run converging, no rate
+    converging: np.ndarray = field(default=None, repr=False)  # type: ignore[arg-type]
+    rate: np.ndarray = field(default=None, repr=False)  # type: ignore[arg-type]
     horizon_rate: float = float("nan")
 
     def __post_init__(self) -> None:
@@ -166,7 +168,7 @@ class EmpiricalRegion:
 
 
 def initial_state_from_errors(
-    robot: Robot, trajectory: Trajectory, gains: GainSet, z1: np.ndarray, z2: np.ndarray, qt_dot: np.ndarray
+    robot: Robot, trajectory: Trajectory, gains: ValidatedGainSet, z1: np.ndarray, z2: np.ndarray, qt_dot: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(q0 ``(nq,)``, q̇0 ``(nv,)``, q̂0 ``(nq,)``) whose error coordinates at t = 0 are the given
     z1 (rad), z2, q̃̇ (rad/s) (the inverse of :func:`~armtrack.analysis.error_coordinates`)."""
@@ -191,7 +193,7 @@ def _checked_distances(distances: object) -> np.ndarray:
 
 
 def _sampled_states(
-    robot: Robot, trajectory: Trajectory, gs: GainSet, radii: Sequence[float], seed: int
+    robot: Robot, trajectory: Trajectory, gs: ValidatedGainSet, radii: Sequence[float], seed: int
 ) -> tuple[list, np.ndarray]:
     """One initial state per radius: errors (z1, z2, q̃̇), each ``(nv,)``, in a direction drawn
     from one generator seeded by ``seed`` (in order), scaled to that norm; and V0 of eq. (16)
@@ -210,7 +212,7 @@ def _sampled_states(
 def _horizon(
     robot: Robot,
     trajectory: Trajectory,
-    gs: GainSet,
+    gs: ValidatedGainSet,
     mode: str,
     simulate_kwargs: dict,
     state: tuple,
@@ -224,7 +226,13 @@ def _horizon(
 
 
 def _labelled(
-    robot: str, gs: GainSet, dist: np.ndarray, V0: np.ndarray, outcome: np.ndarray, meta: dict, horizon_rate: float
+    robot: str,
+    gs: ValidatedGainSet,
+    dist: np.ndarray,
+    V0: np.ndarray,
+    outcome: np.ndarray,
+    meta: dict,
+    horizon_rate: float,
 ) -> EmpiricalRegion:
     """Each run labelled from its outcome ``(N, 3)`` (‖z1(T)‖, tail rate, ‖z1(T/2)‖): converged
     (‖z1(T)‖ < tol), still converging, or diverged; arrays ``(D, samples)`` like ``V0``."""
@@ -316,7 +324,7 @@ class _RegionJob:
 
     robot: Robot
     trajectory: Trajectory
-    gains: GainSet
+    gains: ValidatedGainSet
     t_final: float
     mode: str
     simulate_kwargs: dict

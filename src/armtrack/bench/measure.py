@@ -39,7 +39,7 @@ from armtrack.bench.setups import FRICTION, Log, Setup, bare_loop, panda_setup, 
 from armtrack.bench.timing import cores, machine, stats, timed
 from armtrack.gains import GainSet
 from armtrack.models import planar_arm
-from armtrack.parts.plants import PinocchioPlant
+from armtrack.parts.plants import PinocchioPlant, Plant
 from armtrack.robot import Robot
 from armtrack.simulation import native, simulate
 from armtrack.simulation.batch import simulate_batch
@@ -76,7 +76,8 @@ def controller_cost(setup: Setup, *, samples: int, repeats: int) -> list[dict[st
                     pin.rnea(model, data, q, v_hat, ref.a)
                     pin.rnea(model, data, q, v_hat, zero)
 
-        interface(), raw()  # warm-up
+        interface()  # warm-up
+        raw()
         t_if, t_raw, ratios = [], [], []
         for _ in range(repeats):  # interleaved
             a = timed(interface)[0] / samples * 1e6
@@ -140,7 +141,7 @@ def single_run(
 
     def armtrack_run(t: float = t_final):
         ctrl, obs = setup.controller(), setup.observer()
-        plant = PinocchioPlant(robot, **FRICTION) if friction else None
+        plant: Plant | None = PinocchioPlant(robot, **FRICTION) if friction else None
         if mujoco:
             from armtrack.parts.plants.mujoco import MujocoPlant
 

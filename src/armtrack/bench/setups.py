@@ -71,7 +71,7 @@ def panda_setup() -> Setup:
     robot = Robot.from_example("panda", locked_joints=PANDA_LOCKED)
     q_ref = robot.reference_configuration()
     theta = robot.to_coordinates(q_ref)
-    traj = Sinusoid(offset=theta, amplitude=0.2, frequency=np.linspace(0.2, 0.5, robot.nv))
+    traj = Sinusoid(offset=theta, amplitude=np.full(robot.nv, 0.2), frequency=np.linspace(0.2, 0.5, robot.nv))
     K1 = 30.0 * np.diag(robot.mass_matrix(q_ref))
     return Setup("panda", robot, traj, 2.0, K1, 30.0, theta + 0.1)
 

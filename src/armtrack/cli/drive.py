@@ -261,7 +261,8 @@ def _finish(args, exp, tables, outcome, model_info, limits, folder, model_dir: P
     drive's output folder), and choose the exit code."""
     from armtrack.drive import report
 
-    out, noted = folder.path, []
+    out = folder.path
+    noted: list[str] = []
     written: list[str] = []
     failed: dict[str, str] = {}
 

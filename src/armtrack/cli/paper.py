@@ -70,8 +70,9 @@ def case_files(case: int, fmt: str = "png") -> tuple[str, str, str, str, str]:
     """The names of the files written for ``case``: CSV, trajectories figure, velocity-error
     figure (the paper's numbering), ‖z1‖ figure and torque figure."""
     traj, verr = FIGURES[case]
-    stems = (traj, verr, f"case{case}_error_norm", f"case{case}_torque")
-    return (f"case{case}.csv", *(plotting.figure_name(stem, fmt) for stem in stems))
+    name = plotting.figure_name
+    return (f"case{case}.csv", name(traj, fmt), name(verr, fmt), name(f"case{case}_error_norm", fmt),
+            name(f"case{case}_torque", fmt))  # fmt: skip
 
 
 def run_paper(
@@ -126,6 +127,7 @@ def _run_cases(folder, robot: Robot, cases, t_final: float, mode: str, rate: flo
     controller = BacksteppingController(robot, Lambda1=PAPER_LAMBDA1, K1=PAPER_K1)
     observer = LinearVelocityObserver(robot, L_d=PAPER_LD)
     initial = {name: np.zeros(robot.nv) for name in ("q0", "v0", "q_hat0")}  # the documented default
+    q0, v0, q_hat0 = initial["q0"], initial["v0"], initial["q_hat0"]
     settings = {
         "robot": robot.name,
         "joint_names": list(robot.joint_names),
@@ -157,7 +159,9 @@ def _run_cases(folder, robot: Robot, cases, t_final: float, mode: str, rate: flo
             t_final=t_final,
             mode=mode,
             rate=rate,
-            **initial,
+            q0=q0,
+            v0=v0,
+            q_hat0=q_hat0,
             rtol=RTOL,
             atol=ATOL,
             progress=ProgressLine(f"case {case} ({mode})") if progress else None,

@@ -13,6 +13,7 @@ import logging
 import sys
 from dataclasses import replace
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 from armtrack.cli._component_args import COMPONENT_HELP, add_component_arguments, component_tables
@@ -171,10 +172,11 @@ def _execute(exp: Experiment, args: argparse.Namespace) -> int:
     if args.format is not None:
         exp = replace(exp, figure_format=args.format)
     out = args.out if args.out is not None else exp.output_dir
-    viz = None
+    viz: ModuleType | None = None
     if args.view or args.html is not None:
-        import armtrack.viz as viz  # meshcat is imported only when a replay is asked for
+        import armtrack.viz  # meshcat is imported only when a replay is asked for
 
+        viz = armtrack.viz
         if args.html is not None:  # a path that cannot be written is reported now, not after the run
             outputs.check_file(args.html, overwrite=args.force, what="HTML replay", hint="choose another --html FILE")
             viz.check_html_path(args.html, overwrite=args.force)
@@ -190,10 +192,10 @@ def _execute(exp: Experiment, args: argparse.Namespace) -> int:
         for line in debug_lines(exp, result.info):
             _log.debug("%s", line)
     print(format_summary(summary, out))
-    if args.html is not None:
+    if viz is not None and args.html is not None:
         path = viz.export_html(exp.robot, result, args.html, overwrite=args.force)
         print(f"wrote {tidy_path(path)}")
-    if args.view:
+    if viz is not None and args.view:
         viz.serve_replay(exp.robot, result)
     verdict = summary["sampled_loop"]
     if verdict is not None and verdict["diverging"]:

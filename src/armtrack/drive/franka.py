@@ -202,7 +202,7 @@ def drive(
 
 
 #: the signals a drive stops on, and how its log names them
-STOP_SIGNALS = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM"}
+STOP_SIGNALS: dict[int, str] = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM"}
 
 
 def execute(handle, plan: DrivePlan, *, log=print, deadlines: bool = True) -> DriveLog:

@@ -32,7 +32,8 @@ class DriveLog:
 
     Attributes:
         result: the samples in :class:`SimulationResult` layout (``v`` = the robot's measured q̇,
-            diagnostic only); times from the start of the torque motion (s).
+            diagnostic only); times from the start of the torque motion (s). ``None`` when the
+            drive stopped before its first sample.
         period: time since the previous sample in the robot's clock (s), ``(T,)``.
         step_latency: wall time of each tracker step (s), ``(T,)``.
         loop_latency: wall time of the whole callback (tracker step + command shaping) (s), ``(T,)``.
@@ -45,7 +46,7 @@ class DriveLog:
             ``(T, nv)``; NaN where none was recorded.
     """
 
-    result: SimulationResult
+    result: SimulationResult | None
     period: np.ndarray
     step_latency: np.ndarray
     loop_latency: np.ndarray

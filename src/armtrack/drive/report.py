@@ -127,9 +127,10 @@ def drive_csv_text(log) -> str:
     buffer = io.StringIO()
     w = csv.writer(buffer)
     w.writerow(header)
-    for k in range(0 if res is None else len(res.t)):
-        row = [res.t[k], log.period[k] * 1e3, log.step_latency[k] * 1e6, log.loop_latency[k] * 1e6,
-               int(log.at_limit[k]), *log.command[k], *res.q[k], *log.joint_torque[k]]  # fmt: skip
+    t, q = (np.empty(0), np.empty((0, len(names)))) if res is None else (res.t, res.q)
+    for k in range(len(t)):
+        row = [t[k], log.period[k] * 1e3, log.step_latency[k] * 1e6, log.loop_latency[k] * 1e6,
+               int(log.at_limit[k]), *log.command[k], *q[k], *log.joint_torque[k]]  # fmt: skip
         w.writerow([f"{x:.10g}" for x in row])
     return buffer.getvalue()
 

@@ -44,7 +44,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import IO, Any, cast
 
 from armtrack.errors import ArmtrackError, ConfigError
 
@@ -197,6 +197,8 @@ class EmbeddedSim:
             [sys.executable, "-m", "armtrack.drive.sim", args],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env,
         )  # fmt: skip
+        # both pipes exist: they were asked for (subprocess.PIPE); typed here once
+        self._stdin, self._stdout = cast(IO[str], self._proc.stdin), cast(IO[str], self._proc.stdout)
         self._closed = False
         kind, value = self._receive(START_TIMEOUT)
         if kind != "ready":
@@ -212,9 +214,9 @@ class EmbeddedSim:
         deadline = time.monotonic() + timeout
         while True:
             left = deadline - time.monotonic()
-            if left <= 0 or not select.select([self._proc.stdout], [], [], left)[0]:
+            if left <= 0 or not select.select([self._stdout], [], [], left)[0]:
                 return "error", f"franky-sim did not answer within {timeout:g} s"
-            line = self._proc.stdout.readline()
+            line = self._stdout.readline()
             if not line:
                 return "error", f"franky-sim's process ended (exit status {self._proc.wait()})"
             if line.startswith(PREFIX):
@@ -229,8 +231,8 @@ class EmbeddedSim:
     @property
     def joint_positions(self) -> tuple[float, ...]:
         """The simulated arm's joint angles now (rad), read from the physics."""
-        self._proc.stdin.write("q\n")
-        self._proc.stdin.flush()
+        self._stdin.write("q\n")
+        self._stdin.flush()
         kind, value = self._receive(ANSWER_TIMEOUT)
         if kind != "q":
             raise SimulatorUnavailableError(value)
@@ -242,15 +244,15 @@ class EmbeddedSim:
             return
         self._closed = True
         with contextlib.suppress(OSError, ValueError):
-            self._proc.stdin.write("stop\n")
-            self._proc.stdin.close()
+            self._stdin.write("stop\n")
+            self._stdin.close()
         try:
             self._proc.wait(timeout=ANSWER_TIMEOUT)
         except subprocess.TimeoutExpired:
             self._proc.terminate()
             self._proc.wait(timeout=5.0)
         with contextlib.suppress(OSError, ValueError):
-            self._proc.stdout.close()
+            self._stdout.close()
 
     def __enter__(self) -> EmbeddedSim:
         return self

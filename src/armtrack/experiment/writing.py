@@ -116,18 +116,19 @@ def run_experiment(
     """
     fmt = exp.figure_format
     names = dict(zip(OUTPUT_FILES, output_files(fmt), strict=True))
+    folder: contextlib.AbstractContextManager[outputs.OutputFolder]
     if isinstance(out_dir, outputs.OutputFolder):  # the caller holds it (checked and locked)
         folder = contextlib.nullcontext(out_dir)
     else:
         out = exp.output_dir if out_dir is None else out_dir
         folder = outputs.output_folder(out, files=list(names.values()), overwrite=overwrite)
-    with folder as folder:
+    with folder as opened:
         tick = time.perf_counter()
         result = exp.simulate(progress=progress)
         wall = time.perf_counter() - tick
         figures = _figures(exp, result)
         summary = _summary(exp, result, wall, fmt)
-        _write(folder, names, exp, result, figures, summary)
+        _write(opened, names, exp, result, figures, summary)
     return result, summary
 
 

@@ -213,8 +213,8 @@ class OutputFolder:
         of the :meth:`transaction`, inside one), else it is removed."""
         fd, tmp = self._temporary(name)
         try:
-            text = {} if "b" in mode else {"encoding": "utf-8", "newline": ""}
-            with os.fdopen(fd, mode, **text) as fh:
+            text = "b" not in mode
+            with os.fdopen(fd, mode, encoding="utf-8" if text else None, newline="" if text else None) as fh:
                 yield fh
                 fh.flush()
                 os.fsync(fh.fileno())

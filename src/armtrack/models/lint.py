@@ -9,6 +9,7 @@ and how to fix it.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,7 +20,7 @@ from armtrack.errors import (
     UnsupportedRobotError,
     URDFParseError,
 )
-from armtrack.models.urdf_source import UrdfSource, number, read_urdf_source, vector
+from armtrack.models.urdf_source import UrdfSource, attribute, number, read_urdf_source, vector
 
 SUPPORTED_JOINTS = ("revolute", "continuous", "prismatic")
 _IGNORED_JOINTS = ("fixed",)
@@ -91,7 +92,8 @@ def _check_tree(path: Path, link_names: list[str | None], joints: list[JointInfo
     """The links and joints must form one tree (Pinocchio's parser otherwise fails with a bare
     "does not contain a valid URDF model", or silently drops the joints)."""
     links = list(dict.fromkeys(link_names))
-    for kind, names in (("link", link_names), ("joint", [j.name for j in joints])):
+    groups: tuple[tuple[str, Sequence[str | None]], ...] = (("link", link_names), ("joint", [j.name for j in joints]))
+    for kind, names in groups:
         dup = sorted({n for n in names if names.count(n) > 1}, key=str)
         if dup:
             raise URDFParseError(f"{path}: {kind} names must be unique; {dup} appear more than once")
@@ -201,7 +203,8 @@ def mimic_joints(source: UrdfSource) -> dict[str, tuple[str, float, float]]:
     independent, so :class:`~armtrack.robot.Robot` accepts it only when both are locked. A
     ``<mimic>`` on a fixed joint is left out: that joint never moves in the URDF's model (a
     simulator plugin may move it; e.g. the grippers of example-robot-data's Talos arm)."""
-    path, out = source.path, {}
+    path = source.path
+    out: dict[str, tuple[str, float, float]] = {}
     names = {j.get("name") for j in source.root.findall("joint")}
     for joint in source.root.findall("joint"):
         mimic = joint.find("mimic")
@@ -209,11 +212,11 @@ def mimic_joints(source: UrdfSource) -> dict[str, tuple[str, float, float]]:
             continue
         where = f"the <mimic> of joint '{joint.get('name')}'"
         leader = mimic.get("joint")
-        if leader not in names:
+        if leader is None or leader not in names:
             raise URDFParseError(f"{path}: {where} names joint {leader!r}, which is not defined")
         multiplier = _number(mimic, "multiplier", path, where, default=1.0)
         offset = _number(mimic, "offset", path, where, default=0.0)
-        out[joint.get("name")] = (leader, multiplier, offset)
+        out[attribute(joint, "name", path, "a <joint>")] = (leader, multiplier, offset)
     return out
 
 
@@ -328,7 +331,7 @@ def _check_moving_bodies(
             link = stack.pop()
             body.append(link)
             stack.extend(welded.get(link, []))
-        data = [inertials[b] for b in body if inertials[b] is not None]
+        data = [d for d in (inertials[b] for b in body) if d is not None]
         if not data:
             raise DynamicsLintError(
                 f"{path}: link '{j.child}', moved by joint '{j.name}', has no <inertial> element "

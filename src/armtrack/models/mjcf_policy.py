@@ -31,7 +31,7 @@ from pathlib import Path
 
 from armtrack._validation import did_you_mean
 from armtrack.errors import UnsupportedRobotError, URDFParseError
-from armtrack.models.mjcf_values import Classes, bodies, check_numbers, resolve
+from armtrack.models.mjcf_values import Classes, bodies, check_numbers, resolve, worldbody
 
 _POSE = "pos quat axisangle euler xyaxes zaxis"
 #: the attributes MuJoCo 4.2 knows for the elements armtrack reads (``mujoco.mj_printSchema``)
@@ -160,7 +160,7 @@ def elements(root: ET.Element, path: Path) -> Iterator[tuple[ET.Element, str, st
         for child in default:
             if child.tag in ("joint", "geom", "site"):
                 yield child, child.tag, f"the <{child.tag}> of <default class='{cls}'>"
-    stack = [(root.find("worldbody"), "the worldbody")]
+    stack = [(worldbody(root, path), "the worldbody")]
     while stack:
         parent, owner = stack.pop()
         for k, el in enumerate(parent, start=1):
@@ -271,7 +271,7 @@ def check_geom_inertia(root: ET.Element, classes: Classes, path: Path) -> None:
 
 def check_one_arm(root: ET.Element, path: Path) -> None:
     """Pinocchio's parser reads only the first ``<body>`` of the worldbody: the others must not move."""
-    top = root.find("worldbody").findall("body")
+    top = worldbody(root, path).findall("body")
     for other in top[1:]:
         joints = [j.get("name") or "?" for j in other.iter("joint")]
         if joints or other.find(".//freejoint") is not None:

@@ -29,6 +29,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -38,7 +39,8 @@ from armtrack.models.urdf_source import parse_number
 _POSE = {"pos": 3, "quat": 4, "axisangle": 4, "euler": 3, "xyaxes": 6, "zaxis": 3}
 ORIENTATIONS = ("quat", "axisangle", "euler", "xyaxes", "zaxis")
 #: numeric attributes read per element: a count, a (min, max) count, or "int" (one integer)
-NUMBERS: dict[str, dict[str, int | tuple[int, int] | str]] = {
+Spec = int | tuple[int, int] | Literal["int"]
+NUMBERS: dict[str, dict[str, Spec]] = {
     "body": {**_POSE, "gravcomp": 1},
     "inertial": {**_POSE, "mass": 1, "diaginertia": 3, "fullinertia": 6},
     "joint": {"pos": 3, "axis": 3, "range": 2, "actuatorfrcrange": 2, "damping": 1, "armature": 1,
@@ -59,16 +61,16 @@ DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
 _WORDS = {1: "one number", 2: "two numbers", 3: "three numbers", 4: "four numbers", 6: "six numbers"}
 
 
-def _read(text: str, spec: int | tuple[int, int] | str) -> list[float] | None:
+def _read(text: str, spec: Spec) -> list[float] | None:
     """The numbers of ``text`` if they are what ``spec`` asks for, else None."""
-    pieces = text.split()
-    values = [parse_number(p) for p in pieces]
-    if any(v is None for v in values):
+    parsed = [parse_number(p) for p in text.split()]
+    values = [v for v in parsed if v is not None]
+    if len(values) < len(parsed):
         return None
     if spec == "int":
-        return values if len(values) == 1 and float(values[0]).is_integer() else None  # type: ignore[arg-type]
+        return values if len(values) == 1 and float(values[0]).is_integer() else None
     low, high = spec if isinstance(spec, tuple) else (spec, spec)
-    return values if low <= len(values) <= high else None  # type: ignore[return-value]
+    return values if low <= len(values) <= high else None
 
 
 def _expected(spec: int | tuple[int, int] | str) -> str:
@@ -180,9 +182,19 @@ class BodyInfo:
     moved_by: str | None
 
 
+def worldbody(root: ET.Element, path: Path) -> ET.Element:
+    """The ``<worldbody>`` of an MJCF file (refused when there is none)."""
+    found = root.find("worldbody")
+    if found is None:
+        raise URDFParseError(f"{path}: the MJCF file has no <worldbody>; an arm's bodies belong in one")
+    return found
+
+
 def bodies(root: ET.Element, classes: Classes, path: Path) -> Iterator[BodyInfo]:
     """Every ``<body>`` under ``<worldbody>``, parents first."""
-    stack = [(b, None, None) for b in reversed(root.find("worldbody").findall("body"))]
+    stack: list[tuple[ET.Element, str | None, str | None]] = [
+        (b, None, None) for b in reversed(worldbody(root, path).findall("body"))
+    ]
     while stack:
         body, inherited, moved_by = stack.pop()
         childclass = body.get("childclass") or inherited

@@ -17,7 +17,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from armtrack.models.lint import SUPPORTED_JOINTS
-from armtrack.models.urdf_source import UrdfSource, number, vector
+from armtrack.models.urdf_source import UrdfSource, attribute, child, number, vector
 from armtrack.models.verify import ExpectedBody, ExpectedFrame, ExpectedJoint, ExpectedModel
 
 
@@ -59,8 +59,9 @@ def _link_inertial(link: ET.Element, T: np.ndarray, source: UrdfSource) -> tuple
     if el is None:
         return None
     path, where = source.path, "<inertial>"
-    mass = number(el.find("mass"), "value", path, where)
-    i = {k: number(el.find("inertia"), k, path, where) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+    mass = number(child(el, "mass", path, where), "value", path, where)
+    inertia = child(el, "inertia", path, where)
+    i = {k: number(inertia, k, path, where) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
     tensor = np.array([[i["ixx"], i["ixy"], i["ixz"]], [i["ixy"], i["iyy"], i["iyz"]], [i["ixz"], i["iyz"], i["izz"]]])
     Tin = T @ _origin(el, source)
     R = Tin[:3, :3]
@@ -96,13 +97,17 @@ def _joint(
 
 def expected_from_urdf(source: UrdfSource) -> ExpectedModel:
     """The :class:`ExpectedModel` of a URDF that passed :func:`~armtrack.models.lint.lint_urdf`."""
-    root = source.root
-    links = {link.get("name"): link for link in root.findall("link")}
+    root, path = source.root, source.path
+
+    def link_of(j: ET.Element, end: str) -> str:  # the link named by a joint's <parent> or <child>
+        return attribute(child(j, end, path, "a <joint>"), "link", path, f"a joint's <{end}>")
+
+    links = {attribute(link, "name", path, "a <link>"): link for link in root.findall("link")}
     children: dict[str, list[ET.Element]] = {}
     child_links = set()
     for j in root.findall("joint"):
-        children.setdefault(j.find("parent").get("link"), []).append(j)
-        child_links.add(j.find("child").get("link"))
+        children.setdefault(link_of(j, "parent"), []).append(j)
+        child_links.add(link_of(j, "child"))
     base = next(name for name in links if name not in child_links)
     # link → (moving joint whose body holds it, or None for the base; link frame in that joint's frame)
     where: dict[str, tuple[str | None, np.ndarray]] = {base: (None, np.eye(4))}
@@ -112,21 +117,21 @@ def expected_from_urdf(source: UrdfSource) -> ExpectedModel:
         link = stack.pop()
         body, T = where[link]
         for j in children.get(link, []):
-            child, T_child = j.find("child").get("link"), T @ _origin(j, source)
+            below, T_child = link_of(j, "child"), T @ _origin(j, source)
             if j.get("type") in SUPPORTED_JOINTS:
                 moving.append((j, body, T_child))
-                where[child] = (j.get("name"), np.eye(4))
+                where[below] = (attribute(j, "name", path, "a <joint>"), np.eye(4))
             else:
-                where[child] = (body, T_child)
-            stack.append(child)
+                where[below] = (body, T_child)
+            stack.append(below)
     joints = []
     for j, parent, placement in moving:
         name = j.get("name")
         held = [n for n, (b, _) in where.items() if b == name]
         parts = [p for n in held if (p := _link_inertial(links[n], where[n][1], source)) is not None]
         mass, com, inertia = _merge(parts)
-        body = ExpectedBody(mass=mass, com=com, inertia=inertia, links=tuple(held))
-        joints.append(_joint(j, parent, placement, body, source))
+        moved = ExpectedBody(mass=mass, com=com, inertia=inertia, links=tuple(held))
+        joints.append(_joint(j, parent, placement, moved, source))
     frames = tuple(ExpectedFrame(name, b, T) for name, (b, T) in where.items())
     return ExpectedModel(source=str(source.path), joints=tuple(joints), frames=frames)
 

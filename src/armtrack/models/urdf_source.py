@@ -157,6 +157,22 @@ def number(el: ET.Element, attr: str, path: Path, where: str, default: float | N
     return value
 
 
+def child(el: ET.Element, tag: str, path: Path, where: str) -> ET.Element:
+    """The first ``<tag>`` element inside ``el`` (refused, naming ``where``, when there is none)."""
+    found = el.find(tag)
+    if found is None:
+        raise URDFParseError(f"{path}: {where} has no <{tag}>; add it")
+    return found
+
+
+def attribute(el: ET.Element, name: str, path: Path, where: str) -> str:
+    """The text of attribute ``name`` of ``el`` (refused, naming ``where``, when it is absent)."""
+    value = el.get(name)
+    if value is None:
+        raise URDFParseError(f'{path}: {where} lacks the attribute {name}="..."; add it')
+    return value
+
+
 def vector(el: ET.Element | None, attr: str, path: Path, where: str, size: int = 3) -> np.ndarray | None:
     """The ``size`` finite numbers of attribute ``attr`` (``xyz``, ``rpy``, ``rgba``…), or None
     when absent. urdfdom splits on spaces only and skips empty pieces."""
@@ -172,4 +188,4 @@ def vector(el: ET.Element | None, attr: str, path: Path, where: str, size: int =
     return np.array(values, dtype=float)
 
 
-__all__ = ["MAX_URDF_BYTES", "UrdfSource", "number", "parse_number", "read_urdf_source", "vector"]
+__all__ = ["MAX_URDF_BYTES", "UrdfSource", "attribute", "child", "number", "parse_number", "read_urdf_source", "vector"]

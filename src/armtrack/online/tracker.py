@@ -158,7 +158,7 @@ class Tracker:
         self.n, self.skipped, self.error_norm = 0, 0, 0.0
         self._started = True
 
-    def _configuration(self, q: object, what: str) -> np.ndarray:
+    def _configuration(self, q: _validation.UserValue, what: str) -> np.ndarray:
         """``q`` as a configuration ``(nq,)``, from a configuration or joint coordinates ``(nv,)``."""
         robot = self.robot
         if np.shape(q) == (robot.nq,):
@@ -211,7 +211,7 @@ class Tracker:
         self._lat[n] = time.perf_counter() - tick
         return tau
 
-    def _checked(self, t: object, q: object, v: object) -> tuple[int, np.ndarray]:
+    def _checked(self, t: Any, q: Any, v: Any) -> tuple[int, np.ndarray]:
         """The sample index k of ``t`` and ``q`` as a float array, or the refusal (see :meth:`step`)."""
         if not self._started:
             raise ConfigError("Tracker.step before Tracker.start(t0, q0)")

@@ -8,6 +8,7 @@ before an array is allocated or a step is taken.
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from collections.abc import Callable
@@ -198,11 +199,13 @@ def check_start(
     """
     t_final, check_limits = settings.t_final, settings.check_limits
     check_reference(trajectory, robot.nv, t_final)
-    samples, h = None, None
+    samples: tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
+    h = math.inf  # continuous mode: no sample period
     if settings.mode == "sampled":
         h, n_steps, _ = settings.grid
         ts = np.arange(n_steps + 1) * h
-        samples = ts, tuple(np.asarray(x, dtype=float) for x in trajectory.evaluate_many(ts))
+        q_d, v_d, a_d = trajectory.evaluate_many(ts)
+        samples = ts, (np.asarray(q_d, dtype=float), np.asarray(v_d, dtype=float), np.asarray(a_d, dtype=float))
         if not check_limits or h > LIMIT_CHECK_DT:
             check_finite(*samples)
     if check_limits:

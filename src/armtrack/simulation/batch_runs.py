@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -114,8 +115,8 @@ def _length(x: object, name: str) -> int | None:
 
 
 def _batch_size(robot: Robot, **per_run: object) -> int:
-    sizes = {name: _length(value, name) for name, value in per_run.items()}
-    sizes = {k: n for k, n in sizes.items() if n is not None}
+    lengths = {name: _length(value, name) for name, value in per_run.items()}
+    sizes = {k: n for k, n in lengths.items() if n is not None}
     if not sizes:
         return 1
     if len(set(sizes.values())) > 1:
@@ -139,7 +140,7 @@ def _gain_sets(robot: Robot, gains: GainsArg, n: int, q0s: Sequence[np.ndarray])
     """``(Λ1, K1, L_d)`` of each of the n runs from ``gains`` (see :func:`simulate_batch`);
     runs with the same gains share the same objects."""
 
-    def build(L1, K1, Ld, i: int | None) -> tuple[Gain, Gain, Gain]:
+    def build(L1: Any, K1: Any, Ld: Any, i: int | None) -> tuple[Gain, Gain, Gain]:
         return _gain(robot, L1, "Lambda1", i, q0s), _gain(robot, K1, "K1", i, q0s), _gain(robot, Ld, "L_d", i, q0s)
 
     if gains is None:
@@ -148,8 +149,9 @@ def _gain_sets(robot: Robot, gains: GainsArg, n: int, q0s: Sequence[np.ndarray])
         unknown = sorted(set(gains) - {"Lambda1", "K1", "L_d"})
         if unknown:
             raise ConfigError(f"simulate_batch: unknown gains {unknown}; the gains are Lambda1, K1, L_d")
-        gains = GainSet(**gains)
-    if _one_triple(gains):
+        given: dict[str, Any] = dict(gains)  # each gain is checked by _gain, run by run
+        gains = GainSet(**given)
+    if isinstance(gains, tuple) and _one_triple(gains):
         gains = GainSet(*gains)
     if isinstance(gains, GainSet):
         if isinstance(gains.K1, str):  # "mdiag:s": K1 scaled by each run's own M(q0)
@@ -162,23 +164,24 @@ def _gain_sets(robot: Robot, gains: GainsArg, n: int, q0s: Sequence[np.ndarray])
                 f"simulate_batch: a gains array must have shape (N, 3, {nv}) (diagonals of Λ1, K1, L_d) "
                 f"or (N, 3, {nv}, {nv}); got {gains.shape}"
             )
-        return [build(*g, i) for i, g in enumerate(gains)]
-    return [build(*_triple_of(g, i), i) for i, g in enumerate(gains)]  # type: ignore[union-attr]
+        return [build(g[0], g[1], g[2], i) for i, g in enumerate(gains)]
+    triples = [_triple_of(g, i) for i, g in enumerate(gains)]
+    return [build(L1, K1, Ld, i) for i, (L1, K1, Ld) in enumerate(triples)]
 
 
-def _triple_of(g: object, i: int) -> tuple:
+def _triple_of(g: object, i: int) -> tuple[Any, Any, Any]:
     """Entry i of a per-run list of gains as ``(Lambda1, K1, L_d)``."""
     if isinstance(g, GainSet):
         return g.Lambda1, g.K1, g.L_d
     if isinstance(g, (tuple, list)) and len(g) == 3:
-        return tuple(g)
+        return g[0], g[1], g[2]
     raise ConfigError(
         f"simulate_batch: gains[{i}] must be a GainSet or a (Lambda1, K1, L_d) triple, got {g!r}; for "
         "the same gains in every run pass one tuple (Lambda1, K1, L_d), a GainSet or a mapping"
     )
 
 
-def _gain(robot: Robot, value: object, name: str, i: int | None, q0s: Sequence[np.ndarray]) -> Gain:
+def _gain(robot: Robot, value: Any, name: str, i: int | None, q0s: Sequence[np.ndarray]) -> Gain:
     """One gain of run i (None: of every run) for ``robot``; K1 = ``"mdiag:s"`` is s·diag(M(q0))."""
     tag = "" if i is None else f"[{i}]"
     if isinstance(value, str) and value.strip().startswith(MDIAG):

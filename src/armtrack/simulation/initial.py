@@ -28,7 +28,7 @@ def initial_state(
     configurations ``(nq,)``. ``tag`` is appended to the names in error messages (the batch
     engine passes ``"s[i]"``, so that they read ``q0s[i]``)."""
 
-    def config(x: object, name: str) -> np.ndarray:
+    def config(x: _validation.UserValue, name: str) -> np.ndarray:
         if np.shape(x) == (robot.nq,):
             return robot.check_q(x, name)
         return robot.to_configuration(_validation.vector(x, robot.nv, name, labels=robot.joint_names))

@@ -333,7 +333,7 @@ def _noise(sensor, robot, n_samples: int) -> np.ndarray:
 
 def sensor_report(plan: Plan, counters: dict, i: int) -> dict | None:
     """``info["sensor"]`` of run i, as :meth:`armtrack.parts.sensors.encoder.EncoderRun.report` gives it."""
-    if plan.sensor is None:
+    if plan.sensor is None or plan.sensor_form is None:
         return None
     return {
         **plan.sensor.describe(),

@@ -277,8 +277,9 @@ class SimulationResult:
         missing = [k for k in (*SERIES, "joint_names") if k not in d]
         if missing:
             raise ConfigError(f"SimulationResult.from_dict: missing {missing}; expected the keys of to_dict()")
+        series: dict[str, Any] = {k: np.asarray(d[k], dtype=float) for k in SERIES}
         return cls(
-            **{k: np.asarray(d[k], dtype=float) for k in SERIES},
+            **series,
             joint_names=tuple(d["joint_names"]),
             info=dict(d.get("info", {})),
             continuous_joints=tuple(d.get("continuous_joints", ())),

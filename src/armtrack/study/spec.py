@@ -248,7 +248,7 @@ def study_from_dict(data: Mapping[str, Any], *, base_dir: str | Path = ".", sour
         base_dir=exp_dir,
         axes=parse_axes(sweep.get("axes")),
         method=method,
-        n=_count(sweep, "n", None),
+        n=_count(sweep, "n", 0) if "n" in sweep else None,
         seed=_count(sweep, "seed", 0, minimum=0),
         chunk=_count(sweep, "chunk", DEFAULT_CHUNK),
         record_dt=_positive(sweep, "record_dt"),
@@ -268,7 +268,7 @@ def _merge(into: dict[str, Any], over: Mapping[str, Any]) -> None:
             into[key] = copy.deepcopy(value)
 
 
-def _count(table: Mapping[str, Any], key: str, default: int | None, *, minimum: int = 1) -> int | None:
+def _count(table: Mapping[str, Any], key: str, default: int, *, minimum: int = 1) -> int:
     if key not in table:
         return default
     return integer(

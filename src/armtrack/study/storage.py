@@ -279,14 +279,12 @@ def read_results(out_dir: str | Path):
         study = stored_study(meta)
         parts = folder.subfolder(PARTS) if folder.kind(PARTS) == "folder" else None
         names = parts.names() if parts is not None else []
+        stats = [parts.stat(n) for n in names] if parts is not None else []
         results = folder.stat(RESULTS)
         if (
             results is not None
             and folder.kind(RESULTS) == "file"
-            and all(
-                parts.stat(n).st_mtime <= results.st_mtime
-                for n in names  # type: ignore[union-attr]
-            )
+            and all(s is not None and s.st_mtime <= results.st_mtime for s in stats)
         ):
             return pd.read_parquet(io.BytesIO(folder.read_bytes(RESULTS, MAX_RESULTS)))
         if parts is None or not names:

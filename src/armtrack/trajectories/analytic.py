@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -79,6 +79,8 @@ class Sinusoid(_Vectorised):
     amplitude: np.ndarray
     frequency: np.ndarray
     phase: np.ndarray = 0.0  # type: ignore[assignment]
+    #: (ω, a ω, −a ω²) of :meth:`_at`, computed once in __post_init__ (not a parameter)
+    _coef: tuple[np.ndarray, np.ndarray, np.ndarray] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         arrays = _vectors(

@@ -111,7 +111,7 @@ def _interval(t0: float, t1: float) -> tuple[float, float]:
     return t0, t1
 
 
-def _padded(bound: float) -> float:
+def _padded(bound: float | np.floating) -> float:
     """``bound`` widened by the relative round-off margin :data:`BOUND_MARGIN`."""
     return float(bound) * (1.0 + BOUND_MARGIN)
 

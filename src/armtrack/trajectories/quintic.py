@@ -60,7 +60,7 @@ class Quintic(_Vectorised):
         """Time the motion ends, ``t_start + duration`` (s)."""
         return self.t_start + self.duration
 
-    def _phase(self, t: np.ndarray) -> np.ndarray:
+    def _phase(self, t: float | np.ndarray) -> np.ndarray:
         return np.clip((np.asarray(t, dtype=float) - self.t_start) / self.duration, 0.0, 1.0)
 
     def _at(self, t: np.ndarray) -> Triple:

@@ -10,6 +10,7 @@ first and the last interval (the waypoints themselves are interpolated exactly).
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import re
 from collections.abc import Sequence
@@ -124,7 +125,7 @@ class Spline(_Vectorised):
             if lo > hi:
                 continue
             vel = np.stack([3.0 * c[0, k], 2.0 * c[1, k], c[2, k]])  # (3, n), powers 2..0
-            sq = sum(np.polymul(vel[:, j], vel[:, j]) for j in range(self.n))
+            sq = functools.reduce(np.add, [np.polymul(vel[:, j], vel[:, j]) for j in range(self.n)])
             roots = np.roots(np.polyder(sq)) if np.any(sq[:-1]) else np.empty(0)
             tau = roots[np.abs(roots.imag) < 1e-9].real + x[k]
             cand = np.concatenate([[lo, hi], tau[(tau > lo) & (tau < hi)]])

@@ -302,6 +302,8 @@ def serve_replay(
     stream = stream if stream is not None else sys.stdout
     with Viewer(robot, open=open) as viewer:
         viewer.replay(result, ghost=ghost, fps=fps)
+        if viewer._server is None:  # Viewer() without zmq_url starts its own server
+            raise ViewerError("serve_replay: the viewer has no server of its own to wait on")
         server = viewer._server.process
         try:  # entered before the URL is printed, so a Ctrl-C right after it is still a clean stop
             print(f"meshcat replay of '{robot.name}' at {viewer.url}  (Ctrl-C to stop)", file=stream, flush=True)

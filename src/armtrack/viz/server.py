@@ -34,7 +34,7 @@ from armtrack.viz.server_process import LOOPBACK, check_zmq_url
 class _LoopbackApplication(tornado.web.Application):
     """A tornado application whose ``listen`` binds 127.0.0.1 whatever address it is given."""
 
-    def listen(self, port: int, address: str | None = None, **kwargs):  # type: ignore[override]
+    def listen(self, port: int, address: str | None = None, **kwargs):
         return super().listen(port, address=LOOPBACK, **kwargs)
 
 

@@ -24,7 +24,7 @@ class TorqueLimited(Controller):
     of the loop (the same clipping; ``result.info["actuator"]`` records the saturation).
     """
 
-    def __init__(self, controller: Controller, limits: object = None) -> None:
+    def __init__(self, controller: Controller, limits: _validation.UserValue = None) -> None:
         robot = getattr(controller, "robot", None)
         if limits is None:
             if robot is None:

@@ -18,7 +18,7 @@ from armtrack.reference import Reference
 from armtrack.robot import Robot
 
 
-def _per_joint(x: object, nv: int, name: str) -> np.ndarray:
+def _per_joint(x: _validation.UserValue, nv: int, name: str) -> np.ndarray:
     """One number or one per joint, as an ``(nv,)`` vector."""
     return _validation.vector(np.full(nv, x) if np.ndim(x) == 0 else x, nv, name)
 

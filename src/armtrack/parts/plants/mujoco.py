@@ -199,9 +199,9 @@ class MujocoPlant(Plant):
             "friction": self.friction.tolist(),
             "armature": self.armature.tolist(),
             "disturbance": None
-            if self.disturbance is None
+            if self._tau_ext_const is None and self._tau_ext is None
             else "function of t"
-            if self._tau_ext is not None
+            if self._tau_ext_const is None
             else self._tau_ext_const.tolist(),
             "consistency": None if report is None else report.__dict__.copy(),
         }
@@ -303,7 +303,7 @@ class MujocoPlant(Plant):
         return ConsistencyReport(states=states, **worst)
 
     # ------------------------------------------------------------------ helpers
-    def _set(self, field: np.ndarray, dofs: np.ndarray, value: object, name: str) -> np.ndarray:
+    def _set(self, field: np.ndarray, dofs: np.ndarray, value: _validation.UserValue, name: str) -> np.ndarray:
         if value is None:
             return np.array(field[dofs], dtype=float)
         arr = np.broadcast_to(np.asarray(value, dtype=float), (self.nv,)) if np.ndim(value) == 0 else value

@@ -43,7 +43,8 @@ def compile_urdf(robot: Robot, *, contacts: bool, joint_limits: bool) -> mujoco.
     source = robot.urdf_path if robot.urdf_path is not None else robot.mjcf_path
     try:
         if robot.urdf_path is not None:
-            spec = mujoco.MjSpec.from_string(prepared_urdf(Path(source), robot.package_dirs, keep_collision=contacts))
+            urdf = prepared_urdf(Path(robot.urdf_path), robot.package_dirs, keep_collision=contacts)
+            spec = mujoco.MjSpec.from_string(urdf)
         else:
             spec = mujoco.MjSpec.from_file(str(source))
         for eq in list(spec.equalities):
@@ -88,9 +89,9 @@ def _weld(spec: mujoco.MjSpec, name: str, value: float) -> None:
     body = joint.parent
     axis = np.asarray(joint.axis, dtype=float) / np.linalg.norm(joint.axis)
     anchor = np.asarray(joint.pos, dtype=float)
-    R = np.zeros(9)
-    mujoco.mju_quat2Mat(R, np.asarray(body.quat, dtype=float))
-    R = R.reshape(3, 3)
+    flat = np.zeros(9)
+    mujoco.mju_quat2Mat(flat, np.asarray(body.quat, dtype=float))
+    R = flat.reshape(3, 3)
     if joint.type == mujoco.mjtJoint.mjJNT_HINGE:
         qrot, Ru = np.zeros(4), np.zeros(9)
         mujoco.mju_axisAngle2Quat(qrot, axis, value)

@@ -105,7 +105,7 @@ class PinocchioPlant(Plant):
         )
         self.friction_velocity = float(friction_velocity)
         if disturbance is None or callable(disturbance):
-            self._tau_ext: Disturbance | None = disturbance  # type: ignore[assignment]
+            self._tau_ext: Disturbance | None = disturbance
             self._tau_ext_const = None
         else:
             self._tau_ext = None
@@ -237,7 +237,7 @@ class IdealPlant(PinocchioPlant):
         super().__init__(robot, damping=0.0, friction=0.0, armature=0.0)
 
 
-def _nonneg(x: object, n: int, name: str, names) -> np.ndarray:
+def _nonneg(x: _validation.UserValue, n: int, name: str, names) -> np.ndarray:
     arr = np.broadcast_to(np.asarray(x, dtype=float), (n,)).copy() if np.ndim(x) == 0 else None
     if arr is None:
         arr = _validation.vector(x, n, f"PinocchioPlant {name}", labels=names)
@@ -261,6 +261,7 @@ class _RK4Run(PlantRun):
         nv = plant.robot.nv
         self.dt = dt = h / self.substeps
         self.c_dt, self.c_hdt, self.c_dt6, self.two = (np.full(nv, c) for c in (dt, 0.5 * dt, dt / 6.0, 2.0))
+        self.integrate: Callable[[np.ndarray, np.ndarray], np.ndarray]
         if plant.robot.nq == nv:
             self.integrate = np.add
         else:
