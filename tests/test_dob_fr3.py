@@ -2,12 +2,15 @@
 not model, offline: the FR3's URDF and flange load (as franky-sim reports them) on MuJoCo with
 rotor inertia, joint damping and dry friction (``frictionloss``, which makes joints stick) of
 this test's own choosing, the torque applied one sample late and limited to 1 N·m per sample,
-as in the drive (docs/compare.md, "The disturbance observer on franky-sim").
+as in the drive (docs/drive.md, "The disturbance observer on the nominal URDF").
 
 What it holds: the example tracks at least 10× better than the paper scheme with
 drive_fr3.toml's gains and no friction values (the issue's franky-sim goal, here on a plant
 whose values are known), and its gains are stable on the nominal rigid model with that sample
-of delay too, so the loop does not rely on the unmodelled rotor inertia to be stable.
+of delay too, so the loop does not rely on the unmodelled rotor inertia to be stable. A plain
+numpy period map of the loop linearised at q0 (equal to armtrack's sampled-loop check without
+the delay) gives the numbers of docs/drive.md: what limits the observer on drive_fr3.toml's
+gains, and the example's margins.
 """
 
 from __future__ import annotations
@@ -83,7 +86,7 @@ def test_the_disturbance_observer_example_tracks_ten_times_better_than_the_paper
 def test_the_examples_gains_are_stable_on_the_nominal_model_with_a_sample_of_delay(fr3_urdf):
     """On the rigid URDF (no rotor inertia, damping or friction) with the torque one sample
     late, the example's loop still tracks: its wrist and joints 1/3 gains were chosen against
-    this model as well as against the heavier arm (docs/compare.md)."""
+    this model as well as against the heavier arm (docs/drive.md)."""
     rms, _ = _run("drive_fr3_dob.toml", fr3_urdf, {"type": "ideal"})
     assert rms < 1e-3
 
