@@ -101,9 +101,10 @@ def test_the_examples_gains_are_stable_on_the_nominal_model_with_a_sample_of_del
 H = 1e-3  # s
 
 
-def _period_map(Mhat, K1, L_d, Lambda1, bandwidth, *, armature=0.0, damping=0.0, delay=1) -> np.ndarray:
+def _period_map(Mhat, K1, L_d, Lambda1, bandwidth, *, armature=0.0, damping=0.0, delay=1, h=H, stages=2) -> np.ndarray:
     """The one-period map ``(8 nv, 8 nv)`` of the state (q, q̇, q̂, q̂̇_{k−1}, τ_{k−1}, r₁, r₂, τ
-    in flight); ``bandwidth`` None: eq. (14) alone."""
+    in flight) at period h (s); ``bandwidth`` None: eq. (14) alone; ``stages`` 1: the torque
+    subtracts r₁ (the single filter of derivations.md's heavier-joint condition)."""
     from scipy.linalg import expm
 
     n = len(Mhat)
@@ -113,20 +114,20 @@ def _period_map(Mhat, K1, L_d, Lambda1, bandwidth, *, armature=0.0, damping=0.0,
     X[:n, n : 2 * n] = np.eye(n)
     X[n : 2 * n, n : 2 * n] = -np.linalg.solve(M, B)
     X[n : 2 * n, 2 * n :] = np.linalg.inv(M)
-    E = expm(X * H)
+    E = expm(X * h)
     Ad, Bd = E[: 2 * n, : 2 * n], E[: 2 * n, 2 * n :]
-    wh = 0.0 if bandwidth is None else bandwidth * H
+    wh = 0.0 if bandwidth is None else bandwidth * h
     keep = 0.0 if bandwidth is None else 1.0  # without the observer its stages are held at zero
 
     def step(s):
         q, v, q_hat, v_prev, tau_prev, r1, r2, flight = np.split(s, 8)
         v_hat = L_d * (q - q_hat)
         tau = -q - K1 @ (v_hat + Lambda1 * q)  # eq. (14) about q_d = const, Ĉ = 0 at rest
-        r1 = keep * (r1 + wh * (Mhat @ (v_hat - v_prev) / H - tau_prev - r1))
-        r2 = keep * (r2 + wh * (r1 - r2))
-        tau = tau - r2
+        r1 = keep * (r1 + wh * (Mhat @ (v_hat - v_prev) / h - tau_prev - r1))
+        r2 = keep * (r2 + wh * (r1 - r2)) if stages == 2 else 0.0 * r2
+        tau = tau - (r2 if stages == 2 else r1)
         x = Ad @ np.concatenate([q, v]) + Bd @ (flight if delay else tau)
-        return np.concatenate([x[:n], x[n:], q_hat + H * v_hat, v_hat, tau, r1, r2, tau])
+        return np.concatenate([x[:n], x[n:], q_hat + h * v_hat, v_hat, tau, r1, r2, tau])
 
     return np.stack([step(e) for e in np.eye(8 * n)], axis=1)
 
@@ -197,3 +198,25 @@ def test_the_linearised_loop_is_armtracks_sampled_check_and_shows_what_limits_ea
     rhos = {name: _rho_and_mode(A, n)[0] for name, A in margins.items()}
     print("; " + ", ".join(f"{name}: {rho:.5f}" for name, rho in rhos.items()))
     assert list(np.array(list(rhos.values())) > 1.0) == [True, True, True, False]
+
+
+def test_the_heavier_joint_condition_of_the_derivation_holds_on_the_sampled_joint():
+    """derivations.md §5.1, "On an arm heavier than its model": one joint, one filter stage,
+    q̂̇ ≈ q̇ (L_d = 2000 1/s at 10 kHz, no delay): the loop is unstable between the roots of
+    m̂ k_d ω² − [a k_p − (b + k_d) k_d] ω + (b + k_d) k_p, and stable for every ω_d once
+    K1 (K1 + b) ≥ a (1 + K1 Λ1). The FR3's wrist in the model, the test's rotor inertia and damping."""
+    m, a, b, lam = 0.0019, ARMATURE[6], DAMPING, 5.0
+
+    def rho(k1, bandwidth):
+        A = _period_map(np.array([[m]]), np.array([[k1]]), 2000.0, lam, bandwidth, armature=a, damping=b,
+                        delay=0, h=1e-4, stages=1)  # fmt: skip
+        return _rho_and_mode(A, 1)[0]
+
+    k1 = 10.0 * m  # drive_fr3.toml's K1_77: the condition fails, the lower root is near 2.9 1/s
+    kp, kd = 1.0 + k1 * lam, k1
+    low = min(np.roots([m * kd, -(a * kp - (b + kd) * kd), (b + kd) * kp]).real)
+    assert k1 * (k1 + b) < a * kp and low == pytest.approx(2.88, abs=0.01)
+    assert rho(k1, 0.8 * low) < 1.0 < rho(k1, 1.25 * low)
+    k1 = 1.0  # drive_fr3_dob.toml's: the condition holds, stable at every bandwidth tried
+    assert k1 * (k1 + b) >= a * (1.0 + k1 * lam)
+    assert all(rho(k1, w) < 1.0 for w in (3.0, 30.0, 300.0, 3000.0))
