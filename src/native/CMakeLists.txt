@@ -81,18 +81,18 @@ if(NOT nanobind_FOUND OR NOT PINOCCHIO_INCLUDE_DIR OR NOT EIGEN_INCLUDE_DIR OR N
 endif()
 armtrack_build_note(TRUE "")
 
-nanobind_add_module(_armtrack_native NB_STATIC src/period.cpp src/compensation.cpp src/loop.cpp src/serialize.cpp src/module.cpp)
+nanobind_add_module(_armtrack_native NB_STATIC src/period.cpp src/compensation.cpp src/run.cpp src/loop.cpp src/serialize.cpp src/module.cpp)
 target_include_directories(_armtrack_native SYSTEM PRIVATE "${PINOCCHIO_INCLUDE_DIR}" "${EIGEN_INCLUDE_DIR}")
 target_link_libraries(_armtrack_native PRIVATE "${PINOCCHIO_LIBRARY}" "${BOOST_SERIALIZATION_LIBRARY}")
 # The definitions Pinocchio's own CMake package gives its users.
 target_compile_definitions(_armtrack_native PRIVATE PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION
   BOOST_MPL_LIMIT_LIST_SIZE=30 BOOST_MPL_LIMIT_VECTOR_SIZE=30 BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS
   BOOST_FUSION_INVOKE_MAX_ARITY=12)
-# period.cpp calls Pinocchio's algorithms with the argument types the library instantiates, so it
-# compiles in seconds; -O3 for its own arithmetic. No -march=native: Eigen's alignment would then
+# the period's files call Pinocchio's algorithms with the argument types the library instantiates, so they
+# compile in seconds; -O3 for their own arithmetic. No -march=native: Eigen's alignment would then
 # differ from the library's (a crash, not a speed-up).
 target_compile_options(_armtrack_native PRIVATE -O2)
-set_source_files_properties(src/period.cpp src/compensation.cpp PROPERTIES COMPILE_OPTIONS "-O3")
+set_source_files_properties(src/period.cpp src/compensation.cpp src/run.cpp PROPERTIES COMPILE_OPTIONS "-O3")
 # At run time the libraries are those of the installed `pin` wheel, next to this module in
 # site-packages.
 set_target_properties(_armtrack_native PROPERTIES INSTALL_RPATH "$ORIGIN/cmeel.prefix/lib" BUILD_WITH_INSTALL_RPATH OFF)

@@ -1,13 +1,16 @@
-// The compensating controllers of the sample period (forms.hpp): integral backstepping, adaptive
-// backstepping and the friction feed-forward on q̇_d, term by term as their Python per-run forms
-// compute them (armtrack.parts.controllers.integral, .adaptive, .feedforward), so both paths
-// agree to round-off. Members of Period (period.hpp); the rest of the period is in period.cpp.
+// The compensating controllers of the sample period (forms.hpp): the disturbance observer,
+// integral backstepping, adaptive backstepping and the friction feed-forward on q̇_d, term by
+// term as their Python per-run forms compute them (armtrack.parts.controllers.disturbance_observer,
+// .integral, .adaptive, .feedforward), so both paths agree to round-off. Members of Period
+// (period.hpp); the rest of the period is in period.cpp and run.cpp.
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 
 #include <pinocchio/algorithm/regressor.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
 
+#include "chart.hpp"
 #include "period.hpp"
 
 namespace armtrack::detail {
@@ -183,6 +186,58 @@ void Period::write_compensation(RunOut& out) const {
   } else if (law_ == Law::adaptive_backstepping) {
     Eigen::Map<Vec>(out.controller_state, comp_.theta.size()) = comp_.theta;
   }
+}
+
+// DisturbanceObserverController's per-run form, term by term: eq. (14) in its two RNEA calls,
+// the residual's increment in one RNEA (without gravity) and one gravity call, its two stages,
+// the compensation.
+void Period::dob_torque(const Vec& y, const Vec& q_d, const CRef& v_d, const CRef& a_d) {
+  const double h = settings_.h;
+  dob_g_ = pinocchio::computeGeneralizedGravity(cm_, cdata_, CRef(y));
+  if (!dob_started_) {  // r1 = r2 = 0 and q̄ = q at the first sample
+    r_.setZero();
+    r2_.setZero();
+    dob_qbar_ = y;
+  } else {
+    step_ = (-0.5 * h) * dob_v_prev_;
+    integ(cm_, flat_c_, dob_qbar_, step_, dob_qm_);
+    arg1_ = v_d - (0.5 * h) * a_d;
+    arg2_ = (v_hat_ - dob_v_prev_) / h;
+    tmp_ = pinocchio::rnea(dob_model_, dob_data_, CRef(dob_qm_), CRef(arg1_), CRef(arg2_));
+    tmp_ += 0.5 * (dob_g_ + dob_g_prev_);
+    tmp_ -= dob_tau_prev_;
+    r_ += (h * dob_k_).cwiseProduct(tmp_ - r_);
+    r2_ += (h * dob_k_).cwiseProduct(r_ - r2_);
+  }
+  backstepping_torque(y, v_d, a_d);
+  if (!dob_compensate_) return;
+  double phi = 1.0;
+  if (dob_fade_ > 0.0) {  // 3x² − 2x³, x = clip(t / T_f, 0, 1)
+    const double x = std::min(std::max(static_cast<double>(dob_n_) * h / dob_fade_, 0.0), 1.0);
+    phi = x * x * (3.0 - 2.0 * x);
+  }
+  for (Eigen::Index j = 0; j < nv_; ++j) {  // sign(r) max(|r| − δ, 0), as numpy
+    double c = r2_[j];
+    if (dob_has_dead_) {
+      const double sign = c > 0.0 ? 1.0 : (c < 0.0 ? -1.0 : 0.0);
+      c = sign * std::max(std::abs(c) - dob_dead_[j], 0.0);
+    }
+    u_[j] -= dob_fade_ > 0.0 ? phi * c : c;
+  }
+}
+
+// The state after the sample: q̂̇, τ as delivered and G(q) of this sample (r1, r2 are kept), and
+// q̄ ← q̄ ⊕ h (q̂̇ + γ (y ⊖ q̄)).
+void Period::dob_advance(const Vec& y, const Vec& tau) {
+  diff(cm_, flat_c_, dob_qbar_, y, tmp_);
+  step_ = settings_.h * (v_hat_ + kDobSmoothing * tmp_);
+  integ(cm_, flat_c_, dob_qbar_, step_, dob_qm_);
+  dob_qbar_ = dob_qm_;
+  dob_v_prev_ = v_hat_;
+  dob_tau_prev_ = tau;
+  dob_g_prev_ = dob_g_;
+  dob_started_ = true;
+  ++dob_n_;
 }
 
 }  // namespace armtrack::detail
