@@ -6,7 +6,8 @@ Two columns per robot × scheme × scenario (``tuning`` in the rows):
 * ``same_bandwidth`` — ω = :data:`~armtrack.compare.schemes.SAME_BANDWIDTH` (30 rad/s);
 * ``tuned`` — ω from :data:`~armtrack.compare.schemes.BANDWIDTH_GRID` with the lowest RMS
   error on the robot's *tuning* reference (diverged runs excluded; ties to the lower ω),
-  then scored on the *evaluation* reference. A scheme without an ω (true velocity, backward
+  then scored on the *evaluation* reference; both runs start from rest at the same offset
+  from their reference (:class:`~armtrack.compare.robots.RobotCase` ``start_offset``). A scheme without an ω (true velocity, backward
   difference) has one run, reported in both columns.
 
 The runs go to the study executors (:mod:`armtrack.simulation.executors`: local processes or
