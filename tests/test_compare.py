@@ -1,5 +1,6 @@
 """``armtrack compare``: scenario presets and files, figures of merit against plain numpy, the
-tuned column chosen on the tuning reference and scored on the evaluation one, every scheme
+tuned column chosen on the tuning reference (started at the evaluation's offset from its
+reference) and scored on the evaluation one, every scheme
 converging on the ideal paper arm, and the command's files and errors. (Schemes and scenarios
 as registry tables, and the runs on the executors: tests/test_compare_tables.py.)"""
 
@@ -165,6 +166,31 @@ def test_tuned_column_is_chosen_on_the_tuning_reference_and_scored_on_the_evalua
     assert np.max(np.abs(case.tuning.evaluate_many(t)[0] - case.evaluation.evaluate_many(t)[0])) > 0.1
     same = [r for r in rows if r["scheme"] == "backward_difference"]
     assert [r["tuning"] for r in same] == ["same_bandwidth", "tuned"] and same[0]["rms_error"] == same[1]["rms_error"]
+
+
+@pytest.mark.parametrize("robot", ["paper_arm", "panda"])
+def test_the_tuning_run_starts_at_the_evaluation_runs_offset_from_its_reference(robot: str) -> None:
+    """docs/compare.md, "Where the tuning run starts": both runs start from rest at the same
+    offset q(0) − q_d(0) from their own reference. The references' starts from their closed forms
+    (q_d = offset + a sin(2πf t + φ) at t = 0), not from compare's code: paper arm, evaluation
+    sin 0 = 0 and tuning 0.2 + 0.7 sin 0.5 (0.536 rad, where its tuning run used to start from 0);
+    Panda, the SRDF posture and the posture + 0.15 sin 0.3; the offsets 0 and 0.05 rad."""
+    case = robot_case(robot)
+    n = case.robot.nv
+    if robot == "paper_arm":
+        starts, offset = {"evaluation": np.zeros(n), "tuning": np.full(n, 0.2 + 0.7 * np.sin(0.5))}, np.zeros(n)
+    else:
+        posture = case.robot.to_coordinates(case.robot.reference_configuration())
+        starts, offset = {"evaluation": posture, "tuning": posture + 0.15 * np.sin(0.3)}, np.full(n, 0.05)
+    for role, q_d0 in starts.items():
+        traj, q0, _, _ = case.reference(role)
+        np.testing.assert_allclose(traj.evaluate(0.0)[0], q_d0, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(q0 - q_d0, offset, rtol=0, atol=1e-15)
+        # the run compare makes starts there: its recorded ‖q(0) − q_d(0)‖ at t = 0
+        row = run_task(Task(robot, "true_velocity", PRESETS["sampled"], 30.0, role))
+        assert row["trace"]["t"][0] == 0.0
+        assert row["trace"]["error"][0] == pytest.approx(np.linalg.norm(offset), abs=1e-15)
+    assert np.linalg.norm(starts["tuning"] - starts["evaluation"]) > 0.1  # two different motions
 
 
 # ------------------------------------------------------------------ the command
