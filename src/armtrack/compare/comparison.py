@@ -7,8 +7,9 @@ Two columns per robot × scheme × scenario (``tuning`` in the rows):
 * ``tuned`` — ω from :data:`~armtrack.compare.schemes.BANDWIDTH_GRID` with the lowest RMS
   error on the robot's *tuning* reference (diverged runs excluded; ties to the lower ω),
   then scored on the *evaluation* reference; both runs start from rest at the same offset
-  from their reference (:class:`~armtrack.compare.robots.RobotCase` ``start_offset``). A scheme without an ω (true velocity, backward
-  difference) has one run, reported in both columns.
+  from their reference (:class:`~armtrack.compare.robots.RobotCase` ``start_offset``). A
+  scheme without an ω (true velocity, backward difference) has one run, reported in both
+  columns.
 
 The runs go to the study executors (:mod:`armtrack.simulation.executors`: local processes or
 a Dask cluster) in two phases, one pool for both: first every same-bandwidth run and the
