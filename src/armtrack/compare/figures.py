@@ -34,7 +34,8 @@ TUNINGS = ("same_bandwidth", "tuned")
 def scheme_styles(schemes: Sequence[str]) -> dict[str, tuple[str, object, float]]:
     """(colour, line style, width) per scheme: colour and dash pattern both change from one
     scheme to the next, so no two of up to ten schemes look alike in colour or in grey."""
-    styles, k = {}, 0
+    styles: dict[str, tuple[str, object, float]] = {}
+    k = 0
     for name in schemes:
         if name in _STYLE:
             styles[name] = _STYLE[name]
@@ -47,9 +48,9 @@ def scheme_styles(schemes: Sequence[str]) -> dict[str, tuple[str, object, float]
 def positive_trace(t: Sequence[float], error: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
     """The samples of an error trace a log axis can show: from the first nonzero sample on,
     finite and positive ones only (a run started on the reference has ‖z1(0)‖ = 0: log 0 = −∞)."""
-    t, e = np.asarray(t, dtype=float), np.asarray(error, dtype=float)
+    times, e = np.asarray(t, dtype=float), np.asarray(error, dtype=float)
     keep = np.isfinite(e) & (e > 0)
-    return t[keep], e[keep]
+    return times[keep], e[keep]
 
 
 def error_figure(rows: Sequence[dict], robot: str) -> Figure:

@@ -25,7 +25,7 @@ YARDSTICK = "true_velocity"
 FILES = ("comparison.csv", "comparison.json", "comparison.md", "traces.json")
 
 
-def _num(x: object) -> object:
+def _num(x: Any) -> Any:
     """JSON-ready: non-finite floats become null (also inside lists and tables)."""
     if isinstance(x, float) and not math.isfinite(x):
         return None

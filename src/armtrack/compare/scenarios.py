@@ -38,8 +38,8 @@ each scenario's own ``[plant]``; a cell whose scenario sets a key that plant doe
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass, field, fields, replace
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -56,7 +56,7 @@ MODES = ("continuous", "sampled")
 #: the part tables of a scenario, in the order a sample flows through them
 TABLES = ("sensor", "actuator", "plant", "model")
 #: the duration (s) of compare's shortest runs (the tuning runs of the built-in robot cases)
-SHORTEST_RUN = min(f.default for f in fields(RobotCase) if f.name in ("t_final", "tuning_t_final"))
+SHORTEST_RUN = min(RobotCase.t_final, RobotCase.tuning_t_final)  # the dataclass's defaults
 
 
 @dataclass(frozen=True)
@@ -238,13 +238,13 @@ def load_scenarios(path: str | Path) -> dict[str, Scenario]:
     return {name: scenario_from_table(name, t, f"{path}: ") for name, t in tables.items()}
 
 
-def resolve_scenarios(names: object, extra: dict[str, Scenario] | None = None) -> list[Scenario]:
+def resolve_scenarios(names: Sequence[str] | None, extra: dict[str, Scenario] | None = None) -> list[Scenario]:
     """Scenarios by name, from the presets and ``extra`` (e.g. a file's)."""
     known = {**PRESETS, **(extra or {})}
     if names is None:
         return list(known.values())
     out = []
-    for name in names:  # type: ignore[union-attr]
+    for name in names:
         if name not in known:
             raise UnknownNameError(f"unknown scenario '{name}'{did_you_mean(name, known)}; known: {', '.join(known)}")
         out.append(known[name])
