@@ -172,9 +172,9 @@ def choose_friction_law(
     """v_s ``(nv,)`` (rad/s), T ``(nv,)`` (s), the ramp mask ``(nv,)`` and the search's record
     (see the module; the arguments as :func:`choose_velocity_scales`'s, with ``leads`` the T to
     compare and ``law_columns(v_s, T, ramp)`` the friction columns ``(N, nv)`` of any law)."""
-    v_s, record = choose_velocity_scales(Yb, tau, keep, columns, coulomb, candidates)
+    first, record = choose_velocity_scales(Yb, tau, keep, columns, coulomb, candidates)
     nv = len(columns)
-    law = (np.array(v_s), np.zeros(nv), np.zeros(nv, dtype=bool))
+    law = (np.array(first), np.zeros(nv), np.zeros(nv, dtype=bool))
     search = _Descent(_NormalEquations(Yb.copy(), tau, keep, nv), columns, law, law_columns)
     steps = {"velocity_scale": record["score"]}
     search.run([(law[0], np.full(nv, float(T)), law[2]) for T in leads])

@@ -130,7 +130,7 @@ class FrictionModel:
 
     def to_dict(self) -> dict:
         """JSON-ready: the law, b, f_c and v_s (and T and σ unless the law is plain)."""
-        out = {
+        out: dict[str, object] = {
             "law": LAW if self.is_plain else LAW_GENERAL,
             "damping": list(self.damping),
             "coulomb": list(self.coulomb),
