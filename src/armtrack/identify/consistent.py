@@ -108,8 +108,8 @@ def polish(regressor: Regressor, pi: np.ndarray, fixed: np.ndarray, margin: floa
         if lam[0] < floor:
             pi[sl] = from_pseudo_inertia((V * np.maximum(lam, floor)) @ V.T) + fixed[b]
     for term in NONNEGATIVE_TERMS:
-        idx = [regressor.term_index(term, j) for j in range(regressor.nv)]
-        if idx[0] is not None:
+        idx = regressor.term_columns(term)
+        if idx is not None:
             pi[idx] = np.maximum(pi[idx], 0.0)
     return pi
 

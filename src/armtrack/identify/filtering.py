@@ -107,7 +107,7 @@ def prepare(
     band: float | None = None,
     continuous: np.ndarray | None = None,
     derivatives: str = "filter",
-    friction_velocity: float | Sequence[float] = DEFAULT_VELOCITY_SCALE,
+    friction_velocity: float | Sequence[float] | np.ndarray = DEFAULT_VELOCITY_SCALE,
     torque_shift: float = 0.0,
 ) -> Prepared:
     """The regression's samples of ``log`` (see the module). ``cutoff`` (Hz) overrides the

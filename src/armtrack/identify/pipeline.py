@@ -23,6 +23,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -92,14 +93,16 @@ class IdentifySettings:
             raise ConfigError(f"margin must lie in [0, 1), got {self.margin!r}")
 
 
-def require_urdf(robot: Robot) -> None:
-    """Raise :class:`UnsupportedRobotError` unless ``robot`` was loaded from a URDF or an MJCF
-    file (the identification writes its result back into that file)."""
-    if robot.urdf_path is None and robot.mjcf_path is None:
+def require_urdf(robot: Robot) -> Path:
+    """The URDF or MJCF file ``robot`` was loaded from (the identification writes its result
+    back into that file); :class:`UnsupportedRobotError` when there is none."""
+    source = robot.urdf_path if robot.urdf_path is not None else robot.mjcf_path
+    if source is None:
         raise UnsupportedRobotError(
             f"robot '{robot.name}' was not loaded from a URDF or an MJCF file; armtrack identify writes the "
             "identified model back into the robot's file: give --urdf, --mjcf or --robot"
         )
+    return Path(source)
 
 
 def model_of(robot: Robot, terms: ModelTerms) -> tuple[Regressor, np.ndarray]:
@@ -109,13 +112,13 @@ def model_of(robot: Robot, terms: ModelTerms) -> tuple[Regressor, np.ndarray]:
     Raises:
         UnsupportedRobotError: the robot was loaded from neither file (the result is written into one).
     """
-    require_urdf(robot)
+    source = require_urdf(robot)
     if robot.urdf_path is not None:
         links = moving_links(robot.urdf_path, robot.joint_names)
     else:
         from armtrack.identify.mjcf import moving_bodies
 
-        links = moving_bodies(robot.mjcf_path, robot.joint_names)
+        links = moving_bodies(source, robot.joint_names)
     regressor = Regressor(robot, terms, body_links=tuple(link.link or link.joint for link in links))
     nominal = regressor.nominal[: regressor.n_inertial].reshape(regressor.nb, 10)
     fixed = nominal - np.stack([link.own for link in links])
@@ -236,7 +239,8 @@ def _choose_friction_law(rows: _Rows, base, candidates) -> tuple[dict, dict]:
     """The friction law per joint as ModelTerms fields (v_s, T, σ), and the search's record
     (:mod:`~armtrack.identify.friction_search`)."""
     position = {int(k): i for i, k in enumerate(base.independent)}
-    columns = [position.get(rows.regressor.term_index("friction", j)) for j in range(rows.nv)]
+    columns = [position.get(i) if (i := rows.regressor.term_index("friction", j)) is not None else None
+               for j in range(rows.nv)]  # fmt: skip
     coulomb = {v_s: rows.coulomb(v_s) for v_s in candidates}
     Yb = rows.Y[:, base.independent]
     v_s, lead, ramp, search = choose_friction_law(

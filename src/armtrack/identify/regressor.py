@@ -171,6 +171,11 @@ class Regressor:
     def n_inertial(self) -> int:
         return 10 * self.nb
 
+    def term_columns(self, term: str) -> list[int] | None:
+        """The columns of ``term`` for joints 0 … nv − 1, or None when the model lacks it."""
+        idx = [self.term_index(term, j) for j in range(self.nv)]
+        return None if any(i is None for i in idx) else [int(i) for i in idx if i is not None]
+
     def term_index(self, term: str, joint: int) -> int | None:
         """Column of ``term`` of joint ``joint`` (velocity index), or None when the model lacks it."""
         terms = self.terms.joint_terms
@@ -210,10 +215,10 @@ class Regressor:
     def split(self, pi: np.ndarray) -> dict[str, np.ndarray]:
         """π's per-joint terms by name (``(nv,)`` each; zeros for the terms the model lacks) and
         ``"inertial"`` ``(nb, 10)``."""
-        out = {"inertial": pi[: self.n_inertial].reshape(self.nb, 10)}
+        out: dict[str, np.ndarray] = {"inertial": pi[: self.n_inertial].reshape(self.nb, 10)}
         for term in JOINT_TERMS:
-            idx = [self.term_index(term, j) for j in range(self.nv)]
-            out[term] = np.zeros(self.nv) if idx[0] is None else pi[idx]
+            idx = self.term_columns(term)
+            out[term] = np.zeros(self.nv) if idx is None else pi[idx]
         return out
 
 

@@ -154,12 +154,12 @@ def identified_text(ident: Identification) -> tuple[str, str]:
         return IDENTIFIED_URDF, write_identified_urdf(text, own, dynamics)
     from armtrack.identify.mjcf import joint_positions, write_identified_mjcf
 
-    offsets = joint_positions(robot.mjcf_path, robot.joint_names)
+    offsets = joint_positions(_source(robot), robot.joint_names)
     bodies = {
         link: (own[link], offsets[j]) for link, j in zip(ident.regressor.body_links, robot.joint_names, strict=True)
     }
     joints = {
-        j: tuple(float(terms[k][i]) for k in ("damping", "friction", "armature"))
+        j: (float(terms["damping"][i]), float(terms["friction"][i]), float(terms["armature"][i]))
         for i, j in enumerate(robot.joint_names)
     }
     return IDENTIFIED_MJCF, write_identified_mjcf(text, bodies, joints)
@@ -178,8 +178,11 @@ def write(ident: Identification, out: str | Path | _outputs.OutputFolder, *, val
 
     model_name, model_text = identified_text(ident)
     names = list(output_files(fmt, validation is not None, mjcf=model_name == IDENTIFIED_MJCF))
-    held = isinstance(out, _outputs.OutputFolder)
-    opened = contextlib.nullcontext(out) if held else open_outputs(out, overwrite=overwrite, fmt=fmt)
+    opened: contextlib.AbstractContextManager[_outputs.OutputFolder]
+    if isinstance(out, _outputs.OutputFolder):
+        opened = contextlib.nullcontext(out)
+    else:
+        opened = open_outputs(out, overwrite=overwrite, fmt=fmt)
     with opened as folder, folder.transaction():
         folder.write_text(model_name, model_text)
         folder.write_text(IDENTIFICATION_JSON, dumps(to_dict(ident, validation), indent=2) + "\n")

@@ -19,7 +19,7 @@ Element positions come from expat's byte offsets, not from re-serialising the XM
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from xml.parsers import expat
 
@@ -28,6 +28,7 @@ import pinocchio as pin
 
 from armtrack.errors import URDFParseError
 from armtrack.models.urdf_expected import rpy_matrix
+from armtrack.models.urdf_source import child as child_element
 from armtrack.models.urdf_source import number, vector
 
 
@@ -62,11 +63,12 @@ def moving_links(urdf: Path, joint_names: tuple[str, ...]) -> list[MovingLink]:
 
 def _own_parameters(link: ET.Element | None, path: Path) -> np.ndarray:
     el = None if link is None else link.find("inertial")
-    if el is None:
+    if link is None or el is None:
         return np.zeros(10)
     where = f"<link name='{link.get('name')}'> <inertial>"
-    mass = number(el.find("mass"), "value", path, where)
-    i = {k: number(el.find("inertia"), k, path, where, 0.0) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+    mass = number(child_element(el, "mass", path, where), "value", path, where)
+    inertia = child_element(el, "inertia", path, where)
+    i = {k: number(inertia, k, path, where, 0.0) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
     tensor = np.array([[i["ixx"], i["ixy"], i["ixz"]], [i["ixy"], i["iyy"], i["iyz"]], [i["ixz"], i["iyz"], i["izz"]]])
     origin = el.find("origin")
     xyz = vector(origin, "xyz", path, where)
@@ -83,7 +85,7 @@ class _Element:
     start: int  # byte offset of '<'
     end: int = -1  # byte offset after the closing '>'
     parent: _Element | None = None
-    children: list | None = None
+    children: list[_Element] = field(default_factory=list)
 
 
 def _elements(data: bytes) -> list[_Element]:
