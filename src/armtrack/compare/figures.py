@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
+from matplotlib.layout_engine import PlaceHolderLayoutEngine
 from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 
@@ -60,7 +61,9 @@ def error_figure(rows: Sequence[dict], robot: str) -> Figure:
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
     schemes = list(dict.fromkeys(r["scheme"] for r in rows))
     styles = scheme_styles(schemes)
-    fig = Figure(figsize=(11.0, 1.9 * len(scenarios) + 1.6), layout="constrained")
+    fig = Figure(figsize=(11.0, 1.9 * len(scenarios) + 1.6))
+    legend_rows = -(-len(styles) // 5)
+    _fixed_margins(fig, len(scenarios), len(TUNINGS), left=0.8, right=0.15, top=0.75, bottom=0.6 + 0.2 * legend_rows)
     axes = fig.subplots(len(scenarios), len(TUNINGS), sharex=True, sharey=True, squeeze=False)
     for i, scen in enumerate(scenarios):
         for j, tuning in enumerate(TUNINGS):
@@ -70,13 +73,29 @@ def error_figure(rows: Sequence[dict], robot: str) -> Figure:
     for ax in axes[-1]:
         ax.set_xlabel("t (s)")
     handles = [Line2D([], [], color=c, ls=ls, lw=lw) for c, ls, lw in styles.values()]
-    fig.legend(handles, list(styles), loc="outside lower center", ncol=min(5, len(styles)), fontsize=8)
+    fig.legend(handles, list(styles), loc="lower center", bbox_to_anchor=(0.5, 0.04 / fig.get_figheight()),
+               ncol=min(5, len(styles)), fontsize=8)  # fmt: skip
     fig.suptitle(
         f"{robot}: tracking error per scenario; left every velocity source at the same bandwidth, right tuned\n"
         "(log axis from each run's first nonzero sample; × = diverged, the line ends there)",
-        fontsize=10,
-    )
+        fontsize=10, y=1.0 - 0.1 / fig.get_figheight(), va="top",
+    )  # fmt: skip
     return fig
+
+
+def _fixed_margins(fig: Figure, rows: int, cols: int, *, left: float, right: float, top: float, bottom: float) -> None:
+    """Margins and gaps fixed in inches (the labels these figures carry are known), instead of
+    constrained layout, which measures every tick label of every panel once more before the
+    figure is drawn (half of the figure's drawing time): 0.45 in between rows for a panel's
+    title, 0.3 in between columns."""
+    w, h = fig.get_figwidth(), fig.get_figheight()
+    gap_h, gap_w = 0.45, 0.3
+    axes_h = (h - top - bottom - (rows - 1) * gap_h) / rows
+    axes_w = (w - left - right - (cols - 1) * gap_w) / cols
+    fig.subplots_adjust(left=left / w, right=1 - right / w, top=1 - top / h, bottom=bottom / h,
+                        hspace=gap_h / axes_h, wspace=gap_w / axes_w)  # fmt: skip
+    # the layout is final: saved as it is, without a tight bounding box (a second draw)
+    fig.set_layout_engine(PlaceHolderLayoutEngine(adjust_compatible=True, colorbar_gridspec=True))
 
 
 def _error_panel(ax, rows: Sequence[dict], styles: dict) -> None:

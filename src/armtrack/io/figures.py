@@ -56,8 +56,8 @@ def write_figure(fig: Any, fh: IO[bytes], fmt: str) -> None:
     stamp = f"{SOFTWARE} {__version__}"
     metadata = {"Software": stamp} if fmt == "png" else {"Creator": stamp}
     backend = "agg" if fmt == "png" else None
-    # a figure laid out by its own engine (constrained layout) already fits its canvas; the
-    # tight bounding box would draw it once more only to find the same margins
+    # a figure laid out by its own engine (constrained layout, or margins fixed in inches) already
+    # fits its canvas; the tight bounding box would draw it once more only to find the same margins
     tight = None if fig.get_layout_engine() is not None else "tight"
     fig.savefig(fh, format=fmt, dpi=DPI, backend=backend, bbox_inches=tight, metadata=metadata)
 
