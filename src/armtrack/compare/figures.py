@@ -173,13 +173,51 @@ def _cell_texts(ax, by: dict, schemes: Sequence[str], scenarios: Sequence[str], 
 
 def write_figures(rows: Sequence[dict], folder, fmt: str = "png") -> list[Path]:
     """``errors_<robot>.<fmt>`` per robot and ``rms_map.<fmt>`` (PNG, PDF or SVG, stamped as
-    armtrack's), through the command's :class:`~armtrack.io.folder.OutputFolder`."""
-    from armtrack.plotting import figure_name, write_figure
+    armtrack's), through the command's :class:`~armtrack.io.folder.OutputFolder`. On Linux the
+    figures are drawn side by side in forked processes (they share nothing; each returns its
+    file's bytes, which this process writes): the three take the time of the longest."""
+    from armtrack.plotting import figure_name
 
-    figures = {figure_name(f"errors_{robot}", fmt): error_figure(rows, robot)
-               for robot in dict.fromkeys(r["robot"] for r in rows)}  # fmt: skip
-    figures[figure_name("rms_map", fmt)] = rms_map(rows)
-    for name, fig in figures.items():
+    robots = list(dict.fromkeys(r["robot"] for r in rows))
+    jobs = [(figure_name(f"errors_{robot}", fmt), robot) for robot in robots]
+    jobs.append((figure_name("rms_map", fmt), None))
+    blobs = _drawn(rows, jobs, fmt)
+    for (name, _), data in zip(jobs, blobs, strict=True):
         with folder.file(name) as fh:
-            write_figure(fig, fh, fmt)
-    return [folder.path / name for name in figures]
+            fh.write(data)
+    return [folder.path / name for name, _ in jobs]
+
+
+#: the rows the forked drawing processes read (set before the fork, cleared after)
+_ROWS: list[dict] = []
+
+
+def _drawn(rows: Sequence[dict], jobs: list[tuple[str, str | None]], fmt: str) -> list[bytes]:
+    """The bytes of each job's figure (robot: its error figure; None: the RMS map)."""
+    import multiprocessing
+    import os
+    import sys
+
+    if sys.platform != "linux" or len(jobs) < 2 or (os.cpu_count() or 1) < 2:
+        return [_draw(rows, robot, fmt) for _, robot in jobs]
+    _ROWS[:] = rows
+    try:
+        with multiprocessing.get_context("fork").Pool(len(jobs)) as pool:
+            return pool.starmap(_draw_forked, [(robot, fmt) for _, robot in jobs])
+    finally:
+        _ROWS.clear()
+
+
+def _draw_forked(robot: str | None, fmt: str) -> bytes:
+    return _draw(_ROWS, robot, fmt)
+
+
+def _draw(rows: Sequence[dict], robot: str | None, fmt: str) -> bytes:
+    import io
+
+    from armtrack.plotting import write_figure
+
+    fig = rms_map(rows) if robot is None else error_figure(rows, robot)
+    buffer = io.BytesIO()
+    write_figure(fig, buffer, fmt)
+    return buffer.getvalue()
