@@ -141,3 +141,15 @@ def test_a_missing_solver_names_the_extra(paper, monkeypatch):
     monkeypatch.setitem(sys.modules, "cvxpy", None)
     with pytest.raises(MissingDependencyError, match=r"pip install 'armtrack\[identify\]'"):
         consistent._cvxpy()
+
+
+@pytest.mark.parametrize("value", ["fast", "nan", "1_0"])
+def test_a_min_velocity_that_is_neither_a_speed_nor_auto_names_both(value, capsys):
+    """``--min-velocity`` takes a speed (rad/s) or ``auto``; a refusal says so before any work."""
+    from armtrack.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["identify", "log.csv", "--robot", "paper_arm", "--min-velocity", value, "--out", "unused"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--min-velocity" in err and "'auto'" in err

@@ -81,7 +81,14 @@ def _velocity(text: str) -> float | str:
 
 
 def _min_velocity(text: str) -> float | str:
-    return "auto" if text.strip().lower() == "auto" else number(text)
+    """``auto`` or a speed (rad/s); a refusal names both."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        return number(text)
+    except argparse.ArgumentTypeError as exc:
+        hint = "or 'auto' (the default: a threshold per joint from the log)"
+        raise argparse.ArgumentTypeError(f"{exc}; {hint}") from None
 
 
 def run(args: argparse.Namespace) -> int:
